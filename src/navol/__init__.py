@@ -1,0 +1,7 @@
+"""NavOL: navigation policies trained by online imitation learning.
+
+The package is layered; a part imports only from parts above it:
+geometry -> scenes -> nav -> sim -> policy -> train / bench -> serve / viz -> cli.
+"""
+
+__version__ = "0.1.0"

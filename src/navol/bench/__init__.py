@@ -1,0 +1,1 @@
+"""Benchmark build, metrics, evaluator, baselines and reports."""

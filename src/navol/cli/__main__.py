@@ -1,0 +1,5 @@
+import sys
+
+from navol.cli import main
+
+sys.exit(main())

@@ -1,0 +1,1 @@
+"""The privileged expert: walkable map, geodesic fields, paths, labels, safety score, sampling."""

@@ -1,0 +1,1 @@
+"""The NavDP-style diffusion policy with critic: parts, presets, sampling, checkpoints."""

@@ -1,0 +1,1 @@
+"""HTTP policy server (NavDP-compatible and native) and client."""

@@ -1,0 +1,1 @@
+"""Offline pretraining and the online imitation (NavOL) loop."""

@@ -1,0 +1,1 @@
+"""Top-down maps, camera overlays and videos."""
