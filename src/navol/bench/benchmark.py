@@ -1,0 +1,158 @@
+"""A benchmark directory: manifest, episode files in both layouts, scenes.
+
+Layout of a benchmark directory ``DIR``::
+
+    DIR/manifest.json                                  BenchmarkManifest
+    DIR/episodes/navol/<scene>/sample_<N>.npy          (N, 7) NavOL layout
+    DIR/episodes/navdp/<scene>_start_goal_pairs.npy    (N, 5) NavDP layout
+    DIR/scenes/<scene>.npz                             only for scenes without a spec
+
+Scenes with a procedural spec are regenerated from it on load; scenes with a
+path are read from the file. Either way the scene's ``content_hash()`` must
+equal the manifest's, else :class:`~navol.errors.SceneError` — a benchmark
+never silently runs on a different scene.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from navol.bench.episodes import EpisodeSet, load_episodes, navdp_episode_file, navol_episode_file, save_episodes
+from navol.bench.manifest import BenchmarkManifest, SceneEntry
+from navol.errors import InputError, SceneError
+
+__all__ = ["Benchmark", "write_benchmark", "load_scene_entry", "SceneRegenerator"]
+
+logger = logging.getLogger(__name__)
+
+#: Turns a procedural scene spec (JSON-able dict) into a Scene.
+SceneRegenerator = Callable[[Mapping[str, Any]], Any]
+
+
+def _default_regenerator() -> SceneRegenerator:
+    """The procedural generator's ``spec -> Scene`` function (imported lazily)."""
+    try:
+        from navol.scenes.procedural import generate_from_spec  # type: ignore[attr-defined]
+    except ImportError as e:  # pragma: no cover - depends on the scenes part being present
+        raise InputError(f"cannot regenerate procedural scenes: navol.scenes.procedural is unavailable ({e})") \
+            from None
+    return generate_from_spec
+
+
+def load_scene_entry(entry: SceneEntry, root: str | os.PathLike,
+                     regenerate: SceneRegenerator | None = None, verify: bool = True):
+    """The Scene of a manifest entry, its content hash checked against the manifest.
+
+    entry: the :class:`SceneEntry`; root: benchmark directory (base of
+    relative paths); regenerate: ``spec -> Scene`` for procedural scenes
+    (default: the procedural generator). Raises :class:`SceneError` naming
+    the scene when the hash differs.
+    """
+    from navol.scenes import Scene
+
+    if entry.spec is not None:
+        scene = (regenerate or _default_regenerator())(entry.spec)
+        source = f"scene {entry.name!r} (regenerated from spec {entry.spec})"
+    else:
+        p = Path(entry.path)  # type: ignore[arg-type]
+        p = p if p.is_absolute() else Path(root) / p
+        scene = Scene.load(p)
+        source = f"scene {entry.name!r} ({p})"
+    if verify:
+        got = scene.content_hash()
+        if got != entry.content_hash:
+            raise SceneError(source, f"content hash {got[:16]}... does not match the manifest's "
+                             f"{entry.content_hash[:16]}...: the scene differs from the one the benchmark "
+                             "was built on (changed generator version or file); rebuild the benchmark")
+    return scene
+
+
+class Benchmark:
+    """A loaded benchmark: its manifest and episodes, scenes loaded on demand.
+
+    root: the directory; manifest: :class:`BenchmarkManifest`; episodes:
+    scene name -> :class:`EpisodeSet` (from the NavOL layout files, checked
+    against the NavDP ones and the manifest's episode list).
+    """
+
+    def __init__(self, root: str | os.PathLike, regenerate: SceneRegenerator | None = None,
+                 verify: bool = True):
+        self.root = Path(root)
+        self.manifest = BenchmarkManifest.load(self.root)
+        self._regenerate = regenerate
+        self._verify = verify
+        self._scenes: dict[str, Any] = {}
+        self.episodes: dict[str, EpisodeSet] = {s.name: self._load_episodes(s) for s in self.manifest.scenes}
+
+    def _load_episodes(self, entry: SceneEntry) -> EpisodeSet:
+        infos = self.manifest.episodes_of(entry.name)
+        ids = [e.episode_id for e in infos]
+        n = len(infos)
+        if ids != list(range(n)):
+            raise InputError(f"{self.root}: manifest episode ids of scene {entry.name!r} are not 0..{n - 1}")
+        navol_path = navol_episode_file(self.root / "episodes" / "navol", entry.name, n)
+        eps = load_episodes(navol_path, "navol")
+        if len(eps) != n:
+            raise InputError(f"{navol_path}: holds {len(eps)} episodes, manifest lists {n}")
+        navdp_path = navdp_episode_file(self.root / "episodes" / "navdp", entry.name)
+        if navdp_path.exists():
+            dp = load_episodes(navdp_path, "navdp")
+            if not np.array_equal(dp.to_array("navdp"), eps.to_array("navdp")):
+                raise InputError(f"{navdp_path}: NavDP episodes differ from {navol_path}")
+        return eps
+
+    @property
+    def name(self) -> str:
+        """The benchmark's name."""
+        return self.manifest.name
+
+    @property
+    def scene_names(self) -> list[str]:
+        """Scene names in manifest order."""
+        return [s.name for s in self.manifest.scenes]
+
+    def scene(self, name: str):
+        """The verified Scene ``name`` (regenerated or loaded once, then cached)."""
+        if name not in self._scenes:
+            self._scenes[name] = load_scene_entry(self.manifest.scene(name), self.root, self._regenerate,
+                                                  self._verify)
+        return self._scenes[name]
+
+    def verify_all(self) -> None:
+        """Load every scene, checking its hash (raises :class:`SceneError` on the first mismatch)."""
+        for name in self.scene_names:
+            self.scene(name)
+
+    def __len__(self) -> int:
+        return sum(len(e) for e in self.episodes.values())
+
+
+def write_benchmark(root: str | os.PathLike, manifest: BenchmarkManifest, episodes: Mapping[str, EpisodeSet],
+                    scenes: Mapping[str, Any] | None = None) -> Path:
+    """Write a benchmark directory (see the module docstring); returns ``root``.
+
+    episodes: scene name -> :class:`EpisodeSet` whose length matches the
+    manifest; scenes: scene name -> Scene, saved to ``scenes/<name>.npz`` for
+    entries that have a ``path`` (procedural ones are regenerated instead).
+    """
+    root = Path(root)
+    for entry in manifest.scenes:
+        eps = episodes.get(entry.name)
+        n = len(manifest.episodes_of(entry.name))
+        if eps is None or len(eps) != n:
+            raise InputError(f"write_benchmark: scene {entry.name!r} needs {n} episodes, got "
+                             f"{None if eps is None else len(eps)}")
+        save_episodes(navol_episode_file(root / "episodes" / "navol", entry.name, n), eps, "navol")
+        save_episodes(navdp_episode_file(root / "episodes" / "navdp", entry.name), eps, "navdp")
+        if entry.spec is None and scenes is not None and entry.name in scenes:
+            p = Path(entry.path)  # type: ignore[arg-type]
+            scenes[entry.name].save(p if p.is_absolute() else root / p)
+    manifest.save(root)
+    logger.info("wrote benchmark %r (%d scenes, %d episodes) to %s", manifest.name, len(manifest.scenes),
+                len(manifest.episodes), root)
+    return root
