@@ -1,0 +1,189 @@
+"""``GoalField``: the cost-to-go from one goal over a walkable map (scikit-fmm).
+
+Two costs:
+
+* ``"geodesic"``: the shortest-path distance [m] over the free grid (``skfmm.distance``).
+* ``"clearance"``: travel time [s] with speed ``clip((d - r) / ramp, min_speed, 1)``
+  where ``d`` is the clearance and ``r`` the agent radius (``skfmm.travel_time``), so
+  paths keep away from obstacles (REFERENCE.md: pure shortest paths hug the inflated
+  boundary and a tracker cuts corners into it). SPL's L always uses the geodesic
+  (:func:`geodesic_distance`).
+
+The fast-marching front is initialised on a disc of radius ``goal_radius`` cells
+around the goal, and the field is computed only inside the bounding box of the
+goal's island (other islands are unreachable: ``inf``).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from navol.config import check_choice, check_range
+from navol.errors import PlanningError
+from navol.nav.walkable import WalkableMap
+
+__all__ = ["GoalFieldConfig", "GoalField", "geodesic_distance", "COSTS"]
+
+logger = logging.getLogger(__name__)
+
+COSTS = ("geodesic", "clearance")
+
+
+@dataclass(frozen=True)
+class GoalFieldConfig:
+    """Fast-marching settings of a goal field."""
+
+    goal_snap: float = 0.3  # a goal off free space is moved to the nearest free cell within this [m]
+    ramp: float = 0.3  # clearance cost: speed reaches 1 at this distance beyond the radius [m]
+    min_speed: float = 0.1  # clearance cost: speed floor next to obstacles (fraction of 1)
+    order: int = 2  # fast-marching order (1 or 2)
+
+    __field_docs__ = {
+        "goal_snap": "a goal off free space is moved to the nearest free cell within this [m]",
+        "ramp": "clearance cost: speed reaches 1 this far beyond the agent radius [m]",
+        "min_speed": "clearance cost: speed floor next to obstacles (fraction of full speed)",
+        "order": "fast-marching order (1 or 2)",
+    }
+
+    def __post_init__(self) -> None:
+        check_range(self, "goal_snap", 0.0)
+        check_range(self, "ramp", 0.0, lo_open=True)
+        check_range(self, "min_speed", 0.0, 1.0, lo_open=True)
+        check_choice(self, "order", (1, 2))
+
+
+class GoalField:
+    """Cost-to-go from ``goal`` over ``wmap.free``. Build with :meth:`compute`.
+
+    Attributes: ``goal`` (2,) float64 world xy [m] (after snapping); ``requested_goal``;
+    ``cost`` (``"geodesic"`` [m] or ``"clearance"`` [s]); ``values`` (H, W) float32 cost
+    per cell centre, ``inf`` where unreachable; ``reachable`` (goal on free space);
+    ``island`` id of the goal's island (-1 if none); ``wmap``.
+    """
+
+    def __init__(self, wmap: WalkableMap, goal: np.ndarray, requested_goal: np.ndarray, cost: str,
+                 values: np.ndarray, island: int):
+        self.wmap = wmap
+        self.goal = np.asarray(goal, np.float64)
+        self.requested_goal = np.asarray(requested_goal, np.float64)
+        self.cost = cost
+        self.values = values
+        self.island = int(island)
+        self.values.setflags(write=False)
+
+    @property
+    def reachable(self) -> bool:
+        """True if the goal lies on free space (some cells have finite cost)."""
+        return self.island >= 0
+
+    @classmethod
+    def compute(cls, wmap: WalkableMap, goal_xy: np.ndarray, cost: str = "geodesic",
+                cfg: GoalFieldConfig = GoalFieldConfig()) -> "GoalField":
+        """Fast-march from ``goal_xy`` (2,) world [m] over ``wmap``; ``cost`` in :data:`COSTS`.
+
+        An unreachable goal (no free cell within ``cfg.goal_snap``) gives an all-``inf`` field.
+        """
+        import skfmm
+
+        if cost not in COSTS:
+            raise PlanningError(f"{wmap.name}: unknown goal-field cost {cost!r}; choose from {COSTS}")
+        req = np.asarray(goal_xy, np.float64).reshape(2)
+        goal, island = _snap_goal(wmap, req, cfg.goal_snap)
+        values = np.full(wmap.shape, np.inf, np.float32)
+        if island < 0:
+            logger.debug("%s: goal %s is not on free space", wmap.name, req)
+            return cls(wmap, req, req, cost, values, -1)
+        rows, cols = np.nonzero(wmap.islands == island)
+        i0, i1 = max(rows.min() - 2, 0), min(rows.max() + 3, wmap.shape[0])
+        j0, j1 = max(cols.min() - 2, 0), min(cols.max() + 3, wmap.shape[1])
+        res = wmap.resolution
+        r0 = res  # radius of the initial front [m]
+        ii, jj = np.mgrid[i0:i1, j0:j1]
+        cx = wmap.origin[0] + jj * res
+        cy = wmap.origin[1] + ii * res
+        dist_goal = np.hypot(cx - goal[0], cy - goal[1])
+        phi = dist_goal - r0
+        mask = wmap.islands[i0:i1, j0:j1] != island
+        phi_m = np.ma.MaskedArray(phi, mask)
+        if cost == "geodesic":
+            d = skfmm.distance(phi_m, dx=res, order=cfg.order)
+            out = np.ma.filled(d, np.inf) + r0
+            inner = phi < 0
+            out[inner] = dist_goal[inner]
+        else:
+            speed = np.clip((wmap.clearance[i0:i1, j0:j1] - wmap.agent_radius) / cfg.ramp, cfg.min_speed, 1.0)
+            t = skfmm.travel_time(phi_m, speed, dx=res, order=cfg.order)
+            out = np.abs(np.ma.filled(t, np.inf)) + r0 / speed
+            inner = phi < 0
+            out[inner] = dist_goal[inner] / speed[inner]
+        out[mask] = np.inf
+        values[i0:i1, j0:j1] = out.astype(np.float32)
+        return cls(wmap, goal, req, cost, values, island)
+
+    def distance_at(self, xy: np.ndarray) -> np.ndarray:
+        """(N, 2) world xy [m] -> (N,) float64 cost-to-go [m or s], bilinear over finite cells.
+
+        ``inf`` when off the map or when none of the 4 surrounding cells is reachable.
+        """
+        return bilinear_finite(self.values, self.wmap.world_to_grid(np.asarray(xy, np.float64).reshape(-1, 2)))
+
+
+def bilinear_finite(grid: np.ndarray, cr: np.ndarray) -> np.ndarray:
+    """Bilinear interpolation of ``grid`` at (N, 2) grid coords (col, row), renormalised over
+    finite corners; ``inf`` off the map or where all four corners are infinite. (N,) float64."""
+    h, w = grid.shape
+    c, r = cr[:, 0], cr[:, 1]
+    inside = (c >= 0) & (c <= w - 1) & (r >= 0) & (r <= h - 1)
+    c = np.clip(c, 0, w - 1.000001)
+    r = np.clip(r, 0, h - 1.000001)
+    j0 = np.floor(c).astype(np.int64)
+    i0 = np.floor(r).astype(np.int64)
+    fc, fr = c - j0, r - i0
+    vals = np.stack([grid[i0, j0], grid[i0, j0 + 1], grid[i0 + 1, j0], grid[i0 + 1, j0 + 1]], 1).astype(np.float64)
+    wts = np.stack([(1 - fc) * (1 - fr), fc * (1 - fr), (1 - fc) * fr, fc * fr], 1)
+    fin = np.isfinite(vals)
+    wts = np.where(fin, wts, 0.0)
+    tot = wts.sum(1)
+    num = (np.where(fin, vals, 0.0) * wts).sum(1)
+    ok = inside & fin.any(1) & (tot > 1e-9)
+    out = np.full(c.shape, np.inf)
+    out[ok] = num[ok] / tot[ok]
+    # a point exactly on an unreachable corner with zero weight elsewhere: fall back to nearest finite
+    edge = inside & fin.any(1) & (tot <= 1e-9)
+    if edge.any():
+        out[edge] = np.where(fin[edge], vals[edge], np.inf).min(1)
+    return out
+
+
+def _snap_goal(wmap: WalkableMap, goal: np.ndarray, snap: float) -> tuple[np.ndarray, int]:
+    """Goal on free space (itself, or the nearest free cell centre within ``snap``) and its island."""
+    isl = int(wmap.island_at(goal[None])[0])
+    if isl >= 0:
+        return goal, isl
+    res = wmap.resolution
+    rad = int(np.ceil(snap / res))
+    if rad == 0:
+        return goal, -1
+    i, j, _ = wmap.cell_of(goal)
+    h, w = wmap.shape
+    i0, i1, j0, j1 = max(i - rad, 0), min(i + rad + 1, h), max(j - rad, 0), min(j + rad + 1, w)
+    sub = wmap.free[i0:i1, j0:j1]
+    if not sub.any():
+        return goal, -1
+    ii, jj = np.nonzero(sub)
+    pts = wmap.grid_to_world(np.stack([jj + j0, ii + i0], 1))
+    d = np.hypot(pts[:, 0] - goal[0], pts[:, 1] - goal[1])
+    k = int(np.argmin(d))
+    if d[k] > snap:
+        return goal, -1
+    return pts[k], int(wmap.islands[ii[k] + i0, jj[k] + j0])
+
+
+def geodesic_distance(wmap: WalkableMap, start: np.ndarray, goal: np.ndarray,
+                      cfg: GoalFieldConfig = GoalFieldConfig()) -> float:
+    """Shortest-path length [m] from ``start`` (2,) to ``goal`` (2,) over ``wmap.free`` (inf if none)."""
+    field = GoalField.compute(wmap, goal, "geodesic", cfg)
+    return float(field.distance_at(np.asarray(start, np.float64).reshape(1, 2))[0])

@@ -1,0 +1,345 @@
+"""``WalkableMap``: the 2D walkable grid of one scene level, ray cast from its mesh.
+
+The map is built in two stages so that agent size can be randomised per episode:
+
+1. **Surface layers** (expensive, once per scene level): downward rays from just
+   above the level's ``z_max`` collect every surface of the column (multi-hit,
+   within ``[z_min, z_max]``); the floor of a cell is the highest horizontal,
+   upward-facing surface near the level's floor height; the **overhead
+   clearance** is the free height from that floor to the next surface above it.
+   Cells with a step to a neighbour larger than ``max_step_height`` are ledges.
+   Only faces of this level are ray cast, and rays never leave the level's z
+   range, so other levels of a compound scene are never hit. Open and
+   non-watertight meshes work (a missing ceiling means infinite overhead).
+2. **Agent view** (cheap, per (radius, height)): walkable = floor & overhead ≥
+   height; clearance = Euclidean distance transform to the nearest non-walkable
+   cell (metres); free = clearance > radius; islands = 8-connected components of
+   free. The walkable mask and clearance are cached per height bin.
+
+Grid convention: arrays are indexed ``[row i (y), col j (x)]``; cell ``(i, j)``
+has its centre at world ``(origin[0] + j * res, origin[1] + i * res)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy import ndimage
+
+from navol.config import check_range
+from navol.errors import PlanningError, SceneError
+
+__all__ = ["WalkableMapConfig", "WalkableMap", "SurfaceLayers", "EIGHT_CONNECTED"]
+
+logger = logging.getLogger(__name__)
+
+#: Structuring element of 8-connectivity (islands, descent moves).
+EIGHT_CONNECTED = np.ones((3, 3), dtype=bool)
+
+
+@dataclass(frozen=True)
+class WalkableMapConfig:
+    """How the walkable grid is ray cast from a level's mesh."""
+
+    resolution: float = 0.05  # grid cell size [m]
+    max_step_height: float = 0.1  # largest floor height change between neighbour cells [m]
+    max_slope_deg: float = 30.0  # steepest walkable floor (surface normal vs +z) [deg]
+    max_floor_rise: float = 0.3  # floors higher than level floor_z + this are obstacles [m]
+    max_floor_drop: float = 0.3  # floors lower than level floor_z - this are holes [m]
+    margin: float = 0.1  # grid border added around the level bounds [m]
+    max_layers: int = 8  # surfaces collected per column by the multi-hit downward cast
+    skip_eps: float = 1e-3  # restart distance below a hit for the next layer [m]
+    two_sided: bool = False  # ignore face winding (for meshes with unreliable normals)
+    height_bin: float = 0.05  # agent heights are rounded up to this bin for caching [m]
+    num_threads: int = 0  # ray-cast threads (0 = all cores)
+
+    __field_docs__ = {
+        "resolution": "grid cell size [m]",
+        "max_step_height": "largest floor height change between neighbour cells [m]",
+        "max_slope_deg": "steepest walkable floor, surface normal vs +z [deg]",
+        "max_floor_rise": "surfaces higher than the level floor + this are obstacles, not floor [m]",
+        "max_floor_drop": "surfaces lower than the level floor - this are holes [m]",
+        "margin": "grid border added around the level bounds [m]",
+        "max_layers": "surfaces collected per column by the multi-hit downward cast",
+        "skip_eps": "restart distance below a hit for the next layer [m]",
+        "two_sided": "ignore face winding (meshes with unreliable normals)",
+        "height_bin": "agent heights are rounded up to this bin for caching [m]",
+        "num_threads": "ray-cast threads (0 = all cores)",
+    }
+
+    def __post_init__(self) -> None:
+        check_range(self, "resolution", 0.005, 1.0)
+        check_range(self, "max_step_height", 0.0)
+        check_range(self, "max_slope_deg", 0.0, 89.0)
+        check_range(self, "max_floor_rise", 0.0)
+        check_range(self, "max_floor_drop", 0.0)
+        check_range(self, "margin", 0.0)
+        check_range(self, "max_layers", 1, 64)
+        check_range(self, "skip_eps", 1e-6, 0.1)
+        check_range(self, "height_bin", 1e-3, 1.0)
+        check_range(self, "num_threads", 0)
+
+
+@dataclass
+class SurfaceLayers:
+    """Agent-independent result of the ray cast of one level (shared by all agent views).
+
+    floor_ok: (H, W) bool, a walkable floor surface exists (slope ok, no ledge);
+    floor_height: (H, W) float32 [m] world z of the floor (NaN where none);
+    overhead: (H, W) float32 [m] free height above the floor (inf = open sky, 0 = inside a solid).
+    """
+
+    floor_ok: np.ndarray
+    floor_height: np.ndarray
+    overhead: np.ndarray
+    cache: dict = dataclasses.field(default_factory=dict)
+
+
+class WalkableMap:
+    """Walkable grid of one level for one agent size. Build with :meth:`build`.
+
+    Attributes: ``resolution`` [m/cell]; ``origin`` (2,) float64 world xy of the centre of
+    cell [0, 0]; ``floor_z`` level floor height [m]; ``floor_height`` (H, W) float32 [m];
+    ``overhead`` (H, W) float32 [m]; ``walkable`` (H, W) bool; ``clearance`` (H, W) float32
+    [m] distance from the cell centre to the nearest non-walkable cell boundary;
+    ``free`` (H, W) bool = walkable & clearance > agent_radius; ``islands`` (H, W) int32
+    8-connected components of ``free`` (-1 elsewhere); ``agent_radius``, ``agent_height``
+    [m]; ``name`` (scene/level label used in error messages); ``cfg``.
+    """
+
+    def __init__(self, layers: SurfaceLayers, origin: np.ndarray, floor_z: float,
+                 agent_radius: float, agent_height: float, cfg: WalkableMapConfig, name: str):
+        if not agent_radius >= 0 or not agent_height > 0:
+            raise PlanningError(f"{name}: agent radius must be >= 0 and height > 0, "
+                                f"got {agent_radius}, {agent_height}")
+        self._layers = layers
+        self.cfg = cfg
+        self.resolution = float(cfg.resolution)
+        self.origin = np.asarray(origin, dtype=np.float64).reshape(2)
+        self.floor_z = float(floor_z)
+        self.name = name
+        self.agent_radius = float(agent_radius)
+        self.agent_height = float(agent_height)
+        self.walkable, self.clearance = self._walkable_and_clearance(agent_height)
+        self.free = self.walkable & (self.clearance > self.agent_radius)
+        labels, n = ndimage.label(self.free, structure=EIGHT_CONNECTED)
+        self.islands = (labels - 1).astype(np.int32)
+        self.num_islands = int(n)
+        self._island_sizes = np.bincount(labels.ravel(), minlength=n + 1)[1:]
+
+    # ------------------------------------------------------------------ build
+    @classmethod
+    def build(cls, scene, level: int | str = 0, agent_radius: float = 0.2, agent_height: float = 1.0,
+              cfg: WalkableMapConfig = WalkableMapConfig()) -> "WalkableMap":
+        """Ray cast ``scene``'s ``level`` and return the map for one agent size.
+
+        scene: :class:`navol.scenes.Scene`; level: index or name; agent_radius, agent_height [m].
+        Raises :class:`SceneError` if the level has no geometry or no floor at all.
+        """
+        from navol.scenes.raycaster import RayCaster
+
+        li = scene.level_index(level)
+        lv = scene.levels[li]
+        name = f"{scene.metadata.get('name', scene.content_hash()[:12])}[level {lv.name}]"
+        faces = scene.faces if len(scene.levels) == 1 else scene.faces[scene.face_level == li]
+        if faces.shape[0] == 0:
+            raise SceneError(name, "level has no triangles")
+        res, m = cfg.resolution, cfg.margin
+        xmin, ymin, xmax, ymax = lv.bounds
+        w = int(math.ceil((xmax - xmin + 2 * m) / res))
+        h = int(math.ceil((ymax - ymin + 2 * m) / res))
+        origin = np.array([xmin - m + res / 2, ymin - m + res / 2])
+        caster = RayCaster(scene.vertices, faces, num_threads=cfg.num_threads or None)
+        try:
+            layers = _cast_layers(caster, origin, h, w, lv, cfg)
+        finally:
+            caster.close()
+        if not layers.floor_ok.any():
+            raise SceneError(name, f"no walkable floor found near z = {lv.floor_z} m")
+        return cls(layers, origin, lv.floor_z, agent_radius, agent_height, cfg, name)
+
+    def with_agent(self, agent_radius: float, agent_height: float) -> "WalkableMap":
+        """The map of the same level for another agent size (threshold + EDT, cached per height bin)."""
+        return WalkableMap(self._layers, self.origin, self.floor_z, agent_radius, agent_height,
+                           self.cfg, self.name)
+
+    def _walkable_and_clearance(self, height: float) -> tuple[np.ndarray, np.ndarray]:
+        hb = round(math.ceil(height / self.cfg.height_bin - 1e-9) * self.cfg.height_bin, 6)
+        cache = self._layers.cache
+        if hb not in cache:
+            walk = self._layers.floor_ok & (self._layers.overhead >= hb)
+            walk[0, :] = walk[-1, :] = walk[:, 0] = walk[:, -1] = False
+            edt = ndimage.distance_transform_edt(walk)
+            clear = (np.maximum(edt - 0.5, 0.0) * self.resolution).astype(np.float32)
+            walk.setflags(write=False)
+            clear.setflags(write=False)
+            cache[hb] = (walk, clear)
+        return cache[hb]
+
+    # ------------------------------------------------------------- properties
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H, W) grid shape."""
+        return self.free.shape
+
+    @property
+    def floor_height(self) -> np.ndarray:
+        """(H, W) float32 world z of the floor [m], NaN where none."""
+        return self._layers.floor_height
+
+    @property
+    def overhead(self) -> np.ndarray:
+        """(H, W) float32 free height above the floor [m] (inf = open)."""
+        return self._layers.overhead
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """(xmin, xmax, ymin, ymax) [m] of the grid's outer cell edges (for imshow)."""
+        h, w = self.shape
+        r = self.resolution
+        return (self.origin[0] - r / 2, self.origin[0] + (w - 0.5) * r,
+                self.origin[1] - r / 2, self.origin[1] + (h - 0.5) * r)
+
+    def free_area(self) -> float:
+        """Free area [m^2]."""
+        return float(self.free.sum()) * self.resolution ** 2
+
+    def island_areas(self) -> np.ndarray:
+        """(num_islands,) float64 area of each island [m^2], indexed by island id."""
+        return self._island_sizes.astype(np.float64) * self.resolution ** 2
+
+    # ------------------------------------------------------------- transforms
+    def world_to_grid(self, xy: np.ndarray) -> np.ndarray:
+        """(..., 2) world xy [m] -> (..., 2) float64 continuous grid coords (col, row)."""
+        xy = np.asarray(xy, dtype=np.float64)
+        return (xy - self.origin) / self.resolution
+
+    def grid_to_world(self, cr: np.ndarray) -> np.ndarray:
+        """(..., 2) grid coords (col, row) -> (..., 2) float64 world xy [m]."""
+        return np.asarray(cr, dtype=np.float64) * self.resolution + self.origin
+
+    def cell_of(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Nearest cell of world points (..., 2): (row i, col j) int64 (clipped) and in-map mask."""
+        cr = np.rint(self.world_to_grid(xy))
+        h, w = self.shape
+        inside = (cr[..., 0] >= 0) & (cr[..., 0] < w) & (cr[..., 1] >= 0) & (cr[..., 1] < h)
+        j = np.clip(cr[..., 0], 0, w - 1).astype(np.int64)
+        i = np.clip(cr[..., 1], 0, h - 1).astype(np.int64)
+        return i, j, inside
+
+    def clearance_at(self, xy: np.ndarray) -> np.ndarray:
+        """(N, 2) world xy [m] -> (N,) float32 bilinear clearance [m] (0 off the map)."""
+        return bilinear(self.clearance, self.world_to_grid(xy), outside=0.0).astype(np.float32)
+
+    def is_free(self, xy: np.ndarray) -> np.ndarray:
+        """(N, 2) world xy [m] -> (N,) bool: the nearest cell is free (False off the map)."""
+        i, j, inside = self.cell_of(xy)
+        return self.free[i, j] & inside
+
+    def island_at(self, xy: np.ndarray) -> np.ndarray:
+        """(N, 2) world xy [m] -> (N,) int32 island id of the nearest cell (-1 if not free)."""
+        i, j, inside = self.cell_of(xy)
+        return np.where(inside, self.islands[i, j], -1).astype(np.int32)
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-able summary: shape, areas, islands."""
+        areas = self.island_areas()
+        return {"name": self.name, "shape": list(self.shape), "resolution": self.resolution,
+                "agent_radius": self.agent_radius, "agent_height": self.agent_height,
+                "walkable_area_m2": round(float(self.walkable.sum()) * self.resolution ** 2, 3),
+                "free_area_m2": round(self.free_area(), 3), "islands": self.num_islands,
+                "largest_island_m2": round(float(areas.max()) if len(areas) else 0.0, 3)}
+
+
+def bilinear(grid: np.ndarray, cr: np.ndarray, outside: float = 0.0) -> np.ndarray:
+    """Bilinear interpolation of ``grid`` (H, W) at grid coords ``cr`` (..., 2) (col, row).
+
+    Points outside the cell-centre hull get ``outside``. Returns float64 (...).
+    """
+    h, w = grid.shape
+    c, r = cr[..., 0], cr[..., 1]
+    inside = (c >= 0) & (c <= w - 1) & (r >= 0) & (r <= h - 1)
+    c = np.clip(c, 0, w - 1.000001)
+    r = np.clip(r, 0, h - 1.000001)
+    j0 = np.floor(c).astype(np.int64)
+    i0 = np.floor(r).astype(np.int64)
+    fc, fr = c - j0, r - i0
+    g = grid
+    v = ((g[i0, j0] * (1 - fc) + g[i0, j0 + 1] * fc) * (1 - fr)
+         + (g[i0 + 1, j0] * (1 - fc) + g[i0 + 1, j0 + 1] * fc) * fr)
+    return np.where(inside, v, outside)
+
+
+def _cast_layers(caster, origin: np.ndarray, h: int, w: int, lv, cfg: WalkableMapConfig) -> SurfaceLayers:
+    """Multi-hit downward cast over the grid; returns the floor/overhead layers."""
+    res = cfg.resolution
+    jj, ii = np.meshgrid(np.arange(w), np.arange(h))
+    xs = (origin[0] + jj * res).ravel().astype(np.float32)
+    ys = (origin[1] + ii * res).ravel().astype(np.float32)
+    n = xs.shape[0]
+    z_top = np.float32(lv.z_max + 0.01)
+    z_bottom = lv.z_min - 0.01
+    hz = np.full((cfg.max_layers, n), np.nan, np.float32)  # hit heights, descending per column
+    hn = np.zeros((cfg.max_layers, n), np.float32)  # hit normal z (unit)
+    alive = np.arange(n)
+    zcur = np.full(n, z_top, np.float32)
+    down = np.tile(np.array([[0, 0, -1]], np.float32), (n, 1))
+    for k in range(cfg.max_layers):
+        if alive.size == 0:
+            break
+        o = np.stack([xs[alive], ys[alive], zcur[alive]], axis=1)
+        hits = caster.cast(o, down[: alive.size], tfar=np.maximum(zcur[alive] - z_bottom, 0.0), normals=True)
+        ok = hits.hit
+        idx = alive[ok]
+        zh = zcur[idx] - hits.t[ok]
+        nrm = hits.normal[ok].astype(np.float64)
+        nz = nrm[:, 2] / np.maximum(np.linalg.norm(nrm, axis=1), 1e-12)
+        hz[k, idx] = zh
+        hn[k, idx] = nz
+        zcur[idx] = zh - cfg.skip_eps
+        alive = idx
+    return _select_floor(hz, hn, h, w, lv.floor_z, cfg)
+
+
+def _select_floor(hz: np.ndarray, hn: np.ndarray, h: int, w: int, floor_z: float,
+                  cfg: WalkableMapConfig) -> SurfaceLayers:
+    """Pick each column's floor among its hits and measure the overhead above it."""
+    cos_slope = math.cos(math.radians(cfg.max_slope_deg))
+    facing = np.abs(hn) if cfg.two_sided else hn
+    with np.errstate(invalid="ignore"):
+        cand = (facing >= cos_slope - 1e-6) & (hz >= floor_z - cfg.max_floor_drop) \
+            & (hz <= floor_z + cfg.max_floor_rise)
+    has = cand.any(axis=0)
+    k = np.argmax(cand, axis=0)  # first (highest) candidate layer of each column
+    cols = np.arange(hz.shape[1])
+    fz = np.where(has, hz[k, cols], np.nan)
+    above = np.maximum(k - 1, 0)
+    z_above = np.where(k > 0, hz[above, cols], np.inf)
+    overhead = np.where(has, z_above - fz, 0.0)
+    if not cfg.two_sided:
+        # the surface right above faces up: the "floor" is the inside of a closed solid
+        inside_solid = (k > 0) & (hn[above, cols] > 0)
+        overhead = np.where(inside_solid, 0.0, overhead)
+    fz = fz.reshape(h, w).astype(np.float32)
+    overhead = overhead.reshape(h, w).astype(np.float32)
+    ok = has.reshape(h, w)
+    ledge = np.zeros_like(ok)
+    for axis in (0, 1):
+        d = np.abs(np.diff(fz, axis=axis))
+        with np.errstate(invalid="ignore"):
+            big = d > cfg.max_step_height + 1e-6
+        if axis == 0:
+            ledge[1:, :] |= big
+            ledge[:-1, :] |= big
+        else:
+            ledge[:, 1:] |= big
+            ledge[:, :-1] |= big
+    ok = ok & ~ledge
+    for a in (fz, overhead, ok):
+        a.setflags(write=False)
+    return SurfaceLayers(floor_ok=ok, floor_height=fz, overhead=overhead)
