@@ -1,0 +1,311 @@
+"""Configurations of the training workflows: online imitation, offline pretraining, collection.
+
+Three frozen dataclasses, each with CPU-runnable defaults (the ``cpu-small``
+preset) and a ``paper`` preset built with :func:`dataclasses.replace` from the
+NavOL paper / code hyperparameters (REFERENCE.md). The training scene pool is
+described by :class:`SceneSetConfig`, shared by the three workflows so that
+offline data is collected with the same scenes and randomisation the online
+loop trains in.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from navol.config import check, check_choice, check_range
+
+__all__ = [
+    "SceneSetConfig",
+    "OnlineConfig",
+    "OfflineConfig",
+    "CollectConfig",
+    "ONLINE_PRESETS",
+    "OFFLINE_PRESETS",
+    "COLLECT_PRESETS",
+    "online_preset",
+    "offline_preset",
+    "collect_preset",
+]
+
+SCENE_STYLES = ("mixed", "home", "office", "cluttered")
+
+
+def _reserved_seed_min() -> int | None:
+    """First seed reserved for held-out benchmark scenes (``navol.bench``), or None if unknown."""
+    try:
+        from navol.bench import RESERVED_SEED_MIN  # type: ignore[attr-defined]
+    except ImportError:
+        return None
+    return int(RESERVED_SEED_MIN)
+
+
+@dataclass(frozen=True)
+class SceneSetConfig:
+    """The pool of procedural training scenes and how envs are spread over it.
+
+    Scene ``i`` of the pool is generated from seed ``seed + i`` in a style taken
+    round-robin from ``style`` (``mixed`` cycles home/office/cluttered). The
+    pool is split into disjoint shares per distributed rank; each rank's env
+    holds ``scenes_per_env_build`` scenes at a time (one compound asset) and
+    draws a new subset from its share every ``rotate_every`` iterations.
+    """
+
+    num_scenes: int = 10
+    style: str = "mixed"
+    seed: int = 0
+    scenes_per_build: int = 4
+    rotate_every: int = 0
+    size: float = 1.0
+
+    __field_docs__ = {
+        "num_scenes": "size of the training scene pool (the paper's 1 / 10 / many ablation)",
+        "style": f"procedural style of the pool, one of {SCENE_STYLES}",
+        "seed": "seed of pool scene 0 (scene i uses seed + i); must stay below the benchmark's reserved range",
+        "scenes_per_build": "scenes loaded into one rank's env at a time (one compound asset)",
+        "rotate_every": "draw a new subset of the rank's share every this many iterations (0 = never)",
+        "size": "procedural size knob passed to the generator (1.0 = default)",
+    }
+
+    def __post_init__(self) -> None:
+        check_range(self, "num_scenes", 1)
+        check_choice(self, "style", SCENE_STYLES)
+        check_range(self, "seed", 0)
+        check_range(self, "scenes_per_build", 1)
+        check_range(self, "rotate_every", 0)
+        check_range(self, "size", 0.0, lo_open=True)
+        reserved = _reserved_seed_min()
+        if reserved is not None:
+            check(self.seed + self.num_scenes <= reserved, type(self).__name__, "seed",
+                  f"training scenes seed..seed+num_scenes-1 = {self.seed}..{self.seed + self.num_scenes - 1} "
+                  f"overlap the held-out benchmark seeds (>= {reserved}); pick a lower seed or fewer scenes")
+
+
+@dataclass(frozen=True)
+class OnlineConfig:
+    """The NavOL online imitation loop: T-step rollouts over N envs, then E epochs of updates.
+
+    Defaults are the ``cpu-small`` preset (one iteration in well under a minute
+    on 2 CPU cores); ``paper`` is NavOL's 128 x 256, rho 0.8, 10 epochs,
+    batch 2048, lr 1e-5, max grad norm 0.01, lambda 0.1.
+    """
+
+    preset: str = "cpu-small"
+    seed: int = 0
+    iterations: int = 20
+    num_envs: int = 16
+    num_steps: int = 32
+    rho: float = 0.8
+    rho_mode: str = "episode"
+    rollout_samples: int = 1
+    epochs: int = 2
+    batch_size: int = 128
+    lr: float = 1e-4
+    max_grad_norm: float = 1.0
+    critic_weight: float = 0.1
+    keep_rollouts: int = 0
+    finetune_encoder: bool = False
+    memory_limit_gb: float = 2.0
+    checkpoint_every: int = 5
+    keep_checkpoints: int = 2
+    policy_preset: str = "cpu-small"
+    env_preset: str = "cpu-small"
+    image_size: int = 0
+    device: str = "cpu"
+    run_root: str = "runs"
+    scenes: SceneSetConfig = field(default_factory=SceneSetConfig)
+
+    __field_docs__ = {
+        "preset": "name of the preset this config started from (recorded in the run name)",
+        "seed": "master seed: scenes schedule, episodes, rho draws, minibatch order, diffusion noise",
+        "iterations": "number of rollout + update iterations",
+        "num_envs": "parallel envs N per process (rank)",
+        "num_steps": "rollout steps T per iteration",
+        "rho": "probability the policy's trajectory is executed (else the expert's)",
+        "rho_mode": "draw the policy/expert choice per 'episode' (NavOL code) or per 'step' (paper text)",
+        "rollout_samples": "trajectories sampled per env-step in rollout (1 = one sample; >1 = ranked by the critic)",
+        "epochs": "epochs E over the rollout buffer per update",
+        "batch_size": "global minibatch size (split evenly over ranks)",
+        "lr": "Adam learning rate",
+        "max_grad_norm": "gradient-norm clip (0 = no clipping)",
+        "critic_weight": "lambda: total loss = actor + lambda * critic",
+        "keep_rollouts": "also train on this many past rollouts (0 = latest rollout only, as NavOL)",
+        "finetune_encoder": "train the visual encoder too (stores observations, re-encodes in the update)",
+        "memory_limit_gb": "refuse to start if the rollout buffer would exceed this many GB",
+        "checkpoint_every": "write a checkpoint every this many iterations (and at the end)",
+        "keep_checkpoints": "number of most recent checkpoints kept in the run directory",
+        "policy_preset": "navol.policy preset of a policy built from scratch",
+        "env_preset": "navol.sim env preset (camera, robot, randomisation)",
+        "image_size": "override the env/policy image size in pixels (0 = preset's)",
+        "device": "'cpu', 'cuda' or 'auto' (cuda when available; under torchrun: cuda:LOCAL_RANK)",
+        "run_root": "directory under which run directories are created",
+        "scenes": "training scene pool",
+    }
+
+    def __post_init__(self) -> None:
+        check_range(self, "seed", 0)
+        check_range(self, "iterations", 1)
+        check_range(self, "num_envs", 1)
+        check_range(self, "num_steps", 1)
+        check_range(self, "rho", 0.0, 1.0)
+        check_choice(self, "rho_mode", ("episode", "step"))
+        check_range(self, "rollout_samples", 1)
+        check_range(self, "epochs", 1)
+        check_range(self, "batch_size", 1)
+        check_range(self, "lr", 0.0, lo_open=True)
+        check_range(self, "max_grad_norm", 0.0)
+        check_range(self, "critic_weight", 0.0)
+        check_range(self, "keep_rollouts", 0)
+        check_range(self, "memory_limit_gb", 0.0, lo_open=True)
+        check_range(self, "checkpoint_every", 1)
+        check_range(self, "keep_checkpoints", 1)
+        check_range(self, "image_size", 0)
+        check_choice(self, "device", ("cpu", "cuda", "auto"))
+
+    @property
+    def buffer_entries(self) -> int:
+        """Entries the rollout buffer holds per rank: (keep_rollouts + 1) x T x N."""
+        return (self.keep_rollouts + 1) * self.num_steps * self.num_envs
+
+
+@dataclass(frozen=True)
+class CollectConfig:
+    """Expert data collection for offline pretraining (``navol data collect``)."""
+
+    preset: str = "cpu-small"
+    seed: int = 0
+    num_envs: int = 16
+    num_steps: int = 500
+    shard_size: int = 2048
+    env_preset: str = "cpu-small"
+    image_size: int = 0
+    scenes: SceneSetConfig = field(default_factory=SceneSetConfig)
+
+    __field_docs__ = {
+        "preset": "name of the preset this config started from",
+        "seed": "seed of the episodes and randomisation",
+        "num_envs": "parallel envs N",
+        "num_steps": "env steps; total samples = num_steps x num_envs",
+        "shard_size": "samples per shard file",
+        "env_preset": "navol.sim env preset (camera, robot, randomisation)",
+        "image_size": "override the env image size in pixels (0 = preset's)",
+        "scenes": "training scene pool",
+    }
+
+    def __post_init__(self) -> None:
+        check_range(self, "seed", 0)
+        check_range(self, "num_envs", 1)
+        check_range(self, "num_steps", 1)
+        check_range(self, "shard_size", 1)
+        check_range(self, "image_size", 0)
+
+
+@dataclass(frozen=True)
+class OfflineConfig:
+    """NavDP-style offline pretraining on a collected dataset (``navol train offline``).
+
+    Actor: DDPM noise MSE on the expert trajectory. Critic: safety regression on
+    the expert trajectory and on ``num_negatives`` perturbed copies of it whose
+    safety is recomputed from the stored clearance map, so it learns to tell safe
+    from unsafe trajectories.
+    """
+
+    preset: str = "cpu-small"
+    seed: int = 0
+    steps: int = 2000
+    batch_size: int = 64
+    lr: float = 3e-4
+    weight_decay: float = 1e-4
+    max_grad_norm: float = 1.0
+    critic_weight: float = 0.1
+    num_negatives: int = 2
+    perturb_scale: float = 0.5
+    checkpoint_every: int = 500
+    keep_checkpoints: int = 2
+    log_every: int = 50
+    policy_preset: str = "cpu-small"
+    finetune_encoder: bool = True
+    device: str = "cpu"
+    run_root: str = "runs"
+
+    __field_docs__ = {
+        "preset": "name of the preset this config started from",
+        "seed": "seed of initialisation, sampling order and diffusion noise",
+        "steps": "optimizer steps",
+        "batch_size": "global minibatch size (split evenly over ranks)",
+        "lr": "AdamW learning rate",
+        "weight_decay": "AdamW weight decay",
+        "max_grad_norm": "gradient-norm clip (0 = no clipping)",
+        "critic_weight": "lambda: total loss = actor + lambda * critic",
+        "num_negatives": "perturbed negative trajectories per sample for the critic",
+        "perturb_scale": "scale of the perturbation of negatives (rad of heading drift per trajectory)",
+        "checkpoint_every": "write a checkpoint every this many steps (and at the end)",
+        "keep_checkpoints": "number of most recent checkpoints kept",
+        "log_every": "log metrics every this many steps",
+        "policy_preset": "navol.policy preset of a policy built from scratch",
+        "finetune_encoder": "train the visual encoder (True for pretraining from scratch)",
+        "device": "'cpu', 'cuda' or 'auto'",
+        "run_root": "directory under which run directories are created",
+    }
+
+    def __post_init__(self) -> None:
+        check_range(self, "seed", 0)
+        check_range(self, "steps", 1)
+        check_range(self, "batch_size", 1)
+        check_range(self, "lr", 0.0, lo_open=True)
+        check_range(self, "weight_decay", 0.0)
+        check_range(self, "max_grad_norm", 0.0)
+        check_range(self, "critic_weight", 0.0)
+        check_range(self, "num_negatives", 0)
+        check_range(self, "perturb_scale", 0.0)
+        check_range(self, "checkpoint_every", 1)
+        check_range(self, "keep_checkpoints", 1)
+        check_range(self, "log_every", 1)
+        check_choice(self, "device", ("cpu", "cuda", "auto"))
+
+
+_PAPER_SCENES = SceneSetConfig(num_scenes=50, scenes_per_build=50)
+
+ONLINE_PRESETS: dict[str, OnlineConfig] = {
+    "cpu-small": OnlineConfig(),
+    "paper": dataclasses.replace(
+        OnlineConfig(), preset="paper", num_envs=256, num_steps=128, rho=0.8, rho_mode="episode",
+        epochs=10, batch_size=2048, lr=1e-5, max_grad_norm=0.01, critic_weight=0.1,
+        memory_limit_gb=24.0, iterations=1000, checkpoint_every=10, policy_preset="paper",
+        env_preset="paper", device="auto", scenes=_PAPER_SCENES),
+}
+
+COLLECT_PRESETS: dict[str, CollectConfig] = {
+    "cpu-small": CollectConfig(),
+    "paper": dataclasses.replace(CollectConfig(), preset="paper", num_envs=256, num_steps=2000,
+                                 env_preset="paper", scenes=_PAPER_SCENES),
+}
+
+OFFLINE_PRESETS: dict[str, OfflineConfig] = {
+    "cpu-small": OfflineConfig(),
+    "paper": dataclasses.replace(OfflineConfig(), preset="paper", steps=200_000, batch_size=256,
+                                 lr=1e-4, policy_preset="paper", device="auto",
+                                 checkpoint_every=5000),
+}
+
+
+def _get(presets: dict, name: str, kind: str):
+    if name not in presets:
+        from navol.errors import ConfigError
+        raise ConfigError(f"{kind}.preset: unknown preset {name!r}, choose one of {sorted(presets)}")
+    return presets[name]
+
+
+def online_preset(name: str = "cpu-small") -> OnlineConfig:
+    """The :class:`OnlineConfig` preset ``name`` (``cpu-small`` or ``paper``)."""
+    return _get(ONLINE_PRESETS, name, "OnlineConfig")
+
+
+def offline_preset(name: str = "cpu-small") -> OfflineConfig:
+    """The :class:`OfflineConfig` preset ``name`` (``cpu-small`` or ``paper``)."""
+    return _get(OFFLINE_PRESETS, name, "OfflineConfig")
+
+
+def collect_preset(name: str = "cpu-small") -> CollectConfig:
+    """The :class:`CollectConfig` preset ``name`` (``cpu-small`` or ``paper``)."""
+    return _get(COLLECT_PRESETS, name, "CollectConfig")

@@ -1,0 +1,144 @@
+"""The learner: optimizer steps of the policy's actor + critic loss, DDP-aware.
+
+Both training workflows use it: the online loop runs ``update`` over a
+:class:`~navol.train.storage.RolloutStorage` (E epochs of minibatches), the
+offline loop calls ``step`` on batches it loads. The policy is any module with
+``loss(tokens, goal, expert, safety, valid, generator=None) -> {"actor", "critic", ...}``
+(``navol.policy.NavPolicy``); the learner forms ``actor + critic_weight * critic``,
+clips the gradient norm and steps Adam. Under torch.distributed the loss runs
+through a DistributedDataParallel wrapper, so gradients are averaged over ranks
+and every rank's parameters stay identical.
+"""
+
+from __future__ import annotations
+
+import inspect
+import logging
+import time
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from navol.train.distributed import DistContext, all_reduce_mean, wrap_ddp
+from navol.train.storage import Minibatch, RolloutStorage
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["LearnerConfig", "Learner", "PolicyLoss"]
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    """Optimisation settings: lr, weight decay, grad-norm clip (0 = off), lambda of the critic."""
+
+    lr: float = 1e-4
+    weight_decay: float = 0.0
+    max_grad_norm: float = 1.0
+    critic_weight: float = 0.1
+    optimizer: str = "adam"
+
+    def __post_init__(self) -> None:
+        from navol.config import check_choice, check_range
+        check_range(self, "lr", 0.0, lo_open=True)
+        check_range(self, "weight_decay", 0.0)
+        check_range(self, "max_grad_norm", 0.0)
+        check_range(self, "critic_weight", 0.0)
+        check_choice(self, "optimizer", ("adam", "adamw"))
+
+
+class PolicyLoss(nn.Module):
+    """``forward(...) = policy.loss(...)`` so that DDP sees the loss as its forward pass.
+
+    DDP only synchronises gradients for computations that go through the
+    wrapped module's ``forward``; calling ``policy.loss`` directly would skip it.
+    """
+
+    def __init__(self, policy: nn.Module):
+        super().__init__()
+        self.policy = policy
+        params = inspect.signature(policy.loss).parameters
+        self._takes_generator = "generator" in params
+
+    def forward(self, tokens: torch.Tensor, goal: torch.Tensor, expert: torch.Tensor,
+                safety: torch.Tensor, valid: torch.Tensor,
+                generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+        if self._takes_generator:
+            return self.policy.loss(tokens, goal, expert, safety, valid, generator=generator)
+        return self.policy.loss(tokens, goal, expert, safety, valid)
+
+
+class Learner:
+    """Owns the optimizer of ``policy``'s trainable parameters and runs its updates."""
+
+    def __init__(self, policy: nn.Module, cfg: LearnerConfig, ctx: DistContext | None = None):
+        self.policy = policy
+        self.cfg = cfg
+        self.ctx = ctx or DistContext()
+        self.params = [p for p in policy.parameters() if p.requires_grad]
+        if not self.params:
+            raise ValueError("Learner: the policy has no trainable parameters")
+        self.loss_module = wrap_ddp(PolicyLoss(policy), self.ctx)
+        opt_cls = torch.optim.AdamW if cfg.optimizer == "adamw" else torch.optim.Adam
+        self.optimizer = opt_cls(self.params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+
+    def step(self, batch: Minibatch, generator: torch.Generator | None = None) -> dict[str, float]:
+        """One optimizer step on ``batch``; returns loss, actor, critic and grad_norm (floats)."""
+        self.policy.train()
+        self.optimizer.zero_grad(set_to_none=True)
+        out = self.loss_module(batch.tokens, batch.goal, batch.expert, batch.safety, batch.valid,
+                               generator=generator)
+        actor, critic = out["actor"], out["critic"]
+        total = actor + self.cfg.critic_weight * critic
+        total.backward()
+        if self.cfg.max_grad_norm > 0:
+            norm = torch.nn.utils.clip_grad_norm_(self.params, self.cfg.max_grad_norm)
+        else:
+            norm = torch.linalg.vector_norm(torch.stack(
+                [p.grad.norm() for p in self.params if p.grad is not None]))
+        self.optimizer.step()
+        return {"loss": float(total.detach()), "actor": float(actor.detach()),
+                "critic": float(critic.detach()), "grad_norm": float(norm)}
+
+    def update(self, storage: RolloutStorage, batch_size: int, epochs: int,
+               generator: torch.Generator | None = None,
+               noise_generator: torch.Generator | None = None,
+               progress: bool = False) -> dict[str, float]:
+        """E epochs of minibatches over ``storage``; metrics averaged over steps and ranks.
+
+        batch_size is global: each rank takes ``batch_size // world_size`` of
+        its own entries per step, so every rank makes the same number of steps.
+        Returns loss/actor/critic/grad_norm means, ``steps``, ``samples`` and
+        ``samples_per_s`` (all ranks together).
+        """
+        local = max(1, batch_size // self.ctx.world_size)
+        sums: dict[str, float] = {}
+        steps = samples = 0
+        t0 = time.perf_counter()
+        batches = storage.minibatches(local, epochs, generator=generator)
+        if progress:
+            from tqdm import tqdm
+            batches = tqdm(batches, total=storage.num_minibatches(local, epochs), desc="update",
+                           leave=False, unit="mb")
+        for mb in batches:
+            m = self.step(mb, generator=noise_generator)
+            for k, v in m.items():
+                sums[k] = sums.get(k, 0.0) + v
+            steps += 1
+            samples += mb.tokens.shape[0]
+        dt = time.perf_counter() - t0
+        means = {k: v / max(steps, 1) for k, v in sums.items()}
+        means = all_reduce_mean(means, self.ctx)
+        means["steps"] = float(steps)
+        means["samples"] = float(samples * self.ctx.world_size)
+        means["samples_per_s"] = means["samples"] / max(dt, 1e-9)
+        return means
+
+    # -- state for checkpoints -----------------------------------------------------------------
+    def state_dict(self) -> dict:
+        """The optimizer's state dict (tensors + plain Python scalars)."""
+        return self.optimizer.state_dict()
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore the optimizer state saved by :meth:`state_dict`."""
+        self.optimizer.load_state_dict(state)
