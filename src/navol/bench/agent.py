@@ -1,0 +1,174 @@
+"""The ``Agent`` protocol the benchmark evaluates, and the two simplest baselines.
+
+An Agent drives N envs at once (DESIGN.md seam):
+
+* ``reset(env_ids)``: envs ``env_ids`` ((M,) int) start a new episode; the
+  agent clears any per-env memory for them.
+* ``act(obs) -> (N, K, 3) float32``: K cumulative waypoints ``(x, y, yaw)``
+  [m, rad] in each env's current **base frame** (x forward, y left), first
+  waypoint one step ahead; the env's tracker follows them.
+
+``obs`` is the env's observation dict: ``rgb`` (N, H, W, 3) uint8, ``depth``
+(N, H, W) float32 z-depth [m] (0 = invalid), ``goal`` (N, 2) float32 point
+goal [m] in the base frame. Agents that need privileged state (the oracle)
+declare ``privileged = True`` and receive the env's info too.
+
+Baselines here: :class:`StraightToGoalAgent` (drives along the straight line
+to the goal, blind to obstacles) and :class:`RandomAgent` (seeded random
+arcs). The reactive depth planner and the oracle live in their own modules.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping, Protocol, runtime_checkable
+
+import numpy as np
+
+from navol.config import check_range
+from navol.errors import InputError
+from navol.geometry import wrap_angle
+
+__all__ = ["Agent", "StraightToGoalConfig", "StraightToGoalAgent", "RandomAgentConfig", "RandomAgent",
+           "point_goal", "arc_waypoints", "NUM_WAYPOINTS"]
+
+#: Waypoints per trajectory (DESIGN.md).
+NUM_WAYPOINTS = 24
+
+
+@runtime_checkable
+class Agent(Protocol):
+    """Anything the benchmark can evaluate (see the module docstring)."""
+
+    def reset(self, env_ids: np.ndarray) -> None:
+        """Forget per-env state of envs ``env_ids`` ((M,) int): they start new episodes."""
+
+    def act(self, obs: Mapping[str, Any]) -> np.ndarray:
+        """(N, K, 3) float32 base-frame waypoints (x, y, yaw) [m, rad] for the N envs."""
+
+
+def point_goal(obs: Mapping[str, Any]) -> np.ndarray:
+    """obs["goal"] as (N, 2) float64 base-frame (x, y) [m]; :class:`InputError` if missing or malformed."""
+    if "goal" not in obs:
+        raise InputError(f"observation has no 'goal' (point goal); keys: {sorted(obs)}")
+    g = np.asarray(obs["goal"], dtype=np.float64)
+    if g.ndim != 2 or g.shape[1] != 2 or not np.isfinite(g).all():
+        raise InputError(f"obs['goal'] must be finite (N, 2) base-frame xy [m], got shape {g.shape}")
+    return g
+
+
+def arc_waypoints(curvature: np.ndarray, lengths: np.ndarray, num: int = NUM_WAYPOINTS) -> np.ndarray:
+    """Waypoints along circular arcs from the base origin, heading +x.
+
+    curvature: (...,) [1/m] (positive turns left); lengths: (...,) total arc
+    length [m] (0 gives all-origin waypoints). Returns (..., num, 3) float64
+    cumulative (x, y, yaw), evenly spaced in arc length, the first one
+    ``length / num`` ahead; yaw wrapped to (-pi, pi].
+    """
+    k = np.asarray(curvature, dtype=np.float64)[..., None]
+    s = np.asarray(lengths, dtype=np.float64)[..., None] * (np.arange(1, num + 1) / num)
+    yaw = k * s
+    small = np.abs(k) < 1e-9
+    safe_k = np.where(small, 1.0, k)
+    x = np.where(small, s, np.sin(yaw) / safe_k)
+    y = np.where(small, 0.5 * k * s ** 2, (1.0 - np.cos(yaw)) / safe_k)
+    return np.stack([x, y, wrap_angle(yaw)], axis=-1)
+
+
+def straight_waypoints(goal: np.ndarray, spacing: float, num: int = NUM_WAYPOINTS) -> np.ndarray:
+    """(N, num, 3) waypoints on the straight line to base-frame goals (N, 2), ``spacing`` [m]
+    apart, ending at (and padded with) the goal; yaw = bearing of the goal."""
+    d = np.linalg.norm(goal, axis=1, keepdims=True)
+    unit = np.divide(goal, d, out=np.zeros_like(goal), where=d > 1e-9)
+    s = np.minimum(spacing * np.arange(1, num + 1)[None, :], d)  # (N, num)
+    xy = unit[:, None, :] * s[..., None]
+    yaw = np.broadcast_to(np.arctan2(goal[:, 1], goal[:, 0])[:, None], s.shape)
+    return np.concatenate([xy, yaw[..., None]], axis=-1)
+
+
+@dataclass(frozen=True)
+class StraightToGoalConfig:
+    """Straight-to-goal baseline: waypoints on the line to the goal, obstacles ignored."""
+
+    spacing: float = 0.25  # waypoint spacing along the line [m]
+    num_waypoints: int = NUM_WAYPOINTS  # K
+
+    __field_docs__ = {"spacing": "waypoint spacing along the line [m]", "num_waypoints": "waypoints K"}
+
+    def __post_init__(self) -> None:
+        check_range(self, "spacing", 0.0, 1.0, lo_open=True)
+        check_range(self, "num_waypoints", 1)
+
+
+class StraightToGoalAgent:
+    """Drives straight at the goal (the goal's bearing), blind to obstacles: fails behind walls."""
+
+    name = "straight-to-goal"
+
+    def __init__(self, cfg: StraightToGoalConfig = StraightToGoalConfig()):
+        self.cfg = cfg
+
+    def reset(self, env_ids: np.ndarray) -> None:
+        """Memoryless: nothing to reset."""
+
+    def act(self, obs: Mapping[str, Any]) -> np.ndarray:
+        """(N, K, 3) float32 waypoints along the line to obs["goal"]."""
+        return straight_waypoints(point_goal(obs), self.cfg.spacing, self.cfg.num_waypoints).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class RandomAgentConfig:
+    """Random baseline: an arc of random curvature, resampled every few steps."""
+
+    max_curvature: float = 2.0  # |curvature| of the random arcs is uniform up to this [1/m]
+    length: float = 2.0  # arc length [m]
+    hold_steps: int = 8  # steps a sampled arc is kept before drawing a new one
+    seed: int = 0  # seed of the agent's generator
+    num_waypoints: int = NUM_WAYPOINTS  # K
+
+    __field_docs__ = {"max_curvature": "largest |curvature| of random arcs [1/m]", "length": "arc length [m]",
+                      "hold_steps": "steps an arc is kept before resampling", "seed": "random seed",
+                      "num_waypoints": "waypoints K"}
+
+    def __post_init__(self) -> None:
+        check_range(self, "max_curvature", 0.0)
+        check_range(self, "length", 0.0, lo_open=True)
+        check_range(self, "hold_steps", 1)
+        check_range(self, "num_waypoints", 1)
+
+
+class RandomAgent:
+    """Seeded random arcs, held ``hold_steps`` steps each (a chance-level lower bound).
+
+    Deterministic for a seed and a fixed order of ``reset``/``act`` calls.
+    """
+
+    name = "random"
+
+    def __init__(self, cfg: RandomAgentConfig = RandomAgentConfig()):
+        self.cfg = cfg
+        self.rng = np.random.default_rng(cfg.seed)
+        self._curv = np.zeros(0)
+        self._age = np.zeros(0, dtype=np.int64)
+
+    def _ensure(self, n: int) -> None:
+        if self._curv.size != n:
+            self._curv = np.zeros(n)
+            self._age = np.full(n, self.cfg.hold_steps, dtype=np.int64)
+
+    def reset(self, env_ids: np.ndarray) -> None:
+        """Force a fresh arc for envs ``env_ids`` on their next step."""
+        ids = np.asarray(env_ids, dtype=np.int64)
+        if self._age.size and ids.size:
+            self._age[ids] = self.cfg.hold_steps
+
+    def act(self, obs: Mapping[str, Any]) -> np.ndarray:
+        """(N, K, 3) float32 waypoints along each env's current random arc."""
+        n = point_goal(obs).shape[0]
+        self._ensure(n)
+        new = self._age >= self.cfg.hold_steps
+        self._curv[new] = self.rng.uniform(-self.cfg.max_curvature, self.cfg.max_curvature, int(new.sum()))
+        self._age[new] = 0
+        self._age += 1
+        lengths = np.full(n, self.cfg.length)
+        return arc_waypoints(self._curv, lengths, self.cfg.num_waypoints).astype(np.float32)
