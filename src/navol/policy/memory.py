@@ -1,0 +1,54 @@
+"""Per-environment memory of the encoded RGB patch tokens of the last M frames.
+
+NavDP feeds the last ``M`` RGB frames (missing ones are black images) to the
+compressor. Encoding each frame once and keeping its patch tokens gives the
+same tokens at a fraction of the cost: the ViT runs on one frame per step, not
+``M``. Frames are ordered oldest first, the current frame last.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from navol.errors import InputError
+
+__all__ = ["FrameMemory"]
+
+
+class FrameMemory:
+    """Ring of (N, M, P, C) patch tokens; ``blank`` (P, C) tokens fill empty slots."""
+
+    def __init__(self, size: int):
+        self.size = int(size)
+        self.buffer: torch.Tensor | None = None
+
+    @property
+    def num_envs(self) -> int | None:
+        return None if self.buffer is None else self.buffer.shape[0]
+
+    def push(self, tokens: torch.Tensor, blank: torch.Tensor) -> torch.Tensor:
+        """Append the current frame's tokens (N, P, C); returns the memory (N, M, P, C).
+
+        The first push (or one after :meth:`clear`) starts every env with
+        ``M - 1`` blank frames. A push with another N raises InputError (call
+        ``reset()`` first when the number of environments changes).
+        """
+        n, p, c = tokens.shape
+        if self.buffer is None:
+            self.buffer = blank.to(tokens)[None, None].expand(n, self.size, p, c).clone()
+        elif self.buffer.shape[0] != n:
+            raise InputError(f"rgb: batch of {n} envs but the policy memory holds {self.buffer.shape[0]}; "
+                             "call reset() before changing the number of environments")
+        self.buffer = torch.cat([self.buffer[:, 1:], tokens[:, None].to(self.buffer)], dim=1)
+        return self.buffer
+
+    def reset(self, env_ids, blank: torch.Tensor) -> None:
+        """Clear the listed envs (indices or bool mask) to blank frames; None clears all."""
+        if env_ids is None or self.buffer is None:
+            self.buffer = None
+            return
+        idx = torch.as_tensor(env_ids)
+        if idx.dtype == torch.bool:
+            idx = idx.nonzero().flatten()
+        if idx.numel():
+            self.buffer[idx.long()] = blank.to(self.buffer)[None, None]

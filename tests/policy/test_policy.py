@@ -1,0 +1,152 @@
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from navol.errors import ConfigError, InputError
+from navol.policy.policy import NavPolicy
+
+from .conftest import make_obs, tiny_config
+
+
+@pytest.mark.parametrize("goal_type", ["point", "image", "pixel", "none"])
+def test_shapes_and_dtypes_per_goal_type(tiny_policy, goal_type):
+    obs = make_obs(3)
+    tok = tiny_policy.encode(obs)
+    assert tok.shape == (3, 4, 32) and tok.dtype == torch.float32
+    goal = tiny_policy.goal_features(obs, goal_type)
+    out = tiny_policy.sample(tok, goal, 5, goal_type=goal_type)
+    assert out.shape == (3, 5, 24, 3) and out.dtype == torch.float32
+    assert tiny_policy.critic(tok, out).shape == (3, 5)
+    res = tiny_policy.plan(obs, goal_type=goal_type, num_samples=4)
+    assert res.trajectory.shape == (3, 24, 3) and res.candidates.shape == (3, 4, 24, 3)
+    act = tiny_policy.act(obs)
+    assert act.shape == (3, 24, 3) and act.dtype == np.float32
+
+
+def test_sampling_deterministic_with_generator(tiny_policy):
+    tok = tiny_policy.encode(make_obs(2))
+    goal = torch.tensor([[2.0, 1.0], [-1.0, 3.0]])
+    a = tiny_policy.sample(tok, goal, 3, generator=torch.Generator().manual_seed(7))
+    b = tiny_policy.sample(tok, goal, 3, generator=torch.Generator().manual_seed(7))
+    c = tiny_policy.sample(tok, goal, 3, generator=torch.Generator().manual_seed(8))
+    assert torch.equal(a, b) and not torch.equal(a, c)
+
+
+def test_steps_respect_clip(tiny_policy):
+    tok = tiny_policy.encode(make_obs(2))
+    out = tiny_policy.sample(tok, torch.zeros(2, 2), 4, generator=torch.Generator().manual_seed(0))
+    steps = torch.diff(torch.cat([torch.zeros(2, 4, 1, 3), out], 2), dim=2)
+    assert torch.all(steps.abs() <= 0.25 + 1e-6)
+
+
+def test_critic_ignores_goal_but_not_trajectory(tiny_policy):
+    obs = make_obs(2)
+    tok = tiny_policy.encode(obs)
+    trajs = tiny_policy.sample(tok, torch.zeros(2, 2), 3, generator=torch.Generator().manual_seed(0))
+    v1 = tiny_policy.critic(tok, trajs)
+    # values inside plan use the goal-conditioned cache; they must equal critic() for any goal
+    for goal in ([[5.0, 0.0], [0.0, -5.0]], [[-3.0, 2.0], [1.0, 1.0]]):
+        cache = tiny_policy.denoiser.condition(tok, tiny_policy.goal_token(torch.tensor(goal), 2))
+        from navol.policy.trajectory import trajectory_to_target
+        v2 = tiny_policy.denoiser.predict_value(trajectory_to_target(trajs.reshape(6, 24, 3)), cache)
+        assert torch.allclose(v1.reshape(-1), v2, atol=1e-6)
+    assert not torch.allclose(v1, tiny_policy.critic(tok, trajs.flip(1) * 0.5))
+
+
+def test_ddim_fewer_steps_and_step_limit(tiny_policy):
+    tok = tiny_policy.encode(make_obs(2))
+    out = tiny_policy.sample(tok, torch.zeros(2, 2), 2, sampler="ddim", steps=3,
+                             generator=torch.Generator().manual_seed(0))
+    assert out.shape == (2, 2, 24, 3) and torch.isfinite(out).all()
+    ddpm5 = tiny_policy.sample(tok, torch.zeros(2, 2), 2, sampler="ddpm", steps=5)
+    assert ddpm5.shape == (2, 2, 24, 3)
+    with pytest.raises(ConfigError, match="steps"):
+        tiny_policy.sample(tok, torch.zeros(2, 2), 2, steps=11)
+    with pytest.raises(ConfigError, match="sampler"):
+        tiny_policy.sample(tok, torch.zeros(2, 2), 2, sampler="euler")
+
+
+def test_loss_falls_on_tiny_overfit_batch():
+    torch.manual_seed(0)
+    pol = NavPolicy(tiny_config()).train()
+    obs = make_obs(4, seed=1)
+    tok = pol.encode(obs)
+    goal = pol.goal_features(obs)
+    expert = torch.zeros(4, 24, 3)
+    expert[:, :, 0] = torch.arange(1, 25) * 0.2
+    expert[:, :, 1] = torch.linspace(0, 1, 24)[None] * torch.tensor([1.0, -1.0, 0.5, 0.0])[:, None]
+    safety = torch.tensor([-1.0, 0.0, -0.5, 0.2])
+    valid = torch.tensor([True, True, True, False])
+    opt = torch.optim.Adam(pol.trainable_parameters(), lr=3e-3)
+    gen = torch.Generator().manual_seed(0)
+    losses = []
+    for _ in range(150):
+        out = pol.loss(tok, goal, expert, safety, valid, generator=gen)
+        opt.zero_grad()
+        out["loss"].backward()
+        opt.step()
+        losses.append(float(out["loss"].detach()))
+    assert set(out) >= {"loss", "actor", "critic"}
+    assert np.mean(losses[-20:]) < 0.5 * np.mean(losses[:20])
+    # frozen encoder: no gradients reached it
+    assert all(p.grad is None for p in pol.rgbd_encoder.parameters())
+
+
+def test_memory_reset_and_batch_change(tiny_policy):
+    obs = make_obs(3)
+    t1 = tiny_policy.encode(obs)
+    t2 = tiny_policy.encode(obs)  # memory now holds the frame twice
+    assert not torch.allclose(t1, t2)
+    tiny_policy.reset([1])
+    t3 = tiny_policy.encode(obs)
+    assert torch.allclose(t3[1], t1[1], atol=1e-5) and torch.allclose(t3[0], t2[0], atol=1e-5)
+    with pytest.raises(InputError, match="reset"):
+        tiny_policy.encode(make_obs(2))
+    tiny_policy.reset()
+    assert tiny_policy.encode(make_obs(2)).shape[0] == 2
+
+
+def test_encode_sequence_matches_stateful_memory(tiny_policy):
+    a, b = make_obs(2, seed=1), make_obs(2, seed=2)
+    tiny_policy.encode(a)
+    t_state = tiny_policy.encode(b)
+    frames = np.stack([a["rgb"], b["rgb"]], axis=1)
+    t_seq = tiny_policy.encode_sequence(frames, b["depth"])
+    assert torch.allclose(t_state, t_seq, atol=1e-5)
+
+
+@pytest.mark.parametrize("field,value,match", [
+    ("rgb", np.zeros((3, 24, 32, 3), np.float32), "rgb: expected dtype uint8"),
+    ("rgb", np.zeros((3, 24, 32), np.uint8), "rgb: expected shape"),
+    ("depth", np.zeros((3, 24, 32), np.float64), "depth: expected dtype float32"),
+    ("depth", np.full((3, 24, 32), 2500.0, np.float32), "depth: .*millimetres"),
+    ("depth", np.full((3, 24, 32), -1.0, np.float32), "depth: negative"),
+    ("depth", np.zeros((2, 24, 32), np.float32), "depth: batch size"),
+    ("goal", np.zeros((3, 3), np.float32), "goal: expected shape"),
+    ("goal", np.full((3, 2), np.nan, np.float32), "goal: contains NaN"),
+])
+def test_bad_inputs_name_the_field(tiny_policy, field, value, match):
+    obs = make_obs(3)
+    obs[field] = value
+    with pytest.raises(InputError, match=match):
+        tiny_policy.act(obs)
+
+
+def test_stay_and_stop_rules(tiny_policy):
+    obs = make_obs(2)
+    res = tiny_policy.plan(obs, num_samples=3, stop_threshold=1e9, stop_rule="turn")
+    assert res.stopped.all()
+    assert torch.all(res.trajectory[..., :2] == 0) and torch.all(res.trajectory[:, 1:, 2].abs() > 0)
+    res = tiny_policy.plan(obs, num_samples=3, stop_threshold=-1e9, stay_radius=1e6)
+    assert not res.stopped.any() and torch.all(res.candidates[..., :2] == 0)
+    res = tiny_policy.plan(obs, rank=False)
+    assert res.candidates.shape[1] == 1 and torch.isnan(res.values).all()
+
+
+def test_config_validation():
+    with pytest.raises(ConfigError, match="goal_types"):
+        tiny_config(goal_types=("lidar",))
+    with pytest.raises(ConfigError, match="inference"):
+        tiny_config(inference=replace(tiny_config().inference, steps=20))
