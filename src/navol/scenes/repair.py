@@ -1,0 +1,361 @@
+"""Repair and normalisation of imported scenes.
+
+:func:`repair_scene` runs, in order:
+
+1. **scale sanity**: the scene's size is compared with a typical indoor storey
+   (``target_extent`` across, ``target_height`` tall). When the mean log10 ratio
+   is at least ``scale_log_threshold`` away, the nearest power of ten is reported
+   as the suggested factor (a scene in centimetres -> 0.01, NavDP's InternScenes
+   need exactly that) and applied when ``auto_scale`` is set. When it is not
+   applied, the metric thresholds below are converted to the scene's apparent units;
+2. **vertex merge**: vertices closer than ``merge_tol`` (grid snap) become one;
+   unused vertices are dropped;
+3. **degenerate faces** (repeated vertex or area < ``min_face_area``) and
+   **duplicate faces** (same three vertices in any order; the first is kept) are removed;
+4. **winding and normals**: within every connected body (faces sharing manifold
+   edges) the winding is made consistent, keeping the orientation of the
+   majority of the body's area; closed (watertight) bodies are then turned so
+   their normals face outward (positive volume). Open bodies keep their majority
+   orientation: "outward" is undefined for them;
+5. **floor at z = 0**: per level the floor height is the z bin (``floor_bin``)
+   holding the most area of upward-facing triangles (normal z >= ``floor_normal_min``)
+   within ``floor_search`` of the level's bottom. The whole scene is shifted so
+   level 0's floor is at z = 0, and every level's ``floor_z``, ``z_min``, ``z_max``
+   and bounds are recomputed. No such surface of at least ``min_floor_area`` ->
+   :class:`SceneError` naming the source (or a warning when ``require_floor`` is false).
+
+The :class:`RepairReport` (JSON-able) counts what changed; it is also stored in
+the scene's ``metadata["repair"]``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse import csgraph
+
+from navol.config import check_range
+from navol.errors import SceneError
+from navol.scenes.scene import Level, Scene
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["RepairConfig", "RepairReport", "repair_scene", "detect_floor", "suggest_scale",
+           "orient_faces"]
+
+
+@dataclass(frozen=True)
+class RepairConfig:
+    """Thresholds of :func:`repair_scene` (lengths in metres, areas in m^2)."""
+
+    merge_tol: float = 1e-5  # vertices closer than this [m] are merged (grid snap); 0 disables
+    min_face_area: float = 1e-10  # faces with a smaller area [m^2] are degenerate
+    fix_normals: bool = True  # make winding consistent per body and closed bodies face outward
+    floor_to_zero: bool = True  # shift the scene so level 0's floor is at z = 0
+    require_floor: bool = True  # a level without a detectable floor is an error (else a warning)
+    floor_normal_min: float = 0.9  # a floor triangle's normal z component is at least this
+    floor_search: float = 1.0  # look for the floor this far [m] above a level's lowest point
+    floor_bin: float = 0.02  # histogram bin [m] of floor heights
+    min_floor_area: float = 0.5  # least upward-facing area [m^2] in the floor bin
+    scale_check: bool = True  # compare the scene's size with an indoor storey and report a factor
+    auto_scale: bool = False  # apply the suggested scale factor
+    target_extent: float = 10.0  # typical horizontal extent [m] of an indoor scene
+    target_height: float = 2.7  # typical height [m] of one storey
+    scale_log_threshold: float = 1.2  # report when |mean log10(target / measured)| reaches this
+
+    __field_docs__ = {
+        "merge_tol": "merge vertices closer than this [m] (0 disables)",
+        "min_face_area": "faces with a smaller area [m^2] are dropped as degenerate",
+        "fix_normals": "make winding consistent per body and closed bodies face outward",
+        "floor_to_zero": "shift the scene so level 0's floor is at z = 0",
+        "require_floor": "a level without a detectable floor is an error (false: warning)",
+        "floor_normal_min": "least normal z component of a floor triangle",
+        "floor_search": "search the floor this far [m] above a level's lowest point",
+        "floor_bin": "histogram bin [m] of floor heights",
+        "min_floor_area": "least upward-facing area [m^2] that makes a floor",
+        "scale_check": "report a scale factor when the scene is ~100x too large or small",
+        "auto_scale": "apply the suggested scale factor",
+        "target_extent": "typical horizontal extent [m] of an indoor scene (scale check)",
+        "target_height": "typical storey height [m] (scale check)",
+        "scale_log_threshold": "report a factor when |mean log10(target/measured)| reaches this",
+    }
+
+    def __post_init__(self) -> None:
+        check_range(self, "merge_tol", 0.0, 1.0)
+        check_range(self, "min_face_area", 0.0)
+        check_range(self, "floor_normal_min", 0.0, 1.0, lo_open=True)
+        check_range(self, "floor_search", 0.0, lo_open=True)
+        check_range(self, "floor_bin", 0.0, lo_open=True)
+        check_range(self, "min_floor_area", 0.0)
+        check_range(self, "target_extent", 0.0, lo_open=True)
+        check_range(self, "target_height", 0.0, lo_open=True)
+        check_range(self, "scale_log_threshold", 0.5)
+
+
+@dataclass
+class RepairReport:
+    """What :func:`repair_scene` found and changed (JSON-able via :meth:`to_dict`)."""
+
+    source: str
+    faces_in: int = 0
+    faces_out: int = 0
+    vertices_in: int = 0
+    vertices_out: int = 0
+    merged_vertices: int = 0
+    degenerate_faces: int = 0
+    duplicate_faces: int = 0
+    flipped_faces: int = 0
+    closed_bodies: int = 0
+    open_bodies: int = 0
+    scale_suggested: float = 1.0  # factor that would bring the scene to indoor size (1 = fine)
+    scale_applied: float = 1.0
+    floor_z: list[float | None] = field(default_factory=list)  # per level, detected, before the shift [m]
+    z_shift: float = 0.0  # added to every z [m]
+    messages: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able dict of every field."""
+        return dataclasses.asdict(self)
+
+    def summary(self) -> str:
+        """One line for logs."""
+        return (f"{self.source}: {self.faces_in} -> {self.faces_out} faces (degenerate {self.degenerate_faces}, "
+                f"duplicate {self.duplicate_faces}), merged {self.merged_vertices} vertices, flipped "
+                f"{self.flipped_faces} faces, scale x{self.scale_applied:g} (suggested x{self.scale_suggested:g}), "
+                f"z shift {self.z_shift:+.3f} m")
+
+
+# --------------------------------------------------------------------- pieces
+def suggest_scale(vertices: np.ndarray, cfg: RepairConfig = RepairConfig()) -> float:
+    """Power-of-ten factor that brings a scene to indoor size, 1.0 when it already is.
+
+    vertices: (V, 3) [file units], z up. Uses the horizontal extent against
+    ``cfg.target_extent`` and, unless the scene is flat, the height against
+    ``cfg.target_height``; the mean log10 ratio must reach ``cfg.scale_log_threshold``.
+    """
+    v = np.asarray(vertices, np.float64)
+    ext = v.max(0) - v.min(0)
+    horiz, height = float(max(ext[0], ext[1])), float(ext[2])
+    logs = []
+    if horiz > 0:
+        logs.append(np.log10(cfg.target_extent / horiz))
+    if height > 0.05 * max(horiz, 1e-30):
+        logs.append(np.log10(cfg.target_height / height))
+    if not logs:
+        return 1.0
+    m = float(np.mean(logs))
+    return float(10.0 ** round(m)) if abs(m) >= cfg.scale_log_threshold else 1.0
+
+
+def _merge_vertices(v: np.ndarray, f: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """Snap-merge vertices closer than ``tol`` and drop unused ones -> (v, f, merged count)."""
+    used = np.unique(f)
+    if tol > 0:
+        key = np.floor(v[used] / tol + 0.5).astype(np.int64)
+        _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        remap = np.full(len(v), -1, np.int64)
+        remap[used] = inv.reshape(-1)
+        new_v = v[used][first]
+    else:
+        remap = np.full(len(v), -1, np.int64)
+        remap[used] = np.arange(len(used))
+        new_v = v[used]
+    return new_v, remap[f], int(len(used) - len(new_v))
+
+
+def _face_areas(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    t = v[f]
+    return 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+
+
+def _bad_faces(v: np.ndarray, f: np.ndarray, min_area: float) -> tuple[np.ndarray, np.ndarray]:
+    """Masks (F,) of degenerate faces and of duplicates of an earlier face."""
+    degenerate = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
+    degenerate |= _face_areas(v, f) <= min_area
+    dup = np.zeros(len(f), bool)
+    keep = np.flatnonzero(~degenerate)
+    if len(keep):
+        _, first = np.unique(np.sort(f[keep], axis=1), axis=0, return_index=True)
+        dup[keep] = True
+        dup[keep[first]] = False
+    return degenerate, dup
+
+
+def _edge_pairs(f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Manifold adjacency: face pairs (a, b), whether they disagree in winding, and per-face open flag."""
+    nf = len(f)
+    e = np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1).reshape(-1, 2)
+    fwd = e[:, 0] < e[:, 1]
+    key = np.sort(e, axis=1)
+    face = np.repeat(np.arange(nf), 3)
+    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    order = np.argsort(inv, kind="stable")
+    c = cnt[inv[order]]
+    two = order[c == 2].reshape(-1, 2)  # both occurrences of each manifold edge, adjacent after the sort
+    a, b = face[two[:, 0]], face[two[:, 1]]
+    disagree = fwd[two[:, 0]] == fwd[two[:, 1]]
+    open_face = np.zeros(nf, bool)
+    np.logical_or.at(open_face, face, cnt[inv] != 2)
+    ok = a != b
+    return a[ok], b[ok], disagree[ok], open_face
+
+
+def orient_faces(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """Consistent winding per body, majority orientation kept, closed bodies outward.
+
+    v: (V, 3) float [m]; f: (F, 3) int. Returns (flip mask (F,) bool, closed bodies, open bodies).
+    """
+    nf = len(f)
+    a, b, dis, open_face = _edge_pairs(f)
+    w = np.where(dis, 2.0, 1.0)  # 1 = consistent neighbours, 2 = one of them must flip
+    adj = sparse.coo_matrix((np.concatenate([w, w]), (np.concatenate([a, b]), np.concatenate([b, a]))),
+                            shape=(nf, nf)).tocsr()
+    ncomp, label = csgraph.connected_components(adj, directed=False)
+    roots = np.unique(label, return_index=True)[1]
+    # a super-root joined to one face per body turns the forest into one BFS tree
+    big = sparse.bmat([[adj, sparse.coo_matrix((np.ones(ncomp), (roots, np.zeros(ncomp, int))), (nf, 1))],
+                       [sparse.coo_matrix((np.ones(ncomp), (np.zeros(ncomp, int), roots)), (1, nf)), None]]).tocsr()
+    order, pred = csgraph.breadth_first_order(big, nf, directed=False, return_predecessors=True)
+    order = order[1:]
+    par = np.asarray(big[pred[order], order]).ravel() == 2.0
+    flip = np.zeros(nf + 1, bool)
+    pred_o = pred[order].tolist()
+    par_l = par.tolist()
+    fl = flip.tolist()
+    for node, p, q in zip(order.tolist(), pred_o, par_l):
+        fl[node] = fl[p] ^ q
+    flip = np.asarray(fl[:nf], bool)
+    area = _face_areas(v, f)
+    flipped_area = np.bincount(label, weights=area * flip, minlength=ncomp)
+    total_area = np.bincount(label, weights=area, minlength=ncomp)
+    flip ^= (flipped_area > 0.5 * total_area)[label]  # keep the majority's orientation
+    closed = np.bincount(label, weights=open_face.astype(float), minlength=ncomp) == 0
+    ff = np.where(flip[:, None], f[:, ::-1], f)
+    t = v[ff]
+    vol = np.bincount(label, weights=np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])) / 6.0,
+                      minlength=ncomp)
+    flip ^= (closed & (vol < 0))[label]
+    return flip, int(closed.sum()), int(ncomp - closed.sum())
+
+
+def detect_floor(v: np.ndarray, f: np.ndarray, cfg: RepairConfig = RepairConfig(),
+                 unit: float = 1.0) -> float | None:
+    """Floor height of one level's faces (in the units of ``v``), or None if no floor is found.
+
+    The z bin (``cfg.floor_bin``) with the most area of upward-facing triangles
+    within ``cfg.floor_search`` of the lowest vertex; the result is the
+    area-weighted mean z of that bin and its neighbours. ``unit``: metres per
+    unit of ``v`` (the config's lengths are metres).
+    """
+    search, binw, min_area = cfg.floor_search / unit, cfg.floor_bin / unit, cfg.min_floor_area / unit ** 2
+    if len(f) == 0:
+        return None
+    t = v[f]
+    n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    area2 = np.linalg.norm(n, axis=1)
+    nz = np.divide(n[:, 2], area2, out=np.zeros(len(f)), where=area2 > 0)
+    zc = t[:, :, 2].mean(axis=1)
+    zmin = float(t[:, :, 2].min())
+    up = (nz >= cfg.floor_normal_min) & (zc <= zmin + search)
+    if not up.any():
+        return None
+    area = 0.5 * area2[up]
+    z = zc[up]
+    nbins = max(1, int(np.ceil(search / binw)) + 1)
+    idx = np.clip(((z - zmin) / binw).astype(np.int64), 0, nbins - 1)
+    hist = np.bincount(idx, weights=area, minlength=nbins)
+    best = int(np.argmax(hist))
+    near = np.abs(idx - best) <= 1
+    if area[near].sum() < min_area:
+        return None
+    return float(np.average(z[near], weights=area[near]))
+
+
+# ------------------------------------------------------------------- pipeline
+def _clean(scene: Scene, v: np.ndarray, cfg: RepairConfig, rep: RepairReport, unit: float):
+    """Merge vertices, drop degenerate/duplicate faces; returns (v, f, keep mask over input faces)."""
+    v, f, rep.merged_vertices = _merge_vertices(v, scene.faces.astype(np.int64), cfg.merge_tol / unit)
+    degenerate, dup = _bad_faces(v, f, cfg.min_face_area / unit ** 2)
+    rep.degenerate_faces, rep.duplicate_faces = int(degenerate.sum()), int(dup.sum())
+    keep = ~(degenerate | dup)
+    if not keep.any():
+        raise SceneError(rep.source, "every face is degenerate (zero area)")
+    f = f[keep]
+    used, f = np.unique(f, return_inverse=True)
+    return v[used], f.reshape(-1, 3), keep
+
+
+def _levels(scene: Scene, v: np.ndarray, f: np.ndarray, flevel: np.ndarray, cfg: RepairConfig,
+            rep: RepairReport, unit: float) -> tuple[list[Level], float]:
+    """Detected floors -> new levels and the z shift that puts level 0's floor at 0."""
+    floors: list[float | None] = []
+    for i, lv in enumerate(scene.levels):
+        sel = flevel == i
+        fz = detect_floor(v, f[sel], cfg, unit) if sel.any() else None
+        floors.append(fz)
+        if fz is None and sel.any():
+            msg = (f"no floor found in level {lv.name!r}: no upward-facing surface of >= {cfg.min_floor_area:g} m^2 "
+                   f"within {cfg.floor_search:g} m of its bottom")
+            if cfg.require_floor:
+                raise SceneError(rep.source, msg)
+            rep.messages.append(msg)
+            logger.warning("%s: %s", rep.source, msg)
+    rep.floor_z = floors
+    base = floors[0] if floors and floors[0] is not None else None
+    shift = (0.0 - base) if (cfg.floor_to_zero and base is not None) else 0.0
+    levels = []
+    for i, lv in enumerate(scene.levels):
+        sel = flevel == i
+        fz = (floors[i] if floors[i] is not None else lv.floor_z) + shift
+        if sel.any():
+            pts = v[np.unique(f[sel])]
+            lo, hi = pts.min(0), pts.max(0)
+            levels.append(Level(lv.name, fz, min(float(lo[2]) + shift, fz), max(float(hi[2]) + shift, fz),
+                                (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))))
+        else:
+            levels.append(Level(lv.name, fz, min(lv.z_min + shift, fz), max(lv.z_max + shift, fz), lv.bounds))
+    return levels, shift
+
+
+def repair_scene(scene: Scene, source: str = "<scene>",
+                 cfg: RepairConfig = RepairConfig()) -> tuple[Scene, RepairReport]:
+    """Clean and normalise ``scene`` (see the module docstring); returns (new scene, report).
+
+    ``source`` names the file in errors and in the report. The input is not modified.
+    Raises :class:`SceneError` (naming ``source``) when no floor is found and
+    ``cfg.require_floor`` is set, or when nothing but degenerate faces remains.
+    """
+    rep = RepairReport(source=str(source), faces_in=scene.num_triangles, vertices_in=int(len(scene.vertices)))
+    v = scene.vertices.astype(np.float64)
+    if cfg.scale_check:
+        rep.scale_suggested = suggest_scale(v, cfg)
+        if rep.scale_suggested != 1.0:
+            msg = (f"scene size suggests wrong units: extent {np.ptp(v, axis=0).round(3).tolist()}; "
+                   f"suggested scale factor {rep.scale_suggested:g}")
+            rep.messages.append(msg + ("" if cfg.auto_scale else " (not applied; set auto_scale)"))
+            logger.warning("%s: %s", source, rep.messages[-1])
+            if cfg.auto_scale:
+                rep.scale_applied = rep.scale_suggested
+                v = v * rep.scale_applied
+    unit = rep.scale_suggested / rep.scale_applied  # metres per unit of v, as far as we can tell
+    v, f, keep = _clean(scene, v, cfg, rep, unit)
+    fmat, fcol, flevel = scene.face_material[keep], scene.face_colors[keep], scene.face_level[keep]
+    if cfg.fix_normals:
+        flip, rep.closed_bodies, rep.open_bodies = orient_faces(v, f)
+        f = np.where(flip[:, None], f[:, ::-1], f)
+        rep.flipped_faces = int(flip.sum())
+    levels, shift = _levels(scene, v, f, flevel, cfg, rep, unit)
+    v[:, 2] += shift
+    rep.z_shift = float(shift)
+    rep.faces_out, rep.vertices_out = int(len(f)), int(len(v))
+    meta = dict(scene.metadata)
+    meta["repair"] = {k: val for k, val in rep.to_dict().items() if k != "messages"}
+    out = Scene(v.astype(np.float32), f.astype(np.int32), fmat, fcol, flevel, list(scene.materials), levels, meta)
+    logger.info("%s", rep.summary())
+    return out, rep
