@@ -61,8 +61,12 @@ class PolicyLoss(nn.Module):
         self._takes_generator = "generator" in params
 
     def forward(self, tokens: torch.Tensor, goal: torch.Tensor, expert: torch.Tensor,
-                safety: torch.Tensor, valid: torch.Tensor,
+                safety: torch.Tensor, valid: torch.Tensor, rgb_frames: torch.Tensor | None = None,
+                depth: torch.Tensor | None = None,
                 generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+        """The policy's loss dict; with raw frames the tokens are re-encoded (encoder fine-tuning)."""
+        if rgb_frames is not None:
+            tokens = self.policy.encode_sequence(rgb_frames, depth)
         if self._takes_generator:
             return self.policy.loss(tokens, goal, expert, safety, valid, generator=generator)
         return self.policy.loss(tokens, goal, expert, safety, valid)
@@ -87,7 +91,7 @@ class Learner:
         self.policy.train()
         self.optimizer.zero_grad(set_to_none=True)
         out = self.loss_module(batch.tokens, batch.goal, batch.expert, batch.safety, batch.valid,
-                               generator=generator)
+                               batch.rgb_frames, batch.depth, generator=generator)
         actor, critic = out["actor"], out["critic"]
         total = actor + self.cfg.critic_weight * critic
         total.backward()

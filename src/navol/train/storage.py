@@ -22,6 +22,7 @@ from navol.errors import ConfigError
 __all__ = ["StorageSpec", "RolloutStorage", "Minibatch"]
 
 _FIELDS = ("tokens", "goal", "expert", "safety", "valid", "by_expert")
+_OBS_FIELDS = ("rgb_frames", "depth")
 
 
 @dataclass(frozen=True)
@@ -41,6 +42,7 @@ class StorageSpec:
     horizon: int = 24
     keep_rollouts: int = 0
     token_dtype: torch.dtype = torch.float32
+    obs_shape: tuple[int, int, int] | None = None
 
     @property
     def slots(self) -> int:
@@ -50,7 +52,11 @@ class StorageSpec:
     def bytes_per_entry(self) -> int:
         """Bytes one env-step occupies (tokens, goal, label, safety, flags)."""
         tok = math.prod(self.token_shape) * torch.empty((), dtype=self.token_dtype).element_size()
-        return tok + 4 * self.goal_dim + 4 * self.horizon * 3 + 4 + 1 + 1
+        obs = 0
+        if self.obs_shape is not None:
+            m, h, w = self.obs_shape
+            obs = m * h * w * 3 + h * w * 4
+        return tok + obs + 4 * self.goal_dim + 4 * self.horizon * 3 + 4 + 1 + 1
 
     def total_bytes(self) -> int:
         """Bytes of the whole buffer: slots x T x N x bytes_per_entry."""
@@ -64,8 +70,10 @@ class StorageSpec:
             raise ConfigError(
                 f"rollout buffer needs {need / 1e9:.2f} GB = (keep_rollouts+1={self.slots}) x "
                 f"num_steps={self.num_steps} x num_envs={self.num_envs} x {per / 1e3:.1f} kB per entry "
-                f"(tokens {tuple(self.token_shape)} {self.token_dtype}), over memory_limit_gb={limit_gb}; "
-                f"lower num_steps, num_envs or keep_rollouts, use a policy with fewer/smaller tokens, "
+                f"(tokens {tuple(self.token_shape)} {self.token_dtype}"
+                f"{', raw frames ' + str(self.obs_shape) if self.obs_shape else ''}), over "
+                f"memory_limit_gb={limit_gb}; lower num_steps, num_envs or keep_rollouts, use a policy "
+                f"with fewer/smaller tokens{', keep the encoder frozen' if self.obs_shape else ''}, "
                 f"or raise memory_limit_gb")
 
 
@@ -75,7 +83,9 @@ class Minibatch:
 
     tokens: (B, *token_shape); goal: (B, goal_dim) float32 [m, base frame];
     expert: (B, K, 3) float32 cumulative (x, y, yaw) [m, rad, base frame];
-    safety: (B,) float32; valid: (B,) bool; by_expert: (B,) bool.
+    safety: (B,) float32; valid: (B,) bool; by_expert: (B,) bool;
+    rgb_frames: (B, M, H, W, 3) uint8 oldest first and depth: (B, H, W)
+    float32 [m] when the storage keeps raw observations, else None.
     """
 
     tokens: torch.Tensor
@@ -84,6 +94,8 @@ class Minibatch:
     safety: torch.Tensor
     valid: torch.Tensor
     by_expert: torch.Tensor
+    rgb_frames: torch.Tensor | None = None
+    depth: torch.Tensor | None = None
 
 
 class RolloutStorage:
@@ -110,6 +122,12 @@ class RolloutStorage:
         self.safety = torch.zeros((R, T, N), dtype=torch.float32, **kw)
         self.valid = torch.zeros((R, T, N), dtype=torch.bool, **kw)
         self.by_expert = torch.zeros((R, T, N), dtype=torch.bool, **kw)
+        self.fields = _FIELDS
+        if spec.obs_shape is not None:
+            m, h, w = spec.obs_shape
+            self.rgb_frames = torch.zeros((R, T, N, m, h, w, 3), dtype=torch.uint8, **kw)
+            self.depth = torch.zeros((R, T, N, h, w), dtype=torch.float32, **kw)
+            self.fields = _FIELDS + _OBS_FIELDS
         self.step = 0            # next step index in the current slot
         self.slot = 0            # slot being filled
         self.filled_slots = 0    # earlier complete rollouts kept (<= keep_rollouts)
@@ -125,14 +143,23 @@ class RolloutStorage:
         return (self.filled_slots * self.spec.num_steps + self.step) * self.spec.num_envs
 
     def add(self, tokens: torch.Tensor, goal: torch.Tensor, expert: torch.Tensor,
-            safety: torch.Tensor, valid: torch.Tensor, by_expert: torch.Tensor) -> None:
-        """Store one step for all N envs (shapes as :class:`Minibatch` with B = N)."""
+            safety: torch.Tensor, valid: torch.Tensor, by_expert: torch.Tensor,
+            rgb_frames: torch.Tensor | None = None, depth: torch.Tensor | None = None) -> None:
+        """Store one step for all N envs (shapes as :class:`Minibatch` with B = N).
+
+        rgb_frames and depth are required exactly when the spec has obs_shape.
+        """
         if self.full:
             raise RuntimeError(f"RolloutStorage: already holds num_steps={self.spec.num_steps} steps; "
                                "call clear() after the update")
         N = self.spec.num_envs
         vals = dict(tokens=tokens, goal=goal, expert=expert, safety=safety, valid=valid,
                     by_expert=by_expert)
+        if self.spec.obs_shape is not None:
+            if rgb_frames is None or depth is None:
+                raise ValueError("RolloutStorage.add: this buffer stores raw frames (encoder fine-tuning); "
+                                 "pass rgb_frames and depth")
+            vals.update(rgb_frames=torch.as_tensor(rgb_frames), depth=torch.as_tensor(depth))
         for name, v in vals.items():
             buf = getattr(self, name)
             if tuple(v.shape) != tuple(buf.shape[3:]) and tuple(v.shape) != (N, *buf.shape[3:]):
@@ -161,7 +188,7 @@ class RolloutStorage:
         """The entries at flat indices ``index`` (as returned by the iterator's order)."""
         index = index.to(self.device)
         out = {}
-        for name in _FIELDS:
+        for name in self.fields:
             buf = getattr(self, name)
             out[name] = buf.reshape(-1, *buf.shape[3:])[index]
         return Minibatch(**out)

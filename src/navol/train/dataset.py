@@ -1,0 +1,175 @@
+"""The on-disk expert dataset of offline pretraining: shards of ``.npz`` arrays plus a manifest.
+
+Layout of a dataset directory::
+
+    manifest.json        schema, collection config, scenes (seed, style, content hash),
+                         camera and robot parameters, field shapes/dtypes, counts, shard list
+    shard-00000.npz      one array per field, all with the same leading length
+    shard-00001.npz      ...
+
+Arrays are plain numpy (``np.load(..., allow_pickle=False)``), nothing is
+pickled. The fields are chosen by the writer (``navol.train.collect``); the
+reader checks every shard against the manifest. Samples are written step-major
+(all envs of step t, then step t+1), and ``env`` / ``episode`` / ``step``
+fields let the reader rebuild each sample's RGB memory (the M previous frames
+of the same episode) without storing it M times.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from navol.errors import InputError
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["ShardWriter", "ExpertDataset", "FieldSpec", "DATASET_KIND", "DATASET_SCHEMA"]
+
+DATASET_KIND = "navol-expert-dataset"
+DATASET_SCHEMA = 1
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """Per-sample shape and numpy dtype name of one dataset field."""
+
+    shape: tuple[int, ...]
+    dtype: str
+
+    def to_json(self) -> dict[str, Any]:
+        return {"shape": list(self.shape), "dtype": self.dtype}
+
+
+class ShardWriter:
+    """Accumulates per-step batches and writes fixed-size shards, then the manifest.
+
+    fields: name -> :class:`FieldSpec`; every ``add`` gives each field as an
+    array of shape (n, *shape) castable to its dtype.
+    """
+
+    def __init__(self, out_dir: str | os.PathLike, fields: dict[str, FieldSpec], shard_size: int):
+        self.out = Path(out_dir)
+        if (self.out / "manifest.json").exists():
+            raise InputError(f"{self.out}: already holds a dataset (manifest.json); choose a new --out")
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.fields = fields
+        self.shard_size = shard_size
+        self._pending: dict[str, list[np.ndarray]] = {k: [] for k in fields}
+        self._pending_n = 0
+        self.shards: list[dict[str, Any]] = []
+        self.count = 0
+
+    def add(self, batch: dict[str, np.ndarray]) -> None:
+        """Append n samples (every field (n, *shape)); full shards are written out."""
+        missing = set(self.fields) - set(batch)
+        if missing:
+            raise InputError(f"ShardWriter.add: missing fields {sorted(missing)}")
+        n = None
+        for k, spec in self.fields.items():
+            a = np.asarray(batch[k])
+            if a.shape[1:] != spec.shape or (n is not None and a.shape[0] != n):
+                raise InputError(f"ShardWriter.add: field {k!r} has shape {a.shape}, "
+                                 f"expected (n, {', '.join(map(str, spec.shape))})")
+            n = a.shape[0]
+            self._pending[k].append(a.astype(spec.dtype, copy=False))
+        self._pending_n += n or 0
+        while self._pending_n >= self.shard_size:
+            self._write(self.shard_size)
+
+    def _write(self, n: int) -> None:
+        arrays = {}
+        for k in self.fields:
+            cat = np.concatenate(self._pending[k], axis=0)
+            arrays[k], rest = cat[:n], cat[n:]
+            self._pending[k] = [rest] if len(rest) else []
+        self._pending_n -= n
+        name = f"shard-{len(self.shards):05d}.npz"
+        tmp = self.out / f".{name}.tmp.npz"
+        np.savez(tmp, **arrays)
+        os.replace(tmp, self.out / name)
+        self.shards.append({"file": name, "samples": n, "first": self.count})
+        self.count += n
+
+    def close(self, manifest: dict[str, Any]) -> Path:
+        """Write the remaining samples and ``manifest.json`` (``manifest`` adds its own keys)."""
+        if self._pending_n:
+            self._write(self._pending_n)
+        data = {"kind": DATASET_KIND, "schema_version": DATASET_SCHEMA, **manifest,
+                "fields": {k: v.to_json() for k, v in self.fields.items()},
+                "counts": {**manifest.get("counts", {}), "samples": self.count, "shards": len(self.shards)},
+                "shards": self.shards}
+        tmp = self.out / ".manifest.json.tmp"
+        tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
+        os.replace(tmp, self.out / "manifest.json")
+        return self.out / "manifest.json"
+
+
+class ExpertDataset:
+    """A dataset directory loaded into memory, checked against its manifest.
+
+    ``arrays[name]`` is the concatenation of every shard's field (n_total, *shape).
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        mf = self.path / "manifest.json"
+        if not mf.is_file():
+            raise InputError(f"{self.path}: not a NavOL dataset (manifest.json missing)")
+        self.manifest = json.loads(mf.read_text())
+        if self.manifest.get("kind") != DATASET_KIND or self.manifest.get("schema_version") != DATASET_SCHEMA:
+            raise InputError(f"{mf}: kind/schema {self.manifest.get('kind')!r}/"
+                             f"{self.manifest.get('schema_version')!r}, expected {DATASET_KIND!r}/{DATASET_SCHEMA}")
+        self.fields = {k: FieldSpec(tuple(v["shape"]), v["dtype"]) for k, v in self.manifest["fields"].items()}
+        parts: dict[str, list[np.ndarray]] = {k: [] for k in self.fields}
+        for sh in self.manifest["shards"]:
+            f = self.path / sh["file"]
+            if not f.is_file():
+                raise InputError(f"{f}: shard listed in the manifest is missing")
+            with np.load(f, allow_pickle=False) as z:
+                for k, spec in self.fields.items():
+                    if k not in z.files:
+                        raise InputError(f"{f}: field {k!r} missing")
+                    a = z[k]
+                    if a.shape != (sh["samples"], *spec.shape) or a.dtype != np.dtype(spec.dtype):
+                        raise InputError(f"{f}: field {k!r} is {a.shape} {a.dtype}, manifest says "
+                                         f"({sh['samples']}, {spec.shape}) {spec.dtype}")
+                    parts[k].append(a)
+        self.arrays = {k: np.concatenate(v, axis=0) if v else np.zeros((0, *self.fields[k].shape),
+                                                                         self.fields[k].dtype)
+                       for k, v in parts.items()}
+        n = self.manifest["counts"]["samples"]
+        if any(len(a) != n for a in self.arrays.values()):
+            raise InputError(f"{mf}: counts.samples = {n} does not match the shards")
+
+    def __len__(self) -> int:
+        return int(self.manifest["counts"]["samples"])
+
+    def memory_index(self, memory_size: int) -> np.ndarray:
+        """(n, M) indices of each sample's M frames, oldest first, current last.
+
+        Frames before the episode's first step are -1 (a black image, as the
+        policy's memory starts). Uses the ``env`` and ``episode`` fields
+        (samples of one env-episode are in step order).
+        """
+        env = self.arrays["env"].astype(np.int64)
+        epi = self.arrays["episode"].astype(np.int64)
+        n = len(env)
+        prev = np.full(n, -1, dtype=np.int64)
+        last: dict[tuple[int, int], int] = {}
+        for i in range(n):
+            key = (int(env[i]), int(epi[i]))
+            prev[i] = last.get(key, -1)
+            last[key] = i
+        out = np.empty((n, memory_size), dtype=np.int64)
+        cur = np.arange(n)
+        for m in range(memory_size - 1, -1, -1):
+            out[:, m] = cur
+            cur = np.where(cur >= 0, prev[np.maximum(cur, 0)], -1)
+        return out
