@@ -134,7 +134,6 @@ def test_misuse_raises():
 
 
 def test_warp_backend_matches_embree(furnished):
-    pytest.importorskip("warp")
     k = Intrinsics.from_hfov(32, 32)
     rng = np.random.default_rng(2)
     n = 6
