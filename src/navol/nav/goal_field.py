@@ -184,6 +184,15 @@ def _snap_goal(wmap: WalkableMap, goal: np.ndarray, snap: float) -> tuple[np.nda
 
 def geodesic_distance(wmap: WalkableMap, start: np.ndarray, goal: np.ndarray,
                       cfg: GoalFieldConfig = GoalFieldConfig()) -> float:
-    """Shortest-path length [m] from ``start`` (2,) to ``goal`` (2,) over ``wmap.free`` (inf if none)."""
+    """Shortest-path length [m] from ``start`` (2,) to ``goal`` (2,) over ``wmap.free``; inf if
+    unreachable. The length of the string-pulled path on the geodesic field (more accurate
+    than the fast-marching value itself, which runs ~1 % long around corners)."""
+    from navol.nav.path import polyline_lengths, raw_paths
+
     field = GoalField.compute(wmap, goal, "geodesic", cfg)
-    return float(field.distance_at(np.asarray(start, np.float64).reshape(1, 2))[0])
+    s = np.asarray(start, np.float64).reshape(1, 2)
+    d = float(field.distance_at(s)[0])
+    if not np.isfinite(d) or not wmap.is_free(s)[0]:
+        return d
+    lines, reached = raw_paths(wmap, field, s, max_length=2.0 * d + 1.0)
+    return float(polyline_lengths(lines)[0]) if reached[0] else d

@@ -1,0 +1,142 @@
+"""``EpisodeSampler``: seeded start-goal pairs on one island of a walkable map.
+
+A goal is drawn uniformly over free cells (so islands are weighted by area), its
+geodesic field is computed once, and a batch of candidate starts on the goal's
+island is tested together: geodesic length within ``[min_geodesic, max_geodesic]``
+and a raw keypoint path with at least ``min_keypoints`` points (the paper's filter
+F = 5; the count includes start and goal, as Habitat's path points do, and
+counts a cluster of vertices wrapping one rounded corner as one). The initial yaw
+points along the first path segment plus a uniform random offset. When the try
+budget runs out, a :class:`~navol.errors.PlanningError` names the scene.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from navol.config import check_range
+from navol.errors import PlanningError
+from navol.geometry import wrap_angle
+from navol.nav.goal_field import GoalField, GoalFieldConfig
+from navol.nav.path import raw_paths
+from navol.nav.walkable import WalkableMap
+
+__all__ = ["EpisodeSamplerConfig", "EpisodeSampler", "Episode"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class EpisodeSamplerConfig:
+    """Constraints and budgets of start-goal sampling."""
+
+    min_geodesic: float = 2.0  # shortest accepted geodesic start-goal distance [m]
+    max_geodesic: float = 30.0  # longest accepted geodesic distance [m]
+    min_keypoints: int = 5  # F: raw path points incl. start and goal (paper: resample until >= 5)
+    corner_merge: float = 0.3  # path vertices closer than this count as one corner [m]
+    yaw_offset: float = math.pi / 4  # initial yaw = first segment heading + U(-this, this) [rad]
+    max_goal_tries: int = 200  # goals tried before giving up
+    starts_per_goal: int = 64  # candidate starts tested per goal
+    episodes_per_goal: int = 1  # accepted pairs per goal (more = less diverse, faster)
+
+    __field_docs__ = {
+        "min_geodesic": "shortest accepted geodesic start-goal distance [m]",
+        "max_geodesic": "longest accepted geodesic distance [m]",
+        "min_keypoints": "F: raw path points incl. start and goal (paper: >= 5)",
+        "corner_merge": "path vertices closer than this count as one corner [m]",
+        "yaw_offset": "initial yaw = first segment heading + U(-this, this) [rad]",
+        "max_goal_tries": "goals tried before giving up",
+        "starts_per_goal": "candidate starts tested per goal",
+        "episodes_per_goal": "accepted pairs per goal",
+    }
+
+    def __post_init__(self) -> None:
+        check_range(self, "min_geodesic", 0.0)
+        check_range(self, "max_geodesic", self.min_geodesic, lo_open=True)
+        check_range(self, "min_keypoints", 2)
+        check_range(self, "corner_merge", 0.0)
+        check_range(self, "yaw_offset", 0.0, math.pi)
+        check_range(self, "max_goal_tries", 1)
+        check_range(self, "starts_per_goal", 1)
+        check_range(self, "episodes_per_goal", 1)
+
+
+@dataclass
+class Episode:
+    """One start-goal pair.
+
+    start: (3,) float64 world (x [m], y [m], yaw [rad]); goal: (2,) float64 world xy [m];
+    geodesic_length: shortest-path length [m]; num_keypoints: raw path points incl. both
+    ends (corners + 2); island: island id of both points.
+    """
+
+    start: np.ndarray
+    goal: np.ndarray
+    geodesic_length: float
+    num_keypoints: int
+    island: int
+
+
+class EpisodeSampler:
+    """Draws :class:`Episode` s under ``cfg``; all randomness from the generator passed in."""
+
+    def __init__(self, cfg: EpisodeSamplerConfig = EpisodeSamplerConfig(),
+                 field_cfg: GoalFieldConfig = GoalFieldConfig()):
+        self.cfg = cfg
+        self.field_cfg = field_cfg
+
+    def sample(self, wmap: WalkableMap, rng: np.random.Generator, n: int) -> list[Episode]:
+        """``n`` episodes on ``wmap``; raises :class:`PlanningError` naming the scene if the try
+        budget runs out first."""
+        cfg = self.cfg
+        free_i, free_j = np.nonzero(wmap.free)
+        if free_i.size == 0:
+            raise PlanningError(f"{wmap.name}: no free space for agent radius {wmap.agent_radius} m, "
+                                f"height {wmap.agent_height} m")
+        out: list[Episode] = []
+        tries = 0
+        while len(out) < n and tries < cfg.max_goal_tries:
+            tries += 1
+            out.extend(self._try_goal(wmap, rng, free_i, free_j, n - len(out)))
+        if len(out) < n:
+            raise PlanningError(
+                f"{wmap.name}: found only {len(out)} of {n} start-goal pairs after {tries} goals "
+                f"(geodesic in [{cfg.min_geodesic}, {cfg.max_geodesic}] m, >= {cfg.min_keypoints} keypoints, "
+                f"agent radius {wmap.agent_radius} m, free area {wmap.free_area():.1f} m^2, "
+                f"{wmap.num_islands} islands)")
+        return out
+
+    def _jitter(self, wmap: WalkableMap, rng: np.random.Generator, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """World points uniformly inside cells (i, j) (the nearest cell stays the same)."""
+        cr = np.stack([j, i], -1) + rng.uniform(-0.499, 0.499, (len(i), 2))
+        return wmap.grid_to_world(cr)
+
+    def _try_goal(self, wmap: WalkableMap, rng: np.random.Generator, free_i: np.ndarray, free_j: np.ndarray,
+                  want: int) -> list[Episode]:
+        cfg = self.cfg
+        k = int(rng.integers(free_i.size))
+        goal = self._jitter(wmap, rng, free_i[k:k + 1], free_j[k:k + 1])[0]
+        field = GoalField.compute(wmap, goal, "geodesic", self.field_cfg)
+        island = field.island
+        on_island = np.nonzero(wmap.islands[free_i, free_j] == island)[0]
+        cand = on_island[rng.integers(on_island.size, size=cfg.starts_per_goal)]
+        starts = self._jitter(wmap, rng, free_i[cand], free_j[cand])
+        geo = field.distance_at(starts)
+        keep = np.isfinite(geo) & (geo >= cfg.min_geodesic) & (geo <= cfg.max_geodesic)
+        if not keep.any():
+            return []
+        starts, geo = starts[keep], geo[keep]
+        lines, reached = raw_paths(wmap, field, starts, cfg.max_geodesic)
+        kps = lines.corners(cfg.corner_merge) + 2
+        good = np.nonzero(reached & (kps >= cfg.min_keypoints))[0]
+        episodes = []
+        for g in good[: min(want, cfg.episodes_per_goal)]:
+            first = lines.points[g, 1] - lines.points[g, 0]
+            yaw = math.atan2(first[1], first[0]) + rng.uniform(-cfg.yaw_offset, cfg.yaw_offset)
+            episodes.append(Episode(np.array([starts[g, 0], starts[g, 1], wrap_angle(yaw)]), field.goal.copy(),
+                                    float(geo[g]), int(kps[g]), island))
+        return episodes

@@ -1,0 +1,56 @@
+import numpy as np
+import pytest
+
+from navol.errors import PlanningError
+from navol.nav.goal_field import GoalField, GoalFieldConfig, geodesic_distance
+
+
+def test_straight_distance_matches_euclidean(corridor_map):
+    f = GoalField.compute(corridor_map, np.array([7.0, 0.8]))
+    d = f.distance_at(np.array([[1.0, 0.8], [4.0, 0.8], [7.0, 0.8]]))
+    np.testing.assert_allclose(d, [6.0, 3.0, 0.0], atol=0.04)  # bilinear cone at the goal
+    assert f.values.dtype == np.float32 and f.reachable
+
+
+def l_turn_exact(a, b, c=np.array([2.0, 2.0]), r=0.2):
+    """Exact shortest path from a to b wrapping the inflated corner c (radius r) on the free side."""
+    la, lb = np.linalg.norm(a - c), np.linalg.norm(b - c)
+    inner = np.arccos(np.dot(a - c, b - c) / (la * lb))
+    wrap = (2 * np.pi - inner) - np.arccos(r / la) - np.arccos(r / lb)
+    return np.sqrt(la ** 2 - r ** 2) + np.sqrt(lb ** 2 - r ** 2) + r * wrap
+
+
+def test_l_turn_geodesic_close_to_analytic(l_map):
+    a, b = np.array([5.0, 1.0]), np.array([1.0, 5.0])
+    exact = l_turn_exact(a, b)
+    assert abs(exact - 6.5226) < 1e-3
+    fmm = GoalField.compute(l_map, b).distance_at(a[None])[0]
+    assert 1.0 <= fmm / exact < 1.02
+    pulled = geodesic_distance(l_map, a, b)
+    assert 0.999 <= pulled / exact < 1.01
+
+
+def test_unreachable_is_inf(islands_map):
+    f = GoalField.compute(islands_map, np.array([6.0, 4.0]))
+    d = f.distance_at(np.array([[2.0, 4.0], [6.0, 2.0], [-5.0, 0.0]]))
+    assert np.isinf(d[0]) and np.isfinite(d[1]) and np.isinf(d[2])
+
+
+def test_goal_off_free_space_snaps_or_is_unreachable(l_map):
+    f = GoalField.compute(l_map, np.array([1.0, 2.1]), cfg=GoalFieldConfig(goal_snap=0.3))
+    assert f.reachable and l_map.is_free(f.goal[None])[0]
+    assert np.allclose(f.requested_goal, [1.0, 2.1])
+    far = GoalField.compute(l_map, np.array([4.0, 4.0]))  # inside the block
+    assert not far.reachable and np.isinf(far.values).all()
+
+
+def test_clearance_cost_is_travel_time_and_prefers_clearance(corridor_map):
+    geo = GoalField.compute(corridor_map, np.array([7.0, 0.8]), "geodesic")
+    tt = GoalField.compute(corridor_map, np.array([7.0, 0.8]), "clearance")
+    p = np.array([[1.0, 0.8], [1.0, 0.35]])
+    dg, dt = geo.distance_at(p), tt.distance_at(p)
+    assert tt.cost == "clearance"
+    assert (dt >= dg - 1e-6).all()  # speed <= 1
+    assert dt[1] - dt[0] > dg[1] - dg[0]  # near the wall is slower
+    with pytest.raises(PlanningError, match="unknown goal-field cost"):
+        GoalField.compute(corridor_map, np.array([7.0, 0.8]), "euclid")
