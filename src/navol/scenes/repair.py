@@ -152,17 +152,43 @@ def suggest_scale(vertices: np.ndarray, cfg: RepairConfig = RepairConfig()) -> f
     return float(10.0 ** round(m)) if abs(m) >= cfg.scale_log_threshold else 1.0
 
 
+def _group_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Group equal rows of a (N, k) int64 array -> (group id per row (N,), first row of each group).
+
+    Rows are packed into one int64 key when their value range allows (fast path),
+    else compared lexicographically. Group ids follow the sorted order of the rows.
+    """
+    rows = np.ascontiguousarray(rows, np.int64)
+    n, k = rows.shape
+    lo = rows.min(axis=0) if n else np.zeros(k, np.int64)
+    span = (rows.max(axis=0) - lo + 1) if n else np.ones(k, np.int64)
+    if n and float(np.prod(span.astype(np.float64))) < 2.0 ** 62:
+        key = np.zeros(n, np.int64)
+        for j in range(k):
+            key = key * span[j] + (rows[:, j] - lo[j])
+        order = np.argsort(key, kind="stable")
+        sk = key[order]
+        new = np.concatenate([[True], sk[1:] != sk[:-1]]) if n else np.zeros(0, bool)
+    else:
+        order = np.lexsort(rows.T[::-1])
+        sr = rows[order]
+        new = np.concatenate([[True], (sr[1:] != sr[:-1]).any(axis=1)]) if n else np.zeros(0, bool)
+    gid_sorted = np.cumsum(new) - 1
+    gid = np.empty(n, np.int64)
+    gid[order] = gid_sorted
+    first = order[new]
+    return gid, first
+
+
 def _merge_vertices(v: np.ndarray, f: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray, int]:
     """Snap-merge vertices closer than ``tol`` and drop unused ones -> (v, f, merged count)."""
     used = np.unique(f)
+    remap = np.full(len(v), -1, np.int64)
     if tol > 0:
-        key = np.floor(v[used] / tol + 0.5).astype(np.int64)
-        _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
-        remap = np.full(len(v), -1, np.int64)
-        remap[used] = inv.reshape(-1)
+        gid, first = _group_rows(np.floor(v[used] / tol + 0.5).astype(np.int64))
+        remap[used] = gid
         new_v = v[used][first]
     else:
-        remap = np.full(len(v), -1, np.int64)
         remap[used] = np.arange(len(used))
         new_v = v[used]
     return new_v, remap[f], int(len(used) - len(new_v))
@@ -180,7 +206,7 @@ def _bad_faces(v: np.ndarray, f: np.ndarray, min_area: float) -> tuple[np.ndarra
     dup = np.zeros(len(f), bool)
     keep = np.flatnonzero(~degenerate)
     if len(keep):
-        _, first = np.unique(np.sort(f[keep], axis=1), axis=0, return_index=True)
+        _, first = _group_rows(np.sort(f[keep], axis=1))  # stable: the first occurrence is kept
         dup[keep] = True
         dup[keep[first]] = False
     return degenerate, dup
@@ -191,17 +217,16 @@ def _edge_pairs(f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     nf = len(f)
     e = np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1).reshape(-1, 2)
     fwd = e[:, 0] < e[:, 1]
-    key = np.sort(e, axis=1)
     face = np.repeat(np.arange(nf), 3)
-    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    inv = inv.reshape(-1)
-    order = np.argsort(inv, kind="stable")
-    c = cnt[inv[order]]
+    gid, _ = _group_rows(np.sort(e, axis=1))
+    cnt = np.bincount(gid)
+    order = np.argsort(gid, kind="stable")
+    c = cnt[gid[order]]
     two = order[c == 2].reshape(-1, 2)  # both occurrences of each manifold edge, adjacent after the sort
     a, b = face[two[:, 0]], face[two[:, 1]]
     disagree = fwd[two[:, 0]] == fwd[two[:, 1]]
     open_face = np.zeros(nf, bool)
-    np.logical_or.at(open_face, face, cnt[inv] != 2)
+    np.logical_or.at(open_face, face, cnt[gid] != 2)
     ok = a != b
     return a[ok], b[ok], disagree[ok], open_face
 
