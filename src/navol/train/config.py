@@ -91,6 +91,7 @@ class OnlineConfig:
     """
 
     preset: str = "cpu-small"
+    init: str = "scratch"
     seed: int = 0
     iterations: int = 20
     num_envs: int = 16
@@ -117,6 +118,7 @@ class OnlineConfig:
 
     __field_docs__ = {
         "preset": "name of the preset this config started from (recorded in the run name)",
+        "init": "'scratch' or a policy checkpoint directory to start from (e.g. an offline run's)",
         "seed": "master seed: scenes schedule, episodes, rho draws, minibatch order, diffusion noise",
         "iterations": "number of rollout + update iterations",
         "num_envs": "parallel envs N per process (rank)",
@@ -177,6 +179,8 @@ class CollectConfig:
     num_envs: int = 16
     num_steps: int = 500
     shard_size: int = 2048
+    num_negatives: int = 4
+    perturb_scale: float = 0.6
     env_preset: str = "cpu-small"
     image_size: int = 0
     scenes: SceneSetConfig = field(default_factory=SceneSetConfig)
@@ -187,6 +191,8 @@ class CollectConfig:
         "num_envs": "parallel envs N",
         "num_steps": "env steps; total samples = num_steps x num_envs",
         "shard_size": "samples per shard file",
+        "num_negatives": "perturbed trajectories per sample, with map-computed safety, for the critic",
+        "perturb_scale": "strength of the perturbation (1: heading offsets to +-60 deg, drift to +-180 deg)",
         "env_preset": "navol.sim env preset (camera, robot, randomisation)",
         "image_size": "override the env image size in pixels (0 = preset's)",
         "scenes": "training scene pool",
@@ -197,6 +203,8 @@ class CollectConfig:
         check_range(self, "num_envs", 1)
         check_range(self, "num_steps", 1)
         check_range(self, "shard_size", 1)
+        check_range(self, "num_negatives", 0)
+        check_range(self, "perturb_scale", 0.0)
         check_range(self, "image_size", 0)
 
 
@@ -205,12 +213,14 @@ class OfflineConfig:
     """NavDP-style offline pretraining on a collected dataset (``navol train offline``).
 
     Actor: DDPM noise MSE on the expert trajectory. Critic: safety regression on
-    the expert trajectory and on ``num_negatives`` perturbed copies of it whose
-    safety is recomputed from the stored clearance map, so it learns to tell safe
-    from unsafe trajectories.
+    the expert trajectory and on the perturbed negatives the collector stored
+    with their map-computed safety (``CollectConfig.num_negatives``), so it
+    learns to tell safe from unsafe trajectories.
     """
 
     preset: str = "cpu-small"
+    data: str = ""
+    init: str = "scratch"
     seed: int = 0
     steps: int = 2000
     batch_size: int = 64
@@ -218,8 +228,6 @@ class OfflineConfig:
     weight_decay: float = 1e-4
     max_grad_norm: float = 1.0
     critic_weight: float = 0.1
-    num_negatives: int = 2
-    perturb_scale: float = 0.5
     checkpoint_every: int = 500
     keep_checkpoints: int = 2
     log_every: int = 50
@@ -230,6 +238,8 @@ class OfflineConfig:
 
     __field_docs__ = {
         "preset": "name of the preset this config started from",
+        "data": "dataset directory written by `navol data collect`",
+        "init": "'scratch' or a policy checkpoint directory to start from",
         "seed": "seed of initialisation, sampling order and diffusion noise",
         "steps": "optimizer steps",
         "batch_size": "global minibatch size (split evenly over ranks)",
@@ -237,8 +247,6 @@ class OfflineConfig:
         "weight_decay": "AdamW weight decay",
         "max_grad_norm": "gradient-norm clip (0 = no clipping)",
         "critic_weight": "lambda: total loss = actor + lambda * critic",
-        "num_negatives": "perturbed negative trajectories per sample for the critic",
-        "perturb_scale": "scale of the perturbation of negatives (rad of heading drift per trajectory)",
         "checkpoint_every": "write a checkpoint every this many steps (and at the end)",
         "keep_checkpoints": "number of most recent checkpoints kept",
         "log_every": "log metrics every this many steps",
@@ -256,8 +264,6 @@ class OfflineConfig:
         check_range(self, "weight_decay", 0.0)
         check_range(self, "max_grad_norm", 0.0)
         check_range(self, "critic_weight", 0.0)
-        check_range(self, "num_negatives", 0)
-        check_range(self, "perturb_scale", 0.0)
         check_range(self, "checkpoint_every", 1)
         check_range(self, "keep_checkpoints", 1)
         check_range(self, "log_every", 1)

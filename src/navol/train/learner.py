@@ -62,14 +62,17 @@ class PolicyLoss(nn.Module):
 
     def forward(self, tokens: torch.Tensor, goal: torch.Tensor, expert: torch.Tensor,
                 safety: torch.Tensor, valid: torch.Tensor, rgb_frames: torch.Tensor | None = None,
-                depth: torch.Tensor | None = None,
+                depth: torch.Tensor | None = None, critic_trajs: torch.Tensor | None = None,
                 generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
         """The policy's loss dict; with raw frames the tokens are re-encoded (encoder fine-tuning)."""
         if rgb_frames is not None:
             tokens = self.policy.encode_sequence(rgb_frames, depth)
+        kw: dict = {}
+        if critic_trajs is not None:
+            kw["critic_trajs"] = critic_trajs
         if self._takes_generator:
-            return self.policy.loss(tokens, goal, expert, safety, valid, generator=generator)
-        return self.policy.loss(tokens, goal, expert, safety, valid)
+            kw["generator"] = generator
+        return self.policy.loss(tokens, goal, expert, safety, valid, **kw)
 
 
 class Learner:
@@ -91,7 +94,7 @@ class Learner:
         self.policy.train()
         self.optimizer.zero_grad(set_to_none=True)
         out = self.loss_module(batch.tokens, batch.goal, batch.expert, batch.safety, batch.valid,
-                               batch.rgb_frames, batch.depth, generator=generator)
+                               batch.rgb_frames, batch.depth, batch.critic_trajs, generator=generator)
         actor, critic = out["actor"], out["critic"]
         total = actor + self.cfg.critic_weight * critic
         total.backward()

@@ -104,8 +104,9 @@ class OnlineTrainer:
 
     def __init__(self, cfg: OnlineConfig, policy: Any, make_env: Callable[[list, int], Any],
                  ctx: DistContext | None = None, run_dir: Path | None = None,
-                 make_scenes: Callable[[list], list] | None = None):
+                 make_scenes: Callable[[list], list] | None = None, progress: bool = True):
         self.cfg, self.ctx, self.run_dir = cfg, ctx or DistContext(), run_dir
+        self.progress = progress and self.ctx.is_main
         self.policy = policy.to(self.ctx.device)
         self.make_env = make_env
         self.make_scenes = make_scenes or (lambda specs: factory.generate_scenes(specs, cfg.scenes.size))
@@ -151,11 +152,11 @@ class OnlineTrainer:
     def _rollout(self) -> RolloutStats:
         if self.worker is None or self.schedule.advance(self.iteration):
             self._build_env()
-        return self.worker.collect(self.cfg.num_steps, progress=self.ctx.is_main)
+        return self.worker.collect(self.cfg.num_steps, progress=self.progress)
 
     def _update(self) -> dict[str, float]:
         m = self.learner.update(self.storage, self.cfg.batch_size, self.cfg.epochs, self.rngs.order,
-                                self.rngs.noise, progress=self.ctx.is_main)
+                                self.rngs.noise, progress=self.progress)
         self.storage.clear()
         return m
 

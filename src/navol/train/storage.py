@@ -85,7 +85,9 @@ class Minibatch:
     expert: (B, K, 3) float32 cumulative (x, y, yaw) [m, rad, base frame];
     safety: (B,) float32; valid: (B,) bool; by_expert: (B,) bool;
     rgb_frames: (B, M, H, W, 3) uint8 oldest first and depth: (B, H, W)
-    float32 [m] when the storage keeps raw observations, else None.
+    float32 [m] when the storage keeps raw observations, else None;
+    critic_trajs: (B, K, 3) trajectories the critic is trained on with target
+    ``safety`` (None: the expert's).
     """
 
     tokens: torch.Tensor
@@ -96,6 +98,7 @@ class Minibatch:
     by_expert: torch.Tensor
     rgb_frames: torch.Tensor | None = None
     depth: torch.Tensor | None = None
+    critic_trajs: torch.Tensor | None = None
 
 
 class RolloutStorage:

@@ -1,0 +1,141 @@
+"""``navol train``: offline pretraining and the NavOL online imitation loop.
+
+Sub-verbs::
+
+    navol train online  [--preset cpu-small|paper] [--init scratch|CKPT] [--resume RUN_DIR]
+                        [--run-name NAME] (+ every OnlineConfig field, e.g. --rho 1 --scenes.num-scenes 10)
+    navol train offline --data DATASET [--preset ...] [--init scratch|CKPT] [--resume RUN_DIR]
+                        (+ every OfflineConfig field)
+
+Both run under torchrun unchanged (``torchrun --nproc_per_node=P -m navol.cli
+train online ...`` or ``-m navol.train.online ...``): DDP, rank 0 logs and
+checkpoints. A run directory ``<run_root>/<kind>-<preset>-s<seed>-<time>``
+holds config.json, checkpoints/, tb/ (TensorBoard) and metrics.jsonl.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+from navol.config import add_config_args, apply_overrides
+
+logger = logging.getLogger(__name__)
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, str]:
+    return {k[4:]: v for k, v in vars(args).items() if k.startswith("cfg:")}
+
+
+def _add_common(p: argparse.ArgumentParser, presets: list[str]) -> None:
+    p.add_argument("--preset", default="cpu-small", choices=presets, help="config preset [default: cpu-small]")
+    p.add_argument("--resume", metavar="RUN_DIR", default=None,
+                   help="continue the run in RUN_DIR from its latest checkpoint (flags given override its config)")
+    p.add_argument("--run-name", default=None, help="name of the new run directory under run_root")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def _resolve(args, kind: str, cls, preset_fn):
+    """(config, run_dir or None, checkpoint or None) for a new or resumed run."""
+    from navol.train.checkpoint import CheckpointManager
+    from navol.train.run import read_config
+    if args.resume:
+        run_dir = Path(args.resume)
+        cfg = apply_overrides(read_config(run_dir, cls, kind), _overrides(args))
+        return cfg, run_dir, CheckpointManager(run_dir / "checkpoints").latest()
+    return apply_overrides(preset_fn(args.preset), _overrides(args)), None, None
+
+
+def _shared_run_dir(ctx, cfg, kind: str, run_dir, name):
+    """Rank 0 creates the run directory (unless resuming); every rank learns its path."""
+    from navol.train.run import create_run_dir, write_config
+    if ctx.is_main:
+        if run_dir is None:
+            run_dir = create_run_dir(cfg.run_root, kind, cfg, name=name)
+        else:
+            write_config(run_dir, kind, cfg)
+    if ctx.distributed:
+        import torch.distributed as dist
+        box = [str(run_dir) if run_dir is not None else None]
+        dist.broadcast_object_list(box, src=0)
+        run_dir = Path(box[0])
+    return Path(run_dir)
+
+
+def cmd_online(args: argparse.Namespace) -> int:
+    """Run (or resume) NavOL online imitation."""
+    from navol.train.config import OnlineConfig, online_preset
+    from navol.train.distributed import init_distributed, shutdown
+    from navol.train.factory import env_factory, init_policy
+    from navol.train.online import OnlineTrainer
+
+    cfg, run_dir, ckpt = _resolve(args, "online", OnlineConfig, online_preset)
+    ctx = init_distributed(cfg.device)
+    try:
+        run_dir = _shared_run_dir(ctx, cfg, "online", run_dir, args.run_name)
+        init = str(ckpt) if ckpt is not None else cfg.init
+        policy = init_policy(init, cfg.policy_preset, cfg.finetune_encoder, cfg.image_size)
+        trainer = OnlineTrainer(cfg, policy, env_factory(cfg), ctx, run_dir, progress=not args.no_progress)
+        if ckpt is not None:
+            trainer.resume(ckpt)
+        elif args.resume and ctx.is_main:
+            logger.info("%s: no checkpoint yet, starting the run from iteration 0", run_dir)
+        last = trainer.run()
+        if ctx.is_main:
+            shown = {k: round(v, 4) for k, v in last.items() if k.split("/")[0] in ("train", "rollout")}
+            print(f"run {run_dir}: {trainer.iteration} iterations; " +
+                  ", ".join(f"{k}={v}" for k, v in sorted(shown.items())))
+    finally:
+        shutdown(ctx)
+    return 0
+
+
+def cmd_offline(args: argparse.Namespace) -> int:
+    """Pretrain a policy offline on a collected expert dataset."""
+    from navol.errors import ConfigError
+    from navol.train.config import OfflineConfig, offline_preset
+    from navol.train.dataset import ExpertDataset
+    from navol.train.distributed import init_distributed, shutdown
+    from navol.train.factory import init_policy
+    from navol.train.offline import OfflineTrainer
+
+    cfg, run_dir, ckpt = _resolve(args, "offline", OfflineConfig, offline_preset)
+    if not cfg.data:
+        raise ConfigError("OfflineConfig.data: give the dataset directory with --data DIR")
+    ctx = init_distributed(cfg.device)
+    try:
+        run_dir = _shared_run_dir(ctx, cfg, "offline", run_dir, args.run_name)
+        data = ExpertDataset(cfg.data)
+        init = str(ckpt) if ckpt is not None else cfg.init
+        image = int(data.manifest["camera"]["width"]) if cfg.init == "scratch" else 0
+        policy = init_policy(init, cfg.policy_preset, cfg.finetune_encoder, image)
+        trainer = OfflineTrainer(cfg, policy, data, ctx, run_dir, progress=not args.no_progress)
+        if ckpt is not None:
+            trainer.resume(ckpt)
+        last = trainer.run()
+        if ctx.is_main:
+            final = trainer.ckpt.latest() if trainer.ckpt else None
+            print(f"run {run_dir}: {trainer.step_count} steps on {len(data)} samples; checkpoint {final}; " +
+                  ", ".join(f"{k}={v:.4g}" for k, v in sorted(last.items())))
+    finally:
+        shutdown(ctx)
+    return 0
+
+
+def register(subparsers) -> None:
+    """Add ``navol train online`` and ``navol train offline``."""
+    from navol.train.config import OFFLINE_PRESETS, ONLINE_PRESETS, OfflineConfig, OnlineConfig
+
+    p = subparsers.add_parser("train", help="offline pretraining and online imitation (NavOL)",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="train_verb", metavar="SUBVERB")
+    on = sub.add_parser("online", help="NavOL online imitation: rollout + update iterations")
+    _add_common(on, sorted(ONLINE_PRESETS))
+    add_config_args(on, OnlineConfig)
+    on.set_defaults(func=cmd_online)
+    off = sub.add_parser("offline", help="NavDP-style offline pretraining on an expert dataset")
+    _add_common(off, sorted(OFFLINE_PRESETS))
+    add_config_args(off, OfflineConfig)
+    off.set_defaults(func=cmd_offline)
+    p.set_defaults(func=lambda a: (p.print_help(), 2)[1])

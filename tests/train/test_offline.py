@@ -1,0 +1,69 @@
+"""OfflineTrainer on a small synthetic dataset written in the collector's format (real cpu-small policy)."""
+
+import dataclasses
+
+import numpy as np
+import torch
+
+from navol.train.collect import collect_fields
+from navol.train.config import OfflineConfig
+from navol.train.dataset import ExpertDataset, ShardWriter
+from navol.train.factory import build_policy
+from navol.train.negatives import perturb_trajectories
+from navol.train.offline import DatasetBatcher, OfflineTrainer
+
+
+def _dataset(path, steps=6, n=4, size=32, k=24):
+    rng = np.random.default_rng(0)
+    w = ShardWriter(path, collect_fields(size, size, k, 2), shard_size=10)
+    for t in range(steps):
+        xs = np.cumsum(np.full((n, k), 0.2), axis=1)
+        expert = np.stack([xs, np.zeros_like(xs), np.zeros_like(xs)], -1).astype(np.float32)
+        w.add({"rgb": rng.integers(0, 255, (n, size, size, 3)).astype(np.uint8),
+               "depth": rng.uniform(0, 4, (n, size, size)).astype(np.float32),
+               "goal": rng.normal(size=(n, 2)), "expert": expert, "valid": np.array([1, 1, 1, t > 0], bool),
+               "safety": np.zeros(n), "neg_trajs": perturb_trajectories(expert, 2, 1.0, rng),
+               "neg_safety": -np.ones((n, 2)), "pose": np.zeros((n, 3)), "env": np.arange(n),
+               "episode": np.arange(n) + 10 * (t >= 3), "step": np.full(n, t % 3)})
+    w.close({"camera": {"width": size, "height": size}})
+    return ExpertDataset(path)
+
+
+def test_batcher_builds_memory_and_mixes_critic_targets(tmp_path):
+    data = _dataset(tmp_path / "d")
+    b = DatasetBatcher(data, memory_size=4)
+    idx = np.array([0, 13, 23])  # t=0 env 0; t=3 env 1 (new episode); t=5 env 3
+    mb = b(idx, np.random.default_rng(0))
+    assert mb.rgb_frames.shape == (3, 4, 32, 32, 3) and mb.rgb_frames.dtype == torch.uint8
+    assert mb.rgb_frames[0, :3].max() == 0 and torch.equal(mb.rgb_frames[0, 3], torch.from_numpy(data.arrays["rgb"][0]))
+    assert mb.rgb_frames[1, :3].max() == 0                        # episode restarted at t = 3
+    assert torch.equal(mb.rgb_frames[2, 1], torch.from_numpy(data.arrays["rgb"][15]))  # env 3 at t = 3
+    picks = [b(np.arange(24), np.random.default_rng(s)) for s in range(5)]
+    neg = torch.cat([p.safety for p in picks]) == -1
+    assert 0.3 < neg.float().mean() < 0.9                          # both expert and negative targets occur
+    for p in picks:  # a -1 target always comes with a non-expert trajectory
+        assert not torch.equal(p.critic_trajs[p.safety == -1], p.expert[p.safety == -1])
+
+
+def test_offline_trains_encoder_checkpoints_and_resumes(tmp_path):
+    data = _dataset(tmp_path / "d")
+    cfg = dataclasses.replace(OfflineConfig(), steps=3, batch_size=8, checkpoint_every=2, log_every=1,
+                              data=str(tmp_path / "d"))
+    torch.manual_seed(0)
+    policy = build_policy("cpu-small", finetune_encoder=True, image_size=32)
+    enc0 = {k: v.clone() for k, v in policy.rgbd_encoder.state_dict().items()}
+    (tmp_path / "run").mkdir()
+    tr = OfflineTrainer(cfg, policy, data, run_dir=tmp_path / "run", progress=False)
+    last = tr.run()
+    assert np.isfinite(last["train/loss"]) and tr.step_count == 3
+    assert any(not torch.equal(enc0[k], v) for k, v in policy.rgbd_encoder.state_dict().items())
+    assert [i for i, _ in tr.ckpt.list()] == [2, 3]
+    assert (tmp_path / "run" / "metrics.jsonl").read_text().count("\n") == 3
+    # resume from step 2 and run to 3: same weights as the uninterrupted run
+    policy2 = build_policy("cpu-small", finetune_encoder=True, image_size=32)
+    tr2 = OfflineTrainer(cfg, policy2, data, progress=False)
+    tr2.resume(tr.ckpt.list()[0][1])
+    assert tr2.step_count == 2
+    tr2.run()
+    for (k, a), b in zip(policy.state_dict().items(), policy2.state_dict().values()):
+        assert torch.equal(a, b), k
