@@ -211,3 +211,34 @@ def test_no_floor_after_import(tmp_path):
     with pytest.raises(SceneError, match="no floor") as ei:
         repair_scene(s, str(p))
     assert str(p) in str(ei.value)
+
+
+def test_unreadable_file(tmp_path, monkeypatch):
+    from navol.scenes import importers
+
+    p = _export(make_room(), tmp_path / "r.glb")
+
+    def deny(*a, **k):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(importers, "open", deny, raising=False)
+    _raises(p, "cannot be read.*Permission denied")
+
+
+def test_same_name_different_materials_stay_apart(tmp_path):
+    a = trimesh.creation.box((1, 1, 1))
+    b = trimesh.creation.box((1, 1, 1))
+    b.apply_translation([3, 0, 0])
+    for m, rgb in ((a, [255, 0, 0, 255]), (b, [0, 0, 255, 255])):
+        m.visual = trimesh.visual.TextureVisuals(material=trimesh.visual.material.PBRMaterial(
+            name="paint", baseColorFactor=rgb))
+    sc = trimesh.Scene()
+    sc.add_geometry(a, geom_name="a")
+    sc.add_geometry(b, geom_name="b")
+    p = tmp_path / "two.glb"
+    sc.export(str(p))
+    s = load_mesh_file(p)
+    assert sorted(m.name for m in s.materials) == ["paint", "paint#2"]
+    assert sorted(m.color for m in s.materials) == [(0, 0, 255), (255, 0, 0)]
+    for i, m in enumerate(s.materials):
+        assert (s.face_colors[s.face_material == i] == m.color).all()

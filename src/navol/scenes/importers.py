@@ -122,7 +122,8 @@ def axis_matrix(up: str) -> np.ndarray:
 
 def scene_from_parts(parts: Sequence[MeshPart], source: str, metadata: dict[str, Any] | None = None,
                      level_name: str = "0") -> Scene:
-    """Assemble parts into a one-level Scene (materials de-duplicated by name).
+    """Assemble parts into a one-level Scene (equal materials shared; a different one under a
+    name already taken is renamed ``name#2``, ``name#3``, ...).
 
     The level's floor_z is the lowest vertex z; :func:`navol.scenes.repair.repair_scene`
     detects the real floor. Raises :class:`SceneError` naming ``source`` for empty or
@@ -143,12 +144,19 @@ def scene_from_parts(parts: Sequence[MeshPart], source: str, metadata: dict[str,
         f = np.asarray(p.faces, np.int64)
         if f.min() < 0 or f.max() >= len(v):
             raise SceneError(source, f"face indices out of range in {p.material.name!r}")
-        if p.material.name not in index:
-            index[p.material.name] = len(mats)
-            mats.append(p.material)
+        mat = p.material
+        key = mat.name
+        if key in index and mats[index[key]] != mat:  # another source material under the same name
+            k = 2
+            while f"{mat.name}#{k}" in index and mats[index[f"{mat.name}#{k}"]] != mat:
+                k += 1
+            key = f"{mat.name}#{k}"
+        if key not in index:
+            index[key] = len(mats)
+            mats.append(mat if key == mat.name else dataclasses.replace(mat, name=key))
         verts.append(v)
         faces.append(f + nv)
-        fmat.append(np.full(len(f), index[p.material.name], np.int32))
+        fmat.append(np.full(len(f), index[key], np.int32))
         fcol.append(np.asarray(p.face_colors, np.uint8).reshape(len(f), 3))
         nv += len(v)
     v = np.concatenate(verts)
