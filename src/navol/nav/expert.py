@@ -52,6 +52,7 @@ class ExpertConfig:
     start_snap: float = 0.3  # poses off free space are moved onto it within this [m]
     los_step: float = 0.5  # line-of-sight sample spacing [cells]
     max_keypoints: int = 48  # keypoint budget per path
+    pull_margin: float = -1.0  # string-pulling clearance margin [m]; -1 = auto (0 geodesic, ramp for clearance)
     postprocess: PostprocessConfig = dc_field(default_factory=PostprocessConfig)
     goal_field: GoalFieldConfig = dc_field(default_factory=GoalFieldConfig)
     safety: SafetyConfig = dc_field(default_factory=SafetyConfig)
@@ -65,6 +66,8 @@ class ExpertConfig:
         "start_snap": "poses off free space are moved onto it within this [m]",
         "los_step": "line-of-sight sample spacing [cells]",
         "max_keypoints": "keypoint budget per path",
+        "pull_margin": "shortcuts keep the descent's clearance up to this beyond the radius [m]; "
+                       "-1 = auto: 0 for geodesic, goal_field.ramp for clearance",
     }
 
     def __post_init__(self) -> None:
@@ -76,6 +79,15 @@ class ExpertConfig:
         check_range(self, "start_snap", 0.0)
         check_range(self, "los_step", 0.05, 1.0)
         check_range(self, "max_keypoints", 2, 10000)
+        if self.pull_margin != -1.0:
+            check_range(self, "pull_margin", 0.0)
+
+    @property
+    def effective_pull_margin(self) -> float:
+        """The string-pulling margin actually used [m]."""
+        if self.pull_margin >= 0:
+            return self.pull_margin
+        return self.goal_field.ramp if self.cost == "clearance" else 0.0
 
 
 @dataclass
@@ -175,7 +187,7 @@ class Expert:
         need = num * cfg.spacing + cfg.lookahead_margin
         max_steps = int(math.ceil(1.1 * need / grids.res.min())) + 2
         desc = descend(grids, start, goal, max_steps)
-        raw = string_pull(grids, desc, cfg.max_keypoints, cfg.los_step)
+        raw = string_pull(grids, desc, cfg.max_keypoints, cfg.los_step, cfg.effective_pull_margin)
         raw = _prepend_pose(raw, poses[:, :2], start)
         xy, heading, ok_pts = process_paths(grids, raw, cfg.spacing, num, postprocess or cfg.postprocess)
         length = polyline_lengths(raw)

@@ -171,9 +171,11 @@ def descend(grids: GridBatch, start: np.ndarray, goal: np.ndarray, max_steps: in
     return Descent(out, count, reached)
 
 
-def visible(grids: GridBatch, a: np.ndarray, b: np.ndarray, step_cells: float = 0.5) -> np.ndarray:
+def visible(grids: GridBatch, a: np.ndarray, b: np.ndarray, step_cells: float = 0.5,
+            thresh: np.ndarray | None = None) -> np.ndarray:
     """(n, 2) world segment ends inside the grid -> (n,) bool: every sample (``step_cells``
-    apart, nearest cell) is free. Segments between in-grid points never leave the grid."""
+    apart, nearest cell) is free, i.e. has clearance > ``thresh`` (n,) [m] (default: the
+    agent radius). Segments between in-grid points never leave the grid."""
     ca = grids.to_grid(a)
     cb = grids.to_grid(b)
     d = cb - ca
@@ -185,14 +187,19 @@ def visible(grids: GridBatch, a: np.ndarray, b: np.ndarray, step_cells: float = 
     col = np.rint(ca[:, 0:1] + t * d[:, 0:1]).astype(np.int64)
     row = np.rint(ca[:, 1:2] + t * d[:, 1:2]).astype(np.int64)
     c = grids.clear_flat[grids.clear_off[:, None] + row * grids.width[:, None] + col]
-    return (c > grids.radius[:, None]).all(axis=1)
+    th = grids.radius if thresh is None else thresh
+    return (c > th[:, None]).all(axis=1)
 
 
-def string_pull(grids: GridBatch, path: Descent, max_keypoints: int = 64, step_cells: float = 0.5) -> Polylines:
+def string_pull(grids: GridBatch, path: Descent, max_keypoints: int = 64, step_cells: float = 0.5,
+                margin: float = 0.0) -> Polylines:
     """Keypoints of each descent path by greedy farthest line of sight.
 
     Returns :class:`Polylines` whose first point is the path's start and last its end.
     Segments between consecutive keypoints were checked free (samples ``step_cells`` apart).
+    ``margin`` [m] > 0 keeps shortcuts as far from obstacles as the descent path they replace
+    was (up to ``margin`` beyond the radius): for clearance-aware costs, whose descent keeps
+    away from obstacles on purpose; 0 gives the pure shortest path.
     """
     n, s, _ = path.points.shape
     pts = path.points
@@ -201,21 +208,32 @@ def string_pull(grids: GridBatch, path: Descent, max_keypoints: int = 64, step_c
     kp = [pts[:, 0]]
     kcount = np.ones(n, np.int64)
     rows_all = np.arange(n)
+    if margin > 0:
+        pi, pj, _ = grids.cell(pts)
+        cpath = grids.gather(grids.clear_flat, grids.clear_off, pi, pj).astype(np.float64)
+        tol = 0.25 * grids.res
     for _ in range(max_keypoints):
         act = np.nonzero(anchor < last)[0]
         if act.size == 0:
             break
+        sub = grids.take(act)
+        if margin > 0:  # per-target thresholds: radius + min(margin, least path clearance since anchor)
+            cp = np.where(np.arange(s)[None, :] >= anchor[act, None], cpath[act], np.inf)
+            run = np.minimum.accumulate(cp, axis=1) - sub.radius[:, None]
+            th_all = sub.radius[:, None] + np.maximum(np.minimum(margin, run) - tol[act, None], 0.0)
         a_pts = pts[act, anchor[act]]
         lo = anchor[act] + 1
         hi = last[act].copy()
-        vis_end = visible(grids.take(act), a_pts, pts[act, hi], step_cells)
+        th = th_all[np.arange(act.size), hi] if margin > 0 else None
+        vis_end = visible(sub, a_pts, pts[act, hi], step_cells, th)
         lo = np.where(vis_end, hi, lo)
         while True:
             open_ = np.nonzero(hi - lo > 1)[0]
             if open_.size == 0:
                 break
             mid = (lo[open_] + hi[open_]) // 2
-            v = visible(grids.take(act[open_]), a_pts[open_], pts[act[open_], mid], step_cells)
+            th = th_all[open_, mid] if margin > 0 else None
+            v = visible(sub.take(open_), a_pts[open_], pts[act[open_], mid], step_cells, th)
             lo[open_] = np.where(v, mid, lo[open_])
             hi[open_] = np.where(v, hi[open_], mid)
         new = anchor.copy()

@@ -29,7 +29,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import ndimage
 
 from navol.config import check_range
 from navol.errors import PlanningError, SceneError
@@ -127,6 +126,8 @@ class WalkableMap:
         self.agent_height = float(agent_height)
         self.walkable, self.clearance = self._walkable_and_clearance(agent_height)
         self.free = self.walkable & (self.clearance > self.agent_radius)
+        from scipy import ndimage
+
         labels, n = ndimage.label(self.free, structure=EIGHT_CONNECTED)
         self.islands = (labels - 1).astype(np.int32)
         self.num_islands = int(n)
@@ -172,6 +173,8 @@ class WalkableMap:
         hb = round(math.ceil(height / self.cfg.height_bin - 1e-9) * self.cfg.height_bin, 6)
         cache = self._layers.cache
         if hb not in cache:
+            from scipy import ndimage
+
             walk = self._layers.floor_ok & (self._layers.overhead >= hb)
             walk[0, :] = walk[-1, :] = walk[:, 0] = walk[:, -1] = False
             edt = ndimage.distance_transform_edt(walk)
