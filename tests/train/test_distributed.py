@@ -44,7 +44,16 @@ def _worker(rank, world, init_file, out_dir):
     env_ids = shard(list(range(N_TOTAL)), ctx)
     policy, m1, _ = _update(ctx, env_ids, seed_model=0)
     red = all_reduce_mean({"rank": float(rank)}, ctx)
+    # the real NavPolicy (diffusion noise, frozen encoder, unused goal encoders) with different data per rank
+    from navol.train.factory import build_policy
+    from tests.train.test_learner import _filled
+    torch.manual_seed(rank)
+    nav = build_policy("cpu-small")
+    Learner(nav, LearnerConfig(lr=1e-3), ctx).update(_filled(nav, seed=rank), batch_size=8, epochs=1,
+                                                     generator=torch.Generator().manual_seed(rank),
+                                                     noise_generator=torch.Generator().manual_seed(rank))
     torch.save({"params": {k: v.detach().clone() for k, v in policy.state_dict().items()},
+                "nav": {k: v.detach().clone() for k, v in nav.state_dict().items()},
                 "metrics": m1, "red": red}, os.path.join(out_dir, f"rank{rank}.pt"))
     shutdown(ctx)
 
@@ -60,6 +69,8 @@ def test_two_process_ddp_matches_one_process():
     for k, v in single.state_dict().items():
         assert torch.equal(r0["params"][k], r1["params"][k]), k
         torch.testing.assert_close(r0["params"][k], v, rtol=1e-5, atol=1e-6)
+    for k, v in r0["nav"].items():
+        assert torch.equal(v, r1["nav"][k]), k
     # parameters moved (the test would pass trivially otherwise)
     assert not torch.allclose(LinearPolicy(seed=0).actor.weight, single.actor.weight)
     assert r0["metrics"]["samples"] == m_single["samples"] == T * N_TOTAL

@@ -1,0 +1,96 @@
+"""The online loop's data flow on a kinematic env double (real cpu-small NavPolicy)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from navol.train.config import OnlineConfig, SceneSetConfig
+from navol.train.factory import build_policy
+from navol.train.online import OnlineTrainer
+from tests.train.fake_env import PointEnv, straight_label
+
+T, N = 4, 3
+
+
+def _trainer(tmp_path=None, envs=None, **kw):
+    cfg = dataclasses.replace(OnlineConfig(), num_envs=N, num_steps=T, epochs=1, batch_size=6, iterations=2,
+                              scenes=SceneSetConfig(num_scenes=1), checkpoint_every=1, **kw)
+    torch.manual_seed(0)
+    policy = build_policy("cpu-small", image_size=32)
+    envs = envs if envs is not None else []
+
+    def make_env(scenes, n):
+        envs.append(PointEnv(n, size=32, **({"invalid_every": 2} if kw.get("rho") == 0.0 else {})))
+        return envs[-1]
+    return OnlineTrainer(cfg, policy, make_env, run_dir=tmp_path, make_scenes=lambda specs: specs,
+                         progress=False), envs
+
+
+def _rollout(tr):
+    tr._build_env()
+    return tr.worker.collect(T)
+
+
+def test_labels_belong_to_the_observed_state_and_rho0_executes_the_expert():
+    tr, envs = _trainer(rho=0.0)
+    _rollout(tr)
+    env, st = envs[0], tr.storage
+    assert len(st) == T * N and st.full
+    # recompute every stored label from the pose the observation was taken at (pose_log[t])
+    goals = env.goal_log
+    for t in range(T):
+        lab = straight_label(env.pose_log[t], goals[t])
+        valid = st.valid[0, t].numpy()
+        np.testing.assert_allclose(st.expert[0, t].numpy()[valid], lab[valid], atol=1e-5)
+        assert not np.allclose(lab[valid], straight_label(env.pose_log[t + 1], goals[t + 1])[valid], atol=1e-3)
+        assert (~valid).sum() == 2 and (st.safety[0, t].numpy()[~valid] == 0).all()  # NaN safety masked
+        # rho = 0: every env with a valid label executed exactly its expert label
+        np.testing.assert_array_equal(st.by_expert[0, t].numpy(), valid)
+        np.testing.assert_allclose(env.executed[t][valid], st.expert[0, t].numpy()[valid], atol=1e-6)
+
+
+def test_rho1_executes_only_policy_steps():
+    tr, envs = _trainer(rho=1.0)
+    stats = _rollout(tr)
+    st, env = tr.storage, envs[0]
+    assert not st.by_expert[0].any() and stats.expert_steps == 0
+    for t in range(T):
+        assert not np.allclose(env.executed[t], st.expert[0, t].numpy(), atol=1e-3)
+
+
+def test_iteration_clears_buffer_checkpoints_and_resumes(tmp_path):
+    tr, _ = _trainer(tmp_path, rho=0.5)
+    scalars = tr.run_iteration()
+    assert len(tr.storage) == 0 and tr.iteration == 1
+    for k in ("train/loss", "train/actor", "train/critic", "rollout/expert_frac", "rollout/sps",
+              "train/samples_per_s", "time/rollout", "time/update"):
+        assert k in scalars, k
+    assert scalars["train/samples"] == T * N
+    ck = tr.ckpt.latest()
+    assert ck.name == "iter-000001" and (ck / "model.safetensors").is_file()
+    tr.run_iteration()
+    tr2, _ = _trainer(tmp_path, rho=0.5)
+    tr2.resume(ck)
+    assert tr2.iteration == 1
+    assert torch.equal(tr2.rngs.order.get_state(), _state_after_iter1(tmp_path, ck))
+    for a, b in zip(tr2.learner.optimizer.state_dict()["state"].values(),
+                    dict(_opt_after(ck))["state"].values()):
+        assert torch.equal(a["exp_avg"], b["exp_avg"])
+    tr2.run()
+    assert tr2.iteration == 2 and tr2.ckpt.latest().name == "iter-000002"
+
+
+def _state_after_iter1(tmp_path, ck):
+    from navol.policy import load_checkpoint
+    from navol.train.checkpoint import restore_generators
+    _, ts = load_checkpoint(ck)
+    g = torch.Generator()
+    restore_generators({"order": g}, ts.extra["ranks"]["0"]["torch"])
+    return g.get_state()
+
+
+def _opt_after(ck):
+    from navol.policy import load_checkpoint
+    return load_checkpoint(ck)[1].optimizer
