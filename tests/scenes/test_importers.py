@@ -242,3 +242,14 @@ def test_same_name_different_materials_stay_apart(tmp_path):
     assert sorted(m.color for m in s.materials) == [(0, 0, 255), (255, 0, 0)]
     for i, m in enumerate(s.materials):
         assert (s.face_colors[s.face_material == i] == m.color).all()
+
+
+def test_gltf_with_external_buffer(tmp_path):
+    room = make_room()
+    v = room.vertices.astype(np.float64) @ Z_TO_Y.T
+    files = trimesh.Trimesh(v, room.faces, process=False).export(file_type="gltf")
+    for name, data in files.items():
+        (tmp_path / name).write_bytes(data)
+    s = load_scene_any(tmp_path / "model.gltf")
+    assert s.metadata["up"] == "y"
+    np.testing.assert_allclose(s.bounds, room.bounds, atol=1e-5)

@@ -337,15 +337,20 @@ def _levels(scene: Scene, v: np.ndarray, f: np.ndarray, flevel: np.ndarray, cfg:
     levels = []
     for i, lv in enumerate(scene.levels):
         sel = flevel == i
-        fz = (floors[i] if floors[i] is not None else lv.floor_z) + shift
+        fz = _um(floors[i] + shift, "round") if floors[i] is not None else lv.floor_z + shift
         if sel.any():
             pts = v[np.unique(f[sel])]
             lo, hi = pts.min(0), pts.max(0)
-            levels.append(Level(lv.name, fz, min(float(lo[2]) + shift, fz), max(float(hi[2]) + shift, fz),
-                                (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))))
+            levels.append(Level(lv.name, fz, min(_um(lo[2] + shift, "floor"), fz), max(_um(hi[2] + shift, "ceil"), fz),
+                                (_um(lo[0], "floor"), _um(lo[1], "floor"), _um(hi[0], "ceil"), _um(hi[1], "ceil"))))
         else:
             levels.append(Level(lv.name, fz, min(lv.z_min + shift, fz), max(lv.z_max + shift, fz), lv.bounds))
     return levels, shift
+
+
+def _um(x: float, how: str) -> float:
+    """``x`` [m] on a micrometre grid (floor / ceil keep level extents containing their vertices)."""
+    return float(getattr(np, how)(float(x) * 1e6) / 1e6) + 0.0
 
 
 def repair_scene(scene: Scene, source: str = "<scene>",
