@@ -112,3 +112,17 @@ def test_extra_scene_commands_hook(monkeypatch, capsys):
     monkeypatch.setattr(scenes_cli, "EXTRA_SCENE_COMMANDS", ("navol.cli.no_such_module", mod.__name__))
     assert main(["scenes", "hello"]) == 0
     assert "hello from extra" in capsys.readouterr().out
+
+
+def test_import_3dfront_with_prefixed_options(tmp_path):
+    from tests.scenes.test_front3d import _future_folder, _write, house_dict
+
+    p = _write(tmp_path, house_dict())
+    root = _future_folder(tmp_path / "future")
+    out = tmp_path / "house.npz"
+    rc = main(["scenes", "import", str(p), "--out", str(out), "--front3d.include-ceiling", "false",
+               "--front3d.future-dir", str(root), "--repair.min-floor-area", "2.0"])
+    assert rc == 0
+    s = Scene.load(out)
+    assert "Ceiling" not in [m.name for m in s.materials]
+    assert s.metadata["furniture"]["models"] == 1 and s.metadata["repair"]["floor_z"] == [0.0]
