@@ -10,7 +10,8 @@ from scipy import ndimage
 
 from navol.config import from_dict
 from navol.errors import ConfigError
-from navol.scenes.procedural import GENERATOR_VERSION, STYLES, ProceduralConfig, generate_scene
+from navol.errors import SceneError
+from navol.scenes.procedural import GENERATOR_VERSION, STYLES, ProceduralConfig, generate_from_spec, generate_scene
 from navol.scenes.raycaster import RayCaster
 from navol.scenes.scene import PATTERNS
 
@@ -61,6 +62,12 @@ def test_metadata_regenerates_the_scene():
     again = generate_scene(from_dict(ProceduralConfig, md["spec"]))
     assert again.content_hash() == sc.content_hash()
     assert {"rooms", "doors", "objects", "wall_height", "wall_thickness", "footprint"} <= set(md)
+    assert generate_from_spec(md["spec"]).content_hash() == sc.content_hash()
+    assert generate_from_spec(md).content_hash() == sc.content_hash()
+    with pytest.raises(SceneError, match="generator version"):
+        generate_from_spec({**md, "generator_version": GENERATOR_VERSION + 1})
+    with pytest.raises(ConfigError, match="unknown fields"):
+        generate_from_spec({**md["spec"], "colour": 3})
 
 
 @pytest.mark.parametrize("style", STYLES)

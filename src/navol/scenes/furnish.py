@@ -78,7 +78,8 @@ class RoomPlanner:
         self.zones, self.targets = [], []
         for d in doors:
             self._add_door(d)
-        self.base_free = self._reachable(self.grid)[1]
+        self.ok = self._clear_mask(self.grid)
+        self.base_free = self._reachable(self.ok)[1]
 
     def _cells(self, r):
         x0, y0 = self.interior[0], self.interior[1]
@@ -116,12 +117,28 @@ class RoomPlanner:
         ti, tj = self._cells((target[0], target[1], target[0], target[1]))
         self.targets.append((min(ti.start, self.nx - 1), min(tj.start, self.ny - 1)))
 
-    def _reachable(self, grid: np.ndarray) -> tuple[bool, int]:
-        """(all door targets connected and the main region holds >= min_reach of free cells, its size)."""
-        dist = ndimage.distance_transform_edt(~grid) * self.res
-        ok = dist >= self.radius + self.res / 2
+    def _clear_mask(self, grid: np.ndarray) -> np.ndarray:
+        """Cells whose centre is at least radius (+ half a cell) from every blocked cell centre."""
+        ok = ndimage.distance_transform_edt(~grid) * self.res >= self.radius + self.res / 2
         ok[:self.pad - 1, :] = ok[-self.pad + 1:, :] = False
         ok[:, :self.pad - 1] = ok[:, -self.pad + 1:] = False
+        return ok
+
+    def _with_block(self, ok: np.ndarray, cells: tuple[slice, slice]) -> np.ndarray:
+        """``ok`` after blocking ``cells``: only a window around them can change (exact EDT semantics)."""
+        (si, sj), m = cells, int(math.ceil((self.radius + self.res / 2) / self.res))
+        i0, i1, j0, j1 = max(si.start - m, 0), min(si.stop + m, self.nx), max(sj.start - m, 0), min(sj.stop + m, self.ny)
+        ii = np.arange(i0, i1)[:, None]
+        jj = np.arange(j0, j1)[None, :]
+        dx = np.maximum(np.maximum(si.start - ii, ii - (si.stop - 1)), 0)
+        dy = np.maximum(np.maximum(sj.start - jj, jj - (sj.stop - 1)), 0)
+        far = np.sqrt(dx * dx + dy * dy) * self.res >= self.radius + self.res / 2
+        out = ok.copy()
+        out[i0:i1, j0:j1] &= far
+        return out
+
+    def _reachable(self, ok: np.ndarray) -> tuple[bool, int]:
+        """(all door targets connected and the main region holds >= min_reach of clear cells, its size)."""
         lab, n = ndimage.label(ok)
         if n == 0:
             return False, 0
@@ -143,12 +160,13 @@ class RoomPlanner:
             return False
         if any(_overlap(r, z) for z in self.zones) or any(_overlap(r, q.rect, margin) for q in self.placed):
             return False
-        grid = self.grid.copy()
-        grid[self._cells(r)] = True
-        ok, size = self._reachable(grid)
+        cells = self._cells(r)
+        clear = self._with_block(self.ok, cells)
+        ok, size = self._reachable(clear)
         if not ok or size < 0.35 * self.base_free:
             return False
-        self.grid, self.covered = grid, self.covered + item.w * item.d
+        self.grid[cells] = True
+        self.ok, self.covered = clear, self.covered + item.w * item.d
         self.placed.append(p)
         return True
 

@@ -395,10 +395,14 @@ def make_layout(par: LayoutParams, rng: np.random.Generator, max_tries: int = 80
     """Sample a connected floor plan for ``par.style`` (deterministic given ``rng``'s state)."""
     from navol.errors import SceneError
 
-    p = _STYLE[par.style]
-    for _ in range(max_tries):
+    base = _STYLE[par.style]
+    for attempt in range(max_tries):
+        p = base
         L = _snap(rng.uniform(*p["long"]) * par.size * CM)
         S = _snap(rng.uniform(*p["short"]) * par.size * CM)
+        if attempt >= max_tries // 3:  # small footprints (size < 1): relax the smallest room side
+            ms = max(2.2, min(base["min_side"], S / CM / 2.6))
+            p = dict(base, min_side=ms, side_min=min(base["side_min"], max(2.4, ms)))
         t = 2 * int(round(rng.uniform(*par.wall_thickness) * CM / 2))
         wall_h = _snap(rng.uniform(*par.wall_height) * CM, 1)
         n = int(np.clip(round(L * S / 1e4 / rng.uniform(*p["area_per_room"])), par.min_rooms, par.max_rooms))

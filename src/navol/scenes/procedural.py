@@ -29,18 +29,19 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import Any, Mapping
 
 import numpy as np
 
-from navol.config import check, check_choice, check_range, to_dict
-from navol.errors import ConfigError
+from navol.config import check, check_choice, check_range, from_dict, to_dict
+from navol.errors import ConfigError, SceneError
 from navol.scenes.appearance import sample_material
 from navol.scenes.builder import MeshBuilder
 from navol.scenes.furnish import Placed, RoomPlanner, furnish_room
 from navol.scenes.layout import Layout, LayoutParams, make_layout
 from navol.scenes.scene import Level, Material, Scene
 
-__all__ = ["STYLES", "GENERATOR_VERSION", "ProceduralConfig", "generate_scene", "layout_for"]
+__all__ = ["STYLES", "GENERATOR_VERSION", "ProceduralConfig", "generate_scene", "generate_from_spec", "layout_for"]
 
 logger = logging.getLogger(__name__)
 
@@ -71,7 +72,7 @@ class ProceduralConfig:
     __field_docs__ = {
         "style": f"scene style, one of {STYLES}",
         "seed": "random seed (>= 0); same seed + generator version -> same scene",
-        "size": "footprint scale factor on the style's sampled side lengths (1.0 -> 8-25 m scenes)",
+        "size": "footprint scale factor (0.5-3) on the style's sampled side lengths (1.0 -> 8-25 m scenes)",
         "clutter": "furniture/clutter density: 0 = bare rooms, 1 = default, > 1 denser",
         "ceiling": "add ceiling slabs over every room",
         "min_rooms": "fewest rooms in the plan",
@@ -91,7 +92,7 @@ class ProceduralConfig:
         check(isinstance(self.seed, (int, np.integer)) and not isinstance(self.seed, bool), name, "seed",
               f"must be an integer, got {self.seed!r}")
         check_range(self, "seed", 0)
-        check_range(self, "size", 0.3, 3.0)
+        check_range(self, "size", 0.5, 3.0)
         check_range(self, "clutter", 0.0, 5.0)
         check_range(self, "min_rooms", 1, 30)
         check_range(self, "max_rooms", self.min_rooms, 30)
@@ -247,3 +248,15 @@ def generate_scene(cfg: ProceduralConfig | None = None) -> Scene:
     logger.debug("generated %s seed %d: %d rooms, %d doors, %d objects, %d triangles", cfg.style, cfg.seed,
                  len(lay.rooms), len(lay.doors), len(placed), scene.num_triangles)
     return scene
+
+
+def generate_from_spec(spec: Mapping[str, Any]) -> Scene:
+    """Regenerate a scene from ``scene.metadata["spec"]`` (a ProceduralConfig dict) or from the whole
+    procedural metadata dict (then its ``generator_version`` must equal :data:`GENERATOR_VERSION`)."""
+    if "spec" in spec:
+        version = spec.get("generator_version", GENERATOR_VERSION)
+        if version != GENERATOR_VERSION:
+            raise SceneError("procedural spec", f"made by generator version {version}, this is version "
+                             f"{GENERATOR_VERSION}: the scene cannot be reproduced exactly")
+        spec = spec["spec"]
+    return generate_scene(from_dict(ProceduralConfig, dict(spec)))
