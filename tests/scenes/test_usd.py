@@ -118,3 +118,39 @@ def test_missing_usd_core_is_a_clear_error(tmp_path, monkeypatch):
     monkeypatch.setattr(usd_mod, "_pxr", lambda: None)
     with pytest.raises(SceneError, match=r"usd-core.*navol\[usd\]"):
         load_scene_any(p)
+
+
+def test_instances_and_time_sampled_points(tmp_path):
+    p = tmp_path / "inst.usda"
+    stage = Usd.Stage.CreateNew(str(p))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    proto = UsdGeom.Xform.Define(stage, "/Protos/Tile")
+    stage.GetPrimAtPath("/Protos").SetSpecifier(Sdf.SpecifierClass)
+    m = UsdGeom.Mesh.Define(stage, "/Protos/Tile/Quad")
+    m.GetPointsAttr().Set([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)], Usd.TimeCode(1.0))  # time samples only
+    m.CreateFaceVertexCountsAttr([4])
+    m.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    for i in range(3):
+        x = UsdGeom.Xform.Define(stage, f"/World/T{i}")
+        x.AddTranslateOp().Set(Gf.Vec3d(2.0 * i, 0, 0))
+        x.GetPrim().GetReferences().AddInternalReference(proto.GetPath())
+        x.GetPrim().SetInstanceable(True)
+    stage.GetRootLayer().Save()
+    s = load_scene_any(p)
+    assert s.num_triangles == 6
+    np.testing.assert_allclose(s.bounds, [[0, 0, 0], [5, 1, 0]], atol=1e-6)
+
+
+def test_unauthored_meters_per_unit_is_centimetres(tmp_path):
+    p = tmp_path / "plain.usda"
+    stage = Usd.Stage.CreateNew(str(p))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+    m = UsdGeom.Mesh.Define(stage, "/Quad")
+    m.CreatePointsAttr([(0, 0, 0), (500, 0, 0), (500, 500, 0), (0, 500, 0)])
+    m.CreateFaceVertexCountsAttr([4])
+    m.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    stage.GetRootLayer().Save()
+    s = load_scene_any(p)  # USD's fallback unit is the centimetre
+    assert s.metadata["meters_per_unit"] == pytest.approx(0.01)
+    np.testing.assert_allclose(s.bounds[1], [5, 5, 0], atol=1e-6)

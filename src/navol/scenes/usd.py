@@ -7,7 +7,8 @@ prims skipped) becomes triangles in NavOL's z-up metre world frame:
   transform (USD uses row vectors: ``p_world = [p, 1] @ M``);
 * the stage's ``upAxis`` (``Y`` or ``Z``; ``ImportConfig.up`` overrides it) is
   rotated to z-up and ``metersPerUnit`` scales to metres (times
-  ``ImportConfig.scale`` if given);
+  ``ImportConfig.scale`` if given); an unauthored ``metersPerUnit`` is USD's
+  fallback, 0.01 (centimetres), and an unauthored ``upAxis`` is y;
 * polygons are fan-triangulated; ``orientation = "leftHanded"`` and mirroring
   transforms flip the winding so normals stay outward;
 * ``primvars:displayColor`` (constant, uniform, vertex or faceVarying; linear
@@ -16,8 +17,8 @@ prims skipped) becomes triangles in NavOL's z-up metre world frame:
 * one :class:`Material` per bound USD material (by prim name), ``"default"`` otherwise.
 
 Not read: GeomSubsets (per-face material bindings), hole indices, subdivision,
-non-mesh gprims (Cube, Sphere, ...: counted and logged), time samples other than
-the default time.
+non-mesh gprims (Cube, Sphere, ...: counted and logged). Animated attributes are
+read at the default time, else at their earliest time sample.
 """
 
 from __future__ import annotations
@@ -118,13 +119,18 @@ def _bound_material(prim, UsdShade) -> tuple[str | None, np.ndarray | None]:
     return mat.GetPrim().GetName(), color
 
 
+def _value(attr, Usd):
+    """An attribute's default value, else its earliest time sample (None if neither)."""
+    v = attr.Get()
+    return attr.Get(Usd.TimeCode.EarliestTime()) if v is None else v
+
+
 def _mesh_part(prim, frame: np.ndarray, cfg: ImportConfig, mods: tuple, source: str) -> MeshPart | None:
     """One USD mesh prim -> a MeshPart in world z-up metres (None if it has no triangles)."""
     Usd, UsdGeom, UsdShade = mods
     mesh = UsdGeom.Mesh(prim)
-    pts = mesh.GetPointsAttr().Get()
-    counts = mesh.GetFaceVertexCountsAttr().Get()
-    idx = mesh.GetFaceVertexIndicesAttr().Get()
+    pts, counts, idx = (_value(a, Usd) for a in (mesh.GetPointsAttr(), mesh.GetFaceVertexCountsAttr(),
+                                                  mesh.GetFaceVertexIndicesAttr()))
     if pts is None or counts is None or idx is None or len(pts) == 0 or len(counts) == 0:
         return None
     pts = np.asarray(pts, np.float64).reshape(-1, 3)
