@@ -140,6 +140,9 @@ def test_furniture_from_future_models(tmp_path):
     assert skip.metadata["furniture"] == {"models": 1, "boxes": 0, "skipped": 1}
     with pytest.raises(SceneError, match="jid-chair"):
         load_front3d(p, Front3DConfig(future_dir=str(root), missing_model="raise"))
+    with pytest.raises(SceneError, match="does not exist") as ei:
+        load_front3d(p, Front3DConfig(future_dir=str(tmp_path / "nowhere")))
+    assert "nowhere" in str(ei.value)
 
 
 def test_bad_3dfront_files(tmp_path):

@@ -78,6 +78,10 @@ class Front3DConfig:
         check_choice(self, "missing_model", ("box", "skip", "raise"))
         check(len(self.default_box) == 3 and all(float(x) > 0 for x in self.default_box),
               "Front3DConfig", "default_box", f"must be 3 positive extents [m], got {self.default_box!r}")
+        for name in ("furniture_color", "architecture_color"):
+            c = getattr(self, name)
+            check(len(c) == 3 and all(0 <= int(x) <= 255 for x in c), "Front3DConfig", name,
+                  f"must be 3 ints in 0..255, got {c!r}")
 
 
 def quaternion_matrix(q) -> np.ndarray:
@@ -261,6 +265,8 @@ def load_front3d(path: str | os.PathLike, cfg: Front3DConfig | None = None,
     cfg = cfg or Front3DConfig()
     icfg = import_cfg or ImportConfig()
     p = check_file(path)
+    if cfg.future_dir is not None and not Path(cfg.future_dir).is_dir():
+        raise SceneError(str(cfg.future_dir), "3D-FUTURE model folder (Front3DConfig.future_dir) does not exist")
     data = _read_json(p)
     parts = _architecture(data, p, cfg)
     furn, counts = _furniture(data, p, cfg)
