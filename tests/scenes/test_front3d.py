@@ -161,6 +161,10 @@ def test_bad_3dfront_files(tmp_path):
     data["mesh"][1]["xyz"] = [0.0, 1.0]
     with pytest.raises(SceneError, match="mesh-wall"):
         load_scene_any(_write(tmp_path, data, "badxyz.json"))
+    data = house_dict()
+    data["mesh"][0]["xyz"][4] = float("nan")
+    with pytest.raises(SceneError, match="NaN"):
+        load_scene_any(_write(tmp_path, data, "nan.json"))
     empty = {"mesh": [], "furniture": [], "scene": {"room": []}}
     with pytest.raises(SceneError, match="no architecture"):
         load_scene_any(_write(tmp_path, empty, "empty.json"))
