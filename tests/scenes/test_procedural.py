@@ -18,9 +18,9 @@ from navol.scenes.scene import PATTERNS
 # Content hashes of seed 0 per style. A generator change that alters the output must bump
 # GENERATOR_VERSION and update these (that is the point of the test).
 HASHES = {
-    "home": "8c184e36def6c7b866accef99ec0e68b34c43729bb2d13a1992c60c5d75d510f",
-    "office": "66beb6d92a8b2972434271d393e0aed5b0bc64a016e8fcddf4adc371ea09e64f",
-    "cluttered": "5dd28c599f2b61deb4f37145bd4c39875da0d00fec55f2bd3bed2c6ca63e75ee",
+    "home": "8140fce7124ab64590d62a91968bae6ec0c3ade35dc0041991e9ea174825ab36",
+    "office": "ce8ce532cd80b5bbabcd82b7be80d0ba2584fd67ca9d40186d0a667d699cb1a1",
+    "cluttered": "41670e961304433b43c3319053d36cde6ac2084f32bbcd72a7cb3dc22e72a96d",
 }
 SEEDS = (0, 1, 2)
 
@@ -47,7 +47,7 @@ def occupancy(sc, res: float = 0.05, height: float = 1.0):
 
 
 def test_same_config_same_hash_and_pinned_hashes():
-    assert GENERATOR_VERSION == 1
+    assert GENERATOR_VERSION == 2
     for style in STYLES:
         a = scene(style, 0)
         b = generate_scene(ProceduralConfig(style=style, seed=0))

@@ -206,9 +206,9 @@ class RoomPlanner:
         return False
 
     def grid_rows(self, item: Item, count: int, gap: float, border: float) -> int:
-        """Place up to ``count`` copies on a regular grid (rows along the long side). Returns placed."""
+        """Place up to ``count`` copies on a regular grid (rows across the short side). Returns placed."""
         x0, y0, x1, y1 = self.interior
-        k = 0 if (x1 - x0) >= (y1 - y0) else 1
+        k = 0 if (x1 - x0) <= (y1 - y0) else 1  # the item's width runs along the short side
         w, d = (item.w, item.d) if k == 0 else (item.d, item.w)
         nx = max(1, int((x1 - x0 - 2 * border + gap) // (w + gap)))
         ny = max(1, int((y1 - y0 - 2 * border + gap) // (d + gap)))
@@ -282,7 +282,7 @@ def _build(name: str, planner: RoomPlanner, wall_height: float) -> Item:
         lw, sw = max(x1 - x0, y1 - y0), min(x1 - x0, y1 - y0)
         return meeting_set(rng, lw, sw)
     if name == "desk_row":
-        return desk_row(rng, length=max(x1 - x0, y1 - y0))
+        return desk_row(rng, length=min(x1 - x0, y1 - y0))
     if name == "pillar":
         return pillar(rng, wall_height)
     return CATALOGUE[name](rng)

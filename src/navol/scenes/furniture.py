@@ -332,7 +332,7 @@ def desk_row(rng: np.random.Generator, n: int | None = None, length: float | Non
     parts: list[Part] = []
     dk = desk(rng)
     if n is None:
-        n = int(np.clip((length - 1.6) // dk.w, 1, 4)) if length is not None else 2
+        n = int(np.clip((length - 1.4) // dk.w, 1, 4)) if length is not None else 2
     for i in range(n):
         x = -n * dk.w / 2 + (i + 0.5) * dk.w
         parts += _shift(dk.parts, x, -dk.d / 2, 2) + _shift(dk.parts, x, dk.d / 2, 0)

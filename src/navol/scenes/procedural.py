@@ -47,7 +47,7 @@ logger = logging.getLogger(__name__)
 
 STYLES = ("home", "office", "cluttered")
 #: Bump whenever a change alters generated scenes (the tests pin content hashes).
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -234,9 +234,7 @@ def generate_scene(cfg: ProceduralConfig | None = None) -> Scene:
     lay = layout_for(cfg)
     mats = _materials(cfg.style, np.random.default_rng([cfg.seed, 2]))
     placed = _furnish(lay, cfg, np.random.default_rng([cfg.seed, 3]))
-    b = MeshBuilder()
-    for m in mats.values():
-        b.material(m)
+    b = MeshBuilder()  # materials are registered on first use, so the scene lists only used ones
     _add_architecture(b, lay, cfg, mats, np.random.default_rng([cfg.seed, 4]))
     _add_items(b, placed, mats, np.random.default_rng([cfg.seed, 5]))
     t = lay.wall_thickness
