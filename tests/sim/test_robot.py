@@ -59,7 +59,9 @@ def test_long_random_drives_never_end_inside_an_obstacle(wmap, mode):
     for _ in range(300):
         res = r.step(np.stack([rng.uniform(0.2, 0.5, n), rng.uniform(-0.5, 0.5, n)], 1))
         collisions += res.collided.sum()
-        assert np.all(wmap.clearance_at(r.poses[:, :2]) >= wmap.agent_radius - 1e-6)
+        # the collider's tolerance is half a cell (MapCollider doc); the geometry itself is
+        # never closer than the radius minus one cell (grid discretisation + tolerance)
+        assert np.all(wmap.clearance_at(r.poses[:, :2]) >= wmap.agent_radius - 0.5 * wmap.resolution - 1e-6)
         assert np.all(box_distance(r.poses[:, :2]) >= wmap.agent_radius - wmap.resolution)
     assert collisions > 0   # the drives did push into obstacles
 
@@ -74,8 +76,18 @@ def test_slide_keeps_moving_along_a_wall_and_stop_does_not(wmap):
         for _ in range(10):
             hit |= bool(rob.step(np.array([[0.5, 0.0]])).collided[0])
         assert hit
-        assert wmap.clearance_at(rob.poses[:, :2])[0] >= 0.2 - 1e-6
-    assert rs.poses[0, 0] - 1.0 > 0.3 and rt.poses[0, 0] - 1.0 < 0.1
+        assert wmap.clearance_at(rob.poses[:, :2])[0] >= 0.2 - 0.5 * wmap.resolution - 1e-6
+    assert rs.poses[0, 0] - 1.0 > 0.5 and rt.poses[0, 0] - 1.0 < 0.25
+
+
+def test_packed_collider_matches_the_maps(wmap):
+    other = wmap.with_agent(0.3, 0.5)
+    col = MapCollider([wmap, other, wmap], tolerance=0.0)
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(-0.5, 6.5, (300, 2))
+    ids = rng.integers(0, 3, 300)
+    want = np.where(ids == 1, other.clearance_at(xy) - 0.3, wmap.clearance_at(xy) - 0.2)
+    np.testing.assert_allclose(col.clearance(xy, ids), want, atol=1e-6)
 
 
 def test_wheel_kinematics_round_trip():

@@ -58,6 +58,7 @@ class MPCConfig:
     iterations: int = 12
     probe_iterations: int = 2
     warm_start: bool = True
+    tolerance: float = 1e-5
 
     __field_docs__ = {
         "horizon": "MPC steps T",
@@ -75,6 +76,7 @@ class MPCConfig:
         "iterations": "Gauss-Newton iterations per solve",
         "probe_iterations": "iterations run from every start before the best start is refined",
         "warm_start": "start from the previous solution shifted by one step",
+        "tolerance": "stop iterating when no control changes by more than this [m/s, rad/s]",
     }
 
     def __post_init__(self) -> None:
@@ -90,6 +92,7 @@ class MPCConfig:
         check_range(self, "apply_index", 0, self.horizon - 1)
         check_range(self, "iterations", 1, 200)
         check_range(self, "probe_iterations", 0, 200)
+        check_range(self, "tolerance", 0.0)
 
 
 def _plan_arclength(plan_xy: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -217,7 +220,7 @@ class MPCTracker:
             h = hess * (free[:, :, None] & free[:, None, :]) + eye * active[:, :, None]
             step = -np.linalg.solve(h, (grad * free)[..., None])[..., 0]
             u_new, cost = self._line_search(u, step, ref, cost)
-            converged = np.abs(u_new - u).max() < 1e-7
+            converged = np.abs(u_new - u).max() < cfg.tolerance
             u = u_new
             if converged:
                 break

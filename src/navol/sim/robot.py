@@ -7,7 +7,8 @@ limits. A control step (``control_dt``, 0.15 s as the anchors) is integrated in
 map (``Collider``): a move that would bring the base centre closer than the agent
 radius to an obstacle never happens; with ``collision="stop"`` the base stays put
 (it may still turn in place), with ``"slide"`` the part of the move that goes
-into the obstacle (along the clearance gradient) is removed and the rest is tried.
+into the obstacle (along the clearance gradient) is removed and the rest is tried
+(then the same with a small step away from the obstacle).
 Either way the step counts as a collision.
 
 Poses are world ``(x, y, yaw)`` [m, rad], yaw wrapped to (-pi, pi]; velocities
@@ -98,25 +99,66 @@ class MapCollider:
     """Collision margins from per-env walkable maps (:class:`navol.nav.WalkableMap`).
 
     wmaps: one map per env (the map of the env's level for its agent radius/height;
-    envs may share map objects). margin = bilinear clearance - the map's agent radius.
+    envs may share map objects). margin = bilinear clearance - the map's agent radius +
+    ``tolerance`` [m]. The planner's free space is a set of cells (clearance > radius at
+    the cell centre, 8-connected), and bilinear clearance between two free cells can dip
+    below the radius; the tolerance (default half a cell) keeps paths through one-cell-wide
+    free passages drivable. The disc may then overlap the inflated map by at most that much.
+
+    All envs' clearance grids are packed into one flat array so a query of any set of
+    envs is a single vectorised bilinear lookup (outside a map: clearance 0).
     """
 
-    def __init__(self, wmaps: Sequence):
+    def __init__(self, wmaps: Sequence, tolerance: float | None = None):
         self.wmaps = list(wmaps)
+        self.tolerance = tolerance
+        self._packed = None
 
     def set(self, env_id: int, wmap) -> None:
         """Replace env ``env_id``'s map (new episode)."""
         self.wmaps[int(env_id)] = wmap
+        self._packed = None
+
+    def _pack(self):
+        if self._packed is None:
+            n = len(self.wmaps)
+            uniq: dict[int, int] = {}
+            grids, slot = [], np.empty(n, np.int64)
+            for e, wm in enumerate(self.wmaps):
+                if wm is None:
+                    raise InputError(f"MapCollider: env {e} has no map")
+                k = uniq.setdefault(id(wm), len(uniq))
+                if k == len(grids):
+                    grids.append(wm)
+                slot[e] = k
+            sizes = np.array([g.clearance.size for g in grids])
+            off = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+            flat = np.concatenate([g.clearance.ravel() for g in grids]).astype(np.float64)
+            h = np.array([g.clearance.shape[0] for g in grids])[slot]
+            w = np.array([g.clearance.shape[1] for g in grids])[slot]
+            org = np.stack([g.origin for g in grids])[slot]
+            res = np.array([g.resolution for g in grids])[slot]
+            tol = 0.5 * res if self.tolerance is None else np.full(n, self.tolerance)
+            shift = np.array([g.agent_radius for g in grids])[slot] - tol
+            self._packed = (flat, off[slot], h, w, org, res, shift)
+        return self._packed
 
     def clearance(self, xy: np.ndarray, env_ids: np.ndarray) -> np.ndarray:
-        out = np.empty(len(env_ids), np.float64)
-        groups: dict[int, list[int]] = {}
-        for k, e in enumerate(env_ids):
-            groups.setdefault(id(self.wmaps[e]), []).append(k)
-        for ks in groups.values():
-            wm = self.wmaps[env_ids[ks[0]]]
-            out[ks] = wm.clearance_at(xy[ks]) - wm.agent_radius
-        return out
+        flat, off, h, w, org, res, shift = self._pack()
+        e = np.asarray(env_ids, np.int64)
+        he, we = h[e], w[e]
+        c = (xy[:, 0] - org[e, 0]) / res[e]
+        r = (xy[:, 1] - org[e, 1]) / res[e]
+        inside = (c >= 0) & (c <= we - 1) & (r >= 0) & (r <= he - 1)   # same rule as WalkableMap
+        c = np.clip(c, 0, we - 1.000001)
+        r = np.clip(r, 0, he - 1.000001)
+        c0, r0 = np.floor(c).astype(np.int64), np.floor(r).astype(np.int64)
+        fc, fr = c - c0, r - r0
+        i00 = off[e] + r0 * we + c0
+        total = ((flat[i00] * (1 - fc) + flat[i00 + 1] * fc) * (1 - fr)
+                 + (flat[i00 + we] * (1 - fc) + flat[i00 + we + 1] * fc) * fr)
+        total = np.where(inside, total, 0.0)
+        return total - shift[e]
 
 
 @dataclass
@@ -218,9 +260,18 @@ class DiffDriveRobot:
             m = move[bad]
             into = np.minimum(np.einsum("ij,ij->i", m, g), 0.0)
             slide = m - into[:, None] * g
-            cand = xy[bad] + slide
-            ok2 = self.collider.clearance(cand, ids[bad]) >= 0
-            new[bad[ok2]] = cand[ok2]
+            # a base resting on the boundary moves along a level set of the clearance, which
+            # rounding may still block: then also step away from the obstacle by half the move
+            push = slide + 0.5 * np.linalg.norm(m, axis=1, keepdims=True) * g
+            todo = np.ones(bad.size, bool)
+            for cand_move in (slide, push):
+                k = np.flatnonzero(todo)
+                if k.size == 0:
+                    break
+                cand = xy[bad[k]] + cand_move[k]
+                ok2 = self.collider.clearance(cand, ids[bad[k]]) >= 0
+                new[bad[k[ok2]]] = cand[ok2]
+                todo[k[ok2]] = False
         return new, blocked
 
     def _gradient(self, xy: np.ndarray, ids: np.ndarray, h: float = 0.02) -> np.ndarray:

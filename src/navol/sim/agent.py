@@ -1,0 +1,93 @@
+"""The ``Agent`` protocol and the simulator's two reference agents.
+
+An Agent drives N envs (DESIGN.md seam): ``reset(env_ids)`` forgets per-env state
+of envs starting new episodes; ``act(obs) -> (N, K, 3) float32`` cumulative
+waypoints (x, y, yaw) [m, rad] in each env's current base frame, first waypoint
+one step ahead. Privileged agents (``privileged = True``) also read the env's
+``info`` (passed as ``act(obs, info)``, or from the ``source`` they were given).
+
+* :class:`ExpertAgent` follows the expert labels the env attached to the
+  observation (``info["expert"]``); where a label is invalid it falls back to
+  the straight line to the goal.
+* :class:`StraightLineAgent` drives the straight line to the point goal, blind
+  to obstacles (a lower bound every policy should beat).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Protocol, runtime_checkable
+
+import numpy as np
+
+from navol.errors import InputError
+
+__all__ = ["Agent", "ExpertAgent", "StraightLineAgent", "straight_line"]
+
+
+@runtime_checkable
+class Agent(Protocol):
+    """Anything that can drive NavEnv (see the module doc)."""
+
+    def reset(self, env_ids: np.ndarray) -> None:
+        """Forget per-env state of envs ``env_ids`` ((M,) int)."""
+
+    def act(self, obs: Mapping[str, Any]) -> np.ndarray:
+        """(N, K, 3) float32 base-frame waypoints (x, y, yaw) [m, rad]."""
+
+
+def straight_line(goal: np.ndarray, num: int = 24, spacing: float = 0.25) -> np.ndarray:
+    """(N, num, 3) float32 waypoints every ``spacing`` [m] towards base-frame goals (N, 2) [m],
+    stopping at the goal; yaw = the goal bearing."""
+    goal = np.asarray(goal, np.float64)
+    if goal.ndim != 2 or goal.shape[1] != 2 or not np.isfinite(goal).all():
+        raise InputError(f"straight_line: goal must be finite (N, 2) base-frame xy [m], got {goal.shape}")
+    dist = np.hypot(goal[:, 0], goal[:, 1])
+    s = np.minimum(np.arange(1, num + 1) * spacing, dist[:, None])
+    bearing = np.arctan2(goal[:, 1], goal[:, 0])
+    out = np.stack([s * np.cos(bearing)[:, None], s * np.sin(bearing)[:, None],
+                    np.broadcast_to(bearing[:, None], s.shape)], -1)
+    return out.astype(np.float32)
+
+
+class StraightLineAgent:
+    """Waypoints along the straight line to ``obs["goal"]`` (num waypoints, spacing [m])."""
+
+    privileged = False
+
+    def __init__(self, num_waypoints: int = 24, spacing: float = 0.25):
+        self.num_waypoints, self.spacing = int(num_waypoints), float(spacing)
+
+    def reset(self, env_ids: np.ndarray) -> None:
+        """Stateless: nothing to forget."""
+
+    def act(self, obs: Mapping[str, Any], info: Mapping[str, Any] | None = None) -> np.ndarray:
+        if "goal" not in obs:
+            raise InputError(f"StraightLineAgent: observation has no 'goal'; keys {sorted(obs)}")
+        return straight_line(obs["goal"], self.num_waypoints, self.spacing)
+
+
+class ExpertAgent:
+    """The oracle: the env's expert label for the current state.
+
+    source: an object with ``last_info`` (the NavEnv), used when ``act`` gets no info.
+    """
+
+    privileged = True
+
+    def __init__(self, source: Any = None):
+        self.source = source
+        self._fallback = StraightLineAgent()
+
+    def reset(self, env_ids: np.ndarray) -> None:
+        """Stateless: the labels are recomputed by the env every step."""
+
+    def act(self, obs: Mapping[str, Any], info: Mapping[str, Any] | None = None) -> np.ndarray:
+        info = info if info is not None else getattr(self.source, "last_info", None)
+        if not info or "expert" not in info:
+            raise InputError("ExpertAgent: no expert labels (enable NavEnvConfig.expert_labels and pass "
+                             "the env's info or the env as source)")
+        wp = np.asarray(info["expert"]["waypoints"], np.float32).copy()
+        valid = np.asarray(info["expert"]["valid"], bool)
+        if not valid.all():
+            wp[~valid] = self._fallback.act({"goal": np.asarray(obs["goal"])[~valid]})[:, :wp.shape[1]]
+        return wp
