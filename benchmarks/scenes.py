@@ -11,7 +11,8 @@ Prints two tables:
    ratios to the raw read.
 
 Usage: ``.venv/bin/python benchmarks/scenes.py [--repeats 3] [--sizes 0.6 1.0 1.5] [--triangles 100000]``.
-Timings are wall-clock medians; the machine may be shared, so compare ratios.
+Timings are medians (wall clock, and process CPU time for the import steps); on a
+shared machine wall time is inflated by contention, so compare ratios and CPU time.
 """
 
 from __future__ import annotations
@@ -27,13 +28,15 @@ from pathlib import Path
 import numpy as np
 
 
-def _median_time(fn, repeats: int) -> tuple[float, object]:
-    times, out = [], None
+def _median_time(fn, repeats: int) -> tuple[float, float, object]:
+    """Median wall time [s], median process CPU time [s] and the last result of ``fn()``."""
+    times, cpu, out = [], [], None
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         out = fn()
         times.append(time.perf_counter() - t)
-    return statistics.median(times), out
+        cpu.append(time.process_time() - c)
+    return statistics.median(times), statistics.median(cpu), out
 
 
 def generation_table(styles, sizes, repeats: int):
@@ -111,16 +114,16 @@ def import_table(target: int, repeats: int) -> list[dict]:
         path = Path(d) / "big.glb"
         _export_glb_y_up(big, path)
         mb = path.stat().st_size / 1e6
-        t_raw, _ = _median_time(lambda: trimesh.load_scene(str(path), process=False), repeats)
-        t_imp, scene = _median_time(lambda: load_mesh_file(path), repeats)
-        t_rep, (_, rep) = _median_time(lambda: repair_scene(scene, str(path)), repeats)
+        t_raw, c_raw, _ = _median_time(lambda: trimesh.load_scene(str(path), process=False), repeats)
+        t_imp, c_imp, scene = _median_time(lambda: load_mesh_file(path), repeats)
+        t_rep, c_rep, (_, rep) = _median_time(lambda: repair_scene(scene, str(path)), repeats)
+    row = (lambda step, t, c, n: {"step": step, "ms": 1e3 * t, "cpu_ms": 1e3 * c, "ratio": t / t_raw,
+                                  "triangles": n})
     return [
-        {"step": f"trimesh.load_scene (baseline), {mb:.1f} MB", "ms": 1e3 * t_raw, "ratio": 1.0,
-         "triangles": scene.num_triangles},
-        {"step": "load_mesh_file (read + colours/materials, z-up)", "ms": 1e3 * t_imp, "ratio": t_imp / t_raw,
-         "triangles": scene.num_triangles},
-        {"step": f"repair_scene (merged {rep.merged_vertices} v, flipped {rep.flipped_faces} f)", "ms": 1e3 * t_rep,
-         "ratio": t_rep / t_raw, "triangles": rep.faces_out},
+        row(f"trimesh.load_scene (baseline), {mb:.1f} MB", t_raw, c_raw, scene.num_triangles),
+        row("load_mesh_file (read + colours/materials, z-up)", t_imp, c_imp, scene.num_triangles),
+        row(f"repair_scene (merged {rep.merged_vertices} v, flipped {rep.flipped_faces} f)", t_rep, c_rep,
+            rep.faces_out),
     ]
 
 
@@ -138,9 +141,9 @@ def main(argv=None) -> int:
         print(f"{r['style']:<10} {r['size']:>5.2f} {r['gen_ms']:>9.1f} {r['triangles']:>10.0f} "
               f"{r['materials']:>9.0f} {r['extent_m']:>9.1f} {r['failed']:>6d}", flush=True)
     print(f"\n# import of a ~{args.triangles} triangle GLB: median of {args.repeats}")
-    print(f"{'step':<58} {'ms':>9} {'x raw':>7} {'triangles':>10}")
+    print(f"{'step':<58} {'wall ms':>9} {'cpu ms':>9} {'x raw':>7} {'triangles':>10}")
     for r in import_table(args.triangles, args.repeats):
-        print(f"{r['step']:<58} {r['ms']:>9.1f} {r['ratio']:>7.2f} {r['triangles']:>10d}")
+        print(f"{r['step']:<58} {r['ms']:>9.1f} {r['cpu_ms']:>9.1f} {r['ratio']:>7.2f} {r['triangles']:>10d}")
     return 0
 
 
