@@ -107,16 +107,131 @@ def run_render(repeats: int, backend: str = "embree", sizes=(96, 128), cams=(64,
                 print(f"{size:>5} {n:>5} {tr:>10.1f} {n / tr * 1e3:>8.0f}")
 
 
+def generated_scenes(per_style: int, styles=("home", "office", "cluttered"), seed0: int = 0):
+    """``per_style`` procedural scenes of every style (seeds seed0, seed0 + 1, ...)."""
+    from navol.scenes.procedural import ProceduralConfig, generate_scene
+
+    return [generate_scene(ProceduralConfig(style=st, seed=seed0 + k)) for st in styles for k in range(per_style)]
+
+
+def run_env(sizes=(64, 256), repeats: int = 20, image: int = 96) -> None:
+    """Full env steps/s (render + expert labels + MPC + robot + resets) driven by the expert."""
+    import dataclasses
+
+    from navol.sim.agent import ExpertAgent
+    from navol.sim.camera import CameraConfig
+    from navol.sim.env import NavEnv, NavEnvConfig
+
+    scenes = generated_scenes(2)
+    print(f"env: {len(scenes)} generated scenes stacked, {image}x{image} RGB-D, expert agent; "
+          f"median step time over {repeats} steps after 5 warm-up steps")
+    print(f"{'N':>5} {'step ms':>8} {'env-steps/s':>12} {'render':>7} {'expert':>7} {'mpc':>6} {'robot':>6}")
+    for n in sizes:
+        cfg = dataclasses.replace(NavEnvConfig(num_envs=n), camera=CameraConfig(width=image, height=image))
+        env = NavEnv.from_scenes(scenes, cfg)
+        env.reset(0)
+        agent = ExpertAgent(env)
+        parts = _instrument(env)
+        for _ in range(5):
+            env.step(agent.act(env.last_obs))
+        for v in parts.values():
+            v.clear()
+        ts = []
+        for _ in range(repeats):
+            ts.append(_median_ms(lambda: env.step(agent.act(env.last_obs)), 1))
+        t = float(np.median(ts))
+        share = {k: float(np.median(v)) for k, v in parts.items()}
+        print(f"{n:>5} {t:>8.1f} {n / t * 1e3:>12.0f} {share['render']:>7.1f} {share['expert']:>7.1f} "
+              f"{share['mpc']:>6.1f} {share['robot']:>6.1f}")
+        env.close()
+
+
+def _instrument(env) -> dict:
+    """Wrap the env's parts to record their times [ms] per call."""
+    parts = {"render": [], "expert": [], "mpc": [], "robot": []}
+
+    def wrap(obj, name, key):
+        fn = getattr(obj, name)
+
+        def timed(*a, **k):
+            t0 = time.perf_counter()
+            out = fn(*a, **k)
+            parts[key].append((time.perf_counter() - t0) * 1e3)
+            return out
+        setattr(obj, name, timed)
+    wrap(env.renderer, "render", "render")
+    wrap(env.expert, "query", "expert")
+    wrap(env.tracker, "track", "mpc")
+    wrap(env.robot, "step", "robot")
+    return parts
+
+
+def run_expert(costs=("clearance", "geodesic"), per_style: int = 4, envs_per_scene: int = 3,
+               episodes_per_env: int = 14, seed: int = 0) -> None:
+    """Closed loop: the expert's trajectories tracked by the MPC, no rendering, fixed episodes per env."""
+    import dataclasses
+
+    from navol.nav.expert import ExpertConfig
+    from navol.sim.agent import ExpertAgent
+    from navol.sim.env import NavEnv, NavEnvConfig
+
+    scenes = generated_scenes(per_style)
+    styles = [sc.metadata.get("style", sc.metadata.get("name", "?")) for sc in scenes]
+    n = len(scenes) * envs_per_scene
+    for cost in costs:
+        cfg = NavEnvConfig(num_envs=n, render=False, expert=ExpertConfig(cost=cost))
+        env = NavEnv.from_scenes(scenes, cfg)
+        t0 = time.perf_counter()
+        env.reset(seed)
+        agent = ExpertAgent(env)
+        done_count = np.zeros(n, np.int64)
+        recs = []
+        steps = 0
+        while (done_count < episodes_per_env).any():
+            _, _, term, trunc, info = env.step(agent.act(env.last_obs))
+            steps += n
+            ep = info["episode"]
+            for e in np.flatnonzero(term | trunc):
+                if done_count[e] < episodes_per_env:
+                    recs.append((styles[env.level[e] if len(scenes) > 1 else 0], ep["reason"][e], ep["success"][e],
+                                 ep["spl"][e], ep["collisions"][e], ep["geodesic_length"][e]))
+                done_count[e] += 1
+        dt = time.perf_counter() - t0
+        _print_closed_loop(cost, recs, steps, dt)
+        env.close()
+
+
+def _print_closed_loop(cost: str, recs: list, steps: int, dt: float) -> None:
+    arr = np.array([(r[2], r[1] == "stuck", r[1] == "timeout", r[3], r[4] > 0, r[4], r[5]) for r in recs], float)
+    st = np.array([r[0] for r in recs])
+    print(f"expert cost={cost}: {len(recs)} episodes, {steps} env-steps in {dt:.0f} s "
+          f"({steps / dt:.0f} env-steps/s without rendering)")
+    print(f"  {'style':>10} {'episodes':>8} {'success':>8} {'stuck':>6} {'timeout':>8} {'SPL':>6} "
+          f"{'w/ coll.':>8} {'coll/ep':>8} {'L mean':>7}")
+    for name in ["all"] + sorted(set(st.tolist())):
+        a = arr if name == "all" else arr[st == name]
+        print(f"  {name:>10} {len(a):>8} {a[:, 0].mean():>8.3f} {a[:, 1].mean():>6.3f} {a[:, 2].mean():>8.3f} "
+              f"{a[:, 3].mean():>6.3f} {a[:, 4].mean():>8.3f} {a[:, 5].mean():>8.2f} {a[:, 6].mean():>7.1f}")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("what", nargs="?", default="all", choices=["render", "env", "expert", "warp", "all"])
     p.add_argument("--repeats", type=int, default=9)
-    p.add_argument("--quick", action="store_true")
+    p.add_argument("--quick", action="store_true", help="small sizes (a smoke run)")
+    p.add_argument("--costs", default="clearance,geodesic", help="expert costs compared in closed loop")
     a = p.parse_args(argv)
     if a.what in ("render", "all"):
-        run_render(a.repeats)
+        run_render(a.repeats, sizes=(96,) if a.quick else (96, 128), cams=(16,) if a.quick else (64, 256))
     if a.what in ("warp", "all"):
-        run_render(max(3, a.repeats // 3), backend="warp", sizes=(96,), cams=(64,))
+        run_render(max(3, a.repeats // 3), backend="warp", sizes=(96,), cams=(16,) if a.quick else (64,))
+    if a.what in ("env", "all"):
+        run_env((8,) if a.quick else (64, 256), repeats=5 if a.quick else 20)
+    if a.what in ("expert", "all"):
+        if a.quick:
+            run_expert(tuple(a.costs.split(",")), per_style=1, envs_per_scene=2, episodes_per_env=1)
+        else:
+            run_expert(tuple(a.costs.split(",")))
     return 0
 
 

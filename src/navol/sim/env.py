@@ -74,6 +74,7 @@ class NavEnvConfig:
     termination: TerminationConfig = TerminationConfig()
     reward: RewardConfig = RewardConfig()
     expert_labels: bool = True
+    render: bool = True
     image_goal: bool = False
     pixel_goal: bool = False
     stack_spacing: float = 10.0
@@ -82,6 +83,7 @@ class NavEnvConfig:
         "num_envs": "number of parallel envs N",
         "levels": "scene levels the envs use, assigned round-robin (empty = all)",
         "expert_labels": "compute the expert's labels for every returned observation (info['expert'])",
+        "render": "render rgb/depth (off: obs has only the goals; for expert-only evaluations)",
         "image_goal": "add obs['image_goal']: the view rendered at the goal",
         "pixel_goal": "add obs['pixel_goal']: the goal's floor point projected into the image",
         "stack_spacing": "floor-to-floor spacing [m] when several scenes are stacked (from_scenes)",
@@ -223,7 +225,7 @@ class NavEnv:
         self.steps[ids] = 0
         self.history[ids] = self.start[ids, None, :2]
         self.geodesic[ids] = self.shortest[ids]
-        if cfg.image_goal:
+        if cfg.image_goal and cfg.render:
             self._render_image_goals(ids)
 
     def _new_episode(self, e: int, radius: float, height: float) -> None:
@@ -336,10 +338,10 @@ class NavEnv:
     def _observe(self, collided, reason, episode, success=None) -> dict:
         cfg = self.cfg
         cam = self.camera_poses()
-        rgb, depth = self.renderer.render(cam, self.intrinsics, self.level, self.light, self.tint)
         poses = self.robot.poses
-        obs = {"rgb": rgb, "depth": depth,
-               "goal": world_to_base(self.goal[:, None, :], poses)[:, 0].astype(np.float32)}
+        obs = {"goal": world_to_base(self.goal[:, None, :], poses)[:, 0].astype(np.float32)}
+        if cfg.render:
+            obs["rgb"], obs["depth"] = self.renderer.render(cam, self.intrinsics, self.level, self.light, self.tint)
         info: dict = {}
         if cfg.image_goal:
             obs["image_goal"] = self.image_goal.copy()
