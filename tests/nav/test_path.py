@@ -38,11 +38,25 @@ def test_l_turn_has_one_corner(l_map):
 def test_u_turn_turns_around(u_map):
     lines, reached = _raw(u_map, (1.0, 1.5), (1.0, 4.5))
     pts = lines.points[0, : lines.count[0]]
-    assert reached[0] and lines.corners(0.3)[0] >= 2
+    assert reached[0] and lines.corners()[0] >= 2  # wraps both rounded corners of the wall's end
+    assert lines.corners(merge_dist=0.3)[0] >= 1  # ... which are one turn at 0.3 m merging
     assert pts[:, 0].max() > 4.5  # goes around the wall's end at x = 4.5
     d = np.diff(pts, axis=0)
     assert d[0, 0] > 0 and d[-1, 0] < 0  # heads right, comes back left
     assert abs(_turning(pts) - 2 * np.arctan2(3.575, 1.175)) < 0.05  # turns ~144 deg in total
+
+
+def test_exact_mode_is_shorter_and_stays_free(l_map):
+    f = GoalField.compute(l_map, np.array([1.0, 5.0]))
+    fast, _ = raw_paths(l_map, f, np.array([[5.0, 1.0], [5.5, 0.5]]), 50.0, exact=False)
+    exact, _ = raw_paths(l_map, f, np.array([[5.0, 1.0], [5.5, 0.5]]), 50.0, exact=True)
+    assert (polyline_lengths(exact) <= polyline_lengths(fast) + 1e-9).all()
+    # sub-cell: the tightened corner may graze between cell centres, never deeper than a few mm
+    for k in range(2):
+        pts = exact.points[k, : exact.count[k]]
+        seg = np.concatenate([pts[i] + np.linspace(0, 1, 50)[:, None] * (pts[i + 1] - pts[i])
+                              for i in range(len(pts) - 1)])
+        assert l_map.clearance_at(seg).min() > l_map.agent_radius - 0.01
 
 
 def test_unreachable_start_does_not_reach(islands_map):

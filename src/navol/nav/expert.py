@@ -28,9 +28,9 @@ import numpy as np
 from navol.config import check_choice, check_range
 from navol.errors import InputError, PlanningError
 from navol.geometry import world_to_base, wrap_angle
-from navol.nav.goal_field import COSTS, GoalField, GoalFieldConfig
+from navol.nav.goal_field import COSTS, STOP, GoalField, GoalFieldConfig
 from navol.nav.grid_batch import GridBank, GridBatch
-from navol.nav.path import Polylines, descend, polyline_lengths, snap_to_free, string_pull
+from navol.nav.path import Polylines, descend, polyline_lengths, snap_to_free, string_pull, tighten
 from navol.nav.postprocess import PostprocessConfig, process_paths
 from navol.nav.safety import SafetyConfig, safety_score
 from navol.nav.walkable import WalkableMap
@@ -52,6 +52,7 @@ class ExpertConfig:
     start_snap: float = 0.3  # poses off free space are moved onto it within this [m]
     los_step: float = 0.5  # line-of-sight sample spacing [cells]
     max_keypoints: int = 48  # keypoint budget per path
+    exact_pull: bool = False  # sub-cell line of sight + tightening (slower; labels don't need it)
     pull_margin: float = -1.0  # string-pulling clearance margin [m]; -1 = auto (0 geodesic, ramp for clearance)
     postprocess: PostprocessConfig = dc_field(default_factory=PostprocessConfig)
     goal_field: GoalFieldConfig = dc_field(default_factory=GoalFieldConfig)
@@ -66,6 +67,7 @@ class ExpertConfig:
         "start_snap": "poses off free space are moved onto it within this [m]",
         "los_step": "line-of-sight sample spacing [cells]",
         "max_keypoints": "keypoint budget per path",
+        "exact_pull": "sub-cell line of sight and path tightening for the raw path (slower)",
         "pull_margin": "shortcuts keep the descent's clearance up to this beyond the radius [m]; "
                        "-1 = auto: 0 for geodesic, goal_field.ramp for clearance",
     }
@@ -140,6 +142,7 @@ class Expert:
         self.cfg = cfg
         self._field_bank = GridBank(np.inf)
         self._clear_bank = GridBank(0.0)
+        self._dir_bank = GridBank(STOP, np.uint8)
 
     def field(self, wmap: WalkableMap, goal_xy: np.ndarray) -> GoalField:
         """Goal field of ``goal_xy`` (2,) world [m] on ``wmap`` with the configured cost."""
@@ -164,7 +167,9 @@ class Expert:
             h[k], w[k], res[k], origin[k], radius[k] = g
         f_off = self._field_bank.offsets([f.values for f in fields])
         c_off = self._clear_bank.offsets([m.clearance for m in wmaps])
-        return GridBatch(h, w, res, origin, self._field_bank.flat, f_off, self._clear_bank.flat, c_off, radius)
+        d_off = self._dir_bank.offsets([f.descent_dirs for f in fields])
+        return GridBatch(h, w, res, origin, self._field_bank.flat, f_off, self._clear_bank.flat, c_off, radius,
+                         self._dir_bank.flat, d_off)
 
     # --------------------------------------------------------------- planning
     def plan(self, poses: np.ndarray, fields: Sequence[GoalField], wmaps=None, num_waypoints: int | None = None,
@@ -187,7 +192,9 @@ class Expert:
         need = num * cfg.spacing + cfg.lookahead_margin
         max_steps = int(math.ceil(1.1 * need / grids.res.min())) + 2
         desc = descend(grids, start, goal, max_steps)
-        raw = string_pull(grids, desc, cfg.max_keypoints, cfg.los_step, cfg.effective_pull_margin)
+        raw = string_pull(grids, desc, cfg.max_keypoints, cfg.los_step, cfg.effective_pull_margin, cfg.exact_pull)
+        if cfg.exact_pull and cfg.effective_pull_margin == 0:
+            raw = tighten(grids, raw, step_cells=cfg.los_step)
         raw = _prepend_pose(raw, poses[:, :2], start)
         xy, heading, ok_pts = process_paths(grids, raw, cfg.spacing, num, postprocess or cfg.postprocess)
         length = polyline_lengths(raw)

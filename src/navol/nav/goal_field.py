@@ -25,7 +25,7 @@ from navol.config import check_choice, check_range
 from navol.errors import PlanningError
 from navol.nav.walkable import WalkableMap
 
-__all__ = ["GoalFieldConfig", "GoalField", "geodesic_distance", "COSTS"]
+__all__ = ["GoalFieldConfig", "GoalField", "geodesic_distance", "descent_directions", "COSTS", "STOP"]
 
 logger = logging.getLogger(__name__)
 
@@ -73,6 +73,17 @@ class GoalField:
         self.values = values
         self.island = int(island)
         self.values.setflags(write=False)
+        self._dirs: np.ndarray | None = None
+
+    @property
+    def descent_dirs(self) -> np.ndarray:
+        """(H, W) uint8 steepest-descent move of every cell: index into
+        :data:`navol.nav.grid_batch.NEIGHBOURS` of the 8-neighbour with the most negative
+        slope of ``values``, or :data:`STOP` (8) where no neighbour is lower (the goal cell,
+        unreachable cells). Computed on first use and cached."""
+        if self._dirs is None:
+            self._dirs = descent_directions(self.values)
+        return self._dirs
 
     @property
     def reachable(self) -> bool:
@@ -129,6 +140,30 @@ class GoalField:
         ``inf`` when off the map or when none of the 4 surrounding cells is reachable.
         """
         return bilinear_finite(self.values, self.wmap.world_to_grid(np.asarray(xy, np.float64).reshape(-1, 2)))
+
+
+STOP = 8  #: descent code of a cell without a lower neighbour
+
+
+def descent_directions(values: np.ndarray) -> np.ndarray:
+    """(H, W) uint8 steepest-descent neighbour code of every cell of a cost grid (see
+    :attr:`GoalField.descent_dirs`). Border cells never move off the grid."""
+    from navol.nav.grid_batch import NEIGHBOUR_LEN, NEIGHBOURS
+
+    h, w = values.shape
+    pad = np.full((h + 2, w + 2), np.inf, np.float32)
+    pad[1:-1, 1:-1] = values
+    best = np.zeros((h, w), np.float32)  # most negative slope so far (0 = none lower)
+    code = np.full((h, w), STOP, np.uint8)
+    with np.errstate(invalid="ignore"):
+        for k, ((di, dj), ln) in enumerate(zip(NEIGHBOURS, NEIGHBOUR_LEN)):
+            nb = pad[1 + di:1 + di + h, 1 + dj:1 + dj + w]
+            slope = (nb - values) * np.float32(1.0 / ln)
+            better = slope < best  # NaN (inf - inf) and inf compare False
+            best = np.where(better, slope, best)
+            code[better] = k
+    code.setflags(write=False)
+    return code
 
 
 def bilinear_finite(grid: np.ndarray, cr: np.ndarray) -> np.ndarray:

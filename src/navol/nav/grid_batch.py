@@ -24,16 +24,17 @@ NEIGHBOUR_LEN = np.hypot(NEIGHBOURS[:, 0], NEIGHBOURS[:, 1])
 
 
 class GridBank:
-    """Slots of one float32 buffer holding 2D grids, reused across calls.
+    """Slots of one buffer (``dtype``, float32 by default) holding 2D grids, reused across calls.
 
     ``fill`` pads slots beyond a grid's size. Grids are identified by object identity
     (the bank keeps a reference, so identities are never reused while stored);
     grids must not be modified after they were stored (NavOL grids are read-only).
     """
 
-    def __init__(self, fill: float = np.inf):
-        self.fill = np.float32(fill)
-        self._buf = np.zeros((0, 0), np.float32)
+    def __init__(self, fill: float = np.inf, dtype=np.float32):
+        self.dtype = np.dtype(dtype)
+        self.fill = self.dtype.type(fill)
+        self._buf = np.zeros((0, 0), self.dtype)
         self._slot_of: dict[int, int] = {}
         self._held: dict[int, np.ndarray] = {}
         self._free: list[int] = []
@@ -42,7 +43,7 @@ class GridBank:
 
     @property
     def flat(self) -> np.ndarray:
-        """The whole buffer, flattened (capacity * slot_size,) float32."""
+        """The whole buffer, flattened (capacity * slot_size,)."""
         return self._buf.reshape(-1)
 
     @property
@@ -88,13 +89,13 @@ class GridBank:
     def _resize(self, capacity: int, slot_size: int) -> None:
         old_cap, old_size = self._buf.shape
         if slot_size != old_size:  # geometry change: start over
-            self._buf = np.full((capacity, slot_size), self.fill, np.float32)
+            self._buf = np.full((capacity, slot_size), self.fill, self.dtype)
             self._slot_of.clear()
             self._held.clear()
             self._free = list(range(capacity - 1, -1, -1))
             self._stamp = np.zeros(capacity, np.int64)
             return
-        buf = np.full((capacity, slot_size), self.fill, np.float32)
+        buf = np.full((capacity, slot_size), self.fill, self.dtype)
         buf[:old_cap] = self._buf
         self._buf = buf
         self._free = list(range(capacity - 1, old_cap - 1, -1)) + self._free
@@ -106,8 +107,9 @@ class GridBatch:
     """Geometry of N agents' grids plus flat data views.
 
     height, width: (N,) int64 grid shape; res: (N,) float64 [m/cell]; origin: (N, 2)
-    float64 world xy of cell [0, 0] centres; fields: flat goal-field buffer and (N,)
-    offsets; clear: flat clearance buffer and (N,) offsets; radius: (N,) float64 [m].
+    float64 world xy of cell [0, 0] centres; field_flat/field_off: flat goal-field buffer
+    and (N,) offsets; clear_flat/clear_off: clearance buffer and offsets; radius: (N,)
+    float64 [m]; dir_flat/dir_off: descent-code buffer (uint8) and offsets (optional).
     """
 
     height: np.ndarray
@@ -119,11 +121,14 @@ class GridBatch:
     clear_flat: np.ndarray
     clear_off: np.ndarray
     radius: np.ndarray
+    dir_flat: np.ndarray | None = None
+    dir_off: np.ndarray | None = None
 
     def take(self, idx: np.ndarray) -> "GridBatch":
         """The sub-batch of agents ``idx``."""
         return GridBatch(self.height[idx], self.width[idx], self.res[idx], self.origin[idx], self.field_flat,
-                         self.field_off[idx], self.clear_flat, self.clear_off[idx], self.radius[idx])
+                         self.field_off[idx], self.clear_flat, self.clear_off[idx], self.radius[idx],
+                         self.dir_flat, None if self.dir_off is None else self.dir_off[idx])
 
     def _ex(self, a: np.ndarray, nd: int) -> np.ndarray:
         return a.reshape(a.shape + (1,) * (nd - 1))

@@ -18,9 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from navol.nav.grid_batch import NEIGHBOUR_LEN, NEIGHBOURS, GridBatch
+from navol.nav.goal_field import STOP
+from navol.nav.grid_batch import NEIGHBOURS, GridBatch
 
-__all__ = ["Descent", "Polylines", "single_batch", "raw_paths", "snap_to_free", "descend", "string_pull", "polyline_lengths",
+__all__ = ["Descent", "Polylines", "single_batch", "raw_paths", "snap_to_free", "visible", "tighten", "descend", "string_pull", "polyline_lengths",
            "sample_polyline"]
 
 
@@ -60,28 +61,33 @@ class Polylines:
         return interior - pair.sum(axis=1)
 
 
-def single_batch(wmap, field_values: np.ndarray, n: int) -> GridBatch:
-    """A :class:`GridBatch` of ``n`` agents sharing one map and one field (no bank needed)."""
+def single_batch(wmap, field, n: int) -> GridBatch:
+    """A :class:`GridBatch` of ``n`` agents sharing one map and one goal field (no bank needed)."""
     h, w = wmap.shape
     z = np.zeros(n, np.int64)
     return GridBatch(np.full(n, h, np.int64), np.full(n, w, np.int64), np.full(n, wmap.resolution),
-                     np.tile(wmap.origin, (n, 1)), np.ascontiguousarray(field_values, np.float32).reshape(-1), z,
+                     np.tile(wmap.origin, (n, 1)), np.ascontiguousarray(field.values, np.float32).reshape(-1), z,
                      np.ascontiguousarray(wmap.clearance, np.float32).reshape(-1), z.copy(),
-                     np.full(n, wmap.agent_radius))
+                     np.full(n, wmap.agent_radius), field.descent_dirs.reshape(-1), z.copy())
 
 
 def raw_paths(wmap, field, starts: np.ndarray, max_length: float, step_cells: float = 0.5,
-              max_keypoints: int = 256) -> tuple[Polylines, np.ndarray]:
+              max_keypoints: int = 256, exact: bool = True) -> tuple[Polylines, np.ndarray]:
     """Full raw keypoint paths from (N, 2) free world starts to ``field``'s goal on ``wmap``.
 
-    max_length: longest path to follow [m]. Returns the polylines and (N,) bool reached.
+    max_length: longest path to follow [m]; exact: sub-cell line of sight and
+    :func:`tighten` (shortest-path lengths within a fraction of a cell per corner).
+    Returns the polylines and (N,) bool reached.
     """
     starts = np.asarray(starts, np.float64).reshape(-1, 2)
     n = starts.shape[0]
-    grids = single_batch(wmap, field.values, n)
+    grids = single_batch(wmap, field, n)
     goal = np.tile(field.goal, (n, 1))
     desc = descend(grids, starts, goal, int(np.ceil(1.5 * max_length / wmap.resolution)) + 4)
-    return string_pull(grids, desc, max_keypoints, step_cells), desc.reached
+    lines = string_pull(grids, desc, max_keypoints, step_cells, bilinear=exact)
+    if exact:
+        lines = tighten(grids, lines, step_cells=step_cells)
+    return lines, desc.reached
 
 
 def snap_to_free(grids: GridBatch, xy: np.ndarray, max_dist: float) -> tuple[np.ndarray, np.ndarray]:
@@ -112,54 +118,49 @@ def snap_to_free(grids: GridBatch, xy: np.ndarray, max_dist: float) -> tuple[np.
 
 
 def descend(grids: GridBatch, start: np.ndarray, goal: np.ndarray, max_steps: int) -> Descent:
-    """Steepest 8-neighbour descent of every agent's goal field.
+    """Steepest 8-neighbour descent of every agent's goal field, following the fields'
+    precomputed descent codes (``grids.dir_flat``, see :attr:`GoalField.descent_dirs`).
 
     start: (N, 2) world xy [m] on free space (see :func:`snap_to_free`); goal: (N, 2)
-    world xy [m]; max_steps: cell steps per agent. Stops at the goal's cell
-    neighbourhood (then the goal is appended), at the budget, or where no neighbour is
-    lower (unreachable start: ``reached`` False, a single point). Finite field values only
-    exist on free cells, which never touch the grid border, so moves never leave the grid.
+    world xy [m]; max_steps: cell steps per agent. Stops where a cell has no lower
+    neighbour (the goal's cell: then the goal is appended; an unreachable start: a single
+    point, ``reached`` False) or at the budget.
     """
     n = start.shape[0]
     si, sj, _ = grids.cell(start)
     gi, gj, _ = grids.cell(goal)
     w = grids.width
-    flat = grids.field_flat
-    cur_idx = grids.field_off + si * w + sj  # flat index into the field bank
-    nb = NEIGHBOURS[None, :, 0] * w[:, None] + NEIGHBOURS[None, :, 1]  # (N, 8) flat offsets
-    inv_len = 1.0 / NEIGHBOUR_LEN
-    visited = np.empty((n, max_steps + 1), np.int64)
-    visited[:, 0] = cur_idx
-    count = np.ones(n, np.int64)
-    cur = flat[cur_idx].astype(np.float64)
-    reached = (np.abs(si - gi) <= 1) & (np.abs(sj - gj) <= 1) & np.isfinite(cur)
-    active = np.nonzero(~reached & np.isfinite(cur))[0]
+    nb = np.zeros((n, 9), np.int64)  # flat offsets of the 8 moves and of STOP (no move)
+    nb[:, :8] = NEIGHBOURS[None, :, 0] * w[:, None] + NEIGHBOURS[None, :, 1]
+    nb_flat = nb.reshape(-1)
+    row9 = np.arange(n, dtype=np.int64) * 9
+    cur = si * w + sj  # flat cell index within each agent's grid
+    visited = np.empty((max_steps + 1, n), np.int64)
+    visited[0] = cur
+    dirs, doff = grids.dir_flat, grids.dir_off
+    stopped_at = np.full(n, max_steps, np.int64)
+    steps = 0
     for step in range(1, max_steps + 1):
-        if active.size == 0:
-            break
-        cand = cur_idx[active, None] + nb[active]
-        vals = flat[cand]
-        slope = (vals - cur[active, None]) * inv_len
-        k = np.argmin(slope, axis=1)
-        rows = np.arange(active.size)
-        moving = slope[rows, k] < 0
-        idx = active[moving]
-        new_idx = cand[rows, k][moving]
-        cur_idx[idx] = new_idx
-        cur[idx] = vals[rows, k][moving]
-        visited[idx, step] = new_idx
-        count[idx] += 1
-        ni, nj = np.divmod(new_idx - grids.field_off[idx], w[idx])
-        hit = np.zeros(active.size, bool)
-        hit[moving] = (np.abs(ni - gi[idx]) <= 1) & (np.abs(nj - gj[idx]) <= 1)
-        reached[active[hit]] = True
-        active = active[moving & ~hit]
+        code = dirs[doff + cur]
+        stop = code == STOP
+        if stop.any():
+            newly = stop & (stopped_at == max_steps)
+            stopped_at[newly] = step - 1
+            if (stopped_at < max_steps).all():
+                break
+        cur = cur + nb_flat[row9 + code]
+        visited[step] = cur
+        steps = step
+    count = np.minimum(stopped_at, steps) + 1
+    ci, cj = np.divmod(visited[: steps + 1].T, w[:, None])
+    fin = np.isfinite(grids.field_flat[grids.field_off + si * w + sj])
+    end_i, end_j = ci[np.arange(n), count - 1], cj[np.arange(n), count - 1]
+    reached = fin & (np.abs(end_i - gi) <= 1) & (np.abs(end_j - gj) <= 1)
     s = int(count.max())
-    vis = visited[:, :s] - grids.field_off[:, None]
     rows = np.arange(n)
     pad = np.arange(s)[None, :] >= count[:, None]
-    vis = np.where(pad, vis[rows, count - 1][:, None], vis)
-    ci, cj = np.divmod(vis, w[:, None])
+    ci = np.where(pad, end_i[:, None], ci[:, :s])
+    cj = np.where(pad, end_j[:, None], cj[:, :s])
     pts = grids.to_world(ci, cj)
     pts[:, 0] = start
     out = np.concatenate([pts, pts[:, -1:]], axis=1)
@@ -172,27 +173,104 @@ def descend(grids: GridBatch, start: np.ndarray, goal: np.ndarray, max_steps: in
 
 
 def visible(grids: GridBatch, a: np.ndarray, b: np.ndarray, step_cells: float = 0.5,
-            thresh: np.ndarray | None = None) -> np.ndarray:
+            thresh: np.ndarray | None = None, bilinear: bool = False) -> np.ndarray:
     """(n, 2) world segment ends inside the grid -> (n,) bool: every sample (``step_cells``
-    apart, nearest cell) is free, i.e. has clearance > ``thresh`` (n,) [m] (default: the
-    agent radius). Segments between in-grid points never leave the grid."""
-    ca = grids.to_grid(a)
-    cb = grids.to_grid(b)
-    d = cb - ca
+    apart) has clearance > ``thresh`` (n,) [m] (default: the agent radius), read at the
+    nearest cell (fast; the grid's own notion of free) or, with ``bilinear``, interpolated
+    (sub-cell accurate: paths may graze the inflated boundary between cell centres).
+    Segments between in-grid points never leave the grid."""
+    ca = grids.to_grid(a).astype(np.float32)
+    d = grids.to_grid(b).astype(np.float32) - ca
     length = np.hypot(d[:, 0], d[:, 1])
     if length.size == 0:
         return np.ones(0, bool)
-    m = int(np.ceil(length.max() / step_cells)) + 1
-    t = np.minimum(np.arange(m, dtype=np.float64)[None, :] * (step_cells / np.maximum(length[:, None], 1e-9)), 1.0)
-    col = np.rint(ca[:, 0:1] + t * d[:, 0:1]).astype(np.int64)
-    row = np.rint(ca[:, 1:2] + t * d[:, 1:2]).astype(np.int64)
-    c = grids.clear_flat[grids.clear_off[:, None] + row * grids.width[:, None] + col]
-    th = grids.radius if thresh is None else thresh
-    return (c > th[:, None]).all(axis=1)
+    m = int(np.ceil(float(length.max()) / step_cells)) + 1
+    t = np.minimum(np.arange(m, dtype=np.float32)[None, :] * (np.float32(step_cells) / np.maximum(length[:, None], 1e-6)),
+                   np.float32(1.0))
+    th = (grids.radius if thresh is None else thresh)[:, None].astype(np.float32)
+    w = grids.width[:, None]
+    if bilinear:
+        x = ca[:, 0:1] + t * d[:, 0:1]
+        y = ca[:, 1:2] + t * d[:, 1:2]
+        j0 = np.minimum(x.astype(np.int64), w - 2)
+        i0 = np.minimum(y.astype(np.int64), grids.height[:, None] - 2)
+        fx, fy = x - j0, y - i0
+        base = grids.clear_off[:, None] + i0 * w + j0
+        f = grids.clear_flat
+        c = (f[base] * (1 - fx) + f[base + 1] * fx) * (1 - fy) + (f[base + w] * (1 - fx) + f[base + w + 1] * fx) * fy
+        return (c > th).all(axis=1)
+    # coordinates are >= 0 inside the grid: floor(x + 0.5) rounds to the nearest cell
+    col = (ca[:, 0:1] + 0.5 + t * d[:, 0:1]).astype(np.int64)
+    row = (ca[:, 1:2] + 0.5 + t * d[:, 1:2]).astype(np.int64)
+    row *= w
+    row += col
+    row += grids.clear_off[:, None]
+    return (grids.clear_flat[row] > th).all(axis=1)
+
+
+def tighten(grids: GridBatch, lines: Polylines, iters: int = 8, step_cells: float = 0.5,
+            bilinear: bool = True) -> Polylines:
+    """Shorten keypoint paths: every interior keypoint moves toward the chord of its two
+    neighbours as far as both its segments stay visible (halving moves from the full chord
+    distance down to 1/32), alternating odd and even keypoints; keypoints whose neighbours
+    see each other are dropped. Removes the cell-centre quantisation of grid corners."""
+    pts = lines.points.copy()
+    count = lines.count.copy()
+    n, p, _ = pts.shape
+    for it in range(iters):
+        for parity in (1, 2):
+            kk = np.arange(parity, p - 1, 2)
+            if kk.size == 0:
+                continue
+            rows, ks = np.nonzero(kk[None, :] < (count[:, None] - 1))
+            if rows.size == 0:
+                continue
+            ks = kk[ks]
+            a, c, b = pts[rows, ks - 1], pts[rows, ks], pts[rows, ks + 1]
+            ab = b - a
+            t = np.clip(((c - a) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-12), 0.0, 1.0)
+            target = a + t[:, None] * ab
+            sub = grids.take(rows)
+            done = np.zeros(rows.size, bool)
+            for frac in (1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125):
+                todo = np.nonzero(~done)[0]
+                if todo.size == 0:
+                    break
+                q = c[todo] + frac * (target[todo] - c[todo])
+                s2 = sub.take(todo)
+                ok = visible(s2, a[todo], q, step_cells, bilinear=bilinear)
+                ok[ok] &= visible(s2.take(np.nonzero(ok)[0]), q[ok], b[todo][ok], step_cells, bilinear=bilinear)
+                c[todo[ok]] = q[ok]
+                done[todo[ok]] = True
+            pts[rows, ks] = c
+        pts, count = _drop_collinear(pts, count)
+    return Polylines(pts, count)
+
+
+def _drop_collinear(pts: np.ndarray, count: np.ndarray, tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """Remove interior vertices lying on the chord of their neighbours; re-pad."""
+    n, p, _ = pts.shape
+    if p < 3:
+        return pts, count
+    a, c, b = pts[:, :-2], pts[:, 1:-1], pts[:, 2:]
+    ab = b - a
+    cross = np.abs(ab[..., 0] * (c - a)[..., 1] - ab[..., 1] * (c - a)[..., 0]) / np.maximum(np.hypot(*ab.transpose(2, 0, 1)), 1e-12)
+    k = np.arange(1, p - 1)[None, :]
+    drop = np.zeros((n, p), bool)
+    drop[:, 1:-1] = (cross < tol) & (k < count[:, None] - 1)
+    if not drop.any():
+        return pts, count
+    keep = ~drop & (np.arange(p)[None, :] < count[:, None])
+    order = np.argsort(~keep, axis=1, kind="stable")
+    new = np.take_along_axis(pts, order[..., None], axis=1)
+    count = keep.sum(1)
+    pad = np.arange(p)[None, :] >= count[:, None]
+    new = np.where(pad[..., None], new[np.arange(n), count - 1][:, None, :], new)
+    return new, count
 
 
 def string_pull(grids: GridBatch, path: Descent, max_keypoints: int = 64, step_cells: float = 0.5,
-                margin: float = 0.0) -> Polylines:
+                margin: float = 0.0, bilinear: bool = False) -> Polylines:
     """Keypoints of each descent path by greedy farthest line of sight.
 
     Returns :class:`Polylines` whose first point is the path's start and last its end.
@@ -225,7 +303,7 @@ def string_pull(grids: GridBatch, path: Descent, max_keypoints: int = 64, step_c
         lo = anchor[act] + 1
         hi = last[act].copy()
         th = th_all[np.arange(act.size), hi] if margin > 0 else None
-        vis_end = visible(sub, a_pts, pts[act, hi], step_cells, th)
+        vis_end = visible(sub, a_pts, pts[act, hi], step_cells, th, bilinear)
         lo = np.where(vis_end, hi, lo)
         while True:
             open_ = np.nonzero(hi - lo > 1)[0]
@@ -233,7 +311,7 @@ def string_pull(grids: GridBatch, path: Descent, max_keypoints: int = 64, step_c
                 break
             mid = (lo[open_] + hi[open_]) // 2
             th = th_all[open_, mid] if margin > 0 else None
-            v = visible(sub.take(open_), a_pts[open_], pts[act[open_], mid], step_cells, th)
+            v = visible(sub.take(open_), a_pts[open_], pts[act[open_], mid], step_cells, th, bilinear)
             lo[open_] = np.where(v, mid, lo[open_])
             hi[open_] = np.where(v, hi[open_], mid)
         new = anchor.copy()
@@ -266,11 +344,14 @@ def sample_polyline(points: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.n
     cum = np.concatenate([np.zeros((n, 1)), np.cumsum(seg, axis=1)], axis=1)
     total = cum[:, -1:]
     s = np.clip(s, 0.0, total)
-    k = (cum[:, None, 1:] < s[..., None]).sum(-1)  # segment index of each sample
-    k = np.minimum(k, p - 2) if p >= 2 else np.zeros_like(k)
-    rows = np.arange(n)[:, None]
     if p < 2:
         return np.repeat(points[:, :1], s.shape[1], axis=1), np.zeros(s.shape)
+    # segment index of each sample: one searchsorted over all rows made increasing by offsets
+    big = float(total.max()) + 1.0
+    rows = np.arange(n)[:, None]
+    flat = (cum[:, 1:] + rows * big).reshape(-1)
+    k = np.searchsorted(flat, (s + rows * big).reshape(-1), side="left").reshape(s.shape) - rows * (p - 1)
+    k = np.clip(k, 0, p - 2)
     seg_len = seg[rows, k]
     t = np.where(seg_len > 1e-12, (s - cum[rows, k]) / np.maximum(seg_len, 1e-12), 0.0)
     xy = points[rows, k] + t[..., None] * d[rows, k]
