@@ -18,9 +18,9 @@ from navol.scenes.scene import PATTERNS
 # Content hashes of seed 0 per style. A generator change that alters the output must bump
 # GENERATOR_VERSION and update these (that is the point of the test).
 HASHES = {
-    "home": "8140fce7124ab64590d62a91968bae6ec0c3ade35dc0041991e9ea174825ab36",
-    "office": "ce8ce532cd80b5bbabcd82b7be80d0ba2584fd67ca9d40186d0a667d699cb1a1",
-    "cluttered": "41670e961304433b43c3319053d36cde6ac2084f32bbcd72a7cb3dc22e72a96d",
+    "home": "b43febe35c23920039b73e4d2455d31f741abc432ea7475191461b288c3e57f7",
+    "office": "23c900504315f69cbdc52d2cfcab5bf3c1eed12a129868c998edca182ea9db9e",
+    "cluttered": "13615b70632cc08d4a63cf53d85a82b0b44c255eba2ec94b85c1b7e2fa42c368",
 }
 SEEDS = (0, 1, 2)
 
@@ -47,7 +47,7 @@ def occupancy(sc, res: float = 0.05, height: float = 1.0):
 
 
 def test_same_config_same_hash_and_pinned_hashes():
-    assert GENERATOR_VERSION == 2
+    assert GENERATOR_VERSION == 3
     for style in STYLES:
         a = scene(style, 0)
         b = generate_scene(ProceduralConfig(style=style, seed=0))
@@ -181,3 +181,37 @@ def test_large_seeds_work():
 def test_bad_config_raises_naming_the_field(kw, field):
     with pytest.raises(ConfigError, match=f"ProceduralConfig.{field}"):
         ProceduralConfig(**kw)
+
+
+def test_door_graph_connected_with_dead_ends_and_loops_and_clear_door_zones():
+    loops = 0
+    for style in STYLES:
+        dead_end = False
+        for seed in SEEDS:
+            md = scene(style, seed).metadata
+            n = len(md["rooms"])
+            parent = list(range(n))
+
+            def find(i):
+                while parent[i] != i:
+                    i = parent[i]
+                return i
+            degree = [0] * n
+            for d in md["doors"]:
+                a, b = d["rooms"]
+                parent[find(a)] = find(b)
+                degree[a] += 1
+                degree[b] += 1
+            assert len({find(i) for i in range(n)}) == 1, (style, seed)
+            dead_end |= 1 in degree
+            loops += len(md["doors"]) > n - 1
+            t = md["wall_thickness"]
+            for d in md["doors"]:  # nothing stands within 0.8 m of a doorway, on either side
+                (cx, cy), hw = d["center"], d["width"] / 2
+                zone = ((cx - t / 2 - 0.8, cy - hw - 0.1, cx + t / 2 + 0.8, cy + hw + 0.1) if d["normal"] == "x"
+                        else (cx - hw - 0.1, cy - t / 2 - 0.8, cx + hw + 0.1, cy + t / 2 + 0.8))
+                for o in md["objects"]:
+                    x0, y0, _, x1, y1, _ = o["bbox"]
+                    assert not (x0 < zone[2] and zone[0] < x1 and y0 < zone[3] and zone[1] < y1), (style, seed, o)
+        assert dead_end, style
+    assert loops >= 1

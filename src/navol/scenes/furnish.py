@@ -303,9 +303,11 @@ def furnish_room(planner: RoomPlanner, room_type: str, clutter: float, wall_heig
             gap = 1.2 if name == "desk_row" else rng.uniform(2.5, 4.0)
             planner.grid_rows(item, n, gap=gap, border=0.7 if name == "desk_row" else 1.4)
             continue
+        tries = 30 if cap == 1 and mean >= 1 else 12  # the room's defining piece tries harder
         for _ in range(n):
             item = _build(name, planner, wall_height)
             if strategy in ("wall", "corner"):
-                planner.against_wall(item, corner=strategy == "corner")
+                planner.against_wall(item, tries=tries, corner=strategy == "corner")
             else:
-                planner.anywhere(item, central=strategy == "center", margin=0.05 if item.kind == "clutter" else 0.15)
+                planner.anywhere(item, tries=tries, central=strategy == "center",
+                                 margin=0.05 if item.kind == "clutter" else 0.15)

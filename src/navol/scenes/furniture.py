@@ -265,8 +265,8 @@ def box_stack(rng: np.random.Generator) -> Item:
 
 
 def small_clutter(rng: np.random.Generator) -> Item:
-    """Low floor clutter 0.1-0.3 m (a shoe box, a bag, a toy)."""
-    w, d, h = rng.uniform(0.15, 0.45), rng.uniform(0.15, 0.4), rng.uniform(0.1, 0.3)
+    """Low floor clutter 0.12-0.3 m (a shoe box, a bag, a toy): above a 0.1 m step, below most sensors."""
+    w, d, h = rng.uniform(0.15, 0.45), rng.uniform(0.15, 0.4), rng.uniform(0.12, 0.3)
     fam = "cardboard" if rng.random() < 0.5 else "plastic"
     return Item("floor_clutter", w, d, (_box(-w / 2, -d / 2, 0, w / 2, d / 2, h, fam, rng.uniform(0.7, 1.2)),), "clutter")
 

@@ -47,7 +47,7 @@ logger = logging.getLogger(__name__)
 
 STYLES = ("home", "office", "cluttered")
 #: Bump whenever a change alters generated scenes (the tests pin content hashes).
-GENERATOR_VERSION = 2
+GENERATOR_VERSION = 3
 
 
 @dataclass(frozen=True)
