@@ -24,13 +24,14 @@ class LinearPolicy(nn.Module):
             for p in self.parameters():
                 p.copy_(torch.randn(p.shape, generator=g) * 0.1)
 
-    def loss(self, tokens, goal, expert, safety, valid):
+    def loss(self, tokens, goal, expert, safety, valid, critic_trajs=None):
         x = torch.cat([tokens.flatten(1), goal], dim=1)
         pred = self.actor(x).view(-1, self.horizon, 3)
         w = valid.float()
         per = ((pred - expert) ** 2).mean(dim=(1, 2))
         actor = (per * w).sum() / w.sum().clamp(min=1.0)
-        v = self.critic_head(torch.cat([tokens.flatten(1), expert.flatten(1)], dim=1)).squeeze(1)
+        trajs = expert if critic_trajs is None else critic_trajs
+        v = self.critic_head(torch.cat([tokens.flatten(1), trajs.flatten(1)], dim=1)).squeeze(1)
         critic = (((v - safety) ** 2) * w).sum() / w.sum().clamp(min=1.0)
         return {"actor": actor, "critic": critic, "loss": actor + 0.1 * critic}
 

@@ -25,7 +25,12 @@ def _trainer(tmp_path=None, envs=None, **kw):
         envs.append(PointEnv(n, size=32, **({"invalid_every": 2} if kw.get("rho") == 0.0 else {})))
         return envs[-1]
     return OnlineTrainer(cfg, policy, make_env, run_dir=tmp_path, make_scenes=lambda specs: specs,
-                         progress=False), envs
+                         progress=False, safety_fn=_safety), envs
+
+
+def _safety(env, trajs):
+    """A stand-in map score: minus the lateral extent of each trajectory (N, S)."""
+    return -np.abs(trajs[..., 1]).max(axis=-1)
 
 
 def _rollout(tr):
@@ -34,7 +39,7 @@ def _rollout(tr):
 
 
 def test_labels_belong_to_the_observed_state_and_rho0_executes_the_expert():
-    tr, envs = _trainer(rho=0.0)
+    tr, envs = _trainer(rho=0.0, critic_on_policy=0.0)
     _rollout(tr)
     env, st = envs[0], tr.storage
     assert len(st) == T * N and st.full
@@ -51,13 +56,16 @@ def test_labels_belong_to_the_observed_state_and_rho0_executes_the_expert():
         np.testing.assert_allclose(env.executed[t][valid], st.expert[0, t].numpy()[valid], atol=1e-6)
 
 
-def test_rho1_executes_only_policy_steps():
-    tr, envs = _trainer(rho=1.0)
+def test_rho1_executes_only_policy_steps_and_critic_learns_them():
+    tr, envs = _trainer(rho=1.0, critic_on_policy=1.0)
     stats = _rollout(tr)
     st, env = tr.storage, envs[0]
     assert not st.by_expert[0].any() and stats.expert_steps == 0
     for t in range(T):
         assert not np.allclose(env.executed[t], st.expert[0, t].numpy(), atol=1e-3)
+        # the critic target is the executed (policy) trajectory, scored on the state's map
+        np.testing.assert_allclose(st.critic_trajs[0, t].numpy(), env.executed[t], atol=1e-6)
+        np.testing.assert_allclose(st.safety[0, t].numpy(), _safety(env, env.executed[t][:, None])[:, 0], atol=1e-6)
 
 
 def test_iteration_clears_buffer_checkpoints_and_resumes(tmp_path):

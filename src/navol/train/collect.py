@@ -84,7 +84,8 @@ def collect_dataset(cfg: CollectConfig, make_env: Callable[[list, int], Any], ou
     scenes = make_scenes(specs)
     env = make_env(scenes, cfg.num_envs)
     from navol.train.factory import env_negative_safety, env_state
-    obs, info = env.reset(seed=cfg.seed)
+    out_reset = env.reset(seed=cfg.seed)
+    obs, info = out_reset if isinstance(out_reset, tuple) else (out_reset, env.last_info)
     h, w = np.asarray(obs["depth"]).shape[1:3]
     lab = labels_from_info(info)
     k = lab.waypoints.shape[1]

@@ -14,6 +14,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from navol.config import check, check_choice, check_range
+from navol.sim.env import NavEnvConfig
 
 __all__ = [
     "SceneSetConfig",
@@ -104,17 +105,18 @@ class OnlineConfig:
     lr: float = 1e-4
     max_grad_norm: float = 1.0
     critic_weight: float = 0.1
+    critic_on_policy: float = 0.5
     keep_rollouts: int = 0
     finetune_encoder: bool = False
     memory_limit_gb: float = 2.0
     checkpoint_every: int = 5
     keep_checkpoints: int = 2
     policy_preset: str = "cpu-small"
-    env_preset: str = "cpu-small"
     image_size: int = 0
     device: str = "cpu"
     run_root: str = "runs"
     scenes: SceneSetConfig = field(default_factory=SceneSetConfig)
+    env: NavEnvConfig = field(default_factory=NavEnvConfig)
 
     __field_docs__ = {
         "preset": "name of the preset this config started from (recorded in the run name)",
@@ -131,17 +133,20 @@ class OnlineConfig:
         "lr": "Adam learning rate",
         "max_grad_norm": "gradient-norm clip (0 = no clipping)",
         "critic_weight": "lambda: total loss = actor + lambda * critic",
+        "critic_on_policy": "fraction of entries whose critic target is the policy's own sampled trajectory "
+                            "(safety from the map) instead of the expert's (NavOL: 0)",
         "keep_rollouts": "also train on this many past rollouts (0 = latest rollout only, as NavOL)",
         "finetune_encoder": "train the visual encoder too (stores observations, re-encodes in the update)",
         "memory_limit_gb": "refuse to start if the rollout buffer would exceed this many GB",
         "checkpoint_every": "write a checkpoint every this many iterations (and at the end)",
         "keep_checkpoints": "number of most recent checkpoints kept in the run directory",
         "policy_preset": "navol.policy preset of a policy built from scratch",
-        "env_preset": "navol.sim env preset (camera, robot, randomisation)",
-        "image_size": "override the env/policy image size in pixels (0 = preset's)",
+        "image_size": "override the input size of a policy built from scratch in pixels (0 = preset's)",
         "device": "'cpu', 'cuda' or 'auto' (cuda when available; under torchrun: cuda:LOCAL_RANK)",
         "run_root": "directory under which run directories are created",
         "scenes": "training scene pool",
+        "env": "the NavEnv of each rank (camera, robot, MPC, expert, randomisation, terminations); "
+               "env.num_envs is replaced by num_envs",
     }
 
     def __post_init__(self) -> None:
@@ -157,6 +162,7 @@ class OnlineConfig:
         check_range(self, "lr", 0.0, lo_open=True)
         check_range(self, "max_grad_norm", 0.0)
         check_range(self, "critic_weight", 0.0)
+        check_range(self, "critic_on_policy", 0.0, 1.0)
         check_range(self, "keep_rollouts", 0)
         check_range(self, "memory_limit_gb", 0.0, lo_open=True)
         check_range(self, "checkpoint_every", 1)
@@ -181,9 +187,8 @@ class CollectConfig:
     shard_size: int = 2048
     num_negatives: int = 4
     perturb_scale: float = 0.6
-    env_preset: str = "cpu-small"
-    image_size: int = 0
     scenes: SceneSetConfig = field(default_factory=SceneSetConfig)
+    env: NavEnvConfig = field(default_factory=NavEnvConfig)
 
     __field_docs__ = {
         "preset": "name of the preset this config started from",
@@ -193,9 +198,8 @@ class CollectConfig:
         "shard_size": "samples per shard file",
         "num_negatives": "perturbed trajectories per sample, with map-computed safety, for the critic",
         "perturb_scale": "strength of the perturbation (1: heading offsets to +-60 deg, drift to +-180 deg)",
-        "env_preset": "navol.sim env preset (camera, robot, randomisation)",
-        "image_size": "override the env image size in pixels (0 = preset's)",
         "scenes": "training scene pool",
+        "env": "the NavEnv (same fields as online training: keep them equal); env.num_envs is replaced by num_envs",
     }
 
     def __post_init__(self) -> None:
@@ -205,7 +209,6 @@ class CollectConfig:
         check_range(self, "shard_size", 1)
         check_range(self, "num_negatives", 0)
         check_range(self, "perturb_scale", 0.0)
-        check_range(self, "image_size", 0)
 
 
 @dataclass(frozen=True)
@@ -276,15 +279,15 @@ ONLINE_PRESETS: dict[str, OnlineConfig] = {
     "cpu-small": OnlineConfig(),
     "paper": dataclasses.replace(
         OnlineConfig(), preset="paper", num_envs=256, num_steps=128, rho=0.8, rho_mode="episode",
-        epochs=10, batch_size=2048, lr=1e-5, max_grad_norm=0.01, critic_weight=0.1,
+        epochs=10, batch_size=2048, lr=1e-5, max_grad_norm=0.01, critic_weight=0.1, critic_on_policy=0.0,
         memory_limit_gb=24.0, iterations=1000, checkpoint_every=10, policy_preset="paper",
-        env_preset="paper", device="auto", scenes=_PAPER_SCENES),
+        env=NavEnvConfig.preset("paper"), device="auto", scenes=_PAPER_SCENES),
 }
 
 COLLECT_PRESETS: dict[str, CollectConfig] = {
     "cpu-small": CollectConfig(),
     "paper": dataclasses.replace(CollectConfig(), preset="paper", num_envs=256, num_steps=2000,
-                                 env_preset="paper", scenes=_PAPER_SCENES),
+                                 env=NavEnvConfig.preset("paper"), scenes=_PAPER_SCENES),
 }
 
 OFFLINE_PRESETS: dict[str, OfflineConfig] = {

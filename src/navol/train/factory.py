@@ -12,6 +12,7 @@ import logging
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from navol.errors import CheckpointError
@@ -19,7 +20,7 @@ from navol.errors import CheckpointError
 logger = logging.getLogger(__name__)
 
 __all__ = ["build_policy", "init_policy", "save_policy", "load_policy_weights", "generate_scenes",
-           "env_image_size"]
+           "env_config", "env_factory", "env_image_shape", "env_state", "env_negative_safety", "env_manifest"]
 
 
 def build_policy(preset: str, finetune_encoder: bool = False, image_size: int = 0):
@@ -84,9 +85,42 @@ def generate_scenes(specs: list, size: float = 1.0) -> list:
     return _gen(specs, size)
 
 
-def env_image_size(cfg: Any) -> int:
-    """The square image size the env renders for this training config (pixels)."""
-    if getattr(cfg, "image_size", 0):
-        return int(cfg.image_size)
-    from navol.policy import policy_config
-    return int(policy_config(cfg.policy_preset).preprocess.image_size)
+def env_config(cfg: Any):
+    """The NavEnvConfig of a training/collection config with ``num_envs`` applied."""
+    return dataclasses.replace(cfg.env, num_envs=int(cfg.num_envs))
+
+
+def env_factory(cfg: Any):
+    """``make_env(scenes, num_envs)`` building a ``navol.sim.NavEnv`` over ``scenes`` (stacked)."""
+    def make_env(scenes: list, num_envs: int):
+        from navol.sim.env import NavEnv
+        return NavEnv.from_scenes(scenes, dataclasses.replace(cfg.env, num_envs=int(num_envs)))
+    return make_env
+
+
+def env_image_shape(cfg: Any) -> tuple[int, int]:
+    """(H, W) of the images the config's env renders."""
+    return int(cfg.env.camera.height), int(cfg.env.camera.width)
+
+
+def env_state(env) -> dict:
+    """World poses (N, 3) float32 of a NavEnv's robots, for the dataset."""
+    return {"poses": np.asarray(env.robot.poses, dtype=np.float32)}
+
+
+def env_negative_safety(env, trajs: np.ndarray) -> np.ndarray:
+    """Safety (N, S) float32 of base-frame trajectories (N, S, K, 3) on each env's episode map.
+
+    Same score and parameters as the expert's label safety (``env.expert.cfg.safety``).
+    """
+    from navol.nav.safety import trajectory_safety
+    return trajectory_safety(list(env.wmaps), env.robot.poses, trajs, env.expert.cfg.safety)
+
+
+def env_manifest(env) -> dict:
+    """Camera, robot and randomisation parameters of a NavEnv, for dataset manifests."""
+    from navol.config import to_dict
+    k = env.intrinsics
+    cam = {"width": int(k.width), "height": int(k.height), "fx": float(k.fx), "fy": float(k.fy),
+           "cx": float(k.cx), "cy": float(k.cy), **to_dict(env.cfg.camera)}
+    return {"camera": cam, "robot": to_dict(env.cfg.robot), "env": to_dict(env.cfg)}

@@ -59,6 +59,7 @@ class PolicyLoss(nn.Module):
         self.policy = policy
         params = inspect.signature(policy.loss).parameters
         self._takes_generator = "generator" in params
+        self._takes_critic_trajs = "critic_trajs" in params
 
     def forward(self, tokens: torch.Tensor, goal: torch.Tensor, expert: torch.Tensor,
                 safety: torch.Tensor, valid: torch.Tensor, rgb_frames: torch.Tensor | None = None,
@@ -68,7 +69,7 @@ class PolicyLoss(nn.Module):
         if rgb_frames is not None:
             tokens = self.policy.encode_sequence(rgb_frames, depth)
         kw: dict = {}
-        if critic_trajs is not None:
+        if critic_trajs is not None and self._takes_critic_trajs:
             kw["critic_trajs"] = critic_trajs
         if self._takes_generator:
             kw["generator"] = generator

@@ -61,17 +61,22 @@ def _seed(*parts: int) -> int:
 
 @dataclass
 class _Rngs:
-    """Every random stream of a rank: rollout noise, minibatch order, loss noise, mixer draws."""
+    """Every random stream of a rank: rollout noise, minibatch order, loss noise, mixer and
+    critic-target draws."""
 
     sample: torch.Generator
     order: torch.Generator
     noise: torch.Generator
     mixer: np.random.Generator
+    critic: np.random.Generator
 
     @classmethod
     def create(cls, seed: int, rank: int) -> "_Rngs":
         g = [torch.Generator().manual_seed(_seed(seed, rank, k)) for k in (1, 2, 3)]
-        return cls(g[0], g[1], g[2], np.random.default_rng([seed, rank, 4]))
+        return cls(g[0], g[1], g[2], np.random.default_rng([seed, rank, 4]), np.random.default_rng([seed, rank, 6]))
+
+    def numpy_dict(self) -> dict[str, np.random.Generator]:
+        return {"mixer": self.mixer, "critic": self.critic}
 
     def torch_dict(self) -> dict[str, torch.Generator]:
         return {"sample": self.sample, "order": self.order, "noise": self.noise}
@@ -104,11 +109,13 @@ class OnlineTrainer:
 
     def __init__(self, cfg: OnlineConfig, policy: Any, make_env: Callable[[list, int], Any],
                  ctx: DistContext | None = None, run_dir: Path | None = None,
-                 make_scenes: Callable[[list], list] | None = None, progress: bool = True):
+                 make_scenes: Callable[[list], list] | None = None, progress: bool = True,
+                 safety_fn: Callable[[Any, np.ndarray], np.ndarray] | None = None):
         self.cfg, self.ctx, self.run_dir = cfg, ctx or DistContext(), run_dir
         self.progress = progress and self.ctx.is_main
         self.policy = policy.to(self.ctx.device)
         self.make_env = make_env
+        self.safety_fn = safety_fn or factory.env_negative_safety
         self.make_scenes = make_scenes or (lambda specs: factory.generate_scenes(specs, cfg.scenes.size))
         self.rngs = _Rngs.create(cfg.seed, self.ctx.rank)
         self.schedule = SceneSchedule(cfg.scenes, self.ctx, cfg.seed)
@@ -128,8 +135,7 @@ class OnlineTrainer:
         cfg, pc = self.cfg, self.policy.cfg
         obs_shape = None
         if cfg.finetune_encoder:
-            size = factory.env_image_size(cfg)
-            obs_shape = (pc.memory_size, size, size)
+            obs_shape = (pc.memory_size, *factory.env_image_shape(cfg))
         spec = StorageSpec(cfg.num_steps, cfg.num_envs, (pc.num_tokens, pc.d_model), goal_dim=2,
                            horizon=pc.horizon, keep_rollouts=cfg.keep_rollouts, obs_shape=obs_shape)
         return RolloutStorage(spec, self.ctx.device, memory_limit_gb=cfg.memory_limit_gb)
@@ -142,7 +148,9 @@ class OnlineTrainer:
             self.env.close()
         self.env = self.make_env(scenes, self.cfg.num_envs)
         self.worker = RolloutWorker(self.env, self.policy, self.storage, self.mixer, self.cfg.rollout_samples,
-                                    self.rngs.sample, store_frames=self.cfg.finetune_encoder)
+                                    self.rngs.sample, store_frames=self.cfg.finetune_encoder,
+                                    critic_on_policy=self.cfg.critic_on_policy, safety_fn=self.safety_fn,
+                                    critic_rng=self.rngs.critic)
         self.worker.reset(seed=_seed(self.cfg.seed, self.ctx.rank, self.iteration, 5))
         if self.ctx.is_main:
             logger.info("env: %d envs on scenes %s", self.cfg.num_envs,
@@ -195,7 +203,7 @@ class OnlineTrainer:
     def _local_state(self) -> dict[str, Any]:
         """This rank's RNG states and scene schedule."""
         return {"torch": generator_states(self.rngs.torch_dict()),
-                "numpy": numpy_states({"mixer": self.rngs.mixer}), "schedule": self.schedule.state()}
+                "numpy": numpy_states(self.rngs.numpy_dict()), "schedule": self.schedule.state()}
 
     def _gather_states(self) -> list[dict[str, Any]]:
         """Every rank's :meth:`_local_state` (an in-memory gather; rank 0 writes them as JSON)."""
@@ -239,7 +247,7 @@ class OnlineTrainer:
         self.learner.load_state_dict(st.optimizer)
         mine = st.extra["ranks"][str(self.ctx.rank)]
         restore_generators(self.rngs.torch_dict(), mine["torch"])
-        restore_numpy({"mixer": self.rngs.mixer}, mine["numpy"])
+        restore_numpy(self.rngs.numpy_dict(), mine["numpy"])
         self.schedule.load_state(mine["schedule"])
         if st.torch_rng is not None and self.ctx.is_main:
             torch.set_rng_state(st.torch_rng)

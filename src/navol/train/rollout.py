@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -95,16 +95,25 @@ class RolloutWorker:
     samples: trajectories sampled per env-step (1 = one sample, no critic;
     >1 = ranked by the critic, best executed); generator: the only source of
     diffusion noise in the rollout. ``store_frames`` keeps each entry's raw RGB
-    memory and depth (encoder fine-tuning).
+    memory and depth (encoder fine-tuning). With ``critic_on_policy = p > 0``
+    each entry's critic is trained, with probability p (drawn from
+    ``critic_rng``), on the policy's own trajectory with its safety from
+    ``safety_fn(env, trajs (N, S, K, 3)) -> (N, S)`` on the episode's map, instead
+    of the expert's.
     """
 
     def __init__(self, env: Any, policy: Any, storage: RolloutStorage, mixer: ExecutionMixer,
                  samples: int = 1, generator: torch.Generator | None = None,
-                 store_frames: bool = False):
+                 store_frames: bool = False, critic_on_policy: float = 0.0,
+                 safety_fn: Callable[[Any, np.ndarray], np.ndarray] | None = None,
+                 critic_rng: np.random.Generator | None = None):
         self.env, self.policy, self.storage, self.mixer = env, policy, storage, mixer
         self.samples = samples
         self.generator = generator
         self.store_frames = store_frames
+        if critic_on_policy > 0 and (safety_fn is None or critic_rng is None):
+            raise ValueError("RolloutWorker: critic_on_policy > 0 needs safety_fn and critic_rng")
+        self.critic_on_policy, self.safety_fn, self.critic_rng = critic_on_policy, safety_fn, critic_rng
         self.device = storage.device
         self.obs: Mapping[str, Any] | None = None
         self.labels: Labels | None = None
@@ -154,6 +163,19 @@ class RolloutWorker:
         self._frames = torch.cat([self._frames[:, 1:], rgb[:, None]], dim=1)
         return self._frames, torch.as_tensor(np.asarray(obs["depth"]), dtype=torch.float32)
 
+    def _critic_targets(self, policy_traj: torch.Tensor, lab: Labels) -> tuple[torch.Tensor, torch.Tensor]:
+        """Critic trajectory (N, K, 3) and its safety target (N,) for the current state."""
+        if self.critic_on_policy <= 0:
+            return lab.waypoints, lab.safety
+        pick = self.critic_rng.random(policy_traj.shape[0]) < self.critic_on_policy
+        if not pick.any():
+            return lab.waypoints, lab.safety
+        traj = policy_traj.detach().cpu()
+        own = torch.as_tensor(self.safety_fn(self.env, traj.numpy()[:, None])[:, 0], dtype=torch.float32)
+        sel = torch.as_tensor(pick, device=self.device)
+        critic = torch.where(sel[:, None, None], traj.to(self.device), lab.waypoints)
+        return critic, torch.where(sel, own.to(self.device), lab.safety)
+
     def step(self, stats: RolloutStats) -> None:
         """One env-step for all envs: act, label, mix, store, step (see the module doc)."""
         t = time.perf_counter()
@@ -163,7 +185,9 @@ class RolloutWorker:
         use_policy = torch.as_tensor(self.mixer.choose(), device=self.device)
         executed, by_expert = mix_trajectories(policy_traj.to(self.device), lab.waypoints, use_policy, lab.valid)
         frames = self._frame_history(self.obs) if self.store_frames else (None, None)
-        self.storage.add(tokens, goal, lab.waypoints, lab.safety, lab.valid, by_expert, *frames)
+        critic_traj, target = self._critic_targets(policy_traj, lab)
+        self.storage.add(tokens, goal, lab.waypoints, target, lab.valid, by_expert, *frames,
+                         critic_trajs=critic_traj)
         t = stats.timed("store", t)
         obs, _reward, terminated, truncated, info = self.env.step(executed.cpu().numpy())
         t = stats.timed("env", t)

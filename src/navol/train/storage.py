@@ -21,7 +21,7 @@ from navol.errors import ConfigError
 
 __all__ = ["StorageSpec", "RolloutStorage", "Minibatch"]
 
-_FIELDS = ("tokens", "goal", "expert", "safety", "valid", "by_expert")
+_FIELDS = ("tokens", "goal", "expert", "safety", "valid", "by_expert", "critic_trajs")
 _OBS_FIELDS = ("rgb_frames", "depth")
 
 
@@ -56,7 +56,7 @@ class StorageSpec:
         if self.obs_shape is not None:
             m, h, w = self.obs_shape
             obs = m * h * w * 3 + h * w * 4
-        return tok + obs + 4 * self.goal_dim + 4 * self.horizon * 3 + 4 + 1 + 1
+        return tok + obs + 4 * self.goal_dim + 2 * 4 * self.horizon * 3 + 4 + 1 + 1
 
     def total_bytes(self) -> int:
         """Bytes of the whole buffer: slots x T x N x bytes_per_entry."""
@@ -87,7 +87,7 @@ class Minibatch:
     rgb_frames: (B, M, H, W, 3) uint8 oldest first and depth: (B, H, W)
     float32 [m] when the storage keeps raw observations, else None;
     critic_trajs: (B, K, 3) trajectories the critic is trained on with target
-    ``safety`` (None: the expert's).
+    ``safety`` (None in a batch: the expert's).
     """
 
     tokens: torch.Tensor
@@ -125,6 +125,7 @@ class RolloutStorage:
         self.safety = torch.zeros((R, T, N), dtype=torch.float32, **kw)
         self.valid = torch.zeros((R, T, N), dtype=torch.bool, **kw)
         self.by_expert = torch.zeros((R, T, N), dtype=torch.bool, **kw)
+        self.critic_trajs = torch.zeros((R, T, N, K, 3), dtype=torch.float32, **kw)
         self.fields = _FIELDS
         if spec.obs_shape is not None:
             m, h, w = spec.obs_shape
@@ -147,17 +148,20 @@ class RolloutStorage:
 
     def add(self, tokens: torch.Tensor, goal: torch.Tensor, expert: torch.Tensor,
             safety: torch.Tensor, valid: torch.Tensor, by_expert: torch.Tensor,
-            rgb_frames: torch.Tensor | None = None, depth: torch.Tensor | None = None) -> None:
+            rgb_frames: torch.Tensor | None = None, depth: torch.Tensor | None = None,
+            critic_trajs: torch.Tensor | None = None) -> None:
         """Store one step for all N envs (shapes as :class:`Minibatch` with B = N).
 
-        rgb_frames and depth are required exactly when the spec has obs_shape.
+        ``safety`` is the critic target of ``critic_trajs`` (default: the expert
+        trajectory). rgb_frames and depth are required exactly when the spec
+        has obs_shape.
         """
         if self.full:
             raise RuntimeError(f"RolloutStorage: already holds num_steps={self.spec.num_steps} steps; "
                                "call clear() after the update")
         N = self.spec.num_envs
         vals = dict(tokens=tokens, goal=goal, expert=expert, safety=safety, valid=valid,
-                    by_expert=by_expert)
+                    by_expert=by_expert, critic_trajs=expert if critic_trajs is None else critic_trajs)
         if self.spec.obs_shape is not None:
             if rgb_frames is None or depth is None:
                 raise ValueError("RolloutStorage.add: this buffer stores raw frames (encoder fine-tuning); "
