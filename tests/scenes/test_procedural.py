@@ -18,9 +18,9 @@ from navol.scenes.scene import PATTERNS
 # Content hashes of seed 0 per style. A generator change that alters the output must bump
 # GENERATOR_VERSION and update these (that is the point of the test).
 HASHES = {
-    "home": "b43febe35c23920039b73e4d2455d31f741abc432ea7475191461b288c3e57f7",
-    "office": "23c900504315f69cbdc52d2cfcab5bf3c1eed12a129868c998edca182ea9db9e",
-    "cluttered": "13615b70632cc08d4a63cf53d85a82b0b44c255eba2ec94b85c1b7e2fa42c368",
+    "home": "cd40eb6937ccae9091c1d805481d8f6ad0202aa51408bb240f3964fec01054f7",
+    "office": "19fe7b6d46fea5b71008383159c95c284aa944c4a3b1278e7c5e5ccdd14f8269",
+    "cluttered": "1451b330d2f25b0c5827d08dfb6e7a67eb403f021fe4699892caedd01c51e2f2",
 }
 SEEDS = (0, 1, 2)
 
@@ -47,7 +47,7 @@ def occupancy(sc, res: float = 0.05, height: float = 1.0):
 
 
 def test_same_config_same_hash_and_pinned_hashes():
-    assert GENERATOR_VERSION == 3
+    assert GENERATOR_VERSION == 4
     for style in STYLES:
         a = scene(style, 0)
         b = generate_scene(ProceduralConfig(style=style, seed=0))

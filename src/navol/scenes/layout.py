@@ -346,7 +346,8 @@ def _merge(intervals: list[tuple[int, int]]) -> list[list[int]]:
 
 
 def _walls(rects: list, doors: list[dict]) -> list[tuple]:
-    """Wall pieces (axis, c, a, b, cap_a, cap_b) in cm: room edges merged per line, doors cut out."""
+    """Wall pieces (axis, c, a, b, cap_a, cap_b) in cm: room edges merged per line, doors cut out,
+    split where rooms meet so each piece faces one room on each side."""
     lines: dict[tuple[str, int], list[tuple[int, int]]] = {}
     for x0, y0, x1, y1 in rects:
         for key, iv in ((("x", x0), (y0, y1)), (("x", x1), (y0, y1)), (("y", y0), (x0, x1)), (("y", y1), (x0, x1))):
@@ -355,15 +356,23 @@ def _walls(rects: list, doors: list[dict]) -> list[tuple]:
     for key in sorted(lines):
         cuts = sorted((d["s"] - d["width"] / 2, d["s"] + d["width"] / 2) for d in doors
                       if (d["axis"], d["c"]) == key)
+        breaks = sorted({float(v) for iv in lines[key] for v in iv})
         for a, b in _merge(lines[key]):
             start, cap = float(a), True
+            spans = []
             for ca, cb in cuts:
                 if a <= ca and cb <= b:
                     if ca > start:
-                        pieces.append((key[0], key[1], start, ca, cap, False))
+                        spans.append((start, ca, cap, False))
                     start, cap = cb, False
             if b > start:
-                pieces.append((key[0], key[1], start, float(b), cap, True))
+                spans.append((start, float(b), cap, True))
+            for lo, hi, cap_lo, cap_hi in spans:  # split where rooms meet, so a piece faces one room a side
+                inner = [v for v in breaks if lo < v < hi]
+                ends = [lo] + inner + [hi]
+                for k in range(len(ends) - 1):
+                    pieces.append((key[0], key[1], ends[k], ends[k + 1], cap_lo and k == 0,
+                                   cap_hi and k == len(ends) - 2))
     return pieces
 
 

@@ -13,7 +13,8 @@ the config and :data:`GENERATOR_VERSION`: same config -> same content hash.
 * ``cluttered``: few large halls joined by wide openings, dense free-standing
   obstacles (boxes, crates, pillars, racks, bins, pallets, tables, low clutter).
 
-Walls are boxes of 0.1-0.2 m thickness centred on the room edges; doors are
+Walls are boxes of 0.1-0.2 m thickness centred on the room edges, their sides
+coloured per room (each room its own paint, ``face_colors``); doors are
 openings 0.62-1.2 m wide (at least one narrow one per scene) with a lintel at
 2.0-2.1 m; wide open-plan ``opening`` passages have none. Tables and desks are
 slabs on four legs with clear space under them. Every door keeps a clear
@@ -47,7 +48,7 @@ logger = logging.getLogger(__name__)
 
 STYLES = ("home", "office", "cluttered")
 #: Bump whenever a change alters generated scenes (the tests pin content hashes).
-GENERATOR_VERSION = 3
+GENERATOR_VERSION = 4
 
 
 @dataclass(frozen=True)
@@ -198,6 +199,22 @@ def _furnish(lay: Layout, cfg: ProceduralConfig, rng: np.random.Generator) -> li
     return placed
 
 
+def _paint_rooms(scene: Scene, lay: Layout, rng: np.random.Generator) -> None:
+    """Give each room its own wall paint: wall faces are coloured by the room they face (in place)."""
+    names = [m.name for m in scene.materials]
+    if "wall" not in names:
+        return
+    sel = np.nonzero(scene.face_material == names.index("wall"))[0]
+    n = scene.face_normals()[sel]
+    probe = scene.triangles()[sel].mean(axis=1) + 0.05 * n
+    base = scene.materials[names.index("wall")].color
+    for room in lay.rooms:
+        color = base if rng.random() < 0.4 else sample_material("paint", "paint", rng).color
+        x0, y0, x1, y1 = room.interior(lay.wall_thickness)
+        inside = (probe[:, 0] > x0) & (probe[:, 0] < x1) & (probe[:, 1] > y0) & (probe[:, 1] < y1)
+        scene.face_colors[sel[inside & (np.abs(n[:, 2]) < 0.5)]] = _vary(color, rng, 0.03)
+
+
 def _r(v: float) -> float:
     return round(float(v), 4)
 
@@ -243,6 +260,7 @@ def generate_scene(cfg: ProceduralConfig | None = None) -> Scene:
     level = Level("0", 0.0, -cfg.floor_thickness, top, (x0 - t / 2, y0 - t / 2, x1 + t / 2, y1 + t / 2))
     scene = b.build([level], _metadata(cfg, lay, placed))
     scene.vertices = np.round(scene.vertices.astype(np.float64), 4).astype(np.float32)
+    _paint_rooms(scene, lay, np.random.default_rng([cfg.seed, 6]))
     logger.debug("generated %s seed %d: %d rooms, %d doors, %d objects, %d triangles", cfg.style, cfg.seed,
                  len(lay.rooms), len(lay.doors), len(placed), scene.num_triangles)
     return scene
