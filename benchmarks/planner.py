@@ -37,15 +37,28 @@ from navol.scenes import Level, Material, MeshBuilder
 RADIUS, HEIGHT = 0.2, 1.0
 
 
+CPU_TIMES: list[float] = []  # process CPU time of the last timeit call's repeats
+
+
 def timeit(fn, repeats: int) -> float:
-    """Median wall time [s] of ``fn()`` over ``repeats`` calls (after one warm-up)."""
+    """Median wall time [s] of ``fn()`` over ``repeats`` calls (after one warm-up); the
+    median process CPU time goes to :data:`CPU_TIMES` (a load-independent cross-check for
+    single-threaded parts on a shared machine)."""
     fn()
-    ts = []
+    ts, cs = [], []
     for _ in range(repeats):
+        c = time.process_time()
         t = time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t)
+        cs.append(time.process_time() - c)
+    CPU_TIMES[:] = [statistics.median(cs)]
     return statistics.median(ts)
+
+
+def cpu() -> str:
+    """' (cpu X ms)' for the last timeit call."""
+    return f" (cpu {CPU_TIMES[0] * 1e3:.1f} ms)"
 
 
 def room20(seed: int = 0):
@@ -72,14 +85,17 @@ def bench_speed(repeats: int, n_agents: int = 256) -> None:
     scene = room20()
     cfg = WalkableMapConfig()
     t_build = timeit(lambda: WalkableMap.build(scene, 0, RADIUS, HEIGHT, cfg), max(3, repeats // 3))
+    c_build = cpu()
     wmap = WalkableMap.build(scene, 0, RADIUS, HEIGHT, cfg)
     heights = iter(np.linspace(0.3, 2.0, 10 * (repeats + 1)))
     t_new_bin = timeit(lambda: wmap.with_agent(0.25, next(heights)), repeats)
+    c_new = cpu()
     t_cached = timeit(lambda: wmap.with_agent(0.3, HEIGHT), repeats)
+    c_cached = cpu()
     print(f"map: {wmap.shape[0]} x {wmap.shape[1]} cells at {wmap.resolution} m, {scene.num_triangles} triangles")
-    print(f"  build (ray cast + EDT + islands)       {t_build * 1e3:8.1f} ms")
-    print(f"  with_agent, new height bin (EDT)       {t_new_bin * 1e3:8.2f} ms")
-    print(f"  with_agent, cached bin (threshold+cc)  {t_cached * 1e3:8.2f} ms")
+    print(f"  build (ray cast + EDT + islands)       {t_build * 1e3:8.1f} ms{c_build}")
+    print(f"  with_agent, new height bin (EDT)       {t_new_bin * 1e3:8.2f} ms{c_new}")
+    print(f"  with_agent, cached bin (threshold+cc)  {t_cached * 1e3:8.2f} ms{c_cached}")
 
     rng = np.random.default_rng(0)
     free = np.argwhere(wmap.free & (wmap.islands == 0))
@@ -89,12 +105,17 @@ def bench_speed(repeats: int, n_agents: int = 256) -> None:
         np.arange(wmap.shape[1]), np.arange(wmap.shape[0])), -1)) - goals[0]).transpose(2, 0, 1)) - 0.05,
         ~wmap.free)
     t_base = timeit(lambda: skfmm.distance(phi, dx=wmap.resolution), repeats)
-    print(f"goal field (baseline: bare skfmm.distance on the full grid {t_base * 1e3:.1f} ms)")
+    print(f"goal field (baseline: bare skfmm.distance on the full grid {t_base * 1e3:.1f} ms{cpu()})")
     gi = iter(range(10 ** 6))
     for cost in ("geodesic", "clearance"):
         t = timeit(lambda: GoalField.compute(wmap, goals[next(gi) % n_agents], cost), repeats)
-        print(f"  {cost:9s} field                       {t * 1e3:8.1f} ms  ({t / t_base:.2f} x baseline)"
+        print(f"  {cost:9s} field                       {t * 1e3:8.1f} ms{cpu()}  ({t / t_base:.2f} x baseline)"
               f"  goal <= 30 ms: {'yes' if t <= 0.030 else 'no'}")
+    from navol.nav.goal_field import descent_directions
+
+    f0 = GoalField.compute(wmap, goals[0])
+    t = timeit(lambda: descent_directions(f0.values), repeats)
+    print(f"  descent codes of a field (once per field, on first query) {t * 1e3:5.1f} ms{cpu()}")
     for cost in ("geodesic", "clearance"):
         ex = Expert(ExpertConfig(cost=cost))
         spare_goals = pick(n_agents)
@@ -106,6 +127,7 @@ def bench_speed(repeats: int, n_agents: int = 256) -> None:
         ex.query(poses, cur_goals, fields, wmap)
         t_first = time.perf_counter() - t0
         t = timeit(lambda: ex.query(poses, cur_goals, fields, wmap), repeats)
+        c_q = cpu()
         lab = ex.query(poses, cur_goals, fields, wmap)
         step = iter(range(10 ** 6))
 
@@ -117,7 +139,7 @@ def bench_speed(repeats: int, n_agents: int = 256) -> None:
             ex.query(poses, cur_goals, fields, wmap)
 
         t_reset = timeit(one_reset, repeats)
-        print(f"Expert.query, {n_agents} agents, {cost:9s}   {t * 1e3:8.1f} ms  (first call incl. bank fill "
+        print(f"Expert.query, {n_agents} agents, {cost:9s}   {t * 1e3:8.1f} ms{c_q}  (first call incl. bank fill "
               f"{t_first * 1e3:.0f} ms; with one new field per call {t_reset * 1e3:.1f} ms; valid "
               f"{lab.valid.mean() * 100:.1f} %)  goal <= 50 ms: {'yes' if t <= 0.050 else 'no'}")
 

@@ -130,3 +130,15 @@ def test_config_validation():
         ExpertConfig(on_failure="ignore")
     with pytest.raises(ConfigError, match="ExpertConfig.cost"):
         ExpertConfig(cost="euclid")
+
+
+def test_at_goal_labels_stay_put(room):
+    wmap = WalkableMap.build(room, 0, 0.2, 1.0)
+    lab = _query(Expert(), wmap, [[3.0, 3.0, 1.0]], [[3.0, 3.0]])
+    assert lab.valid[0] and lab.reached_goal[0]
+    np.testing.assert_allclose(lab.waypoints[0], 0.0, atol=1e-6)  # at the goal, same heading
+
+
+def test_pose_deep_inside_obstacle_is_invalid(l_map):
+    lab = _query(Expert(), l_map, [[4.0, 4.0, 0.0]], [[1.0, 1.0]])
+    assert not lab.valid[0] and "inside obstacles" in lab.reason[0]

@@ -54,3 +54,22 @@ def test_clearance_cost_is_travel_time_and_prefers_clearance(corridor_map):
     assert dt[1] - dt[0] > dg[1] - dg[0]  # near the wall is slower
     with pytest.raises(PlanningError, match="unknown goal-field cost"):
         GoalField.compute(corridor_map, np.array([7.0, 0.8]), "euclid")
+
+
+def test_descent_codes_match_brute_force(u_map):
+    from navol.nav.goal_field import STOP
+    from navol.nav.grid_batch import NEIGHBOUR_LEN, NEIGHBOURS
+
+    f = GoalField.compute(u_map, np.array([1.0, 4.5]))
+    codes = f.descent_dirs
+    v = f.values
+    rng = np.random.default_rng(0)
+    h, w = v.shape
+    for i, j in zip(rng.integers(1, h - 1, 300), rng.integers(1, w - 1, 300)):
+        slopes = [(v[i + di, j + dj] - v[i, j]) / ln if np.isfinite(v[i + di, j + dj]) and np.isfinite(v[i, j])
+                  else np.inf for (di, dj), ln in zip(NEIGHBOURS, NEIGHBOUR_LEN)]
+        k = int(np.argmin(slopes))
+        assert codes[i, j] == (k if slopes[k] < 0 else STOP)
+    assert codes.dtype == np.uint8 and (codes[~np.isfinite(v)] == STOP).all()
+    gi, gj, _ = u_map.cell_of(f.goal)
+    assert codes[gi, gj] == STOP

@@ -198,6 +198,8 @@ class Expert:
         raw = _prepend_pose(raw, poses[:, :2], start)
         xy, heading, ok_pts = process_paths(grids, raw, cfg.spacing, num, postprocess or cfg.postprocess)
         length = polyline_lengths(raw)
+        still = length < 1e-6  # at the goal: keep the current heading
+        heading[still] = poses[still, 2:3]
         reason = [""] * n
         short = ~desc.reached & (length < num * cfg.spacing - 1e-6)
         for k in range(n):

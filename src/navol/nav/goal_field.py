@@ -65,7 +65,7 @@ class GoalField:
     """
 
     def __init__(self, wmap: WalkableMap, goal: np.ndarray, requested_goal: np.ndarray, cost: str,
-                 values: np.ndarray, island: int):
+                 values: np.ndarray, island: int, window: tuple[int, int, int, int] | None = None):
         self.wmap = wmap
         self.goal = np.asarray(goal, np.float64)
         self.requested_goal = np.asarray(requested_goal, np.float64)
@@ -74,6 +74,8 @@ class GoalField:
         self.island = int(island)
         self.values.setflags(write=False)
         self._dirs: np.ndarray | None = None
+        #: (i0, i1, j0, j1) grid window holding every finite value (the goal island's box)
+        self.window = window if window is not None else (0, values.shape[0], 0, values.shape[1])
 
     @property
     def descent_dirs(self) -> np.ndarray:
@@ -82,7 +84,11 @@ class GoalField:
         slope of ``values``, or :data:`STOP` (8) where no neighbour is lower (the goal cell,
         unreachable cells). Computed on first use and cached."""
         if self._dirs is None:
-            self._dirs = descent_directions(self.values)
+            i0, i1, j0, j1 = self.window
+            dirs = np.full(self.values.shape, STOP, np.uint8)
+            dirs[i0:i1, j0:j1] = descent_directions(self.values[i0:i1, j0:j1])
+            dirs.setflags(write=False)
+            self._dirs = dirs
         return self._dirs
 
     @property
@@ -106,7 +112,7 @@ class GoalField:
         values = np.full(wmap.shape, np.inf, np.float32)
         if island < 0:
             logger.debug("%s: goal %s is not on free space", wmap.name, req)
-            return cls(wmap, req, req, cost, values, -1)
+            return cls(wmap, req, req, cost, values, -1, (0, 0, 0, 0))
         rows, cols = np.nonzero(wmap.islands == island)
         i0, i1 = max(rows.min() - 2, 0), min(rows.max() + 3, wmap.shape[0])
         j0, j1 = max(cols.min() - 2, 0), min(cols.max() + 3, wmap.shape[1])
@@ -132,7 +138,7 @@ class GoalField:
             out[inner] = dist_goal[inner] / speed[inner]
         out[mask] = np.inf
         values[i0:i1, j0:j1] = out.astype(np.float32)
-        return cls(wmap, goal, req, cost, values, island)
+        return cls(wmap, goal, req, cost, values, island, (i0, i1, j0, j1))
 
     def distance_at(self, xy: np.ndarray) -> np.ndarray:
         """(N, 2) world xy [m] -> (N,) float64 cost-to-go [m or s], bilinear over finite cells.
@@ -162,6 +168,7 @@ def descent_directions(values: np.ndarray) -> np.ndarray:
             better = slope < best  # NaN (inf - inf) and inf compare False
             best = np.where(better, slope, best)
             code[better] = k
+    code[~np.isfinite(values)] = STOP  # unreachable cells never move
     code.setflags(write=False)
     return code
 

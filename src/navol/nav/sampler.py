@@ -22,7 +22,7 @@ from navol.config import check_range
 from navol.errors import PlanningError
 from navol.geometry import wrap_angle
 from navol.nav.goal_field import GoalField, GoalFieldConfig
-from navol.nav.path import raw_paths
+from navol.nav.path import polyline_lengths, raw_paths
 from navol.nav.walkable import WalkableMap
 
 __all__ = ["EpisodeSamplerConfig", "EpisodeSampler", "Episode"]
@@ -70,7 +70,8 @@ class Episode:
     """One start-goal pair.
 
     start: (3,) float64 world (x [m], y [m], yaw [rad]); goal: (2,) float64 world xy [m];
-    geodesic_length: shortest-path length [m]; num_keypoints: raw path points incl. both
+    geodesic_length: shortest-path length [m] (the exact-pull keypoint path, see
+    :func:`navol.nav.goal_field.geodesic_distance`); num_keypoints: raw path points incl. both
     ends (corners + 2); island: island id of both points.
     """
 
@@ -125,14 +126,16 @@ class EpisodeSampler:
         on_island = np.nonzero(wmap.islands[free_i, free_j] == island)[0]
         cand = on_island[rng.integers(on_island.size, size=cfg.starts_per_goal)]
         starts = self._jitter(wmap, rng, free_i[cand], free_j[cand])
-        geo = field.distance_at(starts)
-        keep = np.isfinite(geo) & (geo >= cfg.min_geodesic) & (geo <= cfg.max_geodesic)
+        fmm = field.distance_at(starts)  # ~1 % long: a loose pre-filter, the pulled path decides
+        keep = np.isfinite(fmm) & (fmm >= cfg.min_geodesic) & (fmm <= 1.05 * cfg.max_geodesic + 0.1)
         if not keep.any():
             return []
-        starts, geo = starts[keep], geo[keep]
-        lines, reached = raw_paths(wmap, field, starts, cfg.max_geodesic)
+        starts = starts[keep]
+        lines, reached = raw_paths(wmap, field, starts, 1.1 * cfg.max_geodesic + 1.0)
+        geo = polyline_lengths(lines)
         kps = lines.corners(cfg.corner_merge) + 2
-        good = np.nonzero(reached & (kps >= cfg.min_keypoints))[0]
+        good = np.nonzero(reached & (kps >= cfg.min_keypoints) & (geo >= cfg.min_geodesic)
+                          & (geo <= cfg.max_geodesic))[0]
         episodes = []
         for g in good[: min(want, cfg.episodes_per_goal)]:
             first = lines.points[g, 1] - lines.points[g, 0]
