@@ -78,15 +78,17 @@ def test_depth_back_projection_of_a_wall():
     np.testing.assert_allclose(pts[0, wall, 0], 3.9, atol=2e-3)
     floor = valid[0] & (pts[0, :, 2] < 0.05) & (pts[0, :, 0] < 3.8)
     np.testing.assert_allclose(pts[0, floor, 2], 0.0, atol=2e-3)  # floor lands at z = 0 in the base frame
-    clear = local_clearance(pts, valid, ReactiveDepthConfig())
-    assert clear[0, 20, 35] == pytest.approx(3.9 - 2.05, abs=0.15)  # cell centre (2.05, 0.0)
+    cfg = ReactiveDepthConfig()
+    clear = local_clearance(pts, valid, cfg)
+    a, b = int(2.0 / cfg.grid_resolution), int(cfg.grid_side / cfg.grid_resolution)  # cell at (2.0, 0.0) + res/2
+    assert clear[0, a, b] == pytest.approx(3.9 - 2.0 - cfg.grid_resolution / 2, abs=0.06)
 
 
 def test_reactive_agent_avoids_box_and_goes_straight_in_open_space():
     box = ((3.0, 2.4, 0.0), (3.6, 3.6, 0.8))
     room = make_room(8.0, boxes=[box])
-    poses = np.array([[1.0, 3.0, 0.0], [1.0, 6.5, 0.0]])
-    obs = {"depth": render_depth(room, poses), "goal": np.array([[4.5, 0.0], [4.5, 0.0]])}
+    poses = np.array([[2.2, 3.0, 0.0], [1.0, 6.5, 0.0]])  # box face 0.8 m ahead of env 0
+    obs = {"depth": render_depth(room, poses), "goal": np.array([[3.3, 0.0], [4.5, 0.0]])}
     agent = ReactiveDepthAgent()
     out = agent.act(obs)
     assert out.shape == (2, 24, 3)
@@ -95,7 +97,7 @@ def test_reactive_agent_avoids_box_and_goes_straight_in_open_space():
     dx = np.maximum(np.maximum(box[0][0] - xy[:, 0], xy[:, 0] - box[1][0]), 0)
     dy = np.maximum(np.maximum(box[0][1] - xy[:, 1], xy[:, 1] - box[1][1]), 0)
     assert np.hypot(dx, dy).min() >= 0.25
-    assert np.abs(out[0, :, 1]).max() > 0.3
+    assert np.abs(out[0, :, 1]).max() > 0.15  # bends (a straight arc would hit the box)
     # env 1: nothing in the way -> (nearly) straight at the goal
     assert np.abs(out[1, :, 1]).max() < 0.15 and out[1, -1, 0] > 2.0
 

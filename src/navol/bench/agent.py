@@ -29,7 +29,7 @@ from navol.config import check_range
 from navol.errors import InputError
 from navol.geometry import wrap_angle
 
-__all__ = ["Agent", "StraightToGoalConfig", "StraightToGoalAgent", "RandomAgentConfig", "RandomAgent",
+__all__ = ["Agent", "OracleAgent", "StraightToGoalConfig", "StraightToGoalAgent", "RandomAgentConfig", "RandomAgent",
            "point_goal", "arc_waypoints", "NUM_WAYPOINTS"]
 
 #: Waypoints per trajectory (DESIGN.md).
@@ -172,3 +172,36 @@ class RandomAgent:
         self._age += 1
         lengths = np.full(n, self.cfg.length)
         return arc_waypoints(self._curv, lengths, self.cfg.num_waypoints).astype(np.float32)
+
+
+class OracleAgent:
+    """The privileged expert as an Agent (the upper bound): executes the expert's label.
+
+    ``privileged = True``: the evaluator adds ``obs["expert_waypoints"]`` (N, K, 3)
+    float32 base frame and ``obs["expert_valid"]`` (N,) bool, the env's expert
+    labels for the current state. Where a label is invalid, the env's previous
+    valid label is re-used (shifted trajectories are not recomputed), else the
+    robot holds still (all-zero waypoints).
+    """
+
+    name = "oracle"
+    privileged = True
+
+    def __init__(self) -> None:
+        self._last: np.ndarray | None = None
+
+    def reset(self, env_ids: np.ndarray) -> None:
+        """Forget the last valid label of envs ``env_ids``."""
+        if self._last is not None:
+            self._last[np.asarray(env_ids, dtype=np.int64)] = 0.0
+
+    def act(self, obs: Mapping[str, Any]) -> np.ndarray:
+        """(N, K, 3) float32: the expert labels in obs (see the class docstring)."""
+        if "expert_waypoints" not in obs:
+            raise InputError("OracleAgent needs obs['expert_waypoints'] (run it with expert labels on)")
+        wp = np.asarray(obs["expert_waypoints"], dtype=np.float32)
+        valid = np.asarray(obs.get("expert_valid", np.ones(wp.shape[0], bool)), dtype=bool)
+        if self._last is None or self._last.shape != wp.shape:
+            self._last = np.zeros_like(wp)
+        self._last[valid] = wp[valid]
+        return self._last.copy()

@@ -7,8 +7,10 @@ Layout of a benchmark directory ``DIR``::
     DIR/episodes/navdp/<scene>_start_goal_pairs.npy    (N, 5) NavDP layout
     DIR/scenes/<scene>.npz                             only for scenes without a spec
 
-Scenes with a procedural spec are regenerated from it on load; scenes with a
-path are read from the file. Either way the scene's ``content_hash()`` must
+Scenes with a procedural spec are regenerated from it on load (the default
+``scene_source="spec"``); scenes with a path are read from the file (and
+procedural scenes too with ``scene_source="file"`` when their file was
+shipped). Either way the scene's ``content_hash()`` must
 equal the manifest's, else :class:`~navol.errors.SceneError` — a benchmark
 never silently runs on a different scene.
 """
@@ -45,17 +47,20 @@ def _default_regenerator() -> SceneRegenerator:
 
 
 def load_scene_entry(entry: SceneEntry, root: str | os.PathLike,
-                     regenerate: SceneRegenerator | None = None, verify: bool = True):
+                     regenerate: SceneRegenerator | None = None, verify: bool = True, scene_source: str = "spec"):
     """The Scene of a manifest entry, its content hash checked against the manifest.
 
     entry: the :class:`SceneEntry`; root: benchmark directory (base of
     relative paths); regenerate: ``spec -> Scene`` for procedural scenes
-    (default: the procedural generator). Raises :class:`SceneError` naming
-    the scene when the hash differs.
+    (default: the procedural generator); scene_source: ``"spec"`` regenerates
+    entries that have a spec, ``"file"`` reads entries that have a path.
+    Raises :class:`SceneError` naming the scene when the hash differs.
     """
     from navol.scenes import Scene
 
-    if entry.spec is not None:
+    if scene_source not in ("spec", "file"):
+        raise InputError(f"scene_source must be 'spec' or 'file', got {scene_source!r}")
+    if entry.spec is not None and (scene_source == "spec" or entry.path is None):
         scene = (regenerate or _default_regenerator())(entry.spec)
         source = f"scene {entry.name!r} (regenerated from spec {entry.spec})"
     else:
@@ -66,9 +71,11 @@ def load_scene_entry(entry: SceneEntry, root: str | os.PathLike,
     if verify:
         got = scene.content_hash()
         if got != entry.content_hash:
+            hint = (" (the benchmark ships the scene file: --scene-source file evaluates on it)"
+                    if entry.spec is not None and entry.path is not None and scene_source == "spec" else "")
             raise SceneError(source, f"content hash {got[:16]}... does not match the manifest's "
                              f"{entry.content_hash[:16]}...: the scene differs from the one the benchmark "
-                             "was built on (changed generator version or file); rebuild the benchmark")
+                             f"was built on (changed generator version or file); rebuild the benchmark{hint}")
     return scene
 
 
@@ -81,11 +88,12 @@ class Benchmark:
     """
 
     def __init__(self, root: str | os.PathLike, regenerate: SceneRegenerator | None = None,
-                 verify: bool = True):
+                 verify: bool = True, scene_source: str = "spec"):
         self.root = Path(root)
         self.manifest = BenchmarkManifest.load(self.root)
         self._regenerate = regenerate
         self._verify = verify
+        self._source = scene_source
         self._scenes: dict[str, Any] = {}
         self.episodes: dict[str, EpisodeSet] = {s.name: self._load_episodes(s) for s in self.manifest.scenes}
 
@@ -120,7 +128,7 @@ class Benchmark:
         """The verified Scene ``name`` (regenerated or loaded once, then cached)."""
         if name not in self._scenes:
             self._scenes[name] = load_scene_entry(self.manifest.scene(name), self.root, self._regenerate,
-                                                  self._verify)
+                                                  self._verify, self._source)
         return self._scenes[name]
 
     def verify_all(self) -> None:
@@ -149,7 +157,7 @@ def write_benchmark(root: str | os.PathLike, manifest: BenchmarkManifest, episod
                              f"{None if eps is None else len(eps)}")
         save_episodes(navol_episode_file(root / "episodes" / "navol", entry.name, n), eps, "navol")
         save_episodes(navdp_episode_file(root / "episodes" / "navdp", entry.name), eps, "navdp")
-        if entry.spec is None and scenes is not None and entry.name in scenes:
+        if entry.path is not None and scenes is not None and entry.name in scenes:
             p = Path(entry.path)  # type: ignore[arg-type]
             scenes[entry.name].save(p if p.is_absolute() else root / p)
     manifest.save(root)

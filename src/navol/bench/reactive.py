@@ -7,10 +7,12 @@ rasterised into a local occupancy grid, whose Euclidean distance transform is
 the clearance map; a fan of circular arcs (curvatures x lengths, the
 unicycle's reachable set — DWA, Fox, Burgard & Thrun 1997) is scored by
 distance of the arc's end to the goal, clearance along the arc and turning,
-arcs closer than ``agent_radius + margin`` to an obstacle are rejected, and
-the best arc is returned as K waypoints. No memory, no map: it sees only the
-current image (HFOV ~68 deg), so it fails in dead ends and on long detours.
-When no arc is safe it turns towards the goal's side on a tight arc.
+arcs closer than ``agent_radius + margin`` to an obstacle are rejected (when
+the robot is already closer than that, arcs must not get closer than it is),
+and the best arc is returned as K waypoints. No map: it sees only the current
+image (HFOV ~68 deg), so it fails in dead ends and on long detours. When no
+arc is safe it turns on a tight arc towards the goal's side and keeps turning
+that way until an arc is safe again (its only memory, cleared by ``reset``).
 
 Depth is z-depth [m] (0 = invalid); the camera mount (height above floor,
 pitch) comes from ``obs["camera_height"]`` / ``obs["camera_pitch"]`` ((N,),
@@ -44,9 +46,9 @@ class ReactiveDepthConfig:
     agent_radius: float = 0.25  # robot radius [m]
     agent_height: float = 1.0  # points above this height [m] are passable
     obstacle_min_height: float = 0.08  # points below this height [m] are floor
-    margin: float = 0.08  # extra clearance required beyond the radius [m]
+    margin: float = 0.05  # extra clearance required beyond the radius [m]
     max_range: float = 5.0  # depth beyond this [m] is ignored
-    grid_resolution: float = 0.1  # local grid cell [m]
+    grid_resolution: float = 0.05  # local grid cell [m]
     grid_forward: float = 5.0  # grid extent ahead of the base [m]
     grid_side: float = 3.5  # grid half-width to each side [m]
     pixel_stride: int = 1  # use every n-th pixel row/column
@@ -150,9 +152,12 @@ class ReactiveDepthAgent:
         self.cfg = cfg
         curv = np.linspace(-cfg.max_curvature, cfg.max_curvature, cfg.num_curvatures)
         self._curv, self._len = (a.reshape(-1) for a in np.meshgrid(curv, np.asarray(cfg.arc_lengths)))
+        self._turn = np.zeros(0)  # (N,) recovery turn direction: +1 left, -1 right, 0 none
 
     def reset(self, env_ids: np.ndarray) -> None:
-        """Memoryless: nothing to reset."""
+        """Forget the recovery turn direction of envs ``env_ids``."""
+        if self._turn.size:
+            self._turn[np.asarray(env_ids, dtype=np.int64)] = 0.0
 
     def _mount(self, obs: Mapping[str, Any], n: int) -> tuple[np.ndarray, np.ndarray]:
         h = obs.get("camera_height", self.cfg.camera_height)
@@ -189,14 +194,20 @@ class ReactiveDepthAgent:
         to_goal = np.linalg.norm(end - goal[:, None, :], axis=-1)
         score = (-cfg.goal_weight * to_goal + cfg.clearance_weight * np.minimum(min_clear, cfg.clearance_cap)
                  - cfg.turn_weight * np.abs(curv))
-        safe = min_clear >= cfg.agent_radius + cfg.margin
+        here = self._lookup(clear, np.zeros((n, 1, 1, 2)))[:, 0, 0]  # clearance at the base now
+        need = np.maximum(np.minimum(cfg.agent_radius + cfg.margin, here - 0.02), cfg.agent_radius)
+        safe = min_clear >= need[:, None]
         score = np.where(safe, score, -np.inf)
         best = np.argmax(score, axis=1)
         rows = np.arange(n)
         out = arc_waypoints(curv[rows, best], lengths[rows, best], cfg.num_waypoints)
+        if self._turn.size != n:
+            self._turn = np.zeros(n)
         stuck = ~safe.any(axis=1)
-        if stuck.any():  # nothing safe: turn on a tight arc towards the goal's side
-            side = np.where(goal[stuck, 1] >= 0, 1.0, -1.0)
-            out[stuck] = arc_waypoints(side * cfg.recovery_curvature, np.full(side.shape, 0.5),
+        self._turn[~stuck] = 0.0
+        new = stuck & (self._turn == 0)
+        self._turn[new] = np.where(goal[new, 1] >= 0, 1.0, -1.0)
+        if stuck.any():  # nothing safe: keep turning one way on a tight arc
+            out[stuck] = arc_waypoints(self._turn[stuck] * cfg.recovery_curvature, np.full(int(stuck.sum()), 0.5),
                                        cfg.num_waypoints)
         return out.astype(np.float32)

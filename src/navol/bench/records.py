@@ -49,7 +49,7 @@ class EpisodeRecord:
     goal at the end [m]; collisions: count of blocked moves; termination: one
     of :data:`TERMINATIONS`; steps: control steps taken; sim_time: simulated
     seconds; wall_time: wall-clock seconds spent on the episode (amortised
-    over parallel envs); trajectory: executed (x, y) world path [m] (JSON only).
+    over parallel envs; not compared by ``==``); trajectory: executed (x, y) world path [m] (JSON only).
     """
 
     scene: str
@@ -71,7 +71,7 @@ class EpisodeRecord:
     termination: str
     steps: int
     sim_time: float
-    wall_time: float
+    wall_time: float = field(compare=False)
     trajectory: tuple[tuple[float, float], ...] | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
@@ -95,13 +95,16 @@ def score_episode(scene: str, episode_id: int, difficulty: str, keypoints: int, 
                   goal_xy: np.ndarray, geodesic_length: float, path_xy: np.ndarray, final_speed: float,
                   termination: str, collisions: int, steps: int, sim_time: float, wall_time: float,
                   success_radius: float = metrics.DEFAULT_SUCCESS_RADIUS,
-                  stop_speed: float = metrics.DEFAULT_STOP_SPEED, keep_trajectory: bool = True) -> EpisodeRecord:
+                  stop_speed: float = metrics.DEFAULT_STOP_SPEED, keep_trajectory: bool = True,
+                  travelled_length: float | None = None) -> EpisodeRecord:
     """Score one finished episode with :mod:`navol.bench.metrics`.
 
     start_xy, goal_xy: (2,) world [m]; geodesic_length: L [m] from the
     manifest; path_xy: (T, 2) executed world positions [m], first = start,
     last = final; final_speed: planar speed at the end [m/s]; termination:
-    the env's reason (``stuck`` is a failure). Returns an :class:`EpisodeRecord`.
+    the env's reason (``stuck`` is a failure); travelled_length: P [m] when
+    the simulator measured it more finely than ``path_xy`` (sub-steps), else
+    the polyline length of ``path_xy``. Returns an :class:`EpisodeRecord`.
     """
     path_xy = np.asarray(path_xy, dtype=np.float64).reshape(-1, 2)
     start = np.asarray(start_xy, np.float64).reshape(1, 2)
@@ -109,7 +112,7 @@ def score_episode(scene: str, episode_id: int, difficulty: str, keypoints: int, 
     final = path_xy[-1:] if len(path_xy) else start
     succ = metrics.is_success(final, goal, final_speed, stuck=termination == "stuck", radius=success_radius,
                               stop_speed=stop_speed)
-    P = np.array([metrics.path_length(path_xy)])
+    P = np.array([metrics.path_length(path_xy) if travelled_length is None else float(travelled_length)])
     L = np.array([float(geodesic_length)])
     traj = tuple((float(x), float(y)) for x, y in path_xy) if keep_trajectory else None
     return EpisodeRecord(

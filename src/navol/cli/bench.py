@@ -1,7 +1,10 @@
 """``navol bench``: build benchmarks, evaluate agents, compare and report results.
 
-Verbs: ``compare A B`` (paired difference in SR / SPL with bootstrap 95 % CI),
-``report RESULTS... --out DIR`` (paper-style table, CSV, plots).
+Verbs: ``build --scenes ... --out DIR`` (fixed episodes + manifest),
+``eval --agent NAME --benchmark DIR --out DIR`` (one record per episode),
+``compare A B`` (paired difference in SR / SPL with bootstrap 95 % CI),
+``report RESULTS... --out DIR`` (paper-style table, CSV, plots),
+``verify DIR`` (regenerate scenes and check their hashes).
 """
 
 from __future__ import annotations
@@ -20,6 +23,36 @@ def register(subparsers) -> None:
     sub = p.add_subparsers(dest="bench_verb", metavar="BENCH_VERB")
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
+    from navol.bench.build import BenchmarkBuildConfig
+    from navol.bench.evaluator import EvalConfig
+    from navol.config import add_config_args
+
+    b = sub.add_parser("build", help="sample fixed start-goal pairs (easy to hard) and write a benchmark")
+    b.add_argument("--scenes", nargs="+", required=True,
+                   help="scenes: STYLE:SEED[:SIZE] (procedural, e.g. home:1000003) or .npz files")
+    b.add_argument("--episodes", type=int, default=None, help="pairs per scene (= --episodes-per-scene)")
+    b.add_argument("--out", required=True, help="benchmark directory to write")
+    b.add_argument("--allow-training-seeds", action="store_true",
+                   help="allow procedural seeds below the reserved benchmark range (not held out!)")
+    add_config_args(b, BenchmarkBuildConfig)
+    b.set_defaults(func=cmd_build)
+
+    e = sub.add_parser("eval", help="evaluate an agent on a benchmark (records per episode)")
+    e.add_argument("--agent", required=True,
+                   help="oracle | straight | reactive | random | policy:CHECKPOINT_DIR")
+    e.add_argument("--benchmark", required=True, help="benchmark directory")
+    e.add_argument("--out", required=True, help="output directory (AGENT.csv and AGENT.json)")
+    e.add_argument("--name", default=None, help="agent label in records and reports")
+    e.add_argument("--scene-source", choices=("spec", "file"), default="spec",
+                   help="regenerate procedural scenes from their specs (default) or read shipped files")
+    add_config_args(e, EvalConfig)
+    e.set_defaults(func=cmd_eval)
+
+    v = sub.add_parser("verify", help="load every scene of a benchmark and check its content hash")
+    v.add_argument("benchmark", help="benchmark directory")
+    v.add_argument("--scene-source", choices=("spec", "file"), default="spec", help="as for eval")
+    v.set_defaults(func=cmd_verify)
+
     c = sub.add_parser("compare", help="paired difference of two agents on the same episodes")
     c.add_argument("a", help="results file of agent A (.csv or .json)")
     c.add_argument("b", help="results file of agent B (.csv or .json)")
@@ -36,6 +69,74 @@ def register(subparsers) -> None:
     r.add_argument("--seed", type=int, default=0, help="bootstrap / failure-sample seed [default: 0]")
     r.add_argument("--failures", type=int, default=6, help="failure traces per agent [default: 6]")
     r.set_defaults(func=cmd_report)
+
+
+def cmd_build(args: argparse.Namespace) -> int:
+    """Build a benchmark directory and print its summary."""
+    import dataclasses
+
+    from navol.bench.build import BenchmarkBuildConfig, build_benchmark, parse_scene_arg
+    from navol.bench.seeds import RESERVED_SEED_MIN
+    from navol.config import config_from_args
+    from navol.errors import InputError
+
+    cfg = config_from_args(BenchmarkBuildConfig, args)
+    if args.episodes is not None:
+        cfg = dataclasses.replace(cfg, episodes_per_scene=args.episodes)
+    sources = [parse_scene_arg(s) for s in args.scenes]
+    low = [s.name for s in sources if s.spec and s.spec["spec"]["seed"] < RESERVED_SEED_MIN]
+    if low and not args.allow_training_seeds:
+        raise InputError(f"scenes {low} use seeds below {RESERVED_SEED_MIN:,}, which training may use: a "
+                         "benchmark on them is not held out (pass --allow-training-seeds to build anyway)")
+    m = build_benchmark(sources, args.out, cfg)
+    diffs = {d: sum(e.difficulty == d for e in m.episodes) for d in ("easy", "medium", "hard")}
+    print(f"benchmark {m.name!r} v{m.version}: {len(m.scenes)} scenes, {len(m.episodes)} episodes {diffs} "
+          f"-> {args.out}")
+    return 0
+
+
+def _load_benchmark(path: str, source: str):
+    from navol.bench.benchmark import Benchmark
+
+    return Benchmark(path, scene_source=source)
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    """Evaluate one agent; write AGENT.csv / AGENT.json; print SR / SPL and throughput."""
+    import re
+    from pathlib import Path
+
+    from navol.bench.evaluator import EvalConfig, Evaluator
+    from navol.bench.metrics import OVERALL
+    from navol.bench.records import write_records
+    from navol.bench.registry import make_agent
+    from navol.config import config_from_args
+
+    cfg = config_from_args(EvalConfig, args)
+    bench = _load_benchmark(args.benchmark, args.scene_source)
+    agent = make_agent(args.agent, bench.manifest, cfg.seed)
+    res = Evaluator(bench, cfg).run(agent, args.name, progress=not args.quiet)
+    out = Path(args.out)
+    stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", res.agent).strip("_") or "agent"
+    paths = [write_records(out / f"{stem}.csv", res), write_records(out / f"{stem}.json", res)]
+    o = res.summary()[OVERALL]
+    print(f"{res.agent} on {bench.name}: {len(res.records)} episodes, "
+          f"mSR {100 * o['success'].mean:.1f} % [{100 * o['success'].lo:.1f}, {100 * o['success'].hi:.1f}], "
+          f"mSPL {100 * o['spl'].mean:.1f} % [{100 * o['spl'].lo:.1f}, {100 * o['spl'].hi:.1f}], "
+          f"Euclidean mSPL {100 * o['spl_euclidean'].mean:.1f} %; "
+          f"{res.meta['episodes_per_minute']:.1f} episodes/min, {res.meta['env_steps_per_second']:.0f} env-steps/s "
+          f"at N = {res.meta['num_envs']}")
+    for p in paths:
+        print(f"wrote {p}")
+    return 0
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    """Check every scene hash of a benchmark."""
+    bench = _load_benchmark(args.benchmark, args.scene_source)
+    bench.verify_all()
+    print(f"benchmark {bench.name!r}: {len(bench.scene_names)} scenes verified, {len(bench)} episodes")
+    return 0
 
 
 def cmd_compare(args: argparse.Namespace) -> int:

@@ -1,0 +1,253 @@
+"""The evaluator: run any Agent on every episode of a benchmark in parallel envs.
+
+The benchmark's scenes are stacked into one compound asset and driven by one
+:class:`navol.sim.env.NavEnv` with N envs and every randomisation off (fixed
+start-goal pairs, the manifest's camera and agent size, default light and
+palette); its termination rule is the manifest's (success radius, stop speed,
+time limit). Episodes are handed to envs in benchmark order as envs finish,
+so the records do not depend on N for memoryless deterministic agents, and
+the same benchmark, agent and seed give identical records (wall time apart).
+
+Each finished episode becomes an :class:`~navol.bench.records.EpisodeRecord`
+scored by :func:`~navol.bench.records.score_episode` with the manifest's
+geodesic L; the executed xy path is kept for failure plots.
+
+Observations passed to agents: the env's ``rgb``, ``depth``, ``goal`` plus
+``camera_height`` / ``camera_pitch`` (N,) (the robot knows its own mount).
+Privileged agents (``agent.privileged``) also get ``expert_waypoints`` and
+``expert_valid`` (the env's expert labels of the current state).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from navol.bench.agent import Agent
+from navol.bench.benchmark import Benchmark
+from navol.bench.records import ResultSet, score_episode
+from navol.config import check, check_range, to_dict
+from navol.errors import InputError
+
+__all__ = ["EvalConfig", "Evaluator", "evaluate", "env_config_for"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """How a benchmark is evaluated."""
+
+    num_envs: int = 32  # parallel envs N
+    seed: int = 0  # env reset seed
+    width: int = 0  # image width override [px] (0 = the manifest camera's)
+    height: int = 0  # image height override [px] (0 = the manifest camera's)
+    backend: str = "embree"  # renderer backend: embree (CPU) or warp (CPU/CUDA)
+    scenes: tuple[str, ...] = ()  # evaluate only these scenes (empty = all)
+    episodes_per_scene: int = 0  # evaluate only the first K episodes of each scene (0 = all)
+    keep_trajectories: bool = True  # store executed xy paths in the records (JSON)
+    max_seconds: float = 0.0  # episode time limit override [s] (0 = the manifest's)
+
+    __field_docs__ = {
+        "num_envs": "parallel envs N", "seed": "env reset seed",
+        "width": "image width override [px] (0 = manifest camera)",
+        "height": "image height override [px] (0 = manifest camera)",
+        "backend": "renderer backend: embree or warp", "scenes": "only these scenes (empty = all)",
+        "episodes_per_scene": "only the first K episodes per scene (0 = all)",
+        "keep_trajectories": "keep executed xy paths in the JSON records",
+        "max_seconds": "episode time limit override [s] (0 = manifest)",
+    }
+
+    def __post_init__(self) -> None:
+        check_range(self, "num_envs", 1, 4096)
+        check_range(self, "width", 0, 4096)
+        check_range(self, "height", 0, 4096)
+        check(self.backend in ("embree", "warp"), type(self).__name__, "backend",
+              f"must be 'embree' or 'warp', got {self.backend!r}")
+        check_range(self, "episodes_per_scene", 0)
+        check_range(self, "max_seconds", 0.0)
+
+
+def env_config_for(bench: Benchmark, cfg: EvalConfig, num_envs: int, expert_labels: bool):
+    """The NavEnvConfig of an evaluation: randomisation off, the manifest's camera, agent and rule."""
+    from navol.config import from_dict
+    from navol.nav.walkable import WalkableMapConfig
+    from navol.sim.camera import CameraConfig
+    from navol.sim.env import NavEnvConfig
+    from navol.sim.randomization import RandomizationConfig
+    from navol.sim.renderer import RendererConfig
+    from navol.sim.termination import TerminationConfig
+
+    m = bench.manifest
+    cam = m.camera
+    camera = CameraConfig(width=cfg.width or int(cam.get("width", 96)), height=cfg.height or int(cam.get("height", 96)),
+                          hfov_deg=float(cam.get("hfov_deg", 67.78)), mount_height=float(cam.get("mount_height", 0.3)),
+                          pitch_deg=float(cam.get("pitch_deg", 0.0)))
+    rand = RandomizationConfig(start_goal=False, yaw_offset=False, camera_height=False, camera_pitch=False,
+                               agent_size=False, agent_radius=m.agent_radius, agent_height=m.agent_height,
+                               lighting=False, palette=False)
+    term = TerminationConfig(arrive_distance=m.success_radius, arrive_speed=m.stop_speed,
+                             max_time=cfg.max_seconds or m.max_episode_seconds)
+    walk = from_dict(WalkableMapConfig, m.planner["walkable"]) if "walkable" in m.planner else WalkableMapConfig()
+    return NavEnvConfig(num_envs=num_envs, camera=camera, renderer=RendererConfig(backend=cfg.backend),
+                        randomize=rand, termination=term, walkable=walk, expert_labels=expert_labels)
+
+
+class _Slots:
+    """Which benchmark episode each env runs, mirroring NavEnv's fixed-episode hand-out order."""
+
+    def __init__(self, num_envs: int, total: int):
+        self.total = total
+        self.episode = np.arange(num_envs)  # episode index per env (>= total: idle)
+        self.next = num_envs
+        self.paths: list[list[np.ndarray]] = [[] for _ in range(num_envs)]
+        self.wall = np.zeros(num_envs)
+
+    def active(self) -> np.ndarray:
+        return self.episode < self.total
+
+    def advance(self, env: int) -> int:
+        self.episode[env] = self.next
+        self.next += 1
+        self.wall[env] = 0.0
+        return int(self.episode[env])
+
+
+class Evaluator:
+    """Runs agents on a benchmark. ``Evaluator(benchmark, cfg)``; :meth:`run` one agent."""
+
+    def __init__(self, benchmark: Benchmark, cfg: EvalConfig = EvalConfig()):
+        self.bench = benchmark
+        self.cfg = cfg
+        names = list(cfg.scenes) or benchmark.scene_names
+        unknown = sorted(set(names) - set(benchmark.scene_names))
+        if unknown:
+            raise InputError(f"eval: benchmark {benchmark.name!r} has no scenes {unknown}; "
+                             f"scenes: {benchmark.scene_names}")
+        self.scene_names = [s for s in benchmark.scene_names if s in names]
+        self.queue = self._queue()
+
+    def _queue(self) -> list[dict[str, Any]]:
+        """Episodes in evaluation order: scene order, then episode id."""
+        q = []
+        infos = {(e.scene, e.episode_id): e for e in self.bench.manifest.episodes}
+        for level, name in enumerate(self.scene_names):
+            eps = self.bench.episodes[name]
+            k = len(eps) if not self.cfg.episodes_per_scene else min(len(eps), self.cfg.episodes_per_scene)
+            for i in range(k):
+                q.append({"scene": name, "level": level, "info": infos[(name, i)],
+                          "start": (float(eps.start[i, 0]), float(eps.start[i, 1]), float(eps.yaw[i])),
+                          "goal": (float(eps.goal[i, 0]), float(eps.goal[i, 1]))})
+        return q
+
+    def _make_env(self, num_envs: int, expert_labels: bool):
+        from navol.sim.env import FixedEpisode, NavEnv
+
+        scenes = [self.bench.scene(n) for n in self.scene_names]
+        for n, s in zip(self.scene_names, scenes):
+            if len(s.levels) != 1:
+                raise InputError(f"eval: scene {n!r} has {len(s.levels)} levels; benchmark scenes must have one")
+        fixed = [FixedEpisode(q["level"], q["start"], q["goal"]) for q in self.queue]
+        return NavEnv.from_scenes(scenes, env_config_for(self.bench, self.cfg, num_envs, expert_labels),
+                                  episodes=fixed)
+
+    def _agent_obs(self, obs: dict, info: dict, privileged: bool) -> dict:
+        out = dict(obs)
+        out["camera_height"], out["camera_pitch"] = info["camera_height"], info["camera_pitch"]
+        if privileged:
+            out["expert_waypoints"] = info["expert"]["waypoints"]
+            out["expert_valid"] = info["expert"]["valid"]
+        return out
+
+    def _check_env_episode(self, env, e: int, q: dict) -> None:
+        if not (np.allclose(env.goal[e], q["goal"], atol=1e-9) and np.allclose(env.start[e], q["start"], atol=1e-9)):
+            raise InputError(f"eval: env {e} runs episode start {env.start[e].tolist()} goal {env.goal[e].tolist()}, "
+                             f"expected {q['scene']}/{q['info'].episode_id}: NavEnv's fixed-episode order changed")
+
+    def _record(self, q: dict, ep: dict, e: int, path: list, wall: float, dt: float):
+        info = q["info"]
+        reason = str(ep["reason"][e])
+        xy = np.asarray(path)
+        speed = 0.0 if reason == "arrive" else (float(np.hypot(*(xy[-1] - xy[-2]))) / dt if len(xy) > 1 else 0.0)
+        rec = score_episode(q["scene"], info.episode_id, info.difficulty, info.keypoints, q["start"][:2], q["goal"],
+                            info.geodesic_length, xy, speed, reason, int(ep["collisions"][e]), int(ep["steps"][e]),
+                            float(ep["elapsed"][e]), wall, self.bench.manifest.success_radius,
+                            self.bench.manifest.stop_speed, self.cfg.keep_trajectories,
+                            travelled_length=float(ep["path_length"][e]))
+        if rec.success != bool(ep["success"][e]):
+            logger.warning("%s/%d: env success %s but metric success %s (final distance %.3f m)", q["scene"],
+                           info.episode_id, bool(ep["success"][e]), rec.success, rec.final_distance)
+        return rec
+
+    def run(self, agent: Agent, name: str | None = None, progress: bool = True) -> ResultSet:
+        """Evaluate ``agent`` on every queued episode; returns its :class:`ResultSet`."""
+        from tqdm import tqdm
+
+        total = len(self.queue)
+        if total == 0:
+            raise InputError("eval: no episodes selected")
+        n = min(self.cfg.num_envs, total)
+        privileged = bool(getattr(agent, "privileged", False))
+        env = self._make_env(n, privileged)
+        label = name or getattr(agent, "name", type(agent).__name__)
+        t_start = time.perf_counter()
+        try:
+            records, steps = self._loop(env, agent, n, total, privileged, tqdm(total=total, disable=not progress,
+                                                                                  desc=f"eval {label}"))
+        finally:
+            env.close()
+        wall = time.perf_counter() - t_start
+        records.sort(key=lambda r: (self.scene_names.index(r.scene), r.episode_id))
+        meta = {"eval": to_dict(self.cfg), "num_envs": n, "episodes": total, "env_steps": steps,
+                "wall_seconds": wall, "episodes_per_minute": 60.0 * total / wall, "env_steps_per_second": steps / wall,
+                "success_radius": self.bench.manifest.success_radius, "benchmark_version": self.bench.manifest.version}
+        logger.info("%s: %d episodes in %.1f s (%.1f episodes/min, %.0f env-steps/s, N = %d)", label, total, wall,
+                    meta["episodes_per_minute"], meta["env_steps_per_second"], n)
+        return ResultSet(label, self.bench.name, records, meta)
+
+    def _loop(self, env, agent: Agent, n: int, total: int, privileged: bool, bar) -> tuple[list, int]:
+        dt = env.cfg.robot.control_dt
+        obs = env.reset(self.cfg.seed)
+        info = env.last_info
+        slots = _Slots(n, total)
+        for e in range(n):
+            self._check_env_episode(env, e, self.queue[e])
+            slots.paths[e] = [info["pose"][e, :2].copy()]
+        agent.reset(np.arange(n))
+        records, steps = [], 0
+        while slots.active().any():
+            t0 = time.perf_counter()
+            actions = agent.act(self._agent_obs(obs, info, privileged))
+            obs, _, term, trunc, info = env.step(actions)
+            active = slots.active()
+            steps += int(active.sum())
+            slots.wall[active] += (time.perf_counter() - t0) / max(1, int(active.sum()))
+            done = term | trunc
+            ep = info["episode"]
+            for e in np.flatnonzero(active & ~done):
+                slots.paths[e].append(info["pose"][e, :2].copy())
+            for e in np.flatnonzero(done):
+                if active[e]:
+                    slots.paths[e].append(ep["final_pose"][e, :2].copy())
+                    q = self.queue[slots.episode[e]]
+                    records.append(self._record(q, ep, e, slots.paths[e], float(slots.wall[e]), dt))
+                    bar.update(1)
+                k = slots.advance(e)
+                if k < total:
+                    self._check_env_episode(env, e, self.queue[k])
+                slots.paths[e] = [info["pose"][e, :2].copy()]
+            if done.any():
+                agent.reset(np.flatnonzero(done))
+        bar.close()
+        return records, steps
+
+
+def evaluate(agent: Agent, benchmark: Benchmark, cfg: EvalConfig = EvalConfig(), name: str | None = None,
+             progress: bool = False) -> ResultSet:
+    """Evaluate ``agent`` on ``benchmark`` (see :class:`Evaluator`)."""
+    return Evaluator(benchmark, cfg).run(agent, name, progress)
+

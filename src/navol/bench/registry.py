@@ -1,0 +1,79 @@
+"""Agents by name, for ``navol bench eval --agent NAME``.
+
+Names: ``oracle`` (privileged expert, upper bound), ``straight`` (straight to
+the goal), ``reactive`` (depth cost map + arc search), ``random`` (seeded
+arcs), ``policy:CHECKPOINT_DIR`` (a NavOL / imported NavDP policy checkpoint,
+evaluated with a seeded sampler). Baselines are configured from the
+benchmark manifest (agent radius and height, camera) so they see what the
+benchmark's robot sees.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+
+from navol.bench.agent import OracleAgent, RandomAgent, RandomAgentConfig, StraightToGoalAgent
+from navol.bench.manifest import BenchmarkManifest
+from navol.bench.reactive import ReactiveDepthAgent, ReactiveDepthConfig
+from navol.errors import InputError
+
+__all__ = ["AGENT_NAMES", "make_agent", "PolicyAgent"]
+
+#: Built-in agent names (plus ``policy:DIR``).
+AGENT_NAMES = ("oracle", "straight", "reactive", "random")
+
+
+class PolicyAgent:
+    """A NavPolicy (or anything with ``plan(obs, generator=...)`` and ``reset``) as an Agent.
+
+    Sampling noise comes from a ``torch.Generator`` seeded with ``seed`` so a
+    run is repeatable on CPU. ``reset(env_ids)`` clears the policy's
+    per-env frame memory.
+    """
+
+    def __init__(self, policy, seed: int = 0, name: str = "policy"):
+        import torch
+
+        self.policy = policy
+        self.name = name
+        self.generator = torch.Generator().manual_seed(int(seed))
+
+    def reset(self, env_ids: np.ndarray) -> None:
+        """Clear the memory of envs ``env_ids``."""
+        if hasattr(self.policy, "reset"):
+            self.policy.reset(np.asarray(env_ids, dtype=np.int64))
+
+    def act(self, obs: Mapping[str, Any]) -> np.ndarray:
+        """(N, K, 3) float32 base-frame trajectories from the policy."""
+        import torch
+
+        with torch.no_grad():
+            out = self.policy.plan(obs, generator=self.generator)
+        return out.trajectory.cpu().numpy().astype(np.float32)
+
+
+def make_agent(spec: str, manifest: BenchmarkManifest, seed: int = 0):
+    """The agent named ``spec`` configured for ``manifest`` (see the module docstring)."""
+    cam = manifest.camera
+    if spec == "oracle":
+        return OracleAgent()
+    if spec == "straight":
+        return StraightToGoalAgent()
+    if spec == "random":
+        return RandomAgent(RandomAgentConfig(seed=seed))
+    if spec == "reactive":
+        return ReactiveDepthAgent(ReactiveDepthConfig(
+            hfov_deg=float(cam.get("hfov_deg", 67.78)), camera_height=float(cam.get("mount_height", 0.3)),
+            camera_pitch_deg=float(cam.get("pitch_deg", 0.0)), agent_radius=manifest.agent_radius,
+            agent_height=manifest.agent_height))
+    if spec.startswith("policy:"):
+        from navol.policy.checkpoint import load_checkpoint
+
+        path = spec.split(":", 1)[1]
+        policy, _ = load_checkpoint(path)
+        policy.eval()
+        return PolicyAgent(policy, seed, name=f"policy:{path.rstrip('/').split('/')[-1]}")
+    raise InputError(f"unknown agent {spec!r}; choose one of {AGENT_NAMES} or policy:CHECKPOINT_DIR")
+
