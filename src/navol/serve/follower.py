@@ -17,6 +17,10 @@ Blending: when a new plan arrives while one is being followed, the reference is
 robot and ``a`` rising linearly from 0 to 1 over ``blend_time`` seconds, so the
 command does not jump. A plan with (almost) no translation, such as NavDP's
 turn-in-place stop trajectory, is executed as a rotation towards its final yaw.
+A plan that starts behind the robot (bearing beyond ``turn_bearing``) is first
+turned towards in place: the position-only MPC with v >= 0 has no gradient to
+turn there (turning in place does not reduce its position error within the
+horizon) and would otherwise stand still.
 Plans older than ``max_plan_age`` are dropped (the robot stops).
 """
 
@@ -47,6 +51,8 @@ class FollowerConfig:
     min_length: float = 0.05  # remaining plans shorter than this [m] are executed as a rotation
     yaw_gain: float = 1.5  # w = yaw_gain x yaw error for rotation-only plans [1/s]
     yaw_tolerance: float = 0.05  # rotation plans stop within this yaw error [rad]
+    turn_bearing: float = 1.2  # plan bearing beyond this [rad]: turn in place towards it first
+    bearing_lookahead: float = 0.3  # arc length ahead where that bearing is measured [m]
     mpc: MPCConfig = field(default_factory=MPCConfig)
 
     __field_docs__ = {
@@ -58,6 +64,8 @@ class FollowerConfig:
         "min_length": "remaining plans shorter than this are executed as a rotation [m]",
         "yaw_gain": "rotation-only plans: w = gain x yaw error [1/s]",
         "yaw_tolerance": "rotation-only plans stop within this yaw error [rad]",
+        "turn_bearing": "plan bearing beyond this [rad]: turn in place towards it before driving",
+        "bearing_lookahead": "arc length ahead of the robot where that bearing is measured [m]",
     }
 
     def __post_init__(self) -> None:
@@ -69,6 +77,8 @@ class FollowerConfig:
         check_range(self, "min_length", 0.0)
         check_range(self, "yaw_gain", 0.0, lo_open=True)
         check_range(self, "yaw_tolerance", 0.0, lo_open=True)
+        check_range(self, "turn_bearing", 0.0, np.pi)
+        check_range(self, "bearing_lookahead", 0.0, lo_open=True)
 
 
 def compose_pose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -187,11 +197,16 @@ class TrajectoryFollower:
         base_ref = world_to_base(ref, poses)
         self.last_reference = base_ref
         drive = live & (remaining >= cfg.min_length)
+        look = base_ref[:, min(cfg.num_points, max(1, round(cfg.bearing_lookahead / cfg.spacing))) - 1]
+        bearing = np.arctan2(look[:, 1], look[:, 0])
+        behind = drive & (np.abs(bearing) > cfg.turn_bearing)
+        cmds[behind, 1] = np.clip(cfg.yaw_gain * bearing[behind], -cfg.mpc.w_max, cfg.mpc.w_max)
+        drive &= ~behind
         if drive.any():
             ids = np.flatnonzero(drive)
             trajs = np.concatenate([base_ref[ids], np.zeros((len(ids), cfg.num_points, 1))], -1)
             cmds[ids] = self.tracker.track(trajs, ids)
-        turn = live & ~drive
+        turn = live & ~drive & ~behind
         if turn.any():
             err = wrap_angle(cur.yaw_end[turn] - poses[turn, 2])
             w = np.clip(cfg.yaw_gain * err, -cfg.mpc.w_max, cfg.mpc.w_max)

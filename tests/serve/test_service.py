@@ -1,0 +1,58 @@
+"""PolicyService's staged planning equals NavPolicy.plan; sessions keep separate memories."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from navol.errors import InputError
+from navol.serve.service import PlanInput, PolicyService, ServiceConfig, SessionError
+
+from .conftest import frames
+
+
+@pytest.mark.parametrize("stop_threshold", [-3.0, 1e6])
+def test_staged_plan_matches_policy_plan(service, stop_threshold):
+    pol = service.policy
+    svc = PolicyService(pol, ServiceConfig(num_samples=5, sampler="ddim", steps=4))
+    rgb, depth = frames(2, seed=3)
+    goal = np.array([[1.5, 0.2], [0.3, -2.0]], np.float32)
+    svc.reset_session("s", 2)
+    for k in range(2):  # the second call sees one frame of memory
+        out = svc.plan("s", PlanInput(rgb, depth, "point", goal, seed=7 + k, stop_threshold=stop_threshold))
+    pol.reset()
+    obs = {"rgb": rgb, "depth": depth, "goal": goal}
+    pol.plan(obs, num_samples=5, generator=torch.Generator().manual_seed(7), sampler="ddim", steps=4,
+             stop_threshold=stop_threshold)
+    ref = pol.plan(obs, num_samples=5, generator=torch.Generator().manual_seed(8), sampler="ddim", steps=4,
+                   stop_threshold=stop_threshold)
+    pol.reset()
+    np.testing.assert_allclose(out.candidates, ref.candidates.numpy(), atol=1e-5)
+    np.testing.assert_allclose(out.values, ref.values.numpy(), atol=1e-4)
+    np.testing.assert_allclose(out.trajectory, ref.trajectory.numpy(), atol=1e-5)
+    assert np.array_equal(out.best, ref.best.numpy()) and np.array_equal(out.stopped, ref.stopped.numpy())
+    assert out.stopped.all() == (stop_threshold > 1e5)
+    assert set(out.timings_ms) == {"encode", "sample", "rank", "queue"}
+
+
+def test_sessions_and_errors(service):
+    svc = PolicyService(service.policy, ServiceConfig(num_samples=2, steps=2, max_sessions=2))
+    rgb, depth = frames(2)
+    inp = PlanInput(rgb, depth, "none")
+    with pytest.raises(SessionError, match="not initialised"):
+        svc.plan("x", inp)
+    svc.plan("a", inp, create=True)
+    mem_a = svc.session("a").memory.clone()
+    svc.plan("b", PlanInput(rgb[::-1].copy(), depth, "none"), create=True)
+    assert torch.equal(svc.session("a").memory, mem_a)
+    with pytest.raises(SessionError, match="batch_size 2"):
+        svc.plan("a", PlanInput(rgb[:1], depth[:1], "none"), create=True)
+    svc.plan("a", PlanInput(rgb[:1], depth[:1], "none", reset=np.array([True])), create=True)  # full reset: new B
+    assert svc.session("a").batch_size == 1
+    svc.plan("c", inp, create=True)  # beyond max_sessions: the least recently used ("b") goes
+    assert svc.session("b") is None and svc.session("a") is not None
+    with pytest.raises(InputError, match="steps"):
+        svc.plan("c", PlanInput(rgb, depth, "none", steps=99))
+    with pytest.raises(InputError, match="sampler"):
+        svc.plan("c", PlanInput(rgb, depth, "none", sampler="euler"))
