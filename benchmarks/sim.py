@@ -77,9 +77,12 @@ def run_render(repeats: int, backend: str = "embree", sizes=(96, 128), cams=(64,
     from navol.sim.renderer import Renderer, RendererConfig
     from navol.sim.shading import Lighting
 
+    from navol.scenes.raycaster import RayCaster
+
     scene = bench_scene()
     rng = np.random.default_rng(0)
     r = Renderer(scene, RendererConfig(backend=backend))
+    raw_caster = RayCaster.from_scene(scene)  # Embree, all cores, one call: the ceiling
     print(f"scene: {scene.num_triangles} triangles; backend {backend}; medians of {repeats}")
     print(f"{'size':>5} {'cams':>5} {'render ms':>10} {'img/s':>8} {'raw cast ms':>12} {'raw img/s':>10} {'ratio':>6}")
     for size in sizes:
@@ -96,8 +99,8 @@ def run_render(repeats: int, backend: str = "embree", sizes=(96, 128), cams=(64,
             ren, raw = [], []
             for _ in range(repeats):
                 ren.append(_median_ms(lambda: r.render(cp, intr, lv, light), 1))
-                if r._caster is not None:
-                    raw.append(_median_ms(lambda: r._caster.cast(o, d, tf), 1))
+                if backend == "embree":
+                    raw.append(_median_ms(lambda: raw_caster.cast(o, d, tf), 1))
             tr = float(np.median(ren))
             if raw:
                 tc = float(np.median(raw))

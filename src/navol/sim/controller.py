@@ -55,10 +55,10 @@ class MPCConfig:
     num_ref: int = 6
     ref_spacing: float = 0.15
     apply_index: int = 1
-    iterations: int = 12
+    iterations: int = 10
     probe_iterations: int = 2
     warm_start: bool = True
-    tolerance: float = 1e-5
+    tolerance: float = 1e-4
 
     __field_docs__ = {
         "horizon": "MPC steps T",

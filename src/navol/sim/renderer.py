@@ -47,6 +47,7 @@ class RendererConfig:
     device: str = "cpu"
     num_threads: int = 0
     chunk_rays: int = 65536
+    pipeline: bool = True
     min_depth: float = 0.0
     max_depth: float = 10.0
     max_range: float = 50.0
@@ -56,7 +57,9 @@ class RendererConfig:
         "backend": "ray caster: 'embree' (CPU, default) or 'warp' (CPU or CUDA)",
         "device": "warp device: 'cpu', 'cuda' or 'cuda:N' (ignored by embree)",
         "num_threads": "worker threads for casting and shading (0 = all cores)",
-        "chunk_rays": "rays per shading work item (small chunks stay in cache)",
+        "chunk_rays": "rays per work item (small chunks stay in cache)",
+        "pipeline": "embree: each worker casts and shades its own camera chunk (one batched cast per "
+                    "chunk, cache-friendly); off: one cast call for all rays, then chunked shading",
         "min_depth": "z-depth below this [m] is reported as 0 (invalid)",
         "max_depth": "z-depth above this [m] is reported as 0 (invalid)",
         "max_range": "rays stop at this z-depth [m] (RGB sees up to here; >= max_depth)",
@@ -111,7 +114,9 @@ class Renderer:
         if self.cfg.backend == "embree" and self._caster is None:
             from navol.scenes.raycaster import RayCaster
 
-            self._caster = RayCaster.from_scene(scene, self.cfg.num_threads or None)
+            # pipelined: the renderer's workers parallelise, so the caster runs in the caller
+            threads = 1 if self.cfg.pipeline else (self.cfg.num_threads or None)
+            self._caster = RayCaster.from_scene(scene, threads)
         elif self.cfg.backend == "warp":
             from navol.sim.warp_caster import WarpCaster
 
@@ -155,9 +160,17 @@ class Renderer:
         if self._warp is not None:
             t, face = self._warp.cast(origins, dirs, tfar)
         else:
-            o = np.repeat(origins, r, axis=0)
-            hits = self._caster.cast(o, dirs.reshape(-1, 3), tfar.reshape(-1))
-            t, face = hits.t.reshape(n, r), hits.face.reshape(n, r)
+            t = np.empty((n, r), np.float32)
+            face = np.empty((n, r), np.int32)
+
+            def work(ab):
+                a, b = ab
+                hits = self._caster.cast(np.repeat(origins[a:b], r, axis=0), dirs[a:b].reshape(-1, 3),
+                                         tfar[a:b].reshape(-1))
+                t[a:b], face[a:b] = hits.t.reshape(b - a, r), hits.face.reshape(b - a, r)
+
+            # pipelined mode: the caster is single-threaded, so the chunks run on our workers
+            self._map(work, self._chunks(n, r) if self.cfg.pipeline else [(0, n)])
         return RenderCast(origins, dirs, t, face)
 
     # -------------------------------------------------------------- rendering
@@ -172,8 +185,8 @@ class Renderer:
         number of scene materials.
         Returns rgb (N, H, W, 3) uint8 and depth (N, H, W) float32 z-depth [m], 0 = invalid.
         """
-        rc = self.cast(cam_poses, intrinsics, level_ids)
-        n = rc.t.shape[0]
+        cam_poses, lv = self._check(cam_poses, level_ids)
+        n = cam_poses.shape[0]
         h, w = intrinsics.height, intrinsics.width
         lighting = lighting if lighting is not None else Lighting.default(n)
         if lighting.num != n:
@@ -183,11 +196,36 @@ class Renderer:
             want = (n, len(self.scene.materials), 3)
             if tint.shape != want:
                 raise InputError(f"Renderer.render: tint must be {want}, got {tint.shape}")
-        rgb = self._shade(rc, lighting, tint)
-        depth = rc.t
-        valid = (depth >= self.cfg.min_depth) & (depth <= self.cfg.max_depth)
-        depth = np.where(valid, depth, np.float32(0.0))
+        if self.cfg.pipeline and self._warp is None:
+            rgb, depth = self._render_pipelined(cam_poses, intrinsics, lv, lighting, tint)
+        else:
+            rc = self.cast(cam_poses, intrinsics, lv)
+            rgb = self._shade(rc, lighting, tint)
+            depth = self._valid_depth(rc.t)
         return rgb.reshape(n, h, w, 3), depth.reshape(n, h, w)
+
+    def _valid_depth(self, t: np.ndarray) -> np.ndarray:
+        valid = (t >= self.cfg.min_depth) & (t <= self.cfg.max_depth)
+        return np.where(valid, t, np.float32(0.0))
+
+    def _render_pipelined(self, cam_poses, intrinsics, lv, lighting, tint):
+        """Each worker generates, casts (one batched Embree call per chunk) and shades a chunk."""
+        n, r = cam_poses.shape[0], intrinsics.width * intrinsics.height
+        rgb = np.empty((n, r, 3), np.uint8)
+        depth = np.empty((n, r), np.float32)
+
+        def work(ab):
+            a, b = ab
+            o, d = world_rays(cam_poses[a:b], intrinsics)
+            tf = self.ray_limits(o, d, lv[a:b])
+            hits = self._caster.cast(np.repeat(o, r, axis=0), d.reshape(-1, 3), tf.reshape(-1))
+            rc = RenderCast(o, d, hits.t.reshape(b - a, r), hits.face.reshape(b - a, r))
+            rgb[a:b] = self.shader.shade(rc.origins, rc.dirs, rc.t, rc.face, lighting.take(np.arange(a, b)),
+                                         None if tint is None else tint[a:b])
+            depth[a:b] = self._valid_depth(rc.t)
+
+        self._map(work, self._chunks(n, r))
+        return rgb, depth
 
     def _chunks(self, n: int, r: int) -> list[tuple[int, int]]:
         """Camera ranges of about ``chunk_rays`` rays each."""
