@@ -5,7 +5,7 @@ import pytest
 
 from navol.errors import ConfigError, InputError, PlanningError
 from navol.nav.expert import Expert, ExpertConfig
-from navol.nav.postprocess import RAW
+from navol.nav.postprocess import RAW, PostprocessConfig
 from navol.nav.walkable import WalkableMap
 from tests.conftest import make_room
 
@@ -72,6 +72,25 @@ def test_goal_must_match_field(l_map):
         ex.query(np.array([[1.0, 1.0, 0.0]]), np.array([[4.0, 1.0]]), [f])
 
 
+SWITCHES = [dataclasses.replace(PostprocessConfig(), **kw) for kw in
+            ({}, {"line_search": False}, {"resample": False}, {"spline": False}, {"project": False},
+             {"spline": False, "project": False})] + [RAW]
+
+
+@pytest.mark.parametrize("post", SWITCHES, ids=lambda p: "-".join(
+    k for k in ("line_search", "resample", "spline", "project") if getattr(p, k)) or "raw")
+def test_every_postprocess_combination_stays_free(clutter_map, post):
+    rng = np.random.default_rng(7)
+    free = np.argwhere(clutter_map.free & (clutter_map.islands == 0))
+    pick = lambda k: clutter_map.grid_to_world(free[rng.integers(len(free), size=k)][:, ::-1])
+    ex = Expert(ExpertConfig(cost="geodesic", postprocess=post))
+    poses = np.concatenate([pick(48), np.zeros((48, 1))], 1)
+    goals = pick(48)
+    p = ex.plan(poses, [ex.field(clutter_map, g) for g in goals], clutter_map)
+    assert p.ok.mean() > 0.95
+    assert clutter_map.is_free(p.xy[p.ok].reshape(-1, 2)).all()
+
+
 @pytest.mark.parametrize("cost", ["geodesic", "clearance"])
 def test_outputs_always_on_free_space_random_pairs(clutter_map, cost):
     rng = np.random.default_rng(0)
@@ -90,15 +109,17 @@ def test_outputs_always_on_free_space_random_pairs(clutter_map, cost):
     assert steps.max() < 0.25 + 0.08
 
 
-def test_batch_equals_single_queries_across_maps(l_map, u_map):
-    ex = Expert(ExpertConfig(cost="geodesic"))
+@pytest.mark.parametrize("cost", ["geodesic", "clearance"])
+def test_batch_equals_single_queries_across_maps(l_map, u_map, corridor_map, cost):
+    ex = Expert(ExpertConfig(cost=cost))
     small = l_map.with_agent(0.1, 1.0)
-    maps = [l_map, u_map, small]
-    poses = np.array([[5.0, 1.0, 0.3], [1.0, 1.5, -1.0], [5.0, 1.0, 0.3]])
-    goals = np.array([[1.0, 5.0], [1.0, 4.5], [1.0, 5.0]])
+    maps = [l_map, corridor_map, small, u_map]  # different shapes, radii and scenes in one call
+    poses = np.array([[5.0, 1.0, 0.3], [1.0, 0.8, -1.0], [5.0, 1.0, 0.3], [1.0, 1.5, 2.0]])
+    goals = np.array([[1.0, 5.0], [6.0, 1.0], [1.0, 5.0], [1.0, 4.5]])
     fields = [ex.field(m, g) for m, g in zip(maps, goals)]
     batch = ex.query(poses, goals, fields, maps)
-    for k in range(3):
+    assert batch.valid.all()
+    for k in range(4):
         one = Expert(ex.cfg).query(poses[k:k + 1], goals[k:k + 1], [fields[k]], maps[k])
         np.testing.assert_allclose(batch.waypoints[k], one.waypoints[0], atol=1e-5)
     assert not np.allclose(batch.waypoints[0], batch.waypoints[2], atol=1e-3)  # radius matters
@@ -142,3 +163,17 @@ def test_at_goal_labels_stay_put(room):
 def test_pose_deep_inside_obstacle_is_invalid(l_map):
     lab = _query(Expert(), l_map, [[4.0, 4.0, 0.0]], [[1.0, 1.0]])
     assert not lab.valid[0] and "inside obstacles" in lab.reason[0]
+
+
+def test_clearance_cost_keeps_labels_farther_from_obstacles(clutter_map):
+    rng = np.random.default_rng(11)
+    free = np.argwhere(clutter_map.free & (clutter_map.islands == 0))
+    pick = lambda k: clutter_map.grid_to_world(free[rng.integers(len(free), size=k)][:, ::-1])
+    poses = np.concatenate([pick(64), np.zeros((64, 1))], 1)
+    goals = pick(64)
+    mins = {}
+    for cost in ("geodesic", "clearance"):
+        ex = Expert(ExpertConfig(cost=cost))
+        p = ex.plan(poses, [ex.field(clutter_map, g) for g in goals], clutter_map)
+        mins[cost] = clutter_map.clearance_at(p.xy.reshape(-1, 2)).reshape(64, -1).min(1)
+    assert np.median(mins["clearance"]) > np.median(mins["geodesic"]) + 0.03
