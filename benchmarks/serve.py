@@ -1,0 +1,130 @@
+"""Policy-server latency and throughput on loopback with a freshly initialised cpu-small checkpoint.
+
+Measures, over a bounded time per case: latency p50/p95 per request and requests/s
+for 1 and 8 concurrent native clients (each its own session) and 1 NavDP-protocol
+client (JPEG + 16-bit PNG), the error count, the per-stage split the native endpoint
+reports (decode / queue / encode / sample / rank), and the in-process baseline (the
+same plan without HTTP) for the HTTP overhead ratio.
+
+Run: ``.venv/bin/python benchmarks/serve.py [--duration 12] [--size 96] [--samples 16]``.
+The CPU may be shared with other work: absolute numbers are noisy; compare figures
+from one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import threading
+import time
+from dataclasses import replace
+
+import numpy as np
+import torch
+
+from navol.policy import NavPolicy, load_checkpoint, policy_config, save_checkpoint
+from navol.serve.client import NativeClient, NavDPClient, ServerError
+from navol.serve.server import ServerConfig, ServerThread, create_app
+from navol.serve.service import PlanInput, PolicyService, ServiceConfig
+from navol.sim.camera import Intrinsics
+
+
+def pct(xs, q):
+    return float(np.percentile(xs, q)) if xs else float("nan")
+
+
+def run_clients(n_clients: int, duration: float, make_call) -> dict:
+    """Call ``make_call(i)()`` from n threads until the deadline; latencies [ms], errors, stage timings."""
+    lat, errors, stages = [], [], []
+    lock = threading.Lock()
+    start = time.perf_counter()
+    deadline = start + duration
+
+    def worker(i):
+        call = make_call(i)
+        while time.perf_counter() < deadline:
+            t0 = time.perf_counter()
+            try:
+                extra = call()
+            except (ServerError, OSError) as e:
+                with lock:
+                    errors.append(repr(e))
+                continue
+            dt = (time.perf_counter() - t0) * 1e3
+            with lock:
+                lat.append(dt)
+                if extra:
+                    stages.append(extra)
+
+    threads = [threading.Thread(target=worker, args=(i,)) for i in range(n_clients)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    wall = time.perf_counter() - start
+    return {"n": len(lat), "rps": len(lat) / wall, "p50": pct(lat, 50), "p95": pct(lat, 95), "errors": errors,
+            "stages": {k: statistics.median(s[k] for s in stages) for k in (stages[0] if stages else {})}}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=12.0, help="seconds per case [12]")
+    ap.add_argument("--size", type=int, default=96, help="square image side [px] (cpu-96 camera) [96]")
+    ap.add_argument("--samples", type=int, default=16, help="trajectories sampled per request [16]")
+    ap.add_argument("--clients", type=int, nargs="+", default=[1, 8], help="concurrent native clients [1 8]")
+    args = ap.parse_args()
+
+    torch.manual_seed(0)
+    with tempfile.TemporaryDirectory() as tmp:
+        save_checkpoint(f"{tmp}/ckpt", NavPolicy(replace(policy_config("cpu-small"), goal_types=("point", "none"))))
+        policy, _ = load_checkpoint(f"{tmp}/ckpt")
+    service = PolicyService(policy, ServiceConfig(num_samples=args.samples))
+    intr = Intrinsics.from_hfov(args.size, args.size)
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 256, (1, args.size, args.size, 3), dtype=np.uint8)
+    depth = rng.uniform(0.3, 4.5, (1, args.size, args.size)).astype(np.float32)
+    goal = np.array([[3.0, 1.0]], np.float32)
+    print(f"cpu-small ({sum(p.numel() for p in policy.parameters()) / 1e6:.2f} M params), {args.size}x{args.size} "
+          f"RGB-D, batch 1, {args.samples} samples, DDPM {service.default_steps} steps, torch threads "
+          f"{torch.get_num_threads()}, {args.duration:.0f} s per case; CPU shared with other jobs (noisy)")
+
+    # in-process baseline: the same plan without HTTP
+    service.reset_session("inproc", 1)
+    for _ in range(3):  # warm-up (first calls allocate and pick kernels)
+        service.plan("inproc", PlanInput(rgb, depth, "point", goal))
+    base = []
+    t_end = time.perf_counter() + min(args.duration, 6.0)
+    while time.perf_counter() < t_end:
+        t0 = time.perf_counter()
+        service.plan("inproc", PlanInput(rgb, depth, "point", goal))
+        base.append((time.perf_counter() - t0) * 1e3)
+    print(f"in-process plan: p50 {pct(base, 50):.1f} ms, p95 {pct(base, 95):.1f} ms ({len(base)} calls)")
+
+    with ServerThread(create_app(service, ServerConfig())) as st:
+        for n in args.clients:
+            def make_native(i):
+                client = NativeClient(st.url, session=f"bench-{n}-{i}")
+                body = dict(reset=[True])
+
+                def call():
+                    reply = client.plan(rgb, depth, intr, "point", goal, **body)
+                    body.pop("reset", None)
+                    return reply.extra["timings_ms"]
+                return call
+            r = run_clients(n, args.duration, make_native)
+            s = r["stages"]
+            print(f"native  {n} client(s): {r['n']} requests, {r['rps']:.2f} req/s, p50 {r['p50']:.1f} ms, "
+                  f"p95 {r['p95']:.1f} ms, errors {len(r['errors'])}, p50/in-process {r['p50'] / pct(base, 50):.2f}")
+            print("        stage medians [ms]: " + ", ".join(f"{k} {s[k]:.1f}" for k in
+                                                              ("decode", "queue", "encode", "sample", "rank", "total")))
+
+        navdp = NavDPClient(st.url)
+        navdp.reset(intr.matrix(), 1)
+        r = run_clients(1, args.duration, lambda i: (lambda: navdp.pointgoal_step(goal, rgb, depth) and None))
+        print(f"navdp   1 client:    {r['n']} requests, {r['rps']:.2f} req/s, p50 {r['p50']:.1f} ms, "
+              f"p95 {r['p95']:.1f} ms, errors {len(r['errors'])}")
+
+
+if __name__ == "__main__":
+    main()
