@@ -43,8 +43,16 @@ def furnished() -> Scene:
 
 @pytest.fixture(scope="session")
 def two_levels() -> Scene:
-    """Two open-top furnished rooms stacked 3.5 m apart (levels 0 and 1)."""
-    b = furnished_room(0)
-    furnished_room(1, z0=3.5, builder=b, level=1)
-    return b.build([Level("0", 0.0, -0.05, 2.5, (0.0, 0.0, 8.0, 8.0)),
-                    Level("1", 3.5, 3.45, 6.0, (0.0, 0.0, 8.0, 8.0))], {"name": "two-levels"})
+    """Two open-top furnished rooms stacked 3.5 m apart by the compound stacker (levels 0, 1)."""
+    from navol.scenes.compound import stack_scenes
+
+    rooms = [furnished_room(k).build([Level("0", 0.0, -0.05, 2.5, (0.0, 0.0, 8.0, 8.0))], {"name": f"r{k}"})
+             for k in range(2)]
+    return stack_scenes(rooms, spacing=3.5)
+
+
+@pytest.fixture(scope="session")
+def generated() -> Scene:
+    from navol.scenes.procedural import ProceduralConfig, generate_scene
+
+    return generate_scene(ProceduralConfig(style="home", seed=0))

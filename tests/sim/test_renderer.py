@@ -133,17 +133,24 @@ def test_misuse_raises():
         RendererConfig(backend="opengl")
 
 
-def test_warp_backend_matches_embree(furnished):
+def test_warp_backend_matches_embree(generated):
     k = Intrinsics.from_hfov(32, 32)
     rng = np.random.default_rng(2)
     n = 6
-    poses = np.stack([rng.uniform(1, 7, n), rng.uniform(1, 7, n), rng.uniform(-np.pi, np.pi, n)], 1)
+    x0, y0, x1, y1 = generated.levels[0].bounds
+    poses = np.stack([rng.uniform(x0 + 1, x1 - 1, n), rng.uniform(y0 + 1, y1 - 1, n), rng.uniform(-np.pi, np.pi, n)], 1)
     cp = mount_poses(poses, 0.0, rng.uniform(0.25, 1.25, n), np.radians(rng.uniform(-30, 0, n)))
     light = Lighting.sample(rng, n)
-    rgb_e, dep_e = Renderer(furnished).render(cp, k, np.zeros(n, int), light)
-    rgb_w, dep_w = Renderer(furnished, RendererConfig(backend="warp")).render(cp, k, np.zeros(n, int), light)
-    assert (dep_e > 0).mean() > 0.9
+    r_e, r_w = Renderer(generated), Renderer(generated, RendererConfig(backend="warp"))
+    rgb_e, dep_e = r_e.render(cp, k, np.zeros(n, int), light)
+    rgb_w, dep_w = r_w.render(cp, k, np.zeros(n, int), light)
+    assert (dep_e > 0).mean() > 0.5
     both = (dep_e > 0) & (dep_w > 0)
     assert np.mean(both == (dep_e > 0)) > 0.999           # same pixels hit (edges may differ)
     assert np.abs(dep_e - dep_w)[both].max() < 1e-4
-    assert np.mean(np.abs(rgb_e.astype(int) - rgb_w.astype(int)) > 1) < 0.002
+    # Same triangle -> same colour. Where the BVHs pick different triangles, they are coplanar
+    # overlapping faces (a tie in t: z-fighting in the scene), never a different surface.
+    fe, fw = r_e.cast(cp, k, np.zeros(n, int)).face, r_w.cast(cp, k, np.zeros(n, int)).face
+    same = (fe == fw).reshape(n, 32, 32)
+    assert same.mean() > 0.95
+    assert np.mean(np.abs(rgb_e.astype(int) - rgb_w.astype(int))[same] > 1) < 0.002

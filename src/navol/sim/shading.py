@@ -105,8 +105,9 @@ def _parity(x: np.ndarray) -> np.ndarray:
 def pattern_mix(pattern: str, u: np.ndarray, v: np.ndarray, w: np.ndarray) -> np.ndarray:
     """Pattern weight m in [0, 1] (0 = base colour, 1 = pattern colour), float32.
 
-    u, v: (R,) float32 in-plane coordinates, w: (R,) float32 out-of-plane coordinate,
-    all already divided by the material's ``pattern_scale`` (one period = 1).
+    u, v: (R,) float32 in-plane coordinates divided by the material's ``pattern_scale``
+    (one period = 1); w: (R,) float32 third lattice coordinate of the noise (the shader
+    passes the plane axis / 4, so each axis-aligned plane family gets its own noise).
     """
     if pattern == "solid":
         return np.zeros_like(u)
@@ -182,7 +183,10 @@ class Shader:
         for pid in self.patterns_present:
             sel = pat == pid
             if sel.any():
-                w = np.where(ax0, xyz[0], np.where(ax2, xyz[2], xyz[1])) if PATTERNS[pid] == "noise" else u
+                # third lattice coordinate: the plane's axis, not the out-of-plane hit coordinate
+                # (that one sits on the plane, often exactly on a lattice boundary, where the
+                # last bit of t would pick the cell)
+                w = ax * np.float32(0.25) if PATTERNS[pid] == "noise" else u
                 np.copyto(m, pattern_mix(PATTERNS[pid], u, v, w), where=sel)
         return m
 
