@@ -32,7 +32,7 @@ from navol.config import from_dict, to_dict
 from navol.errors import CheckpointError, ConfigError
 
 __all__ = ["SCHEMA_VERSION", "TrainingState", "save_checkpoint", "load_checkpoint", "check_state_dict",
-           "read_state_dict", "flatten_optimizer_state", "unflatten_optimizer_state"]
+           "read_state_dict", "build_for_loading", "flatten_optimizer_state", "unflatten_optimizer_state"]
 
 logger = logging.getLogger(__name__)
 
@@ -201,6 +201,14 @@ def read_state_dict(path: str | os.PathLike) -> dict[str, torch.Tensor]:
     return dict(obj)
 
 
+def build_for_loading(cls, cfg):
+    """``cls(cfg)`` without random initialisation (built on the meta device, then
+    given empty CPU storage): every tensor is about to be overwritten by a strict load."""
+    with torch.device("meta"):
+        model = cls(cfg)
+    return model.to_empty(device="cpu")
+
+
 def _drop_weight_files(cfg):
     """The config with encoders' local weight-file paths cleared (weights come from the checkpoint)."""
     repl = {}
@@ -233,7 +241,7 @@ def load_checkpoint(directory: str | os.PathLike, map_location: str | torch.devi
         cfg = from_dict(NavPolicyConfig, meta["config"])
     except (ConfigError, KeyError, TypeError) as e:
         raise CheckpointError(f"{cfg_path}: bad config: {e}") from None
-    policy = NavPolicy(_drop_weight_files(cfg))
+    policy = build_for_loading(NavPolicy, _drop_weight_files(cfg))
     weights = d / "model.safetensors"
     if not weights.is_file():
         raise CheckpointError(f"{d}: missing model.safetensors")

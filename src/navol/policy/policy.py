@@ -77,7 +77,7 @@ class LossConfig:
 class NavPolicyConfig:
     """The whole policy; the default is the ``cpu-small`` preset (see navol.policy.presets)."""
 
-    preset: str = "cpu-small"  # name of the preset this config came from (informational)
+    name: str = "cpu-small"  # name of the preset this config came from (informational)
     d_model: int = 128  # width of goal/visual tokens and of the denoiser (NavDP: 384)
     horizon: int = 24  # waypoints K per trajectory
     memory_size: int = 4  # RGB frames in the memory, current included (NavDP: 8)

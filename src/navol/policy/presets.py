@@ -34,7 +34,7 @@ _VIT_S = EncoderConfig(kind="dinov2", width=384, patch=14, vit_layers=12, vit_he
 
 _PAPER = replace(
     _CPU_SMALL,
-    preset="paper",
+    name="paper",
     d_model=384,
     memory_size=8,
     goal_types=("point", "image", "pixel", "none"),
@@ -49,7 +49,7 @@ _PAPER = replace(
     inference=InferenceConfig(num_samples=16, sampler="ddpm", steps=10),
 )
 
-_PAPER_16 = replace(_PAPER, preset="paper-16", compressor=replace(_PAPER.compressor, num_queries=16))
+_PAPER_16 = replace(_PAPER, name="paper-16", compressor=replace(_PAPER.compressor, num_queries=16))
 
 PRESETS: dict[str, NavPolicyConfig] = {"cpu-small": _CPU_SMALL, "paper": _PAPER, "paper-16": _PAPER_16}
 

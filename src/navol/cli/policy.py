@@ -1,0 +1,102 @@
+"""``navol policy``: inspect, benchmark and import policies.
+
+  navol policy info [--preset NAME]                     parameter counts per part
+  navol policy bench [--preset NAME] [--num-envs 64]    latency per stage (encode/sample/rank)
+  navol policy import-navdp --navdp CKPT [--navol PT] --out DIR
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def register(subparsers) -> None:
+    from navol.config import add_config_args
+    from navol.policy.policy import NavPolicyConfig
+
+    p = subparsers.add_parser("policy", help="inspect, benchmark and import diffusion policies",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="policy_cmd", metavar="CMD")
+
+    info = sub.add_parser("info", help="parameter counts per part")
+    info.add_argument("--preset", default="cpu-small", help="cpu-small | paper | paper-16")
+    info.add_argument("--checkpoint", default=None, help="a checkpoint directory instead of a preset")
+    info.add_argument("--json", action="store_true", help="print JSON")
+    add_config_args(info, NavPolicyConfig)
+    info.set_defaults(func=cmd_info)
+
+    bench = sub.add_parser("bench", help="latency per stage on synthetic observations")
+    bench.add_argument("--preset", default="cpu-small")
+    bench.add_argument("--num-envs", type=int, default=64)
+    bench.add_argument("--samples", type=int, default=None, help="S (default: the preset's)")
+    bench.add_argument("--sampler", default=None, help="ddpm | ddim")
+    bench.add_argument("--steps", type=int, default=None)
+    bench.add_argument("--repeats", type=int, default=5)
+    bench.add_argument("--threads", type=int, default=None, help="torch threads")
+    add_config_args(bench, NavPolicyConfig)
+    bench.set_defaults(func=cmd_bench)
+
+    imp = sub.add_parser("import-navdp", help="convert NavDP (+ NavOL) weights to a NavOL checkpoint")
+    imp.add_argument("--navdp", required=True, help="NavDP state dict (navdp-cross-modal.ckpt)")
+    imp.add_argument("--navol", default=None, help="NavOL policy state dict (navol-mpc-iter*.pt)")
+    imp.add_argument("--out", required=True, help="output checkpoint directory")
+    imp.add_argument("--image-size", type=int, default=224)
+    imp.set_defaults(func=cmd_import)
+    p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
+
+
+def _policy(args):
+    from navol.config import config_from_args
+    from navol.policy.policy import NavPolicy
+    from navol.policy.presets import policy_config
+
+    if getattr(args, "checkpoint", None):
+        from navol.policy.checkpoint import load_checkpoint
+        return load_checkpoint(args.checkpoint)[0]
+    cfg = config_from_args(type(policy_config(args.preset)), args, base=policy_config(args.preset))
+    return NavPolicy(cfg)
+
+
+def cmd_info(args) -> int:
+    pol = _policy(args)
+    counts = pol.parameter_counts()
+    if args.json:
+        print(json.dumps(counts, indent=2))
+        return 0
+    print(f"preset {pol.cfg.name}: {pol.cfg.num_tokens} tokens × d {pol.cfg.d_model}, "
+          f"memory {pol.cfg.memory_size}, goals {','.join(pol.cfg.goal_types)}")
+    for k, v in counts.items():
+        print(f"  {k:<16} {v:>13,d}  ({v / 1e6:.2f} M)")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    import torch
+
+    from navol.policy.latency import measure_latency, measure_train_step
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    pol = _policy(args).eval()
+    s = args.samples or pol.cfg.inference.num_samples
+    lat = measure_latency(pol, args.num_envs, s, args.repeats, args.sampler, args.steps)
+    steps = args.steps or pol.cfg.inference.steps
+    print(f"preset {pol.cfg.name}, {args.num_envs} envs, S={s}, {args.sampler or pol.cfg.inference.sampler} "
+          f"{steps} steps, torch threads {torch.get_num_threads()} (median of {args.repeats}):")
+    for k, v in lat.items():
+        print(f"  {k:<8} {v * 1e3:9.1f} ms")
+    print(f"  train    {measure_train_step(pol, 256, max(2, args.repeats // 2)):9.0f} samples/s (cached tokens)")
+    return 0
+
+
+def cmd_import(args) -> int:
+    from navol.policy.checkpoint import save_checkpoint
+    from navol.policy.navdp_import import import_navdp
+
+    pol, report = import_navdp(args.navdp, args.navol, image_size=args.image_size)
+    save_checkpoint(args.out, pol)
+    print(f"wrote {args.out}: preset {report['preset']}, {report['num_navdp_keys']} NavDP keys, "
+          f"{len(report['dropped'])} dropped ({', '.join(sorted({k.split('.')[0] for k in report['dropped']}))}), "
+          f"filled {', '.join(report['filled'])}, {len(report['overlaid'])} NavOL keys overlaid")
+    return 0

@@ -1,0 +1,34 @@
+import argparse
+
+import torch
+from safetensors.torch import save_file
+
+from navol.cli import policy as cli
+from navol.policy.checkpoint import load_checkpoint
+
+from .test_navdp_import import navdp_state_dict
+
+
+def _run(argv):
+    p = argparse.ArgumentParser()
+    cli.register(p.add_subparsers())
+    a = p.parse_args(argv)
+    return a.func(a)
+
+
+def test_info_with_overrides(capsys):
+    assert _run(["policy", "info", "--preset", "cpu-small", "--d-model", "64", "--denoiser.num-layers", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "d 64" in out and "denoiser_critic" in out and "total" in out
+
+
+def test_import_navdp_cli(tmp_path, capsys):
+    g = torch.Generator().manual_seed(1)
+    sd = navdp_state_dict(lambda s: torch.randn(s, generator=g) * 0.02, width=64, vit_depth=1, d=64,
+                          layers=1, memory=1, queries=4, comp_ff=32, pos=17)
+    save_file(sd, str(tmp_path / "navdp.safetensors"))
+    assert _run(["policy", "import-navdp", "--navdp", str(tmp_path / "navdp.safetensors"),
+                 "--out", str(tmp_path / "ck")]) == 0
+    assert "decoder_layer" in capsys.readouterr().out
+    pol, _ = load_checkpoint(tmp_path / "ck")
+    assert pol.cfg.memory_size == 1 and pol.cfg.num_tokens == 4
