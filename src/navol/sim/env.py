@@ -23,7 +23,8 @@ episode [m]; ``collisions`` (N,) int; ``collided`` (N,) bool this step;
 ``elapsed`` (N,) [s]; ``steps`` (N,); ``reason`` (N,) str ('' / arrive / stuck /
 timeout, of this step); ``success`` (N,) bool; ``episode`` {success, spl,
 geodesic_length (L), path_length (P), collisions, steps, elapsed, reason};
-``pose`` (N, 3) world; ``goal_world`` (N, 2); ``level`` (N,); the episode's
+``pose`` (N, 3) world; ``goal_world`` (N, 2); ``level`` (N,); ``velocity`` (N, 2)
+(v, w); ``wheel_speeds`` (N, 2) (left, right) [rad/s]; the episode's
 randomised ``camera_height``, ``camera_pitch``, ``agent_radius``, ``agent_height``.
 """
 
@@ -47,7 +48,7 @@ from navol.sim.camera import CameraConfig, mount_poses
 from navol.sim.controller import MPCConfig, MPCTracker
 from navol.sim.randomization import RandomizationConfig, sample_params
 from navol.sim.renderer import Renderer, RendererConfig
-from navol.sim.robot import DiffDriveRobot, MapCollider, RobotConfig
+from navol.sim.robot import DiffDriveRobot, MapCollider, RobotConfig, wheel_speeds
 from navol.sim.shading import Lighting
 from navol.sim.termination import (RewardConfig, TerminationConfig, arrived, reward, spl, stuck,
                                    timed_out)
@@ -357,6 +358,8 @@ class NavEnv:
             "steps": self.steps.copy(), "reason": reason,
             "success": np.zeros(self.num_envs, bool) if success is None else success,
             "episode": episode, "pose": poses.copy(), "goal_world": self.goal.copy(), "level": self.level.copy(),
+            "velocity": self.robot.vel.copy(),
+            "wheel_speeds": wheel_speeds(self.robot.vel[:, 0], self.robot.vel[:, 1], cfg.robot),
             "camera_height": self.cam_height.copy(), "camera_pitch": self.cam_pitch.copy(),
             "agent_radius": self.agent_radius.copy(), "agent_height": self.agent_height.copy()})
         self.last_obs, self.last_info = obs, info
