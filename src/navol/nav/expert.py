@@ -50,7 +50,7 @@ class ExpertConfig:
     on_failure: str = "invalid"  # "invalid" marks the label invalid, "raise" raises PlanningError
     lookahead_margin: float = 1.0  # path planned beyond the last waypoint (spline support) [m]
     start_snap: float = 0.3  # poses off free space are moved onto it within this [m]
-    los_step: float = 0.5  # line-of-sight sample spacing [cells]
+    los_step: float = 1.0  # line-of-sight sample spacing [cells] (outputs are re-checked on free space)
     max_keypoints: int = 48  # keypoint budget per path
     exact_pull: bool = False  # sub-cell line of sight + tightening (slower; labels don't need it)
     pull_margin: float = -1.0  # string-pulling clearance margin [m]; -1 = auto (0 geodesic, ramp for clearance)

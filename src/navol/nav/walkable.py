@@ -33,7 +33,7 @@ import numpy as np
 from navol.config import check_range
 from navol.errors import PlanningError, SceneError
 
-__all__ = ["WalkableMapConfig", "WalkableMap", "SurfaceLayers", "EIGHT_CONNECTED"]
+__all__ = ["WalkableMapConfig", "WalkableMap", "SurfaceLayers", "EIGHT_CONNECTED", "scene_label", "bilinear"]
 
 logger = logging.getLogger(__name__)
 
@@ -146,7 +146,7 @@ class WalkableMap:
 
         li = scene.level_index(level)
         lv = scene.levels[li]
-        name = f"{scene.metadata.get('name', scene.content_hash()[:12])}[level {lv.name}]"
+        name = f"{scene_label(scene)}[level {lv.name}]"
         faces = scene.faces if len(scene.levels) == 1 else scene.faces[scene.face_level == li]
         if faces.shape[0] == 0:
             raise SceneError(name, "level has no triangles")
@@ -257,6 +257,19 @@ class WalkableMap:
                 "walkable_area_m2": round(float(self.walkable.sum()) * self.resolution ** 2, 3),
                 "free_area_m2": round(self.free_area(), 3), "islands": self.num_islands,
                 "largest_island_m2": round(float(areas.max()) if len(areas) else 0.0, 3)}
+
+
+def scene_label(scene) -> str:
+    """A short human label of a scene for messages: its name, generator spec, source file or hash."""
+    md = scene.metadata or {}
+    if md.get("name"):
+        return str(md["name"])
+    spec = md.get("spec")
+    if isinstance(spec, dict) and "style" in spec and "seed" in spec:
+        return f"procedural:{spec['style']}:{spec['seed']}"
+    if md.get("source"):
+        return str(md["source"])
+    return scene.content_hash()[:12]
 
 
 def bilinear(grid: np.ndarray, cr: np.ndarray, outside: float = 0.0) -> np.ndarray:
