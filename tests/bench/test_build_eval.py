@@ -170,3 +170,22 @@ def test_shipped_scene_file_used_when_spec_drifts(tmp_path):
         drifted.scene("g")
     shipped = Benchmark(tmp_path, regenerate=lambda spec: 1 / 0, scene_source="file")
     assert shipped.scene("g").content_hash() == scene.content_hash()
+
+
+def test_import_navdp_file_computes_lengths_and_rejects_unreachable(tmp_path):
+    from navol.bench.build import import_benchmark
+
+    scene_file = tmp_path / "two-rooms.npz"
+    _two_rooms().save(scene_file)
+    pairs = tmp_path / "two-rooms_start_goal_pairs.npy"
+    np.save(pairs, np.array([[1.0, 2.0, 5.5, 2.5, 0.0], [1.0, 1.0, 3.0, 1.0, 0.3]]))
+    m = import_benchmark(SceneSource("two-rooms", path=str(scene_file)), pairs, tmp_path / "b", TINY)
+    far, near = m.episodes
+    assert far.geodesic_length > far.euclidean_length + 0.5 and far.keypoints >= 3  # around the wall
+    assert near.geodesic_length == pytest.approx(2.0, abs=0.05) and near.keypoints == 2
+    assert np.array_equal(np.load(tmp_path / "b/episodes/navdp/two-rooms_start_goal_pairs.npy"), np.load(pairs))
+    np.save(pairs, np.array([[1.0, 2.0, 1.4, 3.2, 0.0]]))  # goal inside the box
+    from navol.errors import PlanningError
+
+    with pytest.raises(PlanningError, match="row 0"):
+        import_benchmark(SceneSource("two-rooms", path=str(scene_file)), pairs, tmp_path / "c", TINY)

@@ -28,6 +28,7 @@ from navol.config import check, check_range, to_dict
 from navol.errors import InputError, PlanningError
 
 __all__ = ["BenchmarkBuildConfig", "SceneSource", "parse_scene_arg", "difficulty_of", "build_benchmark",
+           "import_benchmark", "episode_facts",
            "sample_scene_episodes"]
 
 logger = logging.getLogger(__name__)
@@ -290,4 +291,58 @@ def build_benchmark(sources: Sequence[SceneSource], out_dir: str | Path, cfg: Be
                                  success_radius=cfg.success_radius, stop_speed=cfg.stop_speed,
                                  max_episode_seconds=cfg.max_episode_seconds, navol_version=__version__)
     write_benchmark(out_dir, manifest, episodes, scenes)
+    return manifest
+
+
+def episode_facts(wmap, episodes: EpisodeSet, source: str, corner_merge: float = 0.3,
+                  max_length: float = 200.0) -> list[tuple[float, int]]:
+    """(geodesic length L [m], keypoints) of each episode on ``wmap`` (exact pulled raw path).
+
+    Raises :class:`~navol.errors.PlanningError` naming ``source`` and the row of
+    an episode whose goal cannot be reached from its start at this agent size.
+    """
+    from navol.nav.goal_field import GoalField
+    from navol.nav.path import polyline_lengths, raw_paths
+
+    out = []
+    for i in range(len(episodes)):
+        field = GoalField.compute(wmap, episodes.goal[i, :2], "geodesic")
+        lines, reached = raw_paths(wmap, field, episodes.start[i:i + 1, :2], max_length)
+        if not (field.reachable and reached[0]):
+            raise PlanningError(f"{source}: episode row {i} (start {episodes.start[i, :2].round(3).tolist()}, "
+                                f"goal {episodes.goal[i, :2].round(3).tolist()}) is not reachable for agent radius "
+                                f"{wmap.agent_radius} m on {wmap.name}")
+        out.append((float(polyline_lengths(lines)[0]), int(lines.corners(corner_merge)[0] + 2)))
+    return out
+
+
+def import_benchmark(src: SceneSource, episode_file: str | Path, out_dir: str | Path, cfg: BenchmarkBuildConfig,
+                     layout: str | None = None) -> BenchmarkManifest:
+    """A one-scene benchmark from an existing NavOL ``(N, 7)`` or NavDP ``(N, 5)`` episode file.
+
+    The pairs are kept as they are (file order = episode ids); L, keypoints and
+    difficulty are computed on the scene for ``cfg``'s agent. Unreachable
+    pairs are an error naming the file and row.
+    """
+    from navol import __version__
+    from navol.bench.episodes import load_episodes
+    from navol.nav.walkable import WalkableMap, WalkableMapConfig
+
+    scene = src.load()
+    level = scene.levels[scene.level_index(src.level)]
+    eps = load_episodes(episode_file, layout, floor_z=level.floor_z)
+    walk_cfg = WalkableMapConfig()
+    wmap = WalkableMap.build(scene, src.level, cfg.agent_radius, cfg.agent_height, walk_cfg)
+    facts = episode_facts(wmap, eps, str(episode_file))
+    infos = [EpisodeInfo(src.name, i, kp, L, float(np.hypot(*(eps.goal[i, :2] - eps.start[i, :2]))),
+                         difficulty_of(kp, cfg)) for i, (L, kp) in enumerate(facts)]
+    entry = SceneEntry(src.name, scene.content_hash(), spec=src.spec, path=f"scenes/{src.name}.npz",
+                       level=src.level, floor_z=float(level.floor_z))
+    manifest = BenchmarkManifest(cfg.name, cfg.version, [entry], infos, cfg.agent_radius, cfg.agent_height,
+                                 camera=cfg.camera_dict(), planner={"navol_version": __version__,
+                                                                    "walkable": to_dict(walk_cfg),
+                                                                    "imported_from": str(episode_file)},
+                                 seeds={}, success_radius=cfg.success_radius, stop_speed=cfg.stop_speed,
+                                 max_episode_seconds=cfg.max_episode_seconds, navol_version=__version__)
+    write_benchmark(out_dir, manifest, {src.name: eps}, {src.name: scene})
     return manifest

@@ -4,9 +4,11 @@ The benchmark's scenes are stacked into one compound asset and driven by one
 :class:`navol.sim.env.NavEnv` with N envs and every randomisation off (fixed
 start-goal pairs, the manifest's camera and agent size, default light and
 palette); its termination rule is the manifest's (success radius, stop speed,
-time limit). Episodes are handed to envs in benchmark order as envs finish,
-so the records do not depend on N for memoryless deterministic agents, and
-the same benchmark, agent and seed give identical records (wall time apart).
+time limit). Episodes are handed to envs in benchmark order as envs finish.
+The same benchmark, agent, N and seed give identical records (wall time
+apart); another N runs the same episodes with the same outcomes up to
+floating-point noise of the batched solvers (measured: path lengths differ
+by < 1e-6 m, step counts equal, for the oracle and straight-to-goal).
 
 Each finished episode becomes an :class:`~navol.bench.records.EpisodeRecord`
 scored by :func:`~navol.bench.records.score_episode` with the manifest's

@@ -45,6 +45,16 @@ UNAVAILABLE_NOTE = (
     "the policy part's NavDP checkpoint import) and passing the results to `navol bench report`.")
 
 
+def _radius(result: ResultSet) -> float:
+    """Success radius [m] the results were scored with (from their meta; default 1.0)."""
+    return float(result.meta.get("success_radius", metrics.DEFAULT_SUCCESS_RADIUS))
+
+
+def _radius_text(results: Sequence[ResultSet]) -> str:
+    radii = sorted({_radius(r) for r in results})
+    return " / ".join(f"{r:g} m" for r in radii) + (" (differs between agents!)" if len(radii) > 1 else "")
+
+
 def _pct(x: float) -> str:
     return f"{100.0 * x:.1f}"
 
@@ -57,7 +67,7 @@ def markdown_report(results: Sequence[ResultSet], summaries: Sequence[dict[str, 
     lines = [f"# Benchmark `{benchmark}`", "",
              "SR = success rate, SPL = success weighted by (geodesic) path length "
              "(Anderson et al. 2018), both in %. mSR / mSPL = mean over scenes. "
-             "Success: stopped (< 0.5 m/s) within the success radius of the goal; stuck = failure.", "",
+             f"Success: stopped (< 0.5 m/s) within {_radius_text(results)} of the goal; stuck = failure.", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r, summ in zip(results, summaries):
         cells = [r.agent] + [_pct(summ[s][m].mean) if s in summ else "–" for s in scenes
@@ -204,7 +214,7 @@ def plot_failures(result: ResultSet, path: Path, num: int = 6, seed: int = 0,
         ax.plot(xy[:, 0], xy[:, 1], "-", color="tab:red", lw=1.2)
         ax.plot(t.start_x, t.start_y, "o", color="tab:blue", ms=5)
         ax.plot(t.goal_x, t.goal_y, "*", color="tab:green", ms=10)
-        ax.add_patch(_circle((t.goal_x, t.goal_y), metrics.DEFAULT_SUCCESS_RADIUS))
+        ax.add_patch(_circle((t.goal_x, t.goal_y), _radius(result)))
         pts = np.vstack([xy, [[t.start_x, t.start_y], [t.goal_x, t.goal_y]]])
         lo, hi = pts.min(0) - 1.5, pts.max(0) + 1.5
         ax.set_xlim(lo[0], hi[0])

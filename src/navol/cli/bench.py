@@ -4,6 +4,7 @@ Verbs: ``build --scenes ... --out DIR`` (fixed episodes + manifest),
 ``eval --agent NAME --benchmark DIR --out DIR`` (one record per episode),
 ``compare A B`` (paired difference in SR / SPL with bootstrap 95 % CI),
 ``report RESULTS... --out DIR`` (paper-style table, CSV, plots),
+``import --scene S --episodes FILE --out DIR`` (existing NavOL/NavDP pairs),
 ``verify DIR`` (regenerate scenes and check their hashes).
 """
 
@@ -47,6 +48,14 @@ def register(subparsers) -> None:
                    help="regenerate procedural scenes from their specs (default) or read shipped files")
     add_config_args(e, EvalConfig)
     e.set_defaults(func=cmd_eval)
+
+    i = sub.add_parser("import", help="a benchmark from an existing NavOL (N,7) / NavDP (N,5) episode file")
+    i.add_argument("--scene", required=True, help="the episodes' scene: a .npz file or STYLE:SEED[:SIZE]")
+    i.add_argument("--episodes", required=True, help="sample_<N>.npy (NavOL) or *_start_goal_pairs.npy (NavDP)")
+    i.add_argument("--layout", choices=("navol", "navdp"), default=None, help="force the layout (default: detect)")
+    i.add_argument("--out", required=True, help="benchmark directory to write")
+    add_config_args(i, BenchmarkBuildConfig)
+    i.set_defaults(func=cmd_import)
 
     v = sub.add_parser("verify", help="load every scene of a benchmark and check its content hash")
     v.add_argument("benchmark", help="benchmark directory")
@@ -92,6 +101,18 @@ def cmd_build(args: argparse.Namespace) -> int:
     diffs = {d: sum(e.difficulty == d for e in m.episodes) for d in ("easy", "medium", "hard")}
     print(f"benchmark {m.name!r} v{m.version}: {len(m.scenes)} scenes, {len(m.episodes)} episodes {diffs} "
           f"-> {args.out}")
+    return 0
+
+
+def cmd_import(args: argparse.Namespace) -> int:
+    """Import an episode file into a one-scene benchmark."""
+    from navol.bench.build import BenchmarkBuildConfig, import_benchmark, parse_scene_arg
+    from navol.config import config_from_args
+
+    cfg = config_from_args(BenchmarkBuildConfig, args)
+    m = import_benchmark(parse_scene_arg(args.scene), args.episodes, args.out, cfg, args.layout)
+    diffs = {d: sum(e.difficulty == d for e in m.episodes) for d in ("easy", "medium", "hard")}
+    print(f"imported {len(m.episodes)} episodes {diffs} of {args.episodes} -> {args.out}")
     return 0
 
 
