@@ -81,6 +81,11 @@ def test_loss_falls_on_tiny_overfit_batch():
     valid = torch.tensor([True, True, True, False])
     opt = torch.optim.Adam(pol.trainable_parameters(), lr=3e-3)
     gen = torch.Generator().manual_seed(0)
+
+    def ddim_error():  # DDIM with fewer steps than the DDPM training schedule
+        out = pol.sample(tok, goal, 4, sampler="ddim", steps=4, generator=torch.Generator().manual_seed(1))
+        return float((out - expert[:, None]).norm(dim=-1)[:3].mean())
+    before = ddim_error()
     losses = []
     for _ in range(150):
         out = pol.loss(tok, goal, expert, safety, valid, generator=gen)
@@ -90,6 +95,7 @@ def test_loss_falls_on_tiny_overfit_batch():
         losses.append(float(out["loss"].detach()))
     assert set(out) >= {"loss", "actor", "critic"}
     assert np.mean(losses[-20:]) < 0.5 * np.mean(losses[:20])
+    assert ddim_error() < 0.6 * before
     # frozen encoder: no gradients reached it
     assert all(p.grad is None for p in pol.rgbd_encoder.parameters())
 
@@ -150,3 +156,16 @@ def test_config_validation():
         tiny_config(goal_types=("lidar",))
     with pytest.raises(ConfigError, match="inference"):
         tiny_config(inference=replace(tiny_config().inference, steps=20))
+
+
+def test_cpu_small_preset_shapes():
+    from navol.policy.presets import policy_config
+
+    torch.manual_seed(0)
+    pol = NavPolicy(policy_config("cpu-small")).eval()
+    assert 0.5e6 < pol.parameter_counts()["total"] < 3e6
+    obs = make_obs(2, h=90, w=160)
+    res = pol.plan(obs, generator=torch.Generator().manual_seed(0))
+    assert res.candidates.shape == (2, 8, 24, 3) and res.values.dtype == torch.float32
+    assert pol.encode(obs).shape == (2, 16, 128)
+    assert pol.plan(obs, rank=False).candidates.shape == (2, 1, 24, 3)

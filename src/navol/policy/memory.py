@@ -27,7 +27,8 @@ class FrameMemory:
         return None if self.buffer is None else self.buffer.shape[0]
 
     def push(self, tokens: torch.Tensor, blank: torch.Tensor) -> torch.Tensor:
-        """Append the current frame's tokens (N, P, C); returns the memory (N, M, P, C).
+        """Append the current frame's tokens (N, P, C); returns the memory (N, M, P, C)
+        (gradients, if any, flow to the current frame only).
 
         The first push (or one after :meth:`clear`) starts every env with
         ``M - 1`` blank frames. A push with another N raises InputError (call
@@ -39,8 +40,9 @@ class FrameMemory:
         elif self.buffer.shape[0] != n:
             raise InputError(f"rgb: batch of {n} envs but the policy memory holds {self.buffer.shape[0]}; "
                              "call reset() before changing the number of environments")
-        self.buffer = torch.cat([self.buffer[:, 1:], tokens[:, None].to(self.buffer)], dim=1)
-        return self.buffer
+        mem = torch.cat([self.buffer[:, 1:], tokens[:, None].to(self.buffer)], dim=1)
+        self.buffer = mem.detach()  # stored frames never carry an autograd graph into later steps
+        return mem
 
     def reset(self, env_ids, blank: torch.Tensor) -> None:
         """Clear the listed envs (indices or bool mask) to blank frames; None clears all."""
