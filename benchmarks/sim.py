@@ -149,6 +149,38 @@ def run_env(sizes=(64, 256), repeats: int = 20, image: int = 96) -> None:
         env.close()
 
 
+def run_triangles(counts=(1, 4, 12), n: int = 64, size: int = 96, repeats: int = 7) -> None:
+    """Render time vs triangle count: 1, 4, 12 generated scenes stacked, cameras spread over levels."""
+    from navol.scenes.compound import stack_scenes
+    from navol.scenes.raycaster import RayCaster
+    from navol.sim.camera import Intrinsics, mount_poses
+    from navol.sim.renderer import Renderer
+    from navol.sim.shading import Lighting
+
+    intr = Intrinsics.from_hfov(size, size)
+    rng = np.random.default_rng(0)
+    print(f"render vs triangles: {n} cameras, {size}x{size}, medians of {repeats}")
+    print(f"{'scenes':>6} {'triangles':>9} {'render ms':>10} {'raw cast ms':>12} {'ratio':>6}")
+    for k in counts:
+        scenes = generated_scenes(max(1, k // 3 + (k % 3 > 0)))[:k]
+        scene = scenes[0] if k == 1 else stack_scenes(scenes)
+        r, raw = Renderer(scene), RayCaster.from_scene(scene)
+        lv = np.arange(n) % len(scene.levels)
+        b = np.array([scene.levels[i].bounds for i in lv])
+        poses = np.stack([rng.uniform(b[:, 0] + 1, b[:, 2] - 1), rng.uniform(b[:, 1] + 1, b[:, 3] - 1),
+                          rng.uniform(-np.pi, np.pi, n)], 1)
+        floor = np.array([scene.levels[i].floor_z for i in lv])
+        cp = mount_poses(poses, floor, rng.uniform(0.25, 1.25, n), np.radians(rng.uniform(-30, 0, n)))
+        light = Lighting.sample(rng, n)
+        rc = r.cast(cp, intr, lv)
+        o, d = np.repeat(rc.origins, rc.dirs.shape[1], axis=0), rc.dirs.reshape(-1, 3)
+        tf = r.ray_limits(rc.origins, rc.dirs, lv).reshape(-1)
+        ren = [_median_ms(lambda: r.render(cp, intr, lv, light), 1) for _ in range(repeats)]
+        cas = [_median_ms(lambda: raw.cast(o, d, tf), 1) for _ in range(repeats)]
+        tr, tc = float(np.median(ren)), float(np.median(cas))
+        print(f"{k:>6} {scene.num_triangles:>9} {tr:>10.1f} {tc:>12.1f} {tr / tc:>6.2f}")
+
+
 def _instrument(env) -> dict:
     """Wrap the env's parts to record their times [ms] per call."""
     parts = {"render": [], "expert": [], "mpc": [], "robot": []}
@@ -199,6 +231,9 @@ def run_expert(costs=("clearance", "geodesic"), per_style: int = 4, envs_per_sce
                     recs.append((styles[env.level[e] if len(scenes) > 1 else 0], ep["reason"][e], ep["success"][e],
                                  ep["spl"][e], ep["collisions"][e], ep["geodesic_length"][e]))
                 done_count[e] += 1
+                if len(recs) % 100 == 0 and done_count[e] <= episodes_per_env:
+                    _print_closed_loop(f"{cost} (partial)", recs, steps, time.perf_counter() - t0)
+                    sys.stdout.flush()
         dt = time.perf_counter() - t0
         _print_closed_loop(cost, recs, steps, dt)
         env.close()
@@ -219,13 +254,15 @@ def _print_closed_loop(cost: str, recs: list, steps: int, dt: float) -> None:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("what", nargs="?", default="all", choices=["render", "env", "expert", "warp", "all"])
+    p.add_argument("what", nargs="?", default="all", choices=["render", "triangles", "env", "expert", "warp", "all"])
     p.add_argument("--repeats", type=int, default=9)
     p.add_argument("--quick", action="store_true", help="small sizes (a smoke run)")
     p.add_argument("--costs", default="clearance,geodesic", help="expert costs compared in closed loop")
     a = p.parse_args(argv)
     if a.what in ("render", "all"):
         run_render(a.repeats, sizes=(96,) if a.quick else (96, 128), cams=(16,) if a.quick else (64, 256))
+    if a.what in ("triangles", "all"):
+        run_triangles((1, 3) if a.quick else (1, 4, 12), n=8 if a.quick else 64, repeats=3 if a.quick else 7)
     if a.what in ("warp", "all"):
         run_render(max(3, a.repeats // 3), backend="warp", sizes=(96,), cams=(16,) if a.quick else (64,))
     if a.what in ("env", "all"):
