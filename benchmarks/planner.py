@@ -116,6 +116,11 @@ def bench_speed(repeats: int, n_agents: int = 256) -> None:
     f0 = GoalField.compute(wmap, goals[0])
     t = timeit(lambda: descent_directions(f0.values), repeats)
     print(f"  descent codes of a field (once per field, on first query) {t * 1e3:5.1f} ms{cpu()}")
+    bench_query(wmap, goals, pick, rng, repeats, n_agents)
+
+
+def bench_query(wmap, goals, pick, rng, repeats: int, n_agents: int) -> None:
+    """Expert.query for n_agents agents with distinct fields, both costs."""
     for cost in ("geodesic", "clearance"):
         ex = Expert(ExpertConfig(cost=cost))
         spare_goals = pick(n_agents)

@@ -89,13 +89,13 @@ class GridBank:
     def _resize(self, capacity: int, slot_size: int) -> None:
         old_cap, old_size = self._buf.shape
         if slot_size != old_size:  # geometry change: start over
-            self._buf = np.full((capacity, slot_size), self.fill, self.dtype)
+            self._buf = np.empty((capacity, slot_size), self.dtype)  # rows are filled when assigned
             self._slot_of.clear()
             self._held.clear()
             self._free = list(range(capacity - 1, -1, -1))
             self._stamp = np.zeros(capacity, np.int64)
             return
-        buf = np.full((capacity, slot_size), self.fill, self.dtype)
+        buf = np.empty((capacity, slot_size), self.dtype)
         buf[:old_cap] = self._buf
         self._buf = buf
         self._free = list(range(capacity - 1, old_cap - 1, -1)) + self._free
