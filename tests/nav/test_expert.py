@@ -177,3 +177,8 @@ def test_clearance_cost_keeps_labels_farther_from_obstacles(clutter_map):
         p = ex.plan(poses, [ex.field(clutter_map, g) for g in goals], clutter_map)
         mins[cost] = clutter_map.clearance_at(p.xy.reshape(-1, 2)).reshape(64, -1).min(1)
     assert np.median(mins["clearance"]) > np.median(mins["geodesic"]) + 0.03
+
+
+def test_pose_off_the_map_is_invalid_not_a_crash(l_map):
+    lab = _query(Expert(), l_map, [[-50.0, 80.0, 0.0], [5.0, 1.0, 0.0]], [[1.0, 1.0], [1.0, 1.0]])
+    assert lab.valid.tolist() == [False, True]

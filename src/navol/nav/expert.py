@@ -188,6 +188,7 @@ class Expert:
         grids = self._batch(fields, maps)
         start, ok_start = snap_to_free(grids, poses[:, :2], cfg.start_snap)
         goal = np.stack([f.goal for f in fields])
+        start = np.where(ok_start[:, None], start, goal)  # failed (e.g. off-map) poses plan nothing
         ctg = grids.field_at(start)
         need = num * cfg.spacing + cfg.lookahead_margin
         max_steps = int(math.ceil(1.1 * need / grids.res.min())) + 2
@@ -195,7 +196,7 @@ class Expert:
         raw = string_pull(grids, desc, cfg.max_keypoints, cfg.los_step, cfg.effective_pull_margin, cfg.exact_pull)
         if cfg.exact_pull and cfg.effective_pull_margin == 0:
             raw = tighten(grids, raw, step_cells=cfg.los_step)
-        raw = _prepend_pose(raw, poses[:, :2], start)
+        raw = _prepend_pose(raw, np.where(ok_start[:, None], poses[:, :2], start), start)
         xy, heading, ok_pts = process_paths(grids, raw, cfg.spacing, num, postprocess or cfg.postprocess)
         length = polyline_lengths(raw)
         still = length < 1e-6  # at the goal: keep the current heading
@@ -206,7 +207,7 @@ class Expert:
             if not fields[k].reachable:
                 reason[k] = "goal not on free space"
             elif not ok_start[k]:
-                reason[k] = f"pose more than {cfg.start_snap} m inside obstacles"
+                reason[k] = f"pose more than {cfg.start_snap} m inside obstacles or off the map"
             elif not np.isfinite(ctg[k]):
                 reason[k] = "goal unreachable from the pose (other island)"
             elif short[k]:
