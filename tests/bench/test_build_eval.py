@@ -189,3 +189,16 @@ def test_import_navdp_file_computes_lengths_and_rejects_unreachable(tmp_path):
 
     with pytest.raises(PlanningError, match="row 0"):
         import_benchmark(SceneSource("two-rooms", path=str(scene_file)), pairs, tmp_path / "c", TINY)
+
+
+def test_cli_pipeline_on_a_benchmark(tiny_bench, tmp_path, capsys):
+    from navol.cli import main
+
+    root, _ = tiny_bench
+    assert main(["-q", "bench", "pipeline", "--benchmark", str(root), "--out", str(tmp_path), "--episodes", "2",
+                 "--agents", "straight,oracle", "--num-envs", "2", "--size", "16"]) == 0
+    text = capsys.readouterr().out
+    assert "oracle: 2 episodes" in text and "report:" in text
+    md = (tmp_path / "report" / "report.md").read_text()
+    assert "| oracle |" in md and "| straight-to-goal |" in md
+    assert (tmp_path / "results" / "oracle.json").exists()

@@ -5,7 +5,8 @@ Verbs: ``build --scenes ... --out DIR`` (fixed episodes + manifest),
 ``compare A B`` (paired difference in SR / SPL with bootstrap 95 % CI),
 ``report RESULTS... --out DIR`` (paper-style table, CSV, plots),
 ``import --scene S --episodes FILE --out DIR`` (existing NavOL/NavDP pairs),
-``verify DIR`` (regenerate scenes and check their hashes).
+``verify DIR`` (regenerate scenes and check their hashes),
+``pipeline --out DIR`` (small build -> evaluate -> report run).
 """
 
 from __future__ import annotations
@@ -61,6 +62,21 @@ def register(subparsers) -> None:
     v.add_argument("benchmark", help="benchmark directory")
     v.add_argument("--scene-source", choices=("spec", "file"), default="spec", help="as for eval")
     v.set_defaults(func=cmd_verify)
+
+    pl = sub.add_parser("pipeline", help="small end to end run: (build) -> evaluate baselines [+ policy] -> report")
+    pl.add_argument("--out", required=True, help="output directory (benchmark/, results/, report/)")
+    pl.add_argument("--benchmark", default=None,
+                    help="evaluate this benchmark (default: build a small one from --scenes into OUT/benchmark)")
+    pl.add_argument("--scenes", nargs="+", default=["home:1000101", "office:1000102", "cluttered:1000103"],
+                    help="scenes of the small benchmark [default: one per style, reserved seeds]")
+    pl.add_argument("--episodes", type=int, default=8, help="episodes per scene [default: 8]")
+    pl.add_argument("--agents", default="oracle,straight,reactive,random",
+                    help="comma-separated agents (policy:DIR allowed) [default: oracle,straight,reactive,random]")
+    pl.add_argument("--num-envs", type=int, default=16, help="parallel envs [default: 16]")
+    pl.add_argument("--size", type=int, default=64, help="image width = height [px] [default: 64]")
+    pl.add_argument("--seed", type=int, default=0, help="eval / bootstrap seed [default: 0]")
+    pl.add_argument("--scene-source", choices=("spec", "file"), default="spec", help="as for eval")
+    pl.set_defaults(func=cmd_pipeline)
 
     c = sub.add_parser("compare", help="paired difference of two agents on the same episodes")
     c.add_argument("a", help="results file of agent A (.csv or .json)")
@@ -124,11 +140,9 @@ def _load_benchmark(path: str, source: str):
 
 def cmd_eval(args: argparse.Namespace) -> int:
     """Evaluate one agent; write AGENT.csv / AGENT.json; print SR / SPL and throughput."""
-    import re
     from pathlib import Path
 
     from navol.bench.evaluator import EvalConfig, Evaluator
-    from navol.bench.metrics import OVERALL
     from navol.bench.records import write_records
     from navol.bench.registry import make_agent
     from navol.config import config_from_args
@@ -138,18 +152,61 @@ def cmd_eval(args: argparse.Namespace) -> int:
     agent = make_agent(args.agent, bench.manifest, cfg.seed)
     res = Evaluator(bench, cfg).run(agent, args.name, progress=not args.quiet)
     out = Path(args.out)
-    stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", res.agent).strip("_") or "agent"
+    stem = _stem(res.agent)
     paths = [write_records(out / f"{stem}.csv", res), write_records(out / f"{stem}.json", res)]
-    o = res.summary()[OVERALL]
-    print(f"{res.agent} on {bench.name}: {len(res.records)} episodes, "
-          f"mSR {100 * o['success'].mean:.1f} % [{100 * o['success'].lo:.1f}, {100 * o['success'].hi:.1f}], "
-          f"mSPL {100 * o['spl'].mean:.1f} % [{100 * o['spl'].lo:.1f}, {100 * o['spl'].hi:.1f}], "
-          f"Euclidean mSPL {100 * o['spl_euclidean'].mean:.1f} %; "
-          f"{res.meta['episodes_per_minute']:.1f} episodes/min, {res.meta['env_steps_per_second']:.0f} env-steps/s "
-          f"at N = {res.meta['num_envs']}")
+    print(f"{res.agent} on {bench.name}: {_summary_line(res)}")
     for p in paths:
         print(f"wrote {p}")
     return 0
+
+
+def cmd_pipeline(args: argparse.Namespace) -> int:
+    """Build (or take) a benchmark, evaluate agents, write the report; print where everything is."""
+    from pathlib import Path
+
+    from navol.bench.build import BenchmarkBuildConfig, build_benchmark, parse_scene_arg
+    from navol.bench.evaluator import EvalConfig, Evaluator
+    from navol.bench.records import write_records
+    from navol.bench.registry import make_agent
+    from navol.bench.report import write_report
+
+    out = Path(args.out)
+    bench_dir = args.benchmark
+    if bench_dir is None:
+        bench_dir = out / "benchmark"
+        cfg = BenchmarkBuildConfig(name="navol-pipeline", episodes_per_scene=args.episodes, seed=args.seed,
+                                   camera_width=args.size, camera_height_px=args.size)
+        build_benchmark([parse_scene_arg(s) for s in args.scenes], bench_dir, cfg)
+    bench = _load_benchmark(str(bench_dir), args.scene_source)
+    ev = Evaluator(bench, EvalConfig(num_envs=args.num_envs, seed=args.seed, width=args.size, height=args.size,
+                                     episodes_per_scene=args.episodes if args.benchmark else 0))
+    results = []
+    for spec in args.agents.split(","):
+        res = ev.run(make_agent(spec.strip(), bench.manifest, args.seed), progress=not args.quiet)
+        write_records(out / "results" / f"{_stem(res.agent)}.json", res)
+        write_records(out / "results" / f"{_stem(res.agent)}.csv", res)
+        results.append(res)
+        print(f"{res.agent}: {_summary_line(res)}")
+    paths = write_report(results, out / "report", seed=args.seed, scene_lookup=bench.scene)
+    print(f"report: {paths['markdown']}")
+    return 0
+
+
+def _stem(label: str) -> str:
+    import re
+
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", label).strip("_") or "agent"
+
+
+def _summary_line(res) -> str:
+    from navol.bench.metrics import OVERALL
+
+    o = res.summary()[OVERALL]
+    return (f"{len(res.records)} episodes, mSR {100 * o['success'].mean:.1f} % [{100 * o['success'].lo:.1f}, "
+            f"{100 * o['success'].hi:.1f}], mSPL {100 * o['spl'].mean:.1f} % [{100 * o['spl'].lo:.1f}, "
+            f"{100 * o['spl'].hi:.1f}], Euclidean mSPL {100 * o['spl_euclidean'].mean:.1f} %; "
+            f"{res.meta['episodes_per_minute']:.1f} episodes/min, {res.meta['env_steps_per_second']:.0f} "
+            f"env-steps/s at N = {res.meta['num_envs']}")
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
