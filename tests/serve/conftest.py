@@ -24,6 +24,16 @@ def small_checkpoint(directory) -> str:
     return str(save_checkpoint(directory, NavPolicy(cfg)))
 
 
+@pytest.fixture(scope="module", autouse=True)
+def one_torch_thread():
+    """One intra-op thread while this module runs (restored after): on a shared, oversubscribed CPU
+    two spinning OpenMP threads made a cpu-small plan ~100x slower (0.14 s vs 13.6 s measured)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="session")
 def checkpoint_dir(tmp_path_factory) -> str:
     return small_checkpoint(tmp_path_factory.mktemp("serve") / "ckpt")
@@ -32,7 +42,7 @@ def checkpoint_dir(tmp_path_factory) -> str:
 @pytest.fixture(scope="session")
 def service(checkpoint_dir) -> PolicyService:
     policy, _ = load_checkpoint(checkpoint_dir)
-    return PolicyService(policy, ServiceConfig(num_samples=16, seed=0))
+    return PolicyService(policy, ServiceConfig(num_samples=16, seed=0, torch_threads=0))
 
 
 @pytest.fixture(scope="session")

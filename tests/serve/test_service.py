@@ -15,7 +15,7 @@ from .conftest import frames
 @pytest.mark.parametrize("stop_threshold", [-3.0, 1e6])
 def test_staged_plan_matches_policy_plan(service, stop_threshold):
     pol = service.policy
-    svc = PolicyService(pol, ServiceConfig(num_samples=5, sampler="ddim", steps=4))
+    svc = PolicyService(pol, ServiceConfig(num_samples=5, sampler="ddim", steps=4, torch_threads=0))
     rgb, depth = frames(2, seed=3)
     goal = np.array([[1.5, 0.2], [0.3, -2.0]], np.float32)
     svc.reset_session("s", 2)
@@ -37,7 +37,7 @@ def test_staged_plan_matches_policy_plan(service, stop_threshold):
 
 
 def test_sessions_and_errors(service):
-    svc = PolicyService(service.policy, ServiceConfig(num_samples=2, steps=2, max_sessions=2))
+    svc = PolicyService(service.policy, ServiceConfig(num_samples=2, steps=2, max_sessions=2, torch_threads=0))
     rgb, depth = frames(2)
     inp = PlanInput(rgb, depth, "none")
     with pytest.raises(SessionError, match="not initialised"):

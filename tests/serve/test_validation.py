@@ -92,7 +92,7 @@ def test_navdp_reset_errors(server):
 
 
 def test_step_before_reset_is_409(checkpoint_dir, service):
-    fresh = PolicyService(service.policy, ServiceConfig(num_samples=2))
+    fresh = PolicyService(service.policy, ServiceConfig(num_samples=2, torch_threads=0))
     with ServerThread(create_app(fresh)) as st:
         rgb, depth = frames()
         r = httpx.post(f"{st.url}/pointgoal_step", files=_files(rgb, depth), data=_goal(), timeout=60)

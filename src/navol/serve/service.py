@@ -53,7 +53,7 @@ class ServiceConfig:
     max_sessions: int = 32  # native sessions kept (least recently used dropped beyond this)
     max_batch: int = 64  # largest batch of envs in one request
     seed: int = 0  # seed of the server's sampling generator (requests may pass their own)
-    torch_threads: int = 0  # torch intra-op threads for inference (0 = leave torch's default)
+    torch_threads: int = 1  # torch intra-op threads (1: far faster on a shared CPU, see docs; 0 = leave)
 
     __field_docs__ = {
         "num_samples": "trajectories sampled per env (NavDP: 16)",
@@ -63,7 +63,7 @@ class ServiceConfig:
         "max_sessions": "native sessions kept in memory (LRU)",
         "max_batch": "largest batch of envs per request",
         "seed": "seed of the server's sampling generator",
-        "torch_threads": "torch intra-op threads (0 = default)",
+        "torch_threads": "torch intra-op threads, process-wide (1: far faster on a shared CPU; 0 = leave)",
     }
 
     def __post_init__(self) -> None:
