@@ -166,8 +166,8 @@ class Shader:
                         dirs: np.ndarray, t: np.ndarray) -> np.ndarray | None:
         """(M,) float32 pattern weight per ray (None if the scene has no patterns).
 
-        Evaluated on the whole chunk (no compaction: gathers and scatters cost more than
-        the few arithmetic passes of a pattern)."""
+        A pattern covering more than a third of the rays is evaluated on the whole chunk
+        (cheaper than gathering); rarer ones only on their own rays."""
         if not self.patterns_present:
             return None
         n, r = t.shape
@@ -180,14 +180,23 @@ class Shader:
         v = np.where(ax2, xyz[1], xyz[2])
         pat = self.face_pattern.take(fi)
         m = np.zeros(fi.shape[0], np.float32)
+        total = fi.shape[0]
         for pid in self.patterns_present:
-            sel = pat == pid
-            if sel.any():
-                # third lattice coordinate: the plane's axis, not the out-of-plane hit coordinate
-                # (that one sits on the plane, often exactly on a lattice boundary, where the
-                # last bit of t would pick the cell)
-                w = ax * np.float32(0.25) if PATTERNS[pid] == "noise" else u
-                np.copyto(m, pattern_mix(PATTERNS[pid], u, v, w), where=sel)
+            name = PATTERNS[pid]
+            sel = np.flatnonzero(pat == pid)
+            if sel.size == 0:
+                continue
+            # third lattice coordinate: the plane's axis, not the out-of-plane hit coordinate
+            # (that one sits on the plane, often exactly on a lattice boundary, where the
+            # last bit of t would pick the cell)
+            if sel.size * 3 > total:        # a common pattern: evaluate everywhere, keep its rays
+                w = ax * np.float32(0.25) if name == "noise" else u
+                full = pattern_mix(name, u, v, w)
+                m[sel] = full.take(sel)
+            else:                           # a rare one: gather its rays first
+                us, vs = u.take(sel), v.take(sel)
+                ws = ax.take(sel) * np.float32(0.25) if name == "noise" else us
+                m[sel] = pattern_mix(name, us, vs, ws)
         return m
 
     def shade(self, origins: np.ndarray, dirs: np.ndarray, t: np.ndarray, face: np.ndarray,
@@ -214,12 +223,12 @@ class Shader:
         lam *= lighting.intensity[:, None]
         lam += lighting.ambient[:, None]
         look = self.face_look.take(fi, axis=0)
-        col = look[:, 0:3]
         m = self._pattern_weight(fi, look, origins, dirs, t)
         if m is not None:
-            col = col + look[:, 3:6] * m[:, None]
+            col = np.multiply(look[:, 3:6], m[:, None])
+            col += look[:, 0:3]
         else:
-            col = col.copy()
+            col = look[:, 0:3].copy()
         if tint is not None:
             cam = np.repeat(np.arange(n, dtype=np.int64) * self.num_materials, r)
             col *= tint.reshape(-1, 3).take(cam + self.face_material.take(fi), axis=0)
