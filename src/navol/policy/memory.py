@@ -26,7 +26,7 @@ class FrameMemory:
     def num_envs(self) -> int | None:
         return None if self.buffer is None else self.buffer.shape[0]
 
-    def push(self, tokens: torch.Tensor, blank: torch.Tensor) -> torch.Tensor:
+    def push(self, tokens: torch.Tensor, blank: torch.Tensor | None = None) -> torch.Tensor:
         """Append the current frame's tokens (N, P, C); returns the memory (N, M, P, C)
         (gradients, if any, flow to the current frame only).
 
@@ -36,6 +36,8 @@ class FrameMemory:
         """
         n, p, c = tokens.shape
         if self.buffer is None:
+            if blank is None:
+                raise ValueError("blank tokens are needed to start an empty memory")
             self.buffer = blank.to(tokens)[None, None].expand(n, self.size, p, c).clone()
         elif self.buffer.shape[0] != n:
             raise InputError(f"rgb: batch of {n} envs but the policy memory holds {self.buffer.shape[0]}; "

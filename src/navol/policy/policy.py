@@ -219,7 +219,7 @@ class NavPolicy(nn.Module):
         depth = self.preprocess.depth(obs, rgb.shape[0])
         with self._grad_ctx():
             frame = self.rgbd_encoder.rgb_model(rgb)
-            mem = self.memory.push(frame, self._blank_tokens() if self.memory.buffer is None else frame[0])
+            mem = self.memory.push(frame, self._blank_tokens() if self.memory.buffer is None else None)
             return self.rgbd_encoder.compressor(mem, self.rgbd_encoder.depth_model(self._depth_input(depth)))
 
     def encode_sequence(self, rgb_frames: Any, depth: Any) -> torch.Tensor:
