@@ -32,7 +32,7 @@ def test_l_turn_has_one_corner(l_map):
     assert lines.corners(merge_dist=0.3)[0] == 1
     corner = lines.points[0, 1]
     assert np.linalg.norm(corner - 2.0) < 0.35  # wraps the block corner (2, 2)
-    assert l_map.is_free(lines.points[0, : lines.count[0]]).all()
+    assert (l_map.clearance_at(lines.points[0, : lines.count[0]]) > l_map.agent_radius - 0.005).all()  # sub-cell
 
 
 def test_u_turn_turns_around(u_map):

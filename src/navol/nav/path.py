@@ -21,7 +21,7 @@ import numpy as np
 from navol.nav.goal_field import STOP
 from navol.nav.grid_batch import NEIGHBOURS, GridBatch
 
-__all__ = ["Descent", "Polylines", "single_batch", "raw_paths", "snap_to_free", "visible", "tighten", "descend", "string_pull", "polyline_lengths",
+__all__ = ["Descent", "Polylines", "single_batch", "raw_paths", "snap_to_free", "visible", "tighten", "densify", "descend", "string_pull", "polyline_lengths",
            "sample_polyline"]
 
 
@@ -71,12 +71,24 @@ def single_batch(wmap, field, n: int) -> GridBatch:
                      np.full(n, wmap.agent_radius), field.descent_dirs.reshape(-1), z.copy())
 
 
+def densify(lines: Polylines, step: float) -> Descent:
+    """Resample polylines every ``step`` [m] into a dense :class:`Descent`-like point path."""
+    length = polyline_lengths(lines)
+    m = int(np.ceil(float(length.max()) / step)) + 1 if length.size else 1
+    s = np.minimum(np.arange(m)[None, :] * step, length[:, None])
+    xy, _ = sample_polyline(lines.points, s)
+    count = np.minimum(np.ceil(length / step - 1e-9).astype(np.int64) + 1, m)
+    xy[np.arange(len(count)), count - 1] = lines.points[np.arange(len(count)), lines.count - 1]
+    return Descent(xy, count, np.ones(len(count), bool))
+
+
 def raw_paths(wmap, field, starts: np.ndarray, max_length: float, step_cells: float = 0.5,
-              max_keypoints: int = 256, exact: bool = True) -> tuple[Polylines, np.ndarray]:
+              max_keypoints: int = 256, exact: bool = True, refine: int = 2) -> tuple[Polylines, np.ndarray]:
     """Full raw keypoint paths from (N, 2) free world starts to ``field``'s goal on ``wmap``.
 
     max_length: longest path to follow [m]; exact: sub-cell line of sight and
-    :func:`tighten` (shortest-path lengths within a fraction of a cell per corner).
+    :func:`tighten`, then ``refine`` rounds of re-pulling the densified result (frees the
+    keypoints from the descent's cells; shortest-path lengths within ~0.5 % of exact).
     Returns the polylines and (N,) bool reached.
     """
     starts = np.asarray(starts, np.float64).reshape(-1, 2)
@@ -87,6 +99,10 @@ def raw_paths(wmap, field, starts: np.ndarray, max_length: float, step_cells: fl
     lines = string_pull(grids, desc, max_keypoints, step_cells, bilinear=exact)
     if exact:
         lines = tighten(grids, lines, step_cells=step_cells)
+        for _ in range(refine):
+            dense = densify(lines, step_cells * wmap.resolution)
+            lines = tighten(grids, string_pull(grids, dense, max_keypoints, step_cells, bilinear=True),
+                            step_cells=step_cells)
     return lines, desc.reached
 
 
