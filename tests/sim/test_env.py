@@ -53,6 +53,9 @@ def test_reset_observation_and_info(env):
                                  np.sin(p[:, 2]) * g[:, 0] + np.cos(p[:, 2]) * g[:, 1]], 1)
     np.testing.assert_allclose(world, info["goal_world"], atol=1e-4)
     assert np.all(info["geodesic_distance"] >= np.hypot(*(p[:, :2] - info["goal_world"]).T) - 0.05)
+    # start yaw within the yaw-offset range of the expert path's heading (waypoint 0.5 m ahead)
+    wp = info["expert"]["waypoints"]
+    assert np.all(np.abs(np.arctan2(wp[:, 1, 1], wp[:, 1, 0])) <= math.radians(45.0) + 1e-3)
 
 
 def test_determinism_for_a_seed(scene):

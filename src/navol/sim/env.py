@@ -39,7 +39,7 @@ import numpy as np
 
 from navol.config import check, check_range
 from navol.errors import InputError
-from navol.geometry import world_to_base
+from navol.geometry import world_to_base, wrap_angle
 from navol.nav.expert import Expert, ExpertConfig
 from navol.nav.goal_field import GoalField
 from navol.nav.sampler import EpisodeSampler, EpisodeSamplerConfig
@@ -131,8 +131,8 @@ class NavEnv:
         self.renderer = renderer or Renderer(scene, cfg.renderer)
         self.expert = expert or Expert(cfg.expert)
         r = cfg.randomize
-        self.sampler = EpisodeSampler(dataclasses.replace(cfg.sampler, yaw_offset=r.yaw_offset_rad),
-                                      cfg.expert.goal_field)
+        # start yaws are set by the env (along the expert's own path, see _orient_starts)
+        self.sampler = EpisodeSampler(dataclasses.replace(cfg.sampler, yaw_offset=0.0), cfg.expert.goal_field)
         self._fixed = list(episodes or [])
         if not r.start_goal and not self._fixed:
             raise InputError("NavEnv: randomize.start_goal is off, so fixed episodes must be given")
@@ -219,6 +219,8 @@ class NavEnv:
         self.tint[ids] = p.tint
         for k, e in enumerate(ids):
             self._new_episode(int(e), float(p.agent_radius[k]), float(p.agent_height[k]))
+        if cfg.randomize.start_goal:
+            self._orient_starts(ids)
         self.robot.reset(ids, self.start[ids])
         self.tracker.reset(ids)
         self.path_length[ids] = 0.0
@@ -228,6 +230,19 @@ class NavEnv:
         self.geodesic[ids] = self.shortest[ids]
         if cfg.image_goal and cfg.render:
             self._render_image_goals(ids)
+
+    def _orient_starts(self, ids: np.ndarray) -> None:
+        """Start yaw = heading of the expert's own path at the start (towards its waypoint
+        ~0.5 m ahead) + U(-yaw_offset, +yaw_offset). The sampler's yaw follows the pure
+        geodesic path, which for the clearance cost may leave the other way round an
+        obstacle: the base would first turn ~180 deg in place, longer than the stuck window."""
+        wp = self.expert.query(self.start[ids], self.goal[ids], [self.fields[e] for e in ids],
+                               [self.wmaps[e] for e in ids])
+        k = min(1, wp.waypoints.shape[1] - 1)
+        head = self.start[ids, 2] + np.arctan2(wp.waypoints[:, k, 1], wp.waypoints[:, k, 0])
+        off = self.cfg.randomize.yaw_offset_rad
+        jitter = self._rng.uniform(-off, off, ids.size) if off > 0 else np.zeros(ids.size)
+        self.start[ids, 2] = np.where(wp.valid, wrap_angle(head + jitter), self.start[ids, 2])
 
     def _new_episode(self, e: int, radius: float, height: float) -> None:
         if self.cfg.randomize.start_goal:
