@@ -131,7 +131,15 @@ class EpisodeSampler:
         if not keep.any():
             return []
         starts = starts[keep]
-        lines, reached = raw_paths(wmap, field, starts, 1.1 * cfg.max_geodesic + 1.0)
+        max_len = 1.1 * cfg.max_geodesic + 1.0
+        # fast pull for all candidates, the exact (sub-cell, tightened) pull only for promising ones
+        fast, reached = raw_paths(wmap, field, starts, max_len, exact=False)
+        promising = np.nonzero(reached & (fast.corners(cfg.corner_merge) + 2 >= cfg.min_keypoints))[0]
+        promising = promising[: 2 * min(want, cfg.episodes_per_goal) + 2]
+        if promising.size == 0:
+            return []
+        starts = starts[promising]
+        lines, reached = raw_paths(wmap, field, starts, max_len)
         geo = polyline_lengths(lines)
         kps = lines.corners(cfg.corner_merge) + 2
         good = np.nonzero(reached & (kps >= cfg.min_keypoints) & (geo >= cfg.min_geodesic)
