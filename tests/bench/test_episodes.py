@@ -147,3 +147,14 @@ def test_navdp_file_disagreeing_with_navol_is_an_error(tmp_path):
     save_episodes(tmp_path / "episodes/navdp/room_start_goal_pairs.npy", _episodes(seed=9), "navdp")
     with pytest.raises(InputError, match="differ"):
         Benchmark(tmp_path)
+
+
+def test_written_files_are_not_private(tmp_path):
+    import os
+    import stat
+
+    p = save_episodes(tmp_path / "e.npy", _episodes(), "navol")
+    _manifest("a" * 64).save(tmp_path)
+    for f in (p, tmp_path / "manifest.json"):
+        assert os.stat(f).st_mode & stat.S_IRGRP  # group-readable like open(..., "w"), not mkstemp's 0600
+    assert not [f for f in os.listdir(tmp_path) if f.endswith(".tmp")]

@@ -18,13 +18,14 @@ Writing then reading round-trips bit-exactly.
 
 from __future__ import annotations
 
+import io
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from navol.bench.atomic import write_atomic
 from navol.errors import InputError
 
 __all__ = [
@@ -159,16 +160,6 @@ def load_episodes(path: str | os.PathLike, layout: str | None = None, floor_z: f
 
 def save_episodes(path: str | os.PathLike, episodes: EpisodeSet, layout: str = "navol") -> Path:
     """Write ``episodes`` in ``layout`` (``navol`` (N,7) or ``navdp`` (N,5)) atomically; returns the path."""
-    path = Path(path)
-    arr = episodes.to_array(layout)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npy.tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.save(fh, arr, allow_pickle=False)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    buf = io.BytesIO()
+    np.save(buf, episodes.to_array(layout), allow_pickle=False)
+    return write_atomic(path, buf.getvalue())

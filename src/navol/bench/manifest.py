@@ -13,11 +13,11 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from navol.bench.atomic import write_atomic
 from navol.errors import InputError
 
 __all__ = ["MANIFEST_FORMAT_VERSION", "MANIFEST_FILE", "SceneEntry", "EpisodeInfo", "BenchmarkManifest",
@@ -169,14 +169,8 @@ class BenchmarkManifest:
 
     def save(self, directory: str | os.PathLike) -> Path:
         """Write ``<directory>/manifest.json`` atomically (sorted keys); returns its path."""
-        path = Path(directory) / MANIFEST_FILE
-        path.parent.mkdir(parents=True, exist_ok=True)
         text = json.dumps(self.to_dict(), indent=1, sort_keys=True) + "\n"
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json.tmp")
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-        return path
+        return write_atomic(Path(directory) / MANIFEST_FILE, text)
 
     @classmethod
     def load(cls, directory: str | os.PathLike) -> "BenchmarkManifest":

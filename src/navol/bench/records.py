@@ -17,7 +17,6 @@ import csv
 import dataclasses
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Sequence
@@ -25,6 +24,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from navol.bench import metrics
+from navol.bench.atomic import write_atomic
 from navol.errors import InputError
 
 __all__ = ["RECORDS_FORMAT_VERSION", "TERMINATIONS", "EpisodeRecord", "ResultSet", "score_episode",
@@ -166,11 +166,7 @@ class ResultSet:
 
 # ------------------------------------------------------------------- files
 def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w", newline="") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
+    write_atomic(path, text)
 
 
 def _csv_text(results: ResultSet) -> str:
