@@ -105,14 +105,16 @@ class MapCollider:
     below the radius; the tolerance (default half a cell) keeps paths through one-cell-wide
     free passages drivable. The disc may then overlap the inflated map by at most that much.
 
-    All envs' clearance grids are packed into one flat array so a query of any set of
-    envs is a single vectorised bilinear lookup (outside a map: clearance 0).
+    All envs' clearance grids are packed into one flat buffer (:class:`navol.nav.grid_batch.GridBank`,
+    only new grids are copied on episode resets) so a query of any set of envs is a single
+    vectorised bilinear lookup (outside a map: clearance 0).
     """
 
     def __init__(self, wmaps: Sequence, tolerance: float | None = None):
         self.wmaps = list(wmaps)
         self.tolerance = tolerance
         self._packed = None
+        self._bank = None
 
     def set(self, env_id: int, wmap) -> None:
         """Replace env ``env_id``'s map (new episode)."""
@@ -121,26 +123,22 @@ class MapCollider:
 
     def _pack(self):
         if self._packed is None:
-            n = len(self.wmaps)
-            uniq: dict[int, int] = {}
-            grids, slot = [], np.empty(n, np.int64)
+            from navol.nav.grid_batch import GridBank
+
+            if self._bank is None:
+                self._bank = GridBank(0.0, np.float32)
             for e, wm in enumerate(self.wmaps):
                 if wm is None:
                     raise InputError(f"MapCollider: env {e} has no map")
-                k = uniq.setdefault(id(wm), len(uniq))
-                if k == len(grids):
-                    grids.append(wm)
-                slot[e] = k
-            sizes = np.array([g.clearance.size for g in grids])
-            off = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-            flat = np.concatenate([g.clearance.ravel() for g in grids]).astype(np.float64)
-            h = np.array([g.clearance.shape[0] for g in grids])[slot]
-            w = np.array([g.clearance.shape[1] for g in grids])[slot]
-            org = np.stack([g.origin for g in grids])[slot]
-            res = np.array([g.resolution for g in grids])[slot]
-            tol = 0.5 * res if self.tolerance is None else np.full(n, self.tolerance)
-            shift = np.array([g.agent_radius for g in grids])[slot] - tol
-            self._packed = (flat, off[slot], h, w, org, res, shift)
+            # only grids not stored yet are copied (maps of one height bin share a grid)
+            off = self._bank.offsets([wm.clearance for wm in self.wmaps])
+            h = np.array([wm.clearance.shape[0] for wm in self.wmaps])
+            w = np.array([wm.clearance.shape[1] for wm in self.wmaps])
+            org = np.stack([wm.origin for wm in self.wmaps])
+            res = np.array([wm.resolution for wm in self.wmaps])
+            tol = 0.5 * res if self.tolerance is None else np.full(len(self.wmaps), self.tolerance)
+            shift = np.array([wm.agent_radius for wm in self.wmaps]) - tol
+            self._packed = (self._bank.flat, off, h, w, org, res, shift)
         return self._packed
 
     def clearance(self, xy: np.ndarray, env_ids: np.ndarray) -> np.ndarray:
