@@ -73,13 +73,14 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=96, help="square image side [px] (cpu-96 camera) [96]")
     ap.add_argument("--samples", type=int, default=16, help="trajectories sampled per request [16]")
     ap.add_argument("--clients", type=int, nargs="+", default=[1, 8], help="concurrent native clients [1 8]")
+    ap.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads (0 = torch's default) [1]")
     args = ap.parse_args()
 
     torch.manual_seed(0)
     with tempfile.TemporaryDirectory() as tmp:
         save_checkpoint(f"{tmp}/ckpt", NavPolicy(replace(policy_config("cpu-small"), goal_types=("point", "none"))))
         policy, _ = load_checkpoint(f"{tmp}/ckpt")
-    service = PolicyService(policy, ServiceConfig(num_samples=args.samples))
+    service = PolicyService(policy, ServiceConfig(num_samples=args.samples, torch_threads=args.torch_threads))
     intr = Intrinsics.from_hfov(args.size, args.size)
     rng = np.random.default_rng(0)
     rgb = rng.integers(0, 256, (1, args.size, args.size, 3), dtype=np.uint8)

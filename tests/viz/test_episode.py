@@ -23,7 +23,7 @@ from tests.conftest import make_room
 @pytest.fixture(scope="module", autouse=True)
 def one_torch_thread():
     """One intra-op thread while this module runs (restored after): on a shared, oversubscribed CPU
-    two spinning OpenMP threads made a cpu-small plan ~100x slower (0.14 s vs 13.6 s measured)."""
+    two spinning OpenMP threads made a cpu-small plan ~20x slower (median 0.18 s vs 3.5 s, A/B)."""
     before = torch.get_num_threads()
     torch.set_num_threads(1)
     yield

@@ -190,18 +190,23 @@ class _App:
 
 def create_app(service: PolicyService, cfg: ServerConfig | None = None):
     """The FastAPI application serving ``service`` (NavDP + native endpoints)."""
-    from fastapi import FastAPI, Request
-    from fastapi.concurrency import run_in_threadpool
-    from fastapi.exceptions import RequestValidationError
-    from pydantic import ValidationError
-
-    from navol.serve.protocol import PlanRequest, ResetRequest
+    from fastapi import FastAPI
 
     cfg = cfg or ServerConfig()
     h = _App(service, cfg)
     app = FastAPI(title="NavOL policy server", version="1",
                   description="NavDP-compatible and native planning endpoints for a NavOL policy.")
-    max_body = int(cfg.max_body_mb * (1 << 20))
+    _install_guards(app, int(cfg.max_body_mb * (1 << 20)))
+    _add_navdp_routes(app, h)
+    _add_native_routes(app, h)
+    return app
+
+
+def _install_guards(app, max_body: int) -> None:
+    """Body-size limit (413) and the error handlers (422 invalid input, 409 session state)."""
+    from fastapi import Request
+    from fastapi.exceptions import RequestValidationError
+    from pydantic import ValidationError
 
     @app.middleware("http")
     async def limit_body(request: Request, call_next):
@@ -226,22 +231,29 @@ def create_app(service: PolicyService, cfg: ServerConfig | None = None):
     async def on_input(request: Request, exc: NavolError):
         return _error(422, str(exc))
 
-    async def json_body(request: Request) -> dict[str, Any]:
-        try:
-            body = json.loads(await request.body())
-        except ValueError as e:
-            raise InputError(f"body: invalid JSON ({e})") from None
-        if not isinstance(body, dict):
-            raise InputError("body: expected a JSON object")
-        return body
+
+async def _json_body(request) -> dict[str, Any]:
+    try:
+        body = json.loads(await request.body())
+    except ValueError as e:
+        raise InputError(f"body: invalid JSON ({e})") from None
+    if not isinstance(body, dict):
+        raise InputError("body: expected a JSON object")
+    return body
+
+
+def _add_navdp_routes(app, h: _App) -> None:
+    """NavDP's endpoints: the two resets and the four ``*_step`` multipart endpoints."""
+    from fastapi import Request
+    from fastapi.concurrency import run_in_threadpool
 
     @app.post("/navigator_reset")
     async def navigator_reset(request: Request):
-        return await run_in_threadpool(h.navdp_reset, await json_body(request))
+        return await run_in_threadpool(h.navdp_reset, await _json_body(request))
 
     @app.post("/navigator_reset_env")
     async def navigator_reset_env(request: Request):
-        return await run_in_threadpool(h.navdp_reset_env, await json_body(request))
+        return await run_in_threadpool(h.navdp_reset_env, await _json_body(request))
 
     def navdp_route(path: str, goal_type: str, needs: tuple[str, ...], goal_json: bool):
         async def step(request: Request):
@@ -251,7 +263,7 @@ def create_app(service: PolicyService, cfg: ServerConfig | None = None):
             except Exception as e:  # malformed multipart: the parser's own error types vary
                 raise InputError(f"body: not a valid multipart form ({type(e).__name__}: {e})") from None
             files = {name: await _form_bytes(form, name) for name in needs}
-            sess = service.session(NAVDP_SESSION)
+            sess = h.service.session(NAVDP_SESSION)
             goal = _goal_data(form, sess.batch_size) if goal_json and sess is not None else None
             return await run_in_threadpool(h.navdp_step, goal_type, files, goal, t0)
         step.__name__ = path.strip("/")
@@ -261,6 +273,15 @@ def create_app(service: PolicyService, cfg: ServerConfig | None = None):
     navdp_route("/pixelgoal_step", "pixel", ("image", "depth"), True)
     navdp_route("/nogoal_step", "none", ("image", "depth"), False)
     navdp_route("/imagegoal_step", "image", ("image", "depth", "goal"), False)
+
+
+def _add_native_routes(app, h: _App) -> None:
+    """``/v1/plan``, ``/v1/reset``, ``/v1/info`` and ``/healthz``."""
+    from fastapi.concurrency import run_in_threadpool
+
+    from navol.serve.protocol import PlanRequest, ResetRequest
+
+    service = h.service
 
     @app.post("/v1/plan")
     async def plan(req: PlanRequest):
@@ -275,13 +296,12 @@ def create_app(service: PolicyService, cfg: ServerConfig | None = None):
 
     @app.get("/v1/info")
     async def info():
+        """The served checkpoint: goal types, horizon, inference defaults, units and frames."""
         return service.info()
 
     @app.get("/healthz")
     async def healthz():
         return {"ok": True}
-
-    return app
 
 
 class ServerThread:

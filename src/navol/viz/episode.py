@@ -38,8 +38,8 @@ logger = logging.getLogger(__name__)
 @dataclass
 class EpisodeRecord:
     """One episode, T steps. poses: (T+1, 3) world (x, y, yaw) before each step and at the end;
-    rgb: (T, H, W, 3) uint8; depth: (T, H, W) float32 [m]; candidates: (T, S, K, 3) base frame; values: (T, S); best: (T,);
-    stopped: (T,) bool; collided: (T,) bool; start: (3,); goal: (2,) world; camera_height [m],
+    rgb: (T, H, W, 3) uint8; depth: (T, H, W) float32 [m]; candidates: (T, S, K, 3) base frame;
+    values: (T, S); best: (T,); stopped: (T,) bool; collided: (T,) bool; start: (3,); goal: (2,) world; camera_height [m],
     camera_pitch [rad]; intrinsics; expert_path: (P, 2) world; result: the env's episode stats."""
 
     poses: np.ndarray
@@ -115,8 +115,7 @@ def record_episode(env, policy, seed: int = 0, max_steps: int = 400, num_samples
     result = {k: (str(v) if isinstance(v, np.str_) else v) for k, v in result.items()}
     arr = {k: np.array(v) for k, v in keep.items()}
     return EpisodeRecord(arr["poses"], arr["rgb"], arr["depth"], arr["cand"], arr["values"], arr["best"],
-                         arr["stopped"],
-                         arr["collided"], start, goal, float(env.cam_height[0]),
+                         arr["stopped"], arr["collided"], start, goal, float(env.cam_height[0]),
                          float(env.cam_pitch[0]), env.intrinsics, path, result)
 
 
