@@ -28,8 +28,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, str]:
     return {k[4:]: v for k, v in vars(args).items() if k.startswith("cfg:")}
 
 
-def _add_common(p: argparse.ArgumentParser, presets: list[str]) -> None:
-    p.add_argument("--preset", default="cpu-small", choices=presets, help="config preset [default: cpu-small]")
+def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resume", metavar="RUN_DIR", default=None,
                    help="continue the run in RUN_DIR from its latest checkpoint (flags given override its config)")
     p.add_argument("--run-name", default=None, help="name of the new run directory under run_root")
@@ -44,7 +43,14 @@ def _resolve(args, kind: str, cls, preset_fn):
         run_dir = Path(args.resume)
         cfg = apply_overrides(read_config(run_dir, cls, kind), _overrides(args))
         return cfg, run_dir, CheckpointManager(run_dir / "checkpoints").latest()
-    return apply_overrides(preset_fn(args.preset), _overrides(args)), None, None
+    over = _overrides(args)
+    return apply_overrides(preset_fn(over.pop("preset", "cpu-small")), over), None, None
+
+
+def _threads(cfg) -> None:
+    if cfg.torch_threads > 0:
+        import torch
+        torch.set_num_threads(cfg.torch_threads)
 
 
 def _shared_run_dir(ctx, cfg, kind: str, run_dir, name):
@@ -71,6 +77,7 @@ def cmd_online(args: argparse.Namespace) -> int:
     from navol.train.online import OnlineTrainer
 
     cfg, run_dir, ckpt = _resolve(args, "online", OnlineConfig, online_preset)
+    _threads(cfg)
     ctx = init_distributed(cfg.device)
     try:
         run_dir = _shared_run_dir(ctx, cfg, "online", run_dir, args.run_name)
@@ -103,13 +110,13 @@ def cmd_offline(args: argparse.Namespace) -> int:
     cfg, run_dir, ckpt = _resolve(args, "offline", OfflineConfig, offline_preset)
     if not cfg.data:
         raise ConfigError("OfflineConfig.data: give the dataset directory with --data DIR")
+    _threads(cfg)
     ctx = init_distributed(cfg.device)
     try:
         run_dir = _shared_run_dir(ctx, cfg, "offline", run_dir, args.run_name)
         data = ExpertDataset(cfg.data)
         init = str(ckpt) if ckpt is not None else cfg.init
-        image = int(data.manifest["camera"]["width"]) if cfg.init == "scratch" else 0
-        policy = init_policy(init, cfg.policy_preset, cfg.finetune_encoder, image)
+        policy = init_policy(init, cfg.policy_preset, cfg.finetune_encoder, cfg.image_size)
         trainer = OfflineTrainer(cfg, policy, data, ctx, run_dir, progress=not args.no_progress)
         if ckpt is not None:
             trainer.resume(ckpt)
@@ -125,17 +132,17 @@ def cmd_offline(args: argparse.Namespace) -> int:
 
 def register(subparsers) -> None:
     """Add ``navol train online`` and ``navol train offline``."""
-    from navol.train.config import OFFLINE_PRESETS, ONLINE_PRESETS, OfflineConfig, OnlineConfig
+    from navol.train.config import OfflineConfig, OnlineConfig
 
     p = subparsers.add_parser("train", help="offline pretraining and online imitation (NavOL)",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="train_verb", metavar="SUBVERB")
     on = sub.add_parser("online", help="NavOL online imitation: rollout + update iterations")
-    _add_common(on, sorted(ONLINE_PRESETS))
+    _add_common(on)
     add_config_args(on, OnlineConfig)
     on.set_defaults(func=cmd_online)
     off = sub.add_parser("offline", help="NavDP-style offline pretraining on an expert dataset")
-    _add_common(off, sorted(OFFLINE_PRESETS))
+    _add_common(off)
     add_config_args(off, OfflineConfig)
     off.set_defaults(func=cmd_offline)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])

@@ -114,12 +114,13 @@ class OnlineConfig:
     policy_preset: str = "cpu-small"
     image_size: int = 0
     device: str = "cpu"
+    torch_threads: int = 0
     run_root: str = "runs"
     scenes: SceneSetConfig = field(default_factory=SceneSetConfig)
     env: NavEnvConfig = field(default_factory=NavEnvConfig)
 
     __field_docs__ = {
-        "preset": "name of the preset this config started from (recorded in the run name)",
+        "preset": "preset the other flags modify: 'cpu-small' or 'paper' (recorded in the run name)",
         "init": "'scratch' or a policy checkpoint directory to start from (e.g. an offline run's)",
         "seed": "master seed: scenes schedule, episodes, rho draws, minibatch order, diffusion noise",
         "iterations": "number of rollout + update iterations",
@@ -144,6 +145,7 @@ class OnlineConfig:
         "image_size": "override the input size of a policy built from scratch in pixels (0 = preset's)",
         "device": "'cpu', 'cuda' or 'auto' (cuda when available; under torchrun: cuda:LOCAL_RANK)",
         "run_root": "directory under which run directories are created",
+        "torch_threads": "torch intra-op threads per process (0 = torch's default; 1 is much faster on a busy CPU)",
         "scenes": "training scene pool",
         "env": "the NavEnv of each rank (camera, robot, MPC, expert, randomisation, terminations); "
                "env.num_envs is replaced by num_envs",
@@ -168,6 +170,7 @@ class OnlineConfig:
         check_range(self, "checkpoint_every", 1)
         check_range(self, "keep_checkpoints", 1)
         check_range(self, "image_size", 0)
+        check_range(self, "torch_threads", 0)
         check_choice(self, "device", ("cpu", "cuda", "auto"))
 
     @property
@@ -187,17 +190,19 @@ class CollectConfig:
     shard_size: int = 2048
     num_negatives: int = 4
     perturb_scale: float = 0.6
+    torch_threads: int = 0
     scenes: SceneSetConfig = field(default_factory=SceneSetConfig)
     env: NavEnvConfig = field(default_factory=NavEnvConfig)
 
     __field_docs__ = {
-        "preset": "name of the preset this config started from",
+        "preset": "preset the other flags modify: 'cpu-small' or 'paper'",
         "seed": "seed of the episodes and randomisation",
         "num_envs": "parallel envs N",
         "num_steps": "env steps; total samples = num_steps x num_envs",
         "shard_size": "samples per shard file",
         "num_negatives": "perturbed trajectories per sample, with map-computed safety, for the critic",
         "perturb_scale": "strength of the perturbation (1: heading offsets to +-60 deg, drift to +-180 deg)",
+        "torch_threads": "torch intra-op threads per process (0 = torch's default; 1 is much faster on a busy CPU)",
         "scenes": "training scene pool",
         "env": "the NavEnv (same fields as online training: keep them equal); env.num_envs is replaced by num_envs",
     }
@@ -209,6 +214,7 @@ class CollectConfig:
         check_range(self, "shard_size", 1)
         check_range(self, "num_negatives", 0)
         check_range(self, "perturb_scale", 0.0)
+        check_range(self, "torch_threads", 0)
 
 
 @dataclass(frozen=True)
@@ -235,12 +241,14 @@ class OfflineConfig:
     keep_checkpoints: int = 2
     log_every: int = 50
     policy_preset: str = "cpu-small"
+    image_size: int = 0
     finetune_encoder: bool = True
     device: str = "cpu"
+    torch_threads: int = 0
     run_root: str = "runs"
 
     __field_docs__ = {
-        "preset": "name of the preset this config started from",
+        "preset": "preset the other flags modify: 'cpu-small' or 'paper'",
         "data": "dataset directory written by `navol data collect`",
         "init": "'scratch' or a policy checkpoint directory to start from",
         "seed": "seed of initialisation, sampling order and diffusion noise",
@@ -254,8 +262,10 @@ class OfflineConfig:
         "keep_checkpoints": "number of most recent checkpoints kept",
         "log_every": "log metrics every this many steps",
         "policy_preset": "navol.policy preset of a policy built from scratch",
+        "image_size": "override the input size of a policy built from scratch in pixels (0 = preset's)",
         "finetune_encoder": "train the visual encoder (True for pretraining from scratch)",
         "device": "'cpu', 'cuda' or 'auto'",
+        "torch_threads": "torch intra-op threads per process (0 = torch's default; 1 is much faster on a busy CPU)",
         "run_root": "directory under which run directories are created",
     }
 
@@ -270,6 +280,8 @@ class OfflineConfig:
         check_range(self, "checkpoint_every", 1)
         check_range(self, "keep_checkpoints", 1)
         check_range(self, "log_every", 1)
+        check_range(self, "image_size", 0)
+        check_range(self, "torch_threads", 0)
         check_choice(self, "device", ("cpu", "cuda", "auto"))
 
 

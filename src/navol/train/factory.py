@@ -45,13 +45,11 @@ def init_policy(init: str, preset: str, finetune_encoder: bool = False, image_si
     if init == "scratch":
         return build_policy(preset, finetune_encoder, image_size)
     from navol.policy import NavPolicy, load_checkpoint
-    policy, _ = load_checkpoint(init)
-    if policy.cfg.freeze_encoder == finetune_encoder:
-        cfg = dataclasses.replace(policy.cfg, freeze_encoder=not finetune_encoder)
-        fresh = NavPolicy(cfg)
-        fresh.load_state_dict(policy.state_dict(), strict=True)
-        policy = fresh
-    logger.info("policy initialised from %s (preset %s)", init, policy.cfg.preset)
+    loaded, _ = load_checkpoint(init)
+    # a fresh module with the checkpoint's weights: the encoder's trainability follows finetune_encoder
+    policy = NavPolicy(dataclasses.replace(loaded.cfg, freeze_encoder=not finetune_encoder))
+    policy.load_state_dict(loaded.state_dict(), strict=True)
+    logger.info("policy initialised from %s (preset %s)", init, policy.cfg.name)
     return policy
 
 
@@ -73,7 +71,7 @@ def load_policy_weights(policy, checkpoint: str | Path):
     b = dataclasses.replace(policy.cfg, freeze_encoder=True)
     if a != b:
         raise CheckpointError(f"{checkpoint}: policy config differs from the run's "
-                              f"(preset {loaded.cfg.preset!r} vs {policy.cfg.preset!r})")
+                              f"(preset {loaded.cfg.name!r} vs {policy.cfg.name!r})")
     with torch.no_grad():
         policy.load_state_dict(loaded.state_dict(), strict=True)
     return ts
