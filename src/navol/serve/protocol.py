@@ -131,16 +131,19 @@ def check_depth_range(depth: np.ndarray, limit: float, field: str = "depth") -> 
                          "(millimetres given? set depth_unit='mm')")
 
 
-def check_navdp_depth(depth: np.ndarray, depth_min: float, field: str = "depth") -> None:
+def check_navdp_depth(depth: np.ndarray, depth_min: float, field: str = "depth",
+                      max_saturated: float = 0.9) -> None:
     """Catch NavDP depth PNGs in the wrong units: every non-zero value below ``depth_min``
-    (metres sent without × 10000) or most of the image saturated at 6.5535 m (millimetres × 10000)."""
+    (metres sent without × 10000) or more than ``max_saturated`` of the pixels at the 16-bit
+    ceiling of 6.5535 m (millimetres × 10000 saturate everything beyond 6.5 mm; a real
+    scene rarely has 90 % of its pixels beyond 6.5 m)."""
     nz = depth[depth > 0]
     if nz.size and float(nz.max()) < depth_min:
         raise InputError(f"{field}: every non-zero value is below {depth_min} m (max {float(nz.max()):.4g} m); "
                          "the PNG must hold depth in metres x 10000")
-    if depth.size and float((depth >= 6.5535).mean()) > 0.5:
-        raise InputError(f"{field}: more than half the pixels saturate the 16-bit range (6.5535 m); the PNG "
-                         "must hold depth in metres x 10000 (millimetres x 10000 given?)")
+    if depth.size and float((depth >= 6.5535).mean()) > max_saturated:
+        raise InputError(f"{field}: more than {max_saturated:.0%} of the pixels saturate the 16-bit range "
+                         "(6.5535 m); the PNG must hold depth in metres x 10000 (millimetres x 10000 given?)")
 
 
 def _matrix(rows: list[list[float]] | None, field: str, b: int, cols: int) -> np.ndarray:
