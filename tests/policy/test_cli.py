@@ -32,3 +32,11 @@ def test_import_navdp_cli(tmp_path, capsys):
     assert "decoder_layer" in capsys.readouterr().out
     pol, _ = load_checkpoint(tmp_path / "ck")
     assert pol.cfg.memory_size == 1 and pol.cfg.num_tokens == 4
+
+
+def test_bench_cli_prints_stages(capsys):
+    assert _run(["policy", "bench", "--num-envs", "2", "--repeats", "1", "--samples", "2", "--steps", "2",
+                 "--sampler", "ddim", "--d-model", "32", "--train-batch", "4"]) == 0
+    out = capsys.readouterr().out
+    for stage in ("encode", "sample", "rank", "rollout", "deploy", "train"):
+        assert stage in out

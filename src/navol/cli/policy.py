@@ -34,6 +34,7 @@ def register(subparsers) -> None:
     bench.add_argument("--steps", type=int, default=None)
     bench.add_argument("--repeats", type=int, default=5)
     bench.add_argument("--threads", type=int, default=None, help="torch threads")
+    bench.add_argument("--train-batch", type=int, default=64, help="rows per timed training step (0: skip)")
     add_config_args(bench, NavPolicyConfig)
     bench.set_defaults(func=cmd_bench)
 
@@ -86,7 +87,9 @@ def cmd_bench(args) -> int:
           f"{steps} steps, torch threads {torch.get_num_threads()} (median of {args.repeats}):")
     for k, v in lat.items():
         print(f"  {k:<8} {v * 1e3:9.1f} ms")
-    print(f"  train    {measure_train_step(pol, 256, max(2, args.repeats // 2)):9.0f} samples/s (cached tokens)")
+    if args.train_batch > 0:
+        rate = measure_train_step(pol, args.train_batch, max(2, args.repeats // 2))
+        print(f"  train    {rate:9.0f} samples/s (cached tokens, batch {args.train_batch})")
     return 0
 
 
