@@ -87,7 +87,7 @@ def bench_speed(repeats: int, n_agents: int = 256) -> None:
     t_build = timeit(lambda: WalkableMap.build(scene, 0, RADIUS, HEIGHT, cfg), max(3, repeats // 3))
     c_build = cpu()
     wmap = WalkableMap.build(scene, 0, RADIUS, HEIGHT, cfg)
-    heights = iter(np.linspace(0.3, 2.0, 10 * (repeats + 1)))
+    heights = iter(0.3 + cfg.height_bin * np.arange(10 * (repeats + 2)))  # a new height bin every call
     t_new_bin = timeit(lambda: wmap.with_agent(0.25, next(heights)), repeats)
     c_new = cpu()
     t_cached = timeit(lambda: wmap.with_agent(0.3, HEIGHT), repeats)
@@ -128,9 +128,9 @@ def bench_query(wmap, goals, pick, rng, repeats: int, n_agents: int) -> None:
         fields = pool[:n_agents]
         cur_goals = goals.copy()
         poses = np.concatenate([pick(n_agents), rng.uniform(-math.pi, math.pi, (n_agents, 1))], 1)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         ex.query(poses, cur_goals, fields, wmap)
-        t_first = time.perf_counter() - t0
+        t_first, c_first = time.perf_counter() - t0, time.process_time() - c0
         t = timeit(lambda: ex.query(poses, cur_goals, fields, wmap), repeats)
         c_q = cpu()
         lab = ex.query(poses, cur_goals, fields, wmap)
@@ -145,7 +145,7 @@ def bench_query(wmap, goals, pick, rng, repeats: int, n_agents: int) -> None:
 
         t_reset = timeit(one_reset, repeats)
         print(f"Expert.query, {n_agents} agents, {cost:9s}   {t * 1e3:8.1f} ms{c_q}  (first call incl. bank fill "
-              f"{t_first * 1e3:.0f} ms; with one new field per call {t_reset * 1e3:.1f} ms; valid "
+              f"{t_first * 1e3:.0f} ms, cpu {c_first * 1e3:.0f} ms; with one new field per call {t_reset * 1e3:.1f} ms; valid "
               f"{lab.valid.mean() * 100:.1f} %)  goal <= 50 ms: {'yes' if t <= 0.050 else 'no'}")
 
 
@@ -301,7 +301,7 @@ def bench_optimality(styles, seeds: int, pairs: int) -> bool:
                 mine = geodesic_distance(wmap, s, g)
                 field = GoalField.compute(wmap, g)
                 fmm = float(field.distance_at(s[None])[0])
-                fast, _ = raw_paths(wmap, field, s[None], 2 * exact + 1, exact=False)
+                fast, _ = raw_paths(wmap, field, s[None], 2 * exact + 1, ExpertConfig().los_step, exact=False)
                 ratios.append(mine / exact)
                 fast_ratios.append(float(polyline_lengths(fast)[0]) / exact)
                 fmm_ratios.append(fmm / exact)
