@@ -182,3 +182,8 @@ def test_clearance_cost_keeps_labels_farther_from_obstacles(clutter_map):
 def test_pose_off_the_map_is_invalid_not_a_crash(l_map):
     lab = _query(Expert(), l_map, [[-50.0, 80.0, 0.0], [5.0, 1.0, 0.0]], [[1.0, 1.0], [1.0, 1.0]])
     assert lab.valid.tolist() == [False, True]
+
+
+def test_empty_batch(l_map):
+    lab = Expert().query(np.zeros((0, 3)), np.zeros((0, 2)), [], l_map)
+    assert lab.waypoints.shape == (0, 24, 3) and lab.valid.shape == (0,)

@@ -233,6 +233,11 @@ class Expert:
             if np.abs(f.requested_goal - goals[k]).max() > 1e-4:
                 raise InputError(f"Expert.query: agent {k}: goal {goals[k].tolist()} is not the goal of its "
                                  f"field {f.requested_goal.tolist()}")
+        if poses.shape[0] == 0:
+            k = self.cfg.num_waypoints
+            return ExpertLabels(np.zeros((0, k, 3), np.float32), np.zeros(0, bool), np.zeros(0, np.float32),
+                                np.zeros(0, np.float32), np.zeros(0, np.float32), np.zeros(0, np.int32),
+                                np.zeros(0, bool), [])
         p = self.plan(poses, fields, wmaps)
         n, kw = p.xy.shape[0], p.xy.shape[1]
         if self.cfg.on_failure == "raise" and not p.ok.all():
