@@ -258,6 +258,7 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=9)
     p.add_argument("--quick", action="store_true", help="small sizes (a smoke run)")
     p.add_argument("--costs", default="clearance,geodesic", help="expert costs compared in closed loop")
+    p.add_argument("--envs", default="64,256", help="env counts of the env benchmark")
     a = p.parse_args(argv)
     if a.what in ("render", "all"):
         run_render(a.repeats, sizes=(96,) if a.quick else (96, 128), cams=(16,) if a.quick else (64, 256))
@@ -266,7 +267,7 @@ def main(argv=None) -> int:
     if a.what in ("warp", "all"):
         run_render(max(3, a.repeats // 3), backend="warp", sizes=(96,), cams=(16,) if a.quick else (64,))
     if a.what in ("env", "all"):
-        run_env((8,) if a.quick else (64, 256), repeats=5 if a.quick else 20)
+        run_env((8,) if a.quick else tuple(int(x) for x in a.envs.split(",")), repeats=5 if a.quick else 20)
     if a.what in ("expert", "all"):
         if a.quick:
             run_expert(tuple(a.costs.split(",")), per_style=1, envs_per_scene=2, episodes_per_env=1)

@@ -231,6 +231,18 @@ class NavEnv:
         if cfg.image_goal and cfg.render:
             self._render_image_goals(ids)
 
+    def _sample_episode(self, wmap: WalkableMap, tries: int = 3):
+        """One start-goal pair on ``wmap``; a numerical failure inside the sampler (e.g. a
+        fast-marching error on a degenerate goal) is logged and retried with new draws."""
+        for k in range(tries):
+            try:
+                return self.sampler.sample(wmap, self._rng, 1)[0]
+            except (ValueError, FloatingPointError) as err:
+                if k == tries - 1:
+                    raise
+                logger.warning("%s: episode sampler failed (%s: %s); retrying", wmap.name,
+                               type(err).__name__, err)
+
     def _orient_starts(self, ids: np.ndarray) -> None:
         """Start yaw = heading of the expert's own path at the start (towards its waypoint
         ~0.5 m ahead) + U(-yaw_offset, +yaw_offset). The sampler's yaw follows the pure
@@ -248,7 +260,7 @@ class NavEnv:
         if self.cfg.randomize.start_goal:
             lv = int(self.level[e])
             wmap = self._map_for(lv, radius, height)
-            ep = self.sampler.sample(wmap, self._rng, 1)[0]
+            ep = self._sample_episode(wmap)
             start, goal = np.asarray(ep.start, np.float64), np.asarray(ep.goal, np.float64)
         else:
             fe = self._fixed[self._next_fixed % len(self._fixed)]
