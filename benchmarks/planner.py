@@ -323,6 +323,35 @@ def bench_optimality(styles, seeds: int, pairs: int) -> bool:
     return all_ok
 
 
+def bench_closed_loop(episodes: int, num_envs: int = 8, max_steps: int = 20000) -> None:
+    """Item 9 of the issue: the expert driven in closed loop (NavEnv + MPC + diff-drive robot,
+    rendering off) on procedural scenes, per planning cost: success rate and SPL."""
+    from navol.scenes.procedural import ProceduralConfig, generate_scene
+    from navol.sim.agent import ExpertAgent
+    from navol.sim.env import NavEnv, NavEnvConfig
+
+    scenes = [generate_scene(ProceduralConfig(style=st, seed=s)) for st in ("home", "office", "cluttered")
+              for s in (0, 1)]
+    print(f"closed loop: expert-driven NavEnv, {num_envs} envs, {len(scenes)} scenes, {episodes} episodes per cost")
+    for cost in ("geodesic", "clearance"):
+        env = NavEnv.from_scenes(scenes, NavEnvConfig(num_envs=num_envs, render=False,
+                                                      expert=ExpertConfig(cost=cost)))
+        agent = ExpertAgent(env)
+        obs = env.reset(seed=0)
+        succ, spls, coll, t0, steps = [], [], [], time.perf_counter(), 0
+        while len(succ) < episodes and steps < max_steps:
+            obs, _, term, trunc, info = env.step(agent.act(obs))
+            steps += 1
+            done = np.flatnonzero(term | trunc)
+            succ += info["episode"]["success"][done].tolist()
+            spls += info["episode"]["spl"][done].tolist()
+            coll += info["episode"]["collisions"][done].tolist()
+        sr = 100 * np.mean(succ) if succ else float("nan")
+        print(f"  {cost:9s} SR {sr:5.1f} %  SPL {np.mean(spls) if spls else float('nan'):.3f}  "
+              f"episodes with a collision {100 * np.mean(np.array(coll) > 0) if coll else float('nan'):.1f} %  "
+              f"({len(succ)} episodes, {steps} steps, {time.perf_counter() - t0:.0f} s)")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pairs", type=int, default=15, help="pairs per scene")
@@ -330,6 +359,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=9, help="timing repeats (median)")
     ap.add_argument("--skip-speed", action="store_true")
     ap.add_argument("--skip-optimality", action="store_true")
+    ap.add_argument("--closed-loop", type=int, default=0, metavar="EPISODES",
+                    help="also drive the expert in NavEnv for this many episodes per cost (needs navol.sim)")
     args = ap.parse_args(argv)
     print(f"planner benchmark (python {sys.version.split()[0]}, numpy {np.__version__}); shared CPU: "
           f"absolute times are noisy, medians of {args.repeats} repeats")
@@ -339,6 +370,8 @@ def main(argv=None) -> int:
         from navol.scenes.procedural import STYLES
 
         bench_optimality(STYLES, args.seeds, args.pairs)
+    if args.closed_loop:
+        bench_closed_loop(args.closed_loop)
     return 0
 
 
