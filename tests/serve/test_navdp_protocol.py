@@ -67,6 +67,16 @@ def test_every_goal_endpoint_answers_navdp_json(server):
     assert r.status_code == 200 and r.json()["algo"] == "navol"
 
 
+def test_reset_accepts_a_4x4_intrinsic(server):
+    k4 = np.eye(4)
+    k4[:3, :3] = INTR.matrix()
+    r = requests.post(f"{server.url}/navigator_reset", json={"intrinsic": k4.tolist(), "stop_threshold": -3.0,
+                                                            "batch_size": 1})
+    assert r.status_code == 200, r.text
+    rgb, depth = frames(1)
+    check_reply(navdp_post(server.url, "/nogoal_step", navdp_files(rgb, depth)), 1)
+
+
 def test_wire_conventions_match_navdp_cv2():
     """cv2 (BGR-assuming) JPEG of an RGB array decodes back to the same RGB array; PNG x 10000 to metres."""
     rgb = np.zeros((2, 16, 16, 3), np.uint8)

@@ -135,9 +135,12 @@ class _App:
         from navol.serve.protocol import NavDPReset
 
         req = NavDPReset.model_validate(body)
-        k = np.asarray(req.intrinsic, np.float64) if all(len(r) == 3 for r in req.intrinsic) else np.zeros(0)
+        rows = req.intrinsic
+        k = np.asarray(rows, np.float64) if rows and all(len(r) == len(rows) for r in rows) else np.zeros(0)
+        if k.shape == (4, 4):  # some NavDP clients send a 4x4 projection [[fx,0,cx,0],[0,fy,cy,0],...]
+            k = k[:3, :3]
         if k.shape != (3, 3) or not np.all(np.isfinite(k)) or k[0, 0] <= 0 or k[1, 1] <= 0:
-            raise InputError("intrinsic: expected a 3x3 pinhole matrix with positive focal lengths")
+            raise InputError("intrinsic: expected a 3x3 (or 4x4) pinhole matrix with positive focal lengths")
         if not np.isfinite(req.stop_threshold):
             raise InputError("stop_threshold: must be finite")
         self.service.reset_session(NAVDP_SESSION, req.batch_size, intrinsic=k.tolist(),
