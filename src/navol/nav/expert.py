@@ -11,7 +11,10 @@ fields that changed since the last call are copied.
 Planning cost: ``cost="clearance"`` (travel time, slower near obstacles) is the
 provisional default because a prototype on this machine reached 98 % closed-loop
 success with it against 25 % for pure shortest paths (REFERENCE.md); the final
-default is to be chosen by closed-loop success once the simulator exists.
+default is to be chosen by closed-loop success in the simulator. A first check in
+NavEnv (``benchmarks/planner.py --closed-loop 120``: expert-driven, 6 procedural
+scenes, 120 episodes per cost) gave SR 100 % for both costs, SPL 0.993 (geodesic) vs
+0.920 (clearance), episodes with a collision 37.5 % vs 34.7 % — not yet decisive.
 ``cost="geodesic"`` gives the paper's pure shortest paths. SPL's L is always the
 pure geodesic (:func:`navol.nav.goal_field.geodesic_distance`).
 """
