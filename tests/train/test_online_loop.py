@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 import torch
 
+from navol.sim.camera import CameraConfig
+from navol.sim.env import NavEnvConfig
 from navol.train.config import OnlineConfig, SceneSetConfig
 from navol.train.factory import build_policy
 from navol.train.online import OnlineTrainer
@@ -15,10 +17,11 @@ T, N = 4, 3
 
 
 def _trainer(tmp_path=None, envs=None, **kw):
+    env = dataclasses.replace(NavEnvConfig(), camera=CameraConfig(width=32, height=32))
     cfg = dataclasses.replace(OnlineConfig(), num_envs=N, num_steps=T, epochs=1, batch_size=6, iterations=2,
-                              scenes=SceneSetConfig(num_scenes=1), checkpoint_every=1, **kw)
+                              scenes=SceneSetConfig(num_scenes=1), checkpoint_every=1, env=env, **kw)
     torch.manual_seed(0)
-    policy = build_policy("cpu-small", image_size=32)
+    policy = build_policy("cpu-small", finetune_encoder=cfg.finetune_encoder, image_size=32)
     envs = envs if envs is not None else []
 
     def make_env(scenes, n):
@@ -102,3 +105,24 @@ def _state_after_iter1(tmp_path, ck):
 def _opt_after(ck):
     from navol.policy import load_checkpoint
     return load_checkpoint(ck)[1].optimizer
+
+
+def test_finetune_encoder_stores_frames_and_trains_the_encoder():
+    tr, envs = _trainer(rho=0.5, finetune_encoder=True)
+    assert tr.storage.spec.obs_shape == (tr.policy.cfg.memory_size, 32, 32)
+    enc0 = {k: v.clone() for k, v in tr.policy.rgbd_encoder.state_dict().items()}
+    _rollout(tr)
+    st = tr.storage
+    # the newest memory slot of each entry is the frame that entry's observation carried
+    env = envs[0]
+    assert int(st.rgb_frames[0, 2, 1, -1, 0, 0, 0]) == int((env.pose_log[2][1, 0] * 40) % 255)
+    tr._update()
+    assert len(tr.storage) == 0
+    assert any(not torch.equal(enc0[k], v) for k, v in tr.policy.rgbd_encoder.state_dict().items())
+
+
+def test_finetune_flag_must_match_the_policy():
+    from navol.errors import ConfigError
+    cfg = dataclasses.replace(OnlineConfig(), finetune_encoder=True, scenes=SceneSetConfig(num_scenes=1))
+    with pytest.raises(ConfigError, match="finetune_encoder"):
+        OnlineTrainer(cfg, build_policy("cpu-small"), lambda s, n: None, progress=False)

@@ -113,6 +113,10 @@ class OnlineTrainer:
                  safety_fn: Callable[[Any, np.ndarray], np.ndarray] | None = None):
         self.cfg, self.ctx, self.run_dir = cfg, ctx or DistContext(), run_dir
         self.progress = progress and self.ctx.is_main
+        if cfg.finetune_encoder == policy.cfg.freeze_encoder:
+            from navol.errors import ConfigError
+            raise ConfigError(f"OnlineConfig.finetune_encoder={cfg.finetune_encoder} but the policy's "
+                              f"freeze_encoder={policy.cfg.freeze_encoder}; build it with the same setting")
         self.policy = policy.to(self.ctx.device)
         self.make_env = make_env
         self.safety_fn = safety_fn or factory.env_negative_safety
