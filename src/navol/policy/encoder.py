@@ -21,6 +21,7 @@ import torch
 from torch import nn
 
 from navol.config import check, check_choice, check_range
+from navol.policy.fielddocs import comment_docs
 
 __all__ = ["EncoderConfig", "ConvEncoder", "ViTEncoder", "build_encoder", "load_vit_weights",
            "convert_dinov2_state_dict"]
@@ -28,6 +29,7 @@ __all__ = ["EncoderConfig", "ConvEncoder", "ViTEncoder", "build_encoder", "load_
 logger = logging.getLogger(__name__)
 
 
+@comment_docs
 @dataclass(frozen=True)
 class EncoderConfig:
     """An image encoder: kind, width and patch size."""

@@ -26,6 +26,7 @@ import torch
 from torch import nn
 
 from navol.config import check, check_choice, check_range
+from navol.policy.fielddocs import comment_docs
 from navol.errors import ConfigError, InputError
 from navol.policy.compressor import Compressor, CompressorConfig
 from navol.policy.denoiser import ConditionCache, Denoiser, DenoiserConfig
@@ -41,6 +42,7 @@ __all__ = ["NavPolicy", "NavPolicyConfig", "InferenceConfig", "LossConfig", "Pla
 logger = logging.getLogger(__name__)
 
 
+@comment_docs
 @dataclass(frozen=True)
 class InferenceConfig:
     """Defaults of sample/act; every call may override sampler, steps and samples."""
@@ -63,6 +65,7 @@ class InferenceConfig:
         check_range(self, "turn_yaw_step", 0.0, 0.25)
 
 
+@comment_docs
 @dataclass(frozen=True)
 class LossConfig:
     """Weights of the training loss."""
@@ -73,6 +76,7 @@ class LossConfig:
         check_range(self, "critic_weight", 0.0)
 
 
+@comment_docs
 @dataclass(frozen=True)
 class NavPolicyConfig:
     """The whole policy; the default is the ``cpu-small`` preset (see navol.policy.presets)."""
