@@ -56,3 +56,13 @@ def test_negatives_keep_format_and_deviate():
     assert np.linalg.norm(steps, axis=-1).max() <= MAX_STEP + 1e-5
     assert np.abs(neg[:, :, -1, 1]).max() > 1.0            # really leaves the expert path
     np.testing.assert_allclose(perturb_trajectories(expert, 2, 0.0, rng), np.repeat(expert[:, None], 2, 1), atol=1e-6)
+
+
+def test_datasets_merge_without_mixing_episodes(tmp_path):
+    _write(tmp_path / "a")
+    _write(tmp_path / "b", steps=2)
+    ds = ExpertDataset.open(f"{tmp_path / 'a'},{tmp_path / 'b'}")
+    assert len(ds) == 15 + 6 and len(ds.manifest["parts"]) == 2
+    mem = ds.memory_index(3)
+    assert list(mem[15]) == [-1, -1, 15]  # first sample of b starts its own episode
+    assert ExpertDataset.open(str(tmp_path / "a")).arrays["rgb"].shape == (15, 2, 2, 3)

@@ -126,3 +126,10 @@ def test_finetune_flag_must_match_the_policy():
     cfg = dataclasses.replace(OnlineConfig(), finetune_encoder=True, scenes=SceneSetConfig(num_scenes=1))
     with pytest.raises(ConfigError, match="finetune_encoder"):
         OnlineTrainer(cfg, build_policy("cpu-small"), lambda s, n: None, progress=False)
+
+
+def test_time_limit_stops_after_the_iteration_with_a_checkpoint(tmp_path):
+    tr, _ = _trainer(tmp_path, rho=0.5, time_limit_min=1e-6)
+    tr.cfg = dataclasses.replace(tr.cfg, iterations=5, checkpoint_every=10)
+    tr.run()
+    assert tr.iteration == 1 and tr.ckpt.latest().name == "iter-000001"

@@ -114,7 +114,7 @@ def cmd_offline(args: argparse.Namespace) -> int:
     ctx = init_distributed(cfg.device)
     try:
         run_dir = _shared_run_dir(ctx, cfg, "offline", run_dir, args.run_name)
-        data = ExpertDataset(cfg.data)
+        data = ExpertDataset.open(cfg.data)
         init = str(ckpt) if ckpt is not None else cfg.init
         policy = init_policy(init, cfg.policy_preset, cfg.finetune_encoder, cfg.image_size)
         trainer = OfflineTrainer(cfg, policy, data, ctx, run_dir, progress=not args.no_progress)

@@ -95,6 +95,7 @@ class OnlineConfig:
     init: str = "scratch"
     seed: int = 0
     iterations: int = 20
+    time_limit_min: float = 0.0
     num_envs: int = 16
     num_steps: int = 32
     rho: float = 0.8
@@ -124,6 +125,7 @@ class OnlineConfig:
         "init": "'scratch' or a policy checkpoint directory to start from (e.g. an offline run's)",
         "seed": "master seed: scenes schedule, episodes, rho draws, minibatch order, diffusion noise",
         "iterations": "number of rollout + update iterations",
+        "time_limit_min": "also stop (with a checkpoint) after the iteration that passes this many minutes (0 = none)",
         "num_envs": "parallel envs N per process (rank)",
         "num_steps": "rollout steps T per iteration",
         "rho": "probability the policy's trajectory is executed (else the expert's)",
@@ -154,6 +156,7 @@ class OnlineConfig:
     def __post_init__(self) -> None:
         check_range(self, "seed", 0)
         check_range(self, "iterations", 1)
+        check_range(self, "time_limit_min", 0.0)
         check_range(self, "num_envs", 1)
         check_range(self, "num_steps", 1)
         check_range(self, "rho", 0.0, 1.0)
@@ -232,6 +235,7 @@ class OfflineConfig:
     init: str = "scratch"
     seed: int = 0
     steps: int = 2000
+    time_limit_min: float = 0.0
     batch_size: int = 64
     lr: float = 3e-4
     weight_decay: float = 1e-4
@@ -249,10 +253,11 @@ class OfflineConfig:
 
     __field_docs__ = {
         "preset": "preset the other flags modify: 'cpu-small' or 'paper'",
-        "data": "dataset directory written by `navol data collect`",
+        "data": "dataset directory written by `navol data collect` (several: comma-separated)",
         "init": "'scratch' or a policy checkpoint directory to start from",
         "seed": "seed of initialisation, sampling order and diffusion noise",
         "steps": "optimizer steps",
+        "time_limit_min": "also stop (with a checkpoint) after the step that passes this many minutes (0 = none)",
         "batch_size": "global minibatch size (split evenly over ranks)",
         "lr": "AdamW learning rate",
         "weight_decay": "AdamW weight decay",
@@ -272,6 +277,7 @@ class OfflineConfig:
     def __post_init__(self) -> None:
         check_range(self, "seed", 0)
         check_range(self, "steps", 1)
+        check_range(self, "time_limit_min", 0.0)
         check_range(self, "batch_size", 1)
         check_range(self, "lr", 0.0, lo_open=True)
         check_range(self, "weight_decay", 0.0)

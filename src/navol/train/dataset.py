@@ -151,6 +151,36 @@ class ExpertDataset:
     def __len__(self) -> int:
         return int(self.manifest["counts"]["samples"])
 
+    @classmethod
+    def open(cls, spec: str | os.PathLike) -> "ExpertDataset":
+        """One dataset directory, or several comma-separated ones merged into one.
+
+        Merged datasets must have the same fields; episode ids are offset per
+        dataset so memories never cross datasets. The merged manifest lists
+        each part's manifest under ``parts``.
+        """
+        paths = [p.strip() for p in str(spec).split(",") if p.strip()]
+        if len(paths) == 1:
+            return cls(paths[0])
+        parts = [cls(p) for p in paths]
+        first = parts[0]
+        for p in parts[1:]:
+            if p.fields != first.fields:
+                raise InputError(f"{p.path}: fields differ from {first.path}; datasets cannot be merged")
+        merged = cls.__new__(cls)
+        merged.path = Path(paths[0])
+        merged.fields = first.fields
+        offset, arrays = 0, {k: [] for k in first.fields}
+        for p in parts:
+            for k in first.fields:
+                a = p.arrays[k]
+                arrays[k].append(a + offset if k == "episode" else a)
+            offset += int(p.arrays["episode"].max()) + 1 if len(p) and "episode" in p.arrays else 0
+        merged.arrays = {k: np.concatenate(v, axis=0) for k, v in arrays.items()}
+        merged.manifest = {**first.manifest, "parts": [p.manifest for p in parts],
+                           "counts": {"samples": int(sum(len(p) for p in parts))}}
+        return merged
+
     def memory_index(self, memory_size: int) -> np.ndarray:
         """(n, M) indices of each sample's M frames, oldest first, current last.
 

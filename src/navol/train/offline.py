@@ -103,6 +103,8 @@ class OfflineTrainer:
         """Train until ``cfg.steps``; logs every ``log_every`` steps; returns the last metrics."""
         sums: dict[str, float] = {}
         n, t0, last = 0, time.perf_counter(), {}
+        start = t0
+        limit = self.cfg.time_limit_min * 60
         progress = None
         if self.progress:
             from tqdm import tqdm
@@ -117,8 +119,17 @@ class OfflineTrainer:
             if self.step_count % self.cfg.log_every == 0 or self.step_count == self.cfg.steps:
                 last = self._log(sums, n, time.perf_counter() - t0)
                 sums, n, t0 = {}, 0, time.perf_counter()
-            if self.step_count % self.cfg.checkpoint_every == 0 or self.step_count == self.cfg.steps:
+            over = limit > 0 and all_reduce_mean(
+                {"o": float(time.perf_counter() - start > limit)}, self.ctx)["o"] > 0
+            if self.step_count % self.cfg.checkpoint_every == 0 or self.step_count == self.cfg.steps or over:
+                if over and n:
+                    last = self._log(sums, n, time.perf_counter() - t0)
+                    sums, n, t0 = {}, 0, time.perf_counter()
                 self._checkpoint()
+            if over:
+                logger.info("time limit of %.1f min reached after %d steps", self.cfg.time_limit_min,
+                            self.step_count)
+                break
         if progress is not None:
             progress.close()
         self.metrics.close()

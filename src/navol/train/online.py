@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import logging
 import sys
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -193,11 +194,26 @@ class OnlineTrainer:
         with self.timer("log"):
             return self._log(stats, train)
 
+    def _out_of_time(self, t0: float) -> bool:
+        """True (same on every rank) once ``time_limit_min`` has passed."""
+        if self.cfg.time_limit_min <= 0:
+            return False
+        over = float(time.perf_counter() - t0 > self.cfg.time_limit_min * 60)
+        return all_reduce_sum({"over": over}, self.ctx)["over"] > 0
+
     def run(self) -> dict[str, float]:
-        """Iterate until ``cfg.iterations``; returns the last iteration's scalars."""
+        """Iterate until ``cfg.iterations`` (or the time limit); returns the last iteration's scalars."""
         last: dict[str, float] = {}
+        t0 = time.perf_counter()
         while self.iteration < self.cfg.iterations:
             last = self.run_iteration()
+            if self._out_of_time(t0):
+                if self.iteration % self.cfg.checkpoint_every:
+                    self._checkpoint()
+                if self.ctx.is_main:
+                    logger.info("time limit of %.1f min reached after %d iterations",
+                                self.cfg.time_limit_min, self.iteration)
+                break
         self.metrics.close()
         if self.env is not None and hasattr(self.env, "close"):
             self.env.close()
