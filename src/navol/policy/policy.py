@@ -87,16 +87,16 @@ class NavPolicyConfig:
     memory_size: int = 4  # RGB frames in the memory, current included (NavDP: 8)
     goal_types: tuple[str, ...] = ("point", "none")  # goal encoders built; the first is the default
     freeze_encoder: bool = True  # RGB/depth backbones and compressor get no gradients
-    preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
-    rgb_encoder: EncoderConfig = field(default_factory=EncoderConfig)
-    depth_encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)  # observation checks and preprocessing
+    rgb_encoder: EncoderConfig = field(default_factory=EncoderConfig)  # RGB backbone
+    depth_encoder: EncoderConfig = field(default_factory=EncoderConfig)  # depth backbone
     goal_encoder: EncoderConfig = field(default_factory=EncoderConfig)  # image/pixel goal backbones
-    compressor: CompressorConfig = field(default_factory=CompressorConfig)
-    denoiser: DenoiserConfig = field(default_factory=DenoiserConfig)
-    point_goal: PointGoalConfig = field(default_factory=PointGoalConfig)
-    schedule: NoiseScheduleConfig = field(default_factory=NoiseScheduleConfig)
-    inference: InferenceConfig = field(default_factory=InferenceConfig)
-    loss: LossConfig = field(default_factory=LossConfig)
+    compressor: CompressorConfig = field(default_factory=CompressorConfig)  # learned-query token compressor
+    denoiser: DenoiserConfig = field(default_factory=DenoiserConfig)  # denoiser/critic transformer
+    point_goal: PointGoalConfig = field(default_factory=PointGoalConfig)  # point-goal clipping and input
+    schedule: NoiseScheduleConfig = field(default_factory=NoiseScheduleConfig)  # DDPM training schedule
+    inference: InferenceConfig = field(default_factory=InferenceConfig)  # sampling/ranking defaults
+    loss: LossConfig = field(default_factory=LossConfig)  # loss weights
 
     def __post_init__(self) -> None:
         check_range(self, "d_model", 8)
