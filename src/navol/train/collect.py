@@ -80,14 +80,21 @@ def collect_dataset(cfg: CollectConfig, make_env: Callable[[list, int], Any], ou
     manifest path.
     """
     schedule = SceneSchedule(cfg.scenes, DistContext(), cfg.seed)
-    specs = schedule.specs()
-    scenes = make_scenes(specs)
-    env = make_env(scenes, cfg.num_envs)
+    used: dict[int, Any] = {}
+
+    def build(segment: int):
+        specs = schedule.specs()
+        scenes = make_scenes(specs)
+        for sp, sc in zip(specs, scenes):
+            used.setdefault(sp.seed, (sp, sc.content_hash()))
+        env = make_env(scenes, cfg.num_envs)
+        out_reset = env.reset(seed=int(np.random.SeedSequence([cfg.seed, segment]).generate_state(1)[0]))
+        obs, info = out_reset if isinstance(out_reset, tuple) else (out_reset, env.last_info)
+        return env, obs, labels_from_info(info)
+
     from navol.train.factory import env_negative_safety, env_state
-    out_reset = env.reset(seed=cfg.seed)
-    obs, info = out_reset if isinstance(out_reset, tuple) else (out_reset, env.last_info)
+    env, obs, lab = build(0)
     h, w = np.asarray(obs["depth"]).shape[1:3]
-    lab = labels_from_info(info)
     k = lab.waypoints.shape[1]
     writer = ShardWriter(out, collect_fields(h, w, k, cfg.num_negatives), cfg.shard_size)
     rng = np.random.default_rng([cfg.seed, 0xDA7A])
@@ -98,7 +105,14 @@ def collect_dataset(cfg: CollectConfig, make_env: Callable[[list, int], Any], ou
         from tqdm import tqdm
         steps = tqdm(steps, desc="collect", unit="step")
     t0 = time.perf_counter()
-    for _ in steps:
+    for t in steps:
+        seg = t // cfg.segment_steps
+        if t and t % cfg.segment_steps == 0 and schedule.advance(seg):  # same rotation as online iterations
+            if hasattr(env, "close"):
+                env.close()
+            env, obs, lab = build(seg)
+            epi.advance(np.ones(cfg.num_envs, bool))
+            epi.step[:] = 0
         wp, valid = lab.waypoints.numpy(), lab.valid.numpy()
         sample = {"rgb": np.asarray(obs["rgb"]), "depth": np.asarray(obs["depth"]), "goal": np.asarray(obs["goal"]),
                   "expert": wp, "valid": valid, "safety": lab.safety.numpy(), "pose": env_state(env)["poses"],
@@ -116,8 +130,7 @@ def collect_dataset(cfg: CollectConfig, make_env: Callable[[list, int], Any], ou
         epi.advance(done)
         lab = labels_from_info(info)
     dt = time.perf_counter() - t0
-    manifest = {"config": to_dict(cfg), "scenes": [{**s.to_json(), "hash": sc.content_hash()}
-                                                   for s, sc in zip(specs, scenes)],
+    manifest = {"config": to_dict(cfg), "scenes": [{**sp.to_json(), "hash": h} for sp, h in used.values()],
                 **env_info(env),
                 "counts": {"episodes_finished": stats["episodes"], "env_steps": cfg.num_steps * cfg.num_envs,
                            "invalid_labels": stats["invalid"],

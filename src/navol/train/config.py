@@ -191,6 +191,7 @@ class CollectConfig:
     num_envs: int = 16
     num_steps: int = 500
     shard_size: int = 2048
+    segment_steps: int = 32
     num_negatives: int = 4
     perturb_scale: float = 0.6
     torch_threads: int = 0
@@ -203,6 +204,7 @@ class CollectConfig:
         "num_envs": "parallel envs N",
         "num_steps": "env steps; total samples = num_steps x num_envs",
         "shard_size": "samples per shard file",
+        "segment_steps": "steps per segment; scenes.rotate_every counts segments (like online iterations)",
         "num_negatives": "perturbed trajectories per sample, with map-computed safety, for the critic",
         "perturb_scale": "strength of the perturbation (1: heading offsets to +-60 deg, drift to +-180 deg)",
         "torch_threads": "torch intra-op threads per process (0 = torch's default; 1 is much faster on a busy CPU)",
@@ -215,6 +217,7 @@ class CollectConfig:
         check_range(self, "num_envs", 1)
         check_range(self, "num_steps", 1)
         check_range(self, "shard_size", 1)
+        check_range(self, "segment_steps", 1)
         check_range(self, "num_negatives", 0)
         check_range(self, "perturb_scale", 0.0)
         check_range(self, "torch_threads", 0)
