@@ -133,3 +133,16 @@ def test_time_limit_stops_after_the_iteration_with_a_checkpoint(tmp_path):
     tr.cfg = dataclasses.replace(tr.cfg, iterations=5, checkpoint_every=10)
     tr.run()
     assert tr.iteration == 1 and tr.ckpt.latest().name == "iter-000001"
+
+
+def test_rollout_sampler_and_steps_are_passed_to_the_policy(monkeypatch):
+    tr, _ = _trainer(rho=1.0, rollout_sampler="ddim", rollout_steps=2)
+    seen = {}
+    orig = tr.policy.sample
+
+    def spy(*a, **kw):
+        seen.update(kw)
+        return orig(*a, **kw)
+    monkeypatch.setattr(tr.policy, "sample", spy)
+    _rollout(tr)
+    assert seen["sampler"] == "ddim" and seen["steps"] == 2

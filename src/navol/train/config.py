@@ -101,6 +101,8 @@ class OnlineConfig:
     rho: float = 0.8
     rho_mode: str = "episode"
     rollout_samples: int = 1
+    rollout_sampler: str = "ddpm"
+    rollout_steps: int = 0
     epochs: int = 2
     batch_size: int = 128
     lr: float = 1e-4
@@ -131,6 +133,8 @@ class OnlineConfig:
         "rho": "probability the policy's trajectory is executed (else the expert's)",
         "rho_mode": "draw the policy/expert choice per 'episode' (NavOL code) or per 'step' (paper text)",
         "rollout_samples": "trajectories sampled per env-step in rollout (1 = one sample; >1 = ranked by the critic)",
+        "rollout_sampler": "sampler of rollout actions: 'ddpm' (as trained, NavOL) or 'ddim'",
+        "rollout_steps": "denoising steps of rollout actions (0 = the policy's inference default)",
         "epochs": "epochs E over the rollout buffer per update",
         "batch_size": "global minibatch size (split evenly over ranks)",
         "lr": "Adam learning rate",
@@ -162,6 +166,8 @@ class OnlineConfig:
         check_range(self, "rho", 0.0, 1.0)
         check_choice(self, "rho_mode", ("episode", "step"))
         check_range(self, "rollout_samples", 1)
+        check_choice(self, "rollout_sampler", ("ddpm", "ddim"))
+        check_range(self, "rollout_steps", 0)
         check_range(self, "epochs", 1)
         check_range(self, "batch_size", 1)
         check_range(self, "lr", 0.0, lo_open=True)

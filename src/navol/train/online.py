@@ -155,7 +155,8 @@ class OnlineTrainer:
         self.worker = RolloutWorker(self.env, self.policy, self.storage, self.mixer, self.cfg.rollout_samples,
                                     self.rngs.sample, store_frames=self.cfg.finetune_encoder,
                                     critic_on_policy=self.cfg.critic_on_policy, safety_fn=self.safety_fn,
-                                    critic_rng=self.rngs.critic)
+                                    critic_rng=self.rngs.critic, sampler=self.cfg.rollout_sampler,
+                                    denoise_steps=self.cfg.rollout_steps or None)
         self.worker.reset(seed=_seed(self.cfg.seed, self.ctx.rank, self.iteration, 5))
         if self.ctx.is_main:
             logger.info("env: %d envs on scenes %s", self.cfg.num_envs,

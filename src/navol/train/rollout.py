@@ -99,15 +99,18 @@ class RolloutWorker:
     each entry's critic is trained, with probability p (drawn from
     ``critic_rng``), on the policy's own trajectory with its safety from
     ``safety_fn(env, trajs (N, S, K, 3)) -> (N, S)`` on the episode's map, instead
-    of the expert's.
+    of the expert's. sampler / denoise_steps: the policy's sampler and step
+    count for rollout actions (None: its inference defaults).
     """
 
     def __init__(self, env: Any, policy: Any, storage: RolloutStorage, mixer: ExecutionMixer,
                  samples: int = 1, generator: torch.Generator | None = None,
                  store_frames: bool = False, critic_on_policy: float = 0.0,
                  safety_fn: Callable[[Any, np.ndarray], np.ndarray] | None = None,
-                 critic_rng: np.random.Generator | None = None):
+                 critic_rng: np.random.Generator | None = None, sampler: str | None = None,
+                 denoise_steps: int | None = None):
         self.env, self.policy, self.storage, self.mixer = env, policy, storage, mixer
+        self.sample_kw = {k: v for k, v in (("sampler", sampler), ("steps", denoise_steps)) if v}
         self.samples = samples
         self.generator = generator
         self.store_frames = store_frames
@@ -148,7 +151,7 @@ class RolloutWorker:
     def _act(self, obs: Mapping[str, Any]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         tokens = self.policy.encode(obs)
         goal = self.policy.goal_features(obs)
-        trajs = self.policy.sample(tokens, goal, self.samples, generator=self.generator)
+        trajs = self.policy.sample(tokens, goal, self.samples, generator=self.generator, **self.sample_kw)
         if self.samples == 1:
             return tokens, goal, trajs[:, 0]
         values = self.policy.critic(tokens, trajs)
