@@ -13,7 +13,8 @@ Steps, each a ``navol`` command a user could type (printed as it runs):
    episode, the NavOL setting);
 4. arm **offline**: ``navol data collect`` D1 (more expert data, new seed) then
    ``navol train offline --init P0 --data D0,D1`` for the rest of the same M minutes
-   (collection time is charged to the arm);
+   (collection time is charged to the arm; the encoder stays frozen as in the online
+   arm, so both arms train the same parameters);
 5. ``navol bench eval`` of P0 and both arms' final checkpoints on the same held-out
    episodes (``benchmarks/navol-procedural-v1``, first K episodes of each of its 8
    scenes, 64 x 64 images as in training), ``navol bench compare online offline``
@@ -32,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shlex
 import subprocess
 import sys
@@ -51,8 +53,9 @@ def sh(cmd: list[str], log: Path) -> float:
     """Run a command (output to ``log``); returns its wall time in seconds."""
     print("$", " ".join(shlex.quote(c) for c in cmd), flush=True)
     t0 = time.perf_counter()
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}  # torch single-threaded (evaluation too)
     with open(log, "w") as f:
-        subprocess.run(cmd, check=True, stdout=f, stderr=subprocess.STDOUT, cwd=ROOT)
+        subprocess.run(cmd, check=True, stdout=f, stderr=subprocess.STDOUT, cwd=ROOT, env=env)
     return time.perf_counter() - t0
 
 
@@ -85,12 +88,13 @@ def curves(runs: dict[str, Path], out_png: Path) -> None:
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     for name, run in runs.items():
         rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()]
-        ax[0].plot([r["step"] for r in rows], [r.get("train/actor", float("nan")) for r in rows], label=name)
-        succ = [(r["step"], r["rollout/success"]) for r in rows if "rollout/success" in r]
+        minutes = [r.get("time/elapsed_s", float("nan")) / 60 for r in rows]
+        ax[0].plot(minutes, [r.get("train/actor", float("nan")) for r in rows], ".-", label=name)
+        succ = [(m, r["rollout/success"]) for m, r in zip(minutes, rows) if "rollout/success" in r]
         if succ:
-            ax[1].plot(*zip(*succ), label=f"{name}: rollout success (rho-mixed)")
-    ax[0].set(title="actor (DDPM) loss", xlabel="iteration / optimizer step", yscale="log")
-    ax[1].set(title="success of finished training episodes", xlabel="iteration", ylim=(0, 1))
+            ax[1].plot(*zip(*succ), ".-", label=f"{name}: rollout success (rho-mixed)")
+    ax[0].set(title="actor (DDPM) loss", xlabel="minutes of training (this arm)", yscale="log")
+    ax[1].set(title="success of finished training episodes", xlabel="minutes of training", ylim=(0, 1))
     for a in ax:
         a.legend()
     fig.tight_layout()
@@ -126,7 +130,8 @@ def main() -> int:
     left = max(minutes - t_d1 / 60.0, 0.5)
     timing["offline"] = t_d1 + sh([*NAVOL, "train", "offline", "--init", str(prior), "--data",
                                    f"{work / 'd0'},{work / 'd1'}", "--time-limit-min", f"{left:.3f}",
-                                   "--steps", "10000000", "--checkpoint-every", "1000", "--run-root", str(work),
+                                   "--steps", "10000000", "--checkpoint-every", "1000", "--finetune-encoder", "false",
+                                   "--run-root", str(work),
                                    "--run-name", "offline", "--seed", "1", "--no-progress", "--torch-threads", "1"],
                                   work / "offline.log")
 

@@ -81,6 +81,7 @@ class OfflineTrainer:
         self.rng = np.random.default_rng([cfg.seed, self.ctx.rank, 11])
         self.noise = torch.Generator().manual_seed(cfg.seed * 1000 + self.ctx.rank)
         self.step_count = 0
+        self._started = time.perf_counter()
         main = self.ctx.is_main and run_dir is not None
         self.ckpt = CheckpointManager(Path(run_dir) / "checkpoints", cfg.keep_checkpoints) if main else None
         self.metrics = MetricsLogger(run_dir if main else None,
@@ -139,6 +140,7 @@ class OfflineTrainer:
         means = all_reduce_mean({k: v / max(n, 1) for k, v in sums.items()}, self.ctx)
         scalars = {f"train/{k}": v for k, v in means.items()}
         scalars["train/samples_per_s"] = n * self.cfg.batch_size / max(dt, 1e-9)
+        scalars["time/elapsed_s"] = time.perf_counter() - self._started
         self.metrics.log(self.step_count, scalars)
         return scalars
 

@@ -129,6 +129,7 @@ class OnlineTrainer:
         self.mixer = ExecutionMixer(cfg.rho, cfg.rho_mode, cfg.num_envs, self.rngs.mixer)
         self.iteration = 0
         self.timer = PhaseTimer()
+        self._started = time.perf_counter()
         main = self.ctx.is_main and run_dir is not None
         self.ckpt = CheckpointManager(Path(run_dir) / "checkpoints", cfg.keep_checkpoints) if main else None
         self.metrics = MetricsLogger(run_dir if main else None, console_keys=CONSOLE_KEYS)
@@ -179,6 +180,7 @@ class OnlineTrainer:
         scalars = rollout_metrics(sums, self.ctx.world_size)
         scalars.update({f"train/{k}": v for k, v in train.items()})
         scalars.update(self.timer.pop())
+        scalars["time/elapsed_s"] = time.perf_counter() - self._started
         self.metrics.log(self.iteration, scalars)
         return scalars
 
