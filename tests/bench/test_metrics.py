@@ -129,3 +129,13 @@ def test_paired_is_tighter_than_unpaired_when_agents_agree():
     d = M.paired_difference(keys, a, keys, b)
     ea, eb = M.bootstrap_mean(a), M.bootstrap_mean(b)
     assert (d.hi - d.lo) < 0.5 * ((ea.hi - ea.lo) + (eb.hi - eb.lo)) / 2
+
+
+def test_euclidean_spl_never_exceeds_geodesic_spl():
+    rng = np.random.default_rng(1)
+    start, goal = rng.uniform(0, 10, (50, 2)), rng.uniform(0, 10, (50, 2))
+    euclid = M.planar_distance(start, goal)
+    L = euclid * rng.uniform(1.0, 2.0, 50)  # geodesic >= straight line
+    P = L * rng.uniform(0.9, 1.5, 50)
+    s = rng.random(50) < 0.7
+    assert (M.euclidean_spl(s, start, goal, P) <= M.spl(s, L, P) + 1e-12).all()

@@ -164,8 +164,9 @@ def euclidean_spl(success: np.ndarray, start_xy: np.ndarray, goal_xy: np.ndarray
     """The anchors' *Euclidean* SPL (NavDP/NavOL evaluation code), labelled as such.
 
     Same formula as :func:`spl` with ``L`` = straight-line planar distance
-    start -> goal instead of the geodesic one; it overstates SPL on episodes
-    that need detours. start_xy, goal_xy: (N, D>=2) [m] world frame;
+    start -> goal instead of the geodesic one. Since that L is never longer
+    than the geodesic one, it *understates* SPL on episodes that need detours
+    (a perfect agent scores below 1). start_xy, goal_xy: (N, D>=2) [m] world frame;
     success: (N,) bool; travelled_length: (N,) [m]. Returns (N,) float64.
     """
     return spl(success, planar_distance(start_xy, goal_xy), travelled_length)

@@ -21,7 +21,7 @@ log = logging.getLogger(__name__)
 def register(subparsers) -> None:
     """Add ``navol bench`` and its sub-verbs."""
     p = subparsers.add_parser("bench", help="benchmark: build, evaluate, compare, report",
-                              description=__doc__.splitlines()[0])
+                              description="Build benchmarks, evaluate agents, compare and report results.")
     sub = p.add_subparsers(dest="bench_verb", metavar="BENCH_VERB")
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
