@@ -117,7 +117,7 @@ class OnlineConfig:
     policy_preset: str = "cpu-small"
     image_size: int = 0
     device: str = "cpu"
-    torch_threads: int = 0
+    torch_threads: int = 1
     run_root: str = "runs"
     scenes: SceneSetConfig = field(default_factory=SceneSetConfig)
     env: NavEnvConfig = field(default_factory=NavEnvConfig)
@@ -151,7 +151,8 @@ class OnlineConfig:
         "image_size": "override the input size of a policy built from scratch in pixels (0 = preset's)",
         "device": "'cpu', 'cuda' or 'auto' (cuda when available; under torchrun: cuda:LOCAL_RANK)",
         "run_root": "directory under which run directories are created",
-        "torch_threads": "torch intra-op threads per process (0 = torch's default; 1 is much faster on a busy CPU)",
+        "torch_threads": "torch intra-op threads per process (0 = torch's default; with the env's renderer "
+                         "threads on 2 cores, 1 was 5-10x faster than 2 in benchmarks/train.py)",
         "scenes": "training scene pool",
         "env": "the NavEnv of each rank (camera, robot, MPC, expert, randomisation, terminations); "
                "env.num_envs is replaced by num_envs",
@@ -200,7 +201,7 @@ class CollectConfig:
     segment_steps: int = 32
     num_negatives: int = 4
     perturb_scale: float = 0.6
-    torch_threads: int = 0
+    torch_threads: int = 1
     scenes: SceneSetConfig = field(default_factory=SceneSetConfig)
     env: NavEnvConfig = field(default_factory=NavEnvConfig)
 
@@ -213,7 +214,8 @@ class CollectConfig:
         "segment_steps": "steps per segment; scenes.rotate_every counts segments (like online iterations)",
         "num_negatives": "perturbed trajectories per sample, with map-computed safety, for the critic",
         "perturb_scale": "strength of the perturbation (1: heading offsets to +-60 deg, drift to +-180 deg)",
-        "torch_threads": "torch intra-op threads per process (0 = torch's default; 1 is much faster on a busy CPU)",
+        "torch_threads": "torch intra-op threads per process (0 = torch's default; with the env's renderer "
+                         "threads on 2 cores, 1 was 5-10x faster than 2 in benchmarks/train.py)",
         "scenes": "training scene pool",
         "env": "the NavEnv (same fields as online training: keep them equal); env.num_envs is replaced by num_envs",
     }
@@ -279,7 +281,8 @@ class OfflineConfig:
         "image_size": "override the input size of a policy built from scratch in pixels (0 = preset's)",
         "finetune_encoder": "train the visual encoder (True for pretraining from scratch)",
         "device": "'cpu', 'cuda' or 'auto'",
-        "torch_threads": "torch intra-op threads per process (0 = torch's default; 1 is much faster on a busy CPU)",
+        "torch_threads": "torch intra-op threads per process (0 = torch's default; with the env's renderer "
+                         "threads on 2 cores, 1 was 5-10x faster than 2 in benchmarks/train.py)",
         "run_root": "directory under which run directories are created",
     }
 
@@ -308,13 +311,13 @@ ONLINE_PRESETS: dict[str, OnlineConfig] = {
         OnlineConfig(), preset="paper", num_envs=256, num_steps=128, rho=0.8, rho_mode="episode",
         epochs=10, batch_size=2048, lr=1e-5, max_grad_norm=0.01, critic_weight=0.1, critic_on_policy=0.0,
         memory_limit_gb=24.0, iterations=1000, checkpoint_every=10, policy_preset="paper",
-        env=NavEnvConfig.preset("paper"), device="auto", scenes=_PAPER_SCENES),
+        env=NavEnvConfig.preset("paper"), device="auto", torch_threads=0, scenes=_PAPER_SCENES),
 }
 
 COLLECT_PRESETS: dict[str, CollectConfig] = {
     "cpu-small": CollectConfig(),
     "paper": dataclasses.replace(CollectConfig(), preset="paper", num_envs=256, num_steps=2000,
-                                 env=NavEnvConfig.preset("paper"), scenes=_PAPER_SCENES),
+                                 env=NavEnvConfig.preset("paper"), torch_threads=0, scenes=_PAPER_SCENES),
 }
 
 OFFLINE_PRESETS: dict[str, OfflineConfig] = {
