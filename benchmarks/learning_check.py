@@ -49,13 +49,23 @@ COMMON_ENV = ["--scenes.num-scenes", "20", "--scenes.style", "mixed", "--scenes.
               "--torch-threads", "1"]
 
 
+def start(cmd: list[str], log: Path) -> subprocess.Popen:
+    """Start a command in the background (output to ``log``), torch single-threaded."""
+    print("$", " ".join(shlex.quote(c) for c in cmd), flush=True)
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}  # torch single-threaded (evaluation too)
+    return subprocess.Popen(cmd, stdout=open(log, "w"), stderr=subprocess.STDOUT, cwd=ROOT, env=env)
+
+
+def wait(proc: subprocess.Popen) -> None:
+    """Wait for ``proc``; a failure stops the script with the command's exit code."""
+    if proc.wait() != 0:
+        raise SystemExit(f"command failed with exit code {proc.returncode}: {' '.join(map(str, proc.args))}")
+
+
 def sh(cmd: list[str], log: Path) -> float:
     """Run a command (output to ``log``); returns its wall time in seconds."""
-    print("$", " ".join(shlex.quote(c) for c in cmd), flush=True)
     t0 = time.perf_counter()
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}  # torch single-threaded (evaluation too)
-    with open(log, "w") as f:
-        subprocess.run(cmd, check=True, stdout=f, stderr=subprocess.STDOUT, cwd=ROOT, env=env)
+    wait(start(cmd, log))
     return time.perf_counter() - t0
 
 
@@ -72,13 +82,11 @@ def collect(work: Path, name: str, steps: int, seed: int, envs: int) -> float:
               work / f"{name}.log")
 
 
-def evaluate(work: Path, label: str, ckpt: Path, episodes: int, max_seconds: float = 0.0) -> Path:
-    out = work / "eval"
-    sh([*NAVOL, "-q", "bench", "eval", "--agent", f"policy:{ckpt}", "--name", label,
-        "--benchmark", str(ROOT / "benchmarks" / "navol-procedural-v1"), "--out", str(out),
-        "--width", "64", "--height", "64", "--episodes-per-scene", str(episodes), "--num-envs", "32",
-        "--max-seconds", str(max_seconds)], work / f"eval-{label}.log")
-    return out / f"{label}.csv"
+def eval_cmd(work: Path, label: str, ckpt: Path, episodes: int, max_seconds: float = 0.0) -> list[str]:
+    return [*NAVOL, "-q", "bench", "eval", "--agent", f"policy:{ckpt}", "--name", label,
+            "--benchmark", str(ROOT / "benchmarks" / "navol-procedural-v1"), "--out", str(work / "eval"),
+            "--width", "64", "--height", "64", "--episodes-per-scene", str(episodes), "--num-envs", "32",
+            "--max-seconds", str(max_seconds)]
 
 
 def curves(runs: dict[str, Path], out_png: Path) -> None:
@@ -101,6 +109,54 @@ def curves(runs: dict[str, Path], out_png: Path) -> None:
     fig.savefig(out_png, dpi=110)
 
 
+def online_cmd(work: Path, prior: Path, minutes: float) -> list[str]:
+    return [*NAVOL, "train", "online", "--init", str(prior), "--time-limit-min", str(minutes),
+            "--iterations", "100000", "--checkpoint-every", "10", "--run-root", str(work),
+            "--run-name", "online", "--seed", "1", "--no-progress", *COMMON_ENV]
+
+
+def offline_cmd(work: Path, prior: Path, minutes: float) -> list[str]:
+    return [*NAVOL, "train", "offline", "--init", str(prior), "--data", f"{work / 'd0'},{work / 'd1'}",
+            "--time-limit-min", f"{minutes:.3f}", "--steps", "10000000", "--checkpoint-every", "1000",
+            "--finetune-encoder", "false", "--run-root", str(work), "--run-name", "offline", "--seed", "1",
+            "--no-progress", "--torch-threads", "1"]
+
+
+def run_arms(work: Path, prior: Path, minutes: float, d_steps: int, envs: int, parallel: bool) -> dict:
+    """Both arms from ``prior`` with ``minutes`` of wall time each (offline's data collection included).
+
+    ``parallel``: the arms run side by side, one single-threaded process each (one core each on
+    a 2-core machine), so they see the same machine conditions; else one after the other.
+    """
+    timing = {}
+    t0 = time.perf_counter()
+    on = start(online_cmd(work, prior, minutes), work / "online.log")
+    if not parallel:
+        wait(on)
+        timing["online"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    t_d1 = collect(work, "d1", d_steps, seed=1, envs=envs)
+    left = max(minutes - t_d1 / 60.0, 0.5)
+    wait(start(offline_cmd(work, prior, left), work / "offline.log"))
+    timing["offline"] = time.perf_counter() - t1
+    if parallel:
+        wait(on)
+        timing["online"] = time.perf_counter() - t0
+    return timing
+
+
+def run_evals(work: Path, ckpts: dict[str, Path], episodes: int, max_seconds: float, parallel: bool) -> dict:
+    """``navol bench eval`` of each checkpoint on the same held-out episodes; returns CSV paths."""
+    procs = {}
+    for name, ck in ckpts.items():
+        procs[name] = start(eval_cmd(work, name, ck, episodes, max_seconds), work / f"eval-{name}.log")
+        if not parallel:
+            wait(procs[name])
+    for p in procs.values():
+        wait(p)
+    return {name: work / "eval" / f"{name}.csv" for name in ckpts}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workdir", default="runs/learning-check")
@@ -109,11 +165,18 @@ def main() -> int:
     ap.add_argument("--episodes-per-scene", type=int, default=40, help="held-out episodes per scene (8 scenes)")
     ap.add_argument("--docs", default="docs", help="where the PNG and the summary go")
     ap.add_argument("--quick", action="store_true", help="a smoke run: minutes, not hours")
+    ap.add_argument("--parallel", action="store_true",
+                    help="run the two arms (and the evaluations) side by side, one core each")
+    ap.add_argument("--d0-steps", type=int, default=400, help="steps x envs of expert data per collection")
+    ap.add_argument("--envs", type=int, default=16, help="envs of each expert data collection")
+    ap.add_argument("--no-eval-prior", dest="eval_prior", action="store_false",
+                    help="evaluate only the two arms, not the shared prior")
+    ap.add_argument("--max-seconds", type=float, default=0.0, help="evaluation episode time limit (0 = manifest)")
     a = ap.parse_args()
     work = Path(a.workdir).resolve()
     work.mkdir(parents=True, exist_ok=True)
     minutes, prior_steps, episodes = a.minutes_per_arm, a.prior_steps, a.episodes_per_scene
-    d0_steps, envs = 400, 16
+    d0_steps, envs = a.d0_steps, a.envs
     if a.quick:
         minutes, prior_steps, episodes, d0_steps, envs = 1.0, 20, 2, 10, 4
 
@@ -123,21 +186,12 @@ def main() -> int:
                          work / "prior.log")
     prior = latest_checkpoint(work / "prior")
 
-    timing["online"] = sh([*NAVOL, "train", "online", "--init", str(prior), "--time-limit-min", str(minutes),
-                           "--iterations", "100000", "--checkpoint-every", "10", "--run-root", str(work),
-                           "--run-name", "online", "--seed", "1", "--no-progress", *COMMON_ENV], work / "online.log")
-    t_d1 = collect(work, "d1", d0_steps, seed=1, envs=envs)
-    left = max(minutes - t_d1 / 60.0, 0.5)
-    timing["offline"] = t_d1 + sh([*NAVOL, "train", "offline", "--init", str(prior), "--data",
-                                   f"{work / 'd0'},{work / 'd1'}", "--time-limit-min", f"{left:.3f}",
-                                   "--steps", "10000000", "--checkpoint-every", "1000", "--finetune-encoder", "false",
-                                   "--run-root", str(work),
-                                   "--run-name", "offline", "--seed", "1", "--no-progress", "--torch-threads", "1"],
-                                  work / "offline.log")
-
-    results = {name: evaluate(work, name, ck, episodes, 8.0 if a.quick else 0.0) for name, ck in
-               (("prior", prior), ("online", latest_checkpoint(work / "online")),
-                ("offline", latest_checkpoint(work / "offline")))}
+    timing.update(run_arms(work, prior, minutes, d0_steps, envs, a.parallel))
+    ckpts = {"prior": prior} if a.eval_prior else {}
+    ckpts.update(online=latest_checkpoint(work / "online"), offline=latest_checkpoint(work / "offline"))
+    t0 = time.perf_counter()
+    results = run_evals(work, ckpts, episodes, 8.0 if a.quick else a.max_seconds, a.parallel)
+    timing["eval"] = time.perf_counter() - t0
     cmp_json = work / "online_vs_offline.json"
     sh([*NAVOL, "bench", "compare", str(results["online"]), str(results["offline"]), "--json", str(cmp_json)],
        work / "compare.log")
@@ -145,7 +199,8 @@ def main() -> int:
     docs.mkdir(parents=True, exist_ok=True)
     png = docs / "learning_check_curves.png"
     curves({"online": work / "online", "offline": work / "offline"}, png)
-    summary = {"minutes_per_arm": minutes, "timing_s": timing, "episodes": 8 * episodes,
+    summary = {"minutes_per_arm": minutes, "parallel": a.parallel, "prior_steps": prior_steps,
+               "argv": sys.argv[1:], "timing_s": timing, "episodes": 8 * episodes,
                "compare": json.loads(cmp_json.read_text()), "curves": str(png),
                "eval_logs": {k: (work / f"eval-{k}.log").read_text().strip().splitlines()[-3:] for k in results}}
     (work / "summary.json").write_text(json.dumps(summary, indent=1))

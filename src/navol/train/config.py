@@ -107,7 +107,7 @@ class OnlineConfig:
     batch_size: int = 128
     lr: float = 1e-4
     max_grad_norm: float = 1.0
-    critic_weight: float = 0.1
+    critic_weight: float = 0.01
     critic_on_policy: float = 0.5
     keep_rollouts: int = 0
     finetune_encoder: bool = False
@@ -139,7 +139,8 @@ class OnlineConfig:
         "batch_size": "global minibatch size (split evenly over ranks)",
         "lr": "Adam learning rate",
         "max_grad_norm": "gradient-norm clip (0 = no clipping)",
-        "critic_weight": "lambda: total loss = actor + lambda * critic",
+        "critic_weight": ("lambda: total loss = actor + lambda * critic (cpu-small 0.01: the sum-reduced safety "
+                          "targets span ~-24..1, so the critic MSE is ~100x the actor's; paper 0.1)"),
         "critic_on_policy": "fraction of entries whose critic target is the policy's own sampled trajectory "
                             "(safety from the map) instead of the expert's (NavOL: 0)",
         "keep_rollouts": "also train on this many past rollouts (0 = latest rollout only, as NavOL)",
@@ -251,7 +252,7 @@ class OfflineConfig:
     lr: float = 3e-4
     weight_decay: float = 1e-4
     max_grad_norm: float = 1.0
-    critic_weight: float = 0.1
+    critic_weight: float = 0.01
     checkpoint_every: int = 500
     keep_checkpoints: int = 2
     log_every: int = 50
@@ -273,7 +274,8 @@ class OfflineConfig:
         "lr": "AdamW learning rate",
         "weight_decay": "AdamW weight decay",
         "max_grad_norm": "gradient-norm clip (0 = no clipping)",
-        "critic_weight": "lambda: total loss = actor + lambda * critic",
+        "critic_weight": ("lambda: total loss = actor + lambda * critic (cpu-small 0.01: the sum-reduced safety "
+                          "targets span ~-24..1, so the critic MSE is ~100x the actor's; paper 0.1)"),
         "checkpoint_every": "write a checkpoint every this many steps (and at the end)",
         "keep_checkpoints": "number of most recent checkpoints kept",
         "log_every": "log metrics every this many steps",
@@ -323,7 +325,7 @@ COLLECT_PRESETS: dict[str, CollectConfig] = {
 OFFLINE_PRESETS: dict[str, OfflineConfig] = {
     "cpu-small": OfflineConfig(),
     "paper": dataclasses.replace(OfflineConfig(), preset="paper", steps=200_000, batch_size=256,
-                                 lr=1e-4, policy_preset="paper", device="auto",
+                                 lr=1e-4, critic_weight=0.1, policy_preset="paper", device="auto",
                                  checkpoint_every=5000),
 }
 

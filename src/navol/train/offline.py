@@ -44,13 +44,37 @@ class DatasetBatcher:
         self.mem = data.memory_index(memory_size)
         self.device = torch.device(device)
         self.has_negatives = "neg_trajs" in self.a
+        self.tokens: torch.Tensor | None = None
+
+    def _frames(self, idx: np.ndarray) -> np.ndarray:
+        m = self.mem[idx]                                     # (B, M), -1 = before the episode
+        rgb = self.a["rgb"][np.maximum(m, 0)]                 # (B, M, H, W, 3)
+        rgb[m < 0] = 0
+        return rgb
+
+    @torch.no_grad()
+    def cache_tokens(self, policy: Any, chunk: int = 256) -> None:
+        """Encode every sample once (frozen encoder): minibatches then carry cached tokens.
+
+        With a frozen encoder the tokens of a sample never change, so re-encoding its
+        RGB memory at every step (M frames per sample) is wasted work — the online loop
+        likewise reuses the tokens computed during its rollout.
+        """
+        n = len(self.a["goal"])
+        parts = []
+        was_training = policy.training
+        policy.eval()  # no dropout in cached tokens
+        for lo in range(0, n, chunk):
+            idx = np.arange(lo, min(n, lo + chunk))
+            parts.append(policy.encode_sequence(torch.as_tensor(self._frames(idx), device=self.device),
+                                                torch.as_tensor(np.ascontiguousarray(self.a["depth"][idx]),
+                                                                dtype=torch.float32, device=self.device)))
+        self.tokens = torch.cat(parts)
+        policy.train(was_training)
 
     def __call__(self, idx: np.ndarray, rng: np.random.Generator) -> Minibatch:
         """Minibatch of samples ``idx`` (B,); ``rng`` picks each sample's critic trajectory."""
         a, dev = self.a, self.device
-        m = self.mem[idx]                                     # (B, M), -1 = before the episode
-        rgb = a["rgb"][np.maximum(m, 0)]                      # (B, M, H, W, 3)
-        rgb[m < 0] = 0
         expert = a["expert"][idx].astype(np.float32)
         safety = a["safety"][idx].astype(np.float32)
         critic = expert.copy()
@@ -61,10 +85,12 @@ class DatasetBatcher:
             critic[neg] = a["neg_trajs"][idx[neg], pick[neg] - 1]
             safety = np.where(neg, a["neg_safety"][idx, np.maximum(pick - 1, 0)], safety).astype(np.float32)
         t = lambda x, dt=torch.float32: torch.as_tensor(np.ascontiguousarray(x), dtype=dt, device=dev)
-        return Minibatch(tokens=torch.empty(len(idx), 0, device=dev), goal=t(a["goal"][idx]), expert=t(expert),
-                         safety=t(safety), valid=t(a["valid"][idx], torch.bool),
-                         by_expert=torch.ones(len(idx), dtype=torch.bool, device=dev),
-                         rgb_frames=t(rgb, torch.uint8), depth=t(a["depth"][idx]), critic_trajs=t(critic))
+        common = dict(goal=t(a["goal"][idx]), expert=t(expert), safety=t(safety), valid=t(a["valid"][idx], torch.bool),
+                      by_expert=torch.ones(len(idx), dtype=torch.bool, device=dev), critic_trajs=t(critic))
+        if self.tokens is not None:
+            return Minibatch(tokens=self.tokens[torch.as_tensor(idx, device=dev)], **common)
+        return Minibatch(tokens=torch.empty(len(idx), 0, device=dev), rgb_frames=t(self._frames(idx), torch.uint8),
+                         depth=t(a["depth"][idx]), **common)
 
 
 class OfflineTrainer:
@@ -76,6 +102,11 @@ class OfflineTrainer:
         self.progress = progress and self.ctx.is_main
         self.policy = policy.to(self.ctx.device)
         self.batcher = DatasetBatcher(data, policy.cfg.memory_size, self.ctx.device)
+        if policy.cfg.freeze_encoder:
+            t0 = time.perf_counter()
+            self.batcher.cache_tokens(self.policy)
+            logger.info("encoder frozen: cached the tokens of %d samples in %.1f s",
+                        len(self.batcher.tokens), time.perf_counter() - t0)
         self.learner = Learner(policy, LearnerConfig(cfg.lr, cfg.weight_decay, cfg.max_grad_norm,
                                                      cfg.critic_weight, optimizer="adamw"), self.ctx)
         self.rng = np.random.default_rng([cfg.seed, self.ctx.rank, 11])
