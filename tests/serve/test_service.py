@@ -24,9 +24,9 @@ def test_staged_plan_matches_policy_plan(service, stop_threshold):
     pol.reset()
     obs = {"rgb": rgb, "depth": depth, "goal": goal}
     pol.plan(obs, num_samples=5, generator=torch.Generator().manual_seed(7), sampler="ddim", steps=4,
-             stop_threshold=stop_threshold)
+             stop_threshold=stop_threshold, stop_rule="turn")
     ref = pol.plan(obs, num_samples=5, generator=torch.Generator().manual_seed(8), sampler="ddim", steps=4,
-                   stop_threshold=stop_threshold)
+                   stop_threshold=stop_threshold, stop_rule="turn")
     pol.reset()
     np.testing.assert_allclose(out.candidates, ref.candidates.numpy(), atol=1e-5)
     np.testing.assert_allclose(out.values, ref.values.numpy(), atol=1e-4)

@@ -53,7 +53,10 @@ class InferenceConfig:
     rank: bool = True  # rank samples by the critic (False: take the first sample, no critic)
     stay_radius: float = 0.5  # candidates ending within this of the robot stay in place [m] (NavDP: 0.5)
     stop_threshold: float = -3.0  # best critic value below this -> stop rule (NavDP: -3)
-    stop_rule: str = "turn"  # "turn" in place, "stay", or "none"
+    # cpu-small: "none" — NavDP's -3 threshold assumes its critic's
+    # calibration; a briefly trained cpu-small critic predicted ~-12.8 everywhere, so "turn" fired at
+    # every step and the robot never moved (paper preset: "turn", as NavDP).
+    stop_rule: str = "none"  # "turn" in place, "stay", or "none" (default; paper preset: "turn")
     turn_yaw_step: float = 0.1  # yaw per waypoint of the turn-in-place trajectory [rad]
 
     def __post_init__(self) -> None:

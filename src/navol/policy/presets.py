@@ -46,7 +46,7 @@ _PAPER = replace(
     denoiser=DenoiserConfig(num_layers=16, num_heads=8, dim_ff=1536, goal_slots=3, waypoints_per_token=1,
                             dropout=0.1),
     point_goal=PointGoalConfig(clip=10.0, forward_only=True, third_input=0.0),
-    inference=InferenceConfig(num_samples=16, sampler="ddpm", steps=10),
+    inference=InferenceConfig(num_samples=16, sampler="ddpm", steps=10, stop_rule="turn"),
 )
 
 _PAPER_16 = replace(_PAPER, name="paper-16", compressor=replace(_PAPER.compressor, num_queries=16))

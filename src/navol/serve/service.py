@@ -50,6 +50,7 @@ class ServiceConfig:
     sampler: str = "ddpm"  # default sampler: "ddpm" (as trained) or "ddim"
     steps: int = 0  # default denoising steps (0 = the checkpoint's inference.steps)
     stop_threshold: float = -3.0  # best critic value below this -> turn in place (NavDP: -3; reset may set it)
+    stop_rule: str = "turn"  # what the server does below the threshold: "turn" (NavDP's server), "stay", "none"
     max_sessions: int = 32  # native sessions kept (least recently used dropped beyond this)
     max_batch: int = 64  # largest batch of envs in one request
     seed: int = 0  # seed of the server's sampling generator (requests may pass their own)
@@ -60,6 +61,7 @@ class ServiceConfig:
         "sampler": "default sampler: ddpm or ddim",
         "steps": "default denoising steps (0 = the checkpoint's)",
         "stop_threshold": "best critic value below this -> turn in place (NavDP: -3)",
+        "stop_rule": "below the threshold: turn (NavDP's server), stay, or none (the checkpoint's own rule is not used)",
         "max_sessions": "native sessions kept in memory (LRU)",
         "max_batch": "largest batch of envs per request",
         "seed": "seed of the server's sampling generator",
@@ -69,6 +71,7 @@ class ServiceConfig:
     def __post_init__(self) -> None:
         check_range(self, "num_samples", 1, 256)
         check_choice(self, "sampler", ("ddpm", "ddim"))
+        check_choice(self, "stop_rule", ("turn", "stay", "none"))
         check_range(self, "steps", 0, 1000)
         check_range(self, "max_sessions", 1, 10000)
         check_range(self, "max_batch", 1, 4096)
@@ -289,7 +292,7 @@ class PolicyService:
     def _rank(self, tokens: torch.Tensor, cand: torch.Tensor, stop_threshold: float):
         """NavPolicy.plan's selection: critic values, stay rule, argmax, stop rule (turn in place)."""
         pol = self.policy
-        inf = replace(pol.cfg.inference, stop_threshold=stop_threshold)
+        inf = replace(pol.cfg.inference, stop_threshold=stop_threshold, stop_rule=self.cfg.stop_rule)
         n = cand.shape[0]
         values = pol.critic(tokens, cand)
         best = values.argmax(dim=1)
