@@ -23,7 +23,7 @@ import numpy as np
 
 from navol.config import check_choice, check_range
 from navol.errors import PlanningError
-from navol.nav.walkable import WalkableMap
+from navol.nav.walkable import WalkableMap, grid_cell
 
 __all__ = ["GoalFieldConfig", "GoalField", "geodesic_distance", "descent_directions", "COSTS", "STOP"]
 
@@ -178,12 +178,7 @@ def bilinear_finite(grid: np.ndarray, cr: np.ndarray) -> np.ndarray:
     finite corners; ``inf`` off the map or where all four corners are infinite. (N,) float64."""
     h, w = grid.shape
     c, r = cr[:, 0], cr[:, 1]
-    inside = (c >= 0) & (c <= w - 1) & (r >= 0) & (r <= h - 1)
-    c = np.clip(c, 0, w - 1.000001)
-    r = np.clip(r, 0, h - 1.000001)
-    j0 = np.floor(c).astype(np.int64)
-    i0 = np.floor(r).astype(np.int64)
-    fc, fr = c - j0, r - i0
+    inside, i0, j0, fc, fr = grid_cell(c, r, h, w)
     vals = np.stack([grid[i0, j0], grid[i0, j0 + 1], grid[i0 + 1, j0], grid[i0 + 1, j0 + 1]], 1).astype(np.float64)
     wts = np.stack([(1 - fc) * (1 - fr), fc * (1 - fr), (1 - fc) * fr, fc * fr], 1)
     fin = np.isfinite(vals)

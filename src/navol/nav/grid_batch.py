@@ -16,6 +16,8 @@ from typing import Sequence
 
 import numpy as np
 
+from navol.nav.walkable import grid_cell
+
 __all__ = ["GridBank", "GridBatch", "NEIGHBOURS"]
 
 #: 8-neighbour offsets (di, dj) and their step lengths [cells].
@@ -172,12 +174,7 @@ class GridBatch:
         nd = xy.ndim - 1
         h, w = self._ex(self.height, nd), self._ex(self.width, nd)
         c, r = cr[..., 0], cr[..., 1]
-        inside = (c >= 0) & (c <= w - 1) & (r >= 0) & (r <= h - 1)
-        c = np.clip(c, 0, w - 1.000001)
-        r = np.clip(r, 0, h - 1.000001)
-        j0 = np.floor(c).astype(np.int64)
-        i0 = np.floor(r).astype(np.int64)
-        fc, fr = c - j0, r - i0
+        inside, i0, j0, fc, fr = grid_cell(c, r, h, w)
         base = self._ex(self.clear_off, nd) + i0 * w + j0
         f = self.clear_flat
         v = ((f[base] * (1 - fc) + f[base + 1] * fc) * (1 - fr) + (f[base + w] * (1 - fc) + f[base + w + 1] * fc) * fr)
@@ -188,12 +185,7 @@ class GridBatch:
         cr = self.to_grid(xy)
         h, w = self.height, self.width
         c, r = cr[:, 0], cr[:, 1]
-        inside = (c >= 0) & (c <= w - 1) & (r >= 0) & (r <= h - 1)
-        c = np.clip(c, 0, w - 1.000001)
-        r = np.clip(r, 0, h - 1.000001)
-        j0 = np.floor(c).astype(np.int64)
-        i0 = np.floor(r).astype(np.int64)
-        fc, fr = c - j0, r - i0
+        inside, i0, j0, fc, fr = grid_cell(c, r, h, w)
         base = self.field_off + i0 * w + j0
         idx = np.stack([base, base + 1, base + w, base + w + 1], 1)
         vals = self.field_flat[idx].astype(np.float64)

@@ -272,6 +272,21 @@ def scene_label(scene) -> str:
     return scene.content_hash()[:12]
 
 
+def grid_cell(c: np.ndarray, r: np.ndarray, h, w):
+    """Locate grid coords (col ``c``, row ``r``) for bilinear lookups on an (h, w) grid.
+
+    Returns ``inside`` (within the cell-centre hull), the lower-left cell ``i0, j0``
+    (int64, clipped so ``+1`` stays on the grid) and the fractions ``fc, fr``.
+    ``h``/``w`` may be arrays broadcastable to ``c`` (batched grids of different sizes).
+    """
+    inside = (c >= 0) & (c <= w - 1) & (r >= 0) & (r <= h - 1)
+    c = np.clip(c, 0, w - 1.000001)
+    r = np.clip(r, 0, h - 1.000001)
+    j0 = np.floor(c).astype(np.int64)
+    i0 = np.floor(r).astype(np.int64)
+    return inside, i0, j0, c - j0, r - i0
+
+
 def bilinear(grid: np.ndarray, cr: np.ndarray, outside: float = 0.0) -> np.ndarray:
     """Bilinear interpolation of ``grid`` (H, W) at grid coords ``cr`` (..., 2) (col, row).
 
@@ -279,12 +294,7 @@ def bilinear(grid: np.ndarray, cr: np.ndarray, outside: float = 0.0) -> np.ndarr
     """
     h, w = grid.shape
     c, r = cr[..., 0], cr[..., 1]
-    inside = (c >= 0) & (c <= w - 1) & (r >= 0) & (r <= h - 1)
-    c = np.clip(c, 0, w - 1.000001)
-    r = np.clip(r, 0, h - 1.000001)
-    j0 = np.floor(c).astype(np.int64)
-    i0 = np.floor(r).astype(np.int64)
-    fc, fr = c - j0, r - i0
+    inside, i0, j0, fc, fr = grid_cell(c, r, h, w)
     g = grid
     v = ((g[i0, j0] * (1 - fc) + g[i0, j0 + 1] * fc) * (1 - fr)
          + (g[i0 + 1, j0] * (1 - fc) + g[i0 + 1, j0 + 1] * fc) * fr)
