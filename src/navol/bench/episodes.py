@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from navol.bench.atomic import write_atomic
+from navol.atomic import write_atomic
 from navol.errors import InputError
 
 __all__ = [

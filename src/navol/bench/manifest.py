@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from navol.bench.atomic import write_atomic
+from navol.atomic import write_atomic
 from navol.errors import InputError
 
 __all__ = ["MANIFEST_FORMAT_VERSION", "MANIFEST_FILE", "SceneEntry", "EpisodeInfo", "BenchmarkManifest",

@@ -24,7 +24,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from navol.bench import metrics
-from navol.bench.atomic import write_atomic
+from navol.atomic import write_atomic
 from navol.errors import InputError
 
 __all__ = ["RECORDS_FORMAT_VERSION", "TERMINATIONS", "EpisodeRecord", "ResultSet", "score_episode",

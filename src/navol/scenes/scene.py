@@ -16,7 +16,6 @@ import hashlib
 import io
 import json
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from navol.atomic import write_atomic
 from navol.errors import SceneError
 
 __all__ = ["Material", "Level", "Scene", "SCENE_FORMAT_VERSION", "PATTERNS"]
@@ -227,20 +227,12 @@ class Scene:
         path = Path(path)
         if path.suffix != ".npz":
             raise SceneError(str(path), "scene files must end in .npz")
-        path.parent.mkdir(parents=True, exist_ok=True)
         header = json.dumps(self._header(), sort_keys=True).encode()
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez_compressed(
-                    fh, vertices=self.vertices, faces=self.faces, face_material=self.face_material,
-                    face_colors=self.face_colors, face_level=self.face_level,
-                    header=np.frombuffer(header, dtype=np.uint8))
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        buf = io.BytesIO()
+        np.savez_compressed(buf, vertices=self.vertices, faces=self.faces, face_material=self.face_material,
+                            face_colors=self.face_colors, face_level=self.face_level,
+                            header=np.frombuffer(header, dtype=np.uint8))
+        write_atomic(path, buf.getvalue())
         return path
 
     @classmethod

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from navol.atomic import write_atomic
 from navol.errors import InputError
 
 logger = logging.getLogger(__name__)
@@ -105,10 +106,7 @@ class ShardWriter:
                 "fields": {k: v.to_json() for k, v in self.fields.items()},
                 "counts": {**manifest.get("counts", {}), "samples": self.count, "shards": len(self.shards)},
                 "shards": self.shards}
-        tmp = self.out / ".manifest.json.tmp"
-        tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
-        os.replace(tmp, self.out / "manifest.json")
-        return self.out / "manifest.json"
+        return write_atomic(self.out / "manifest.json", json.dumps(data, indent=1, sort_keys=True))
 
 
 class ExpertDataset:

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from navol.config import dumps
+from navol.atomic import write_atomic
 from navol.errors import ConfigError
 
 logger = logging.getLogger(__name__)
@@ -46,9 +47,8 @@ def create_run_dir(root: str | os.PathLike, kind: str, cfg: Any, name: str | Non
 
 def write_config(path: Path, kind: str, cfg: Any) -> None:
     """Write ``{"kind": kind, "config": cfg}`` to ``path/config.json`` atomically."""
-    tmp = path / ".config.json.tmp"
-    tmp.write_text(json.dumps({"kind": kind, "config": json.loads(dumps(cfg))}, indent=2, sort_keys=True))
-    os.replace(tmp, path / "config.json")
+    write_atomic(path / "config.json",
+                 json.dumps({"kind": kind, "config": json.loads(dumps(cfg))}, indent=2, sort_keys=True))
 
 
 def read_config(path: str | os.PathLike, cls: type, kind: str) -> Any:

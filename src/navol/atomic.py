@@ -1,4 +1,4 @@
-"""Atomic file writes for benchmark files (temp file in the same directory + rename).
+"""Atomic file writes (temp file in the same directory + rename), for every part that saves files.
 
 Readers never see a half-written manifest, episode file or results file. The
 file gets the permissions a plain ``open(path, "w")`` would give (0666 minus
