@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 
@@ -33,3 +35,20 @@ def room() -> Scene:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(0)
+
+
+@contextlib.contextmanager
+def single_torch_thread():
+    """torch on one intra-op thread inside the block, the previous count restored after.
+
+    On a shared 2-core CPU two spinning OpenMP threads made tiny ops 10-20x slower
+    (policy overfit test 24 s vs 210 s; a cpu-small plan 0.18 s vs 3.5 s).
+    """
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)

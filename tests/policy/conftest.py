@@ -13,6 +13,7 @@ from navol.policy.denoiser import DenoiserConfig
 from navol.policy.encoder import EncoderConfig
 from navol.policy.policy import NavPolicy, NavPolicyConfig
 from navol.policy.preprocess import PreprocessConfig
+from tests.conftest import single_torch_thread
 
 
 def tiny_config(**kw) -> NavPolicyConfig:
@@ -39,10 +40,8 @@ def make_obs(n: int = 3, h: int = 24, w: int = 32, seed: int = 0) -> dict:
 def _one_torch_thread():
     """Run policy tests on one torch thread, restored afterwards: on a CPU shared with other
     jobs, OpenMP barriers of tiny ops stall badly (measured: 24 s vs 210 s for the overfit test)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+    with single_torch_thread():
+        yield
 
 
 @pytest.fixture

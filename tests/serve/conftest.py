@@ -12,6 +12,7 @@ from navol.policy import NavPolicy, load_checkpoint, policy_config, save_checkpo
 from navol.serve.server import ServerConfig, ServerThread, create_app
 from navol.serve.service import PolicyService, ServiceConfig
 from navol.sim.camera import Intrinsics
+from tests.conftest import single_torch_thread
 
 B, H, W = 2, 24, 32
 INTR = Intrinsics.from_hfov(W, H)
@@ -28,10 +29,8 @@ def small_checkpoint(directory) -> str:
 def one_torch_thread():
     """One intra-op thread while this module runs (restored after): on a shared, oversubscribed CPU
     two spinning OpenMP threads made a cpu-small plan ~20x slower (median 0.18 s vs 3.5 s, A/B)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+    with single_torch_thread():
+        yield
 
 
 @pytest.fixture(scope="session")

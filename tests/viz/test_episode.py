@@ -17,17 +17,15 @@ from navol.policy import NavPolicy, policy_config, save_checkpoint
 from navol.sim.camera import CameraConfig
 from navol.sim.env import FixedEpisode, NavEnv, NavEnvConfig
 from navol.viz.episode import record_episode, write_episode
-from tests.conftest import make_room
+from tests.conftest import make_room, single_torch_thread
 
 
 @pytest.fixture(scope="module", autouse=True)
 def one_torch_thread():
     """One intra-op thread while this module runs (restored after): on a shared, oversubscribed CPU
     two spinning OpenMP threads made a cpu-small plan ~20x slower (median 0.18 s vs 3.5 s, A/B)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+    with single_torch_thread():
+        yield
 
 
 def _room():
