@@ -35,7 +35,7 @@ def test_save_load_bit_exact_with_training_state(tmp_path):
     save_checkpoint(tmp_path / "ck", pol, ts)  # overwrite in place
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ck"]  # no temp dirs left
     meta = json.loads((tmp_path / "ck" / "config.json").read_text())
-    assert meta["schema_version"] == 1
+    assert meta["schema_version"] == 2
     q, ts2 = load_checkpoint(tmp_path / "ck")
     sd1, sd2 = pol.state_dict(), q.state_dict()
     assert sd1.keys() == sd2.keys() and all(torch.equal(sd1[k], sd2[k]) for k in sd1)
@@ -98,3 +98,18 @@ def test_committed_fixture_still_loads():
     val = pol.critic(tok, out)
     np.testing.assert_allclose(out.numpy(), np.array(expected["sample"], np.float32), atol=1e-4)
     np.testing.assert_allclose(val.numpy(), np.array(expected["critic"], np.float32), atol=1e-4)
+
+
+def test_version_1_checkpoint_loads_with_navdps_target_encoding(tmp_path):
+    """Checkpoints written before config.target were trained with NavDP's encoding and uniform loss."""
+    from navol.policy.trajectory import NAVDP_TARGET
+    pol, _ = _trained()
+    save_checkpoint(tmp_path / "ck", pol)
+    meta = json.loads((tmp_path / "ck" / "config.json").read_text())
+    meta["schema_version"] = 1
+    del meta["config"]["target"]
+    for k in ("near_waypoints", "near_weight"):
+        del meta["config"]["loss"][k]
+    (tmp_path / "ck" / "config.json").write_text(json.dumps(meta))
+    q, _ = load_checkpoint(tmp_path / "ck")
+    assert q.cfg.target == NAVDP_TARGET and q.cfg.loss.near_weight == 1.0

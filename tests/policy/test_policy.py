@@ -1,3 +1,4 @@
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -38,7 +39,8 @@ def test_steps_respect_clip(tiny_policy):
     tok = tiny_policy.encode(make_obs(2))
     out = tiny_policy.sample(tok, torch.zeros(2, 2), 4, generator=torch.Generator().manual_seed(0))
     steps = torch.diff(torch.cat([torch.zeros(2, 4, 1, 3), out], 2), dim=2)
-    assert torch.all(steps.abs() <= 0.25 + 1e-6)
+    assert torch.all(steps[..., :2].abs() <= 0.25 + 1e-6)  # NavOL target: xy steps <= 0.25 m
+    assert torch.all(steps[..., 2].abs() <= math.pi + 1e-5)  # yaw steps <= pi (never clipped)
 
 
 def test_critic_ignores_goal_but_not_trajectory(tiny_policy):
@@ -50,7 +52,8 @@ def test_critic_ignores_goal_but_not_trajectory(tiny_policy):
     for goal in ([[5.0, 0.0], [0.0, -5.0]], [[-3.0, 2.0], [1.0, 1.0]]):
         cache = tiny_policy.denoiser.condition(tok, tiny_policy.goal_token(torch.tensor(goal), 2))
         from navol.policy.trajectory import trajectory_to_target
-        v2 = tiny_policy.denoiser.predict_value(trajectory_to_target(trajs.reshape(6, 24, 3)), cache)
+        v2 = tiny_policy.denoiser.predict_value(trajectory_to_target(trajs.reshape(6, 24, 3),
+                                                                     tiny_policy.cfg.target), cache)
         assert torch.allclose(v1.reshape(-1), v2, atol=1e-6)
     assert not torch.allclose(v1, tiny_policy.critic(tok, trajs.flip(1) * 0.5))
 
@@ -84,7 +87,7 @@ def test_loss_falls_on_tiny_overfit_batch():
 
     def ddim_error():  # DDIM with fewer steps than the DDPM training schedule
         out = pol.sample(tok, goal, 4, sampler="ddim", steps=4, generator=torch.Generator().manual_seed(1))
-        return float((out - expert[:, None]).norm(dim=-1)[:3].mean())
+        return float((out - expert[:, None])[..., :2].norm(dim=-1)[:3].mean())  # xy: what the robot executes
     before = ddim_error()
     losses = []
     for _ in range(150):

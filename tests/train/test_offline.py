@@ -24,7 +24,7 @@ def _dataset(path, steps=6, n=4, size=32, k=24):
                "goal": rng.normal(size=(n, 2)), "expert": expert, "valid": np.array([1, 1, 1, t > 0], bool),
                "safety": np.zeros(n), "neg_trajs": perturb_trajectories(expert, 2, 1.0, rng),
                "neg_safety": -np.ones((n, 2)), "pose": np.zeros((n, 3)), "env": np.arange(n),
-               "episode": np.arange(n) + 10 * (t >= 3), "step": np.full(n, t % 3)})
+               "episode": np.arange(n) + 10 * (t >= 3), "step": np.full(n, t % 3), "exec_offset": np.zeros(n)})
     w.close({"camera": {"width": size, "height": size}})
     return ExpertDataset(path)
 

@@ -30,6 +30,7 @@ import torch
 
 from navol.config import from_dict, to_dict
 from navol.errors import CheckpointError, ConfigError
+from navol.policy.trajectory import NAVDP_TARGET
 
 __all__ = ["SCHEMA_VERSION", "TrainingState", "save_checkpoint", "load_checkpoint", "check_state_dict",
            "read_state_dict", "build_for_loading", "flatten_optimizer_state", "unflatten_optimizer_state"]
@@ -37,7 +38,7 @@ __all__ = ["SCHEMA_VERSION", "TrainingState", "save_checkpoint", "load_checkpoin
 logger = logging.getLogger(__name__)
 
 #: Version of the on-disk layout; loading refuses newer versions.
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: config.target (version-1 checkpoints used NavDP's target encoding)
 FORMAT = "navol.policy"
 
 
@@ -238,7 +239,11 @@ def load_checkpoint(directory: str | os.PathLike, map_location: str | torch.devi
         raise CheckpointError(f"{cfg_path}: unsupported checkpoint (format {meta.get('format')!r}, "
                               f"schema_version {version!r}; this NavOL reads {FORMAT!r} <= {SCHEMA_VERSION})")
     try:
-        cfg = from_dict(NavPolicyConfig, meta["config"])
+        raw = dict(meta["config"])
+        if version < 2 and "target" not in raw:  # written before config.target: NavDP's encoding, uniform loss
+            raw["target"] = to_dict(NAVDP_TARGET)
+            raw["loss"] = {**raw.get("loss", {}), "near_waypoints": 0, "near_weight": 1.0}
+        cfg = from_dict(NavPolicyConfig, raw)
     except (ConfigError, KeyError, TypeError) as e:
         raise CheckpointError(f"{cfg_path}: bad config: {e}") from None
     policy = build_for_loading(NavPolicy, _drop_weight_files(cfg))

@@ -35,7 +35,7 @@ from navol.policy.goal import GOAL_TYPES, ImageGoalEncoder, NoGoalEncoder, Point
 from navol.policy.memory import FrameMemory
 from navol.policy.preprocess import ObsPreprocessor, PreprocessConfig, as_tensor
 from navol.policy.schedule import SAMPLERS, NoiseSchedule, NoiseScheduleConfig
-from navol.policy.trajectory import target_to_trajectory, trajectory_to_target
+from navol.policy.trajectory import NAVOL_TARGET, TargetConfig, target_to_trajectory, trajectory_to_target
 
 __all__ = ["NavPolicy", "NavPolicyConfig", "InferenceConfig", "LossConfig", "PlanResult"]
 
@@ -74,9 +74,19 @@ class LossConfig:
     """Weights of the training loss."""
 
     critic_weight: float = 0.1  # λ: loss = actor + λ · critic (NavOL: 0.1)
+    near_waypoints: int = 6  # the first this many waypoints (the part the tracker executes) get near_weight
+    near_weight: float = 4.0  # ε-MSE weight of the near waypoints relative to the rest (NavDP: 1, uniform)
 
     def __post_init__(self) -> None:
         check_range(self, "critic_weight", 0.0)
+        check_range(self, "near_waypoints", 0)
+        check_range(self, "near_weight", 0.0, lo_open=True)
+
+    def waypoint_weights(self, horizon: int) -> torch.Tensor:
+        """(K,) float32 ε-MSE weights per waypoint, mean 1."""
+        w = torch.ones(horizon)
+        w[: min(self.near_waypoints, horizon)] = self.near_weight
+        return w * (horizon / w.sum())
 
 
 @comment_docs
@@ -97,6 +107,7 @@ class NavPolicyConfig:
     compressor: CompressorConfig = field(default_factory=CompressorConfig)  # learned-query token compressor
     denoiser: DenoiserConfig = field(default_factory=DenoiserConfig)  # denoiser/critic transformer
     point_goal: PointGoalConfig = field(default_factory=PointGoalConfig)  # point-goal clipping and input
+    target: TargetConfig = NAVOL_TARGET  # trajectory <-> network target encoding (paper preset: NavDP's)
     schedule: NoiseScheduleConfig = field(default_factory=NoiseScheduleConfig)  # DDPM training schedule
     inference: InferenceConfig = field(default_factory=InferenceConfig)  # sampling/ranking defaults
     loss: LossConfig = field(default_factory=LossConfig)  # loss weights
@@ -311,16 +322,17 @@ class NavPolicy(nn.Module):
         mask = as_tensor(valid, "valid").to(self.device).reshape(-1).float()
         if safety.shape[0] != n or mask.shape[0] != n:
             raise InputError(f"safety/valid: expected ({n},), got {tuple(safety.shape)} / {tuple(mask.shape)}")
-        target = trajectory_to_target(expert)
+        target = trajectory_to_target(expert, self.cfg.target)
         t = torch.randint(0, self.schedule.num_train_timesteps, (n,), generator=generator).to(self.device)
         noise = torch.randn(target.shape, generator=generator).to(self.device)
         noisy = self.schedule.add_noise(target, noise, t)
         cache = self.denoiser.condition(tokens, self.goal_token(goal, n, goal_type), t)
         eps = self.denoiser.predict_noise(noisy, cache)
         denom = mask.sum().clamp(min=1.0)
-        actor = (((eps - noise) ** 2).mean(dim=(1, 2)) * mask).sum() / denom
+        w = self.cfg.loss.waypoint_weights(self.cfg.horizon).to(self.device)
+        actor = ((((eps - noise) ** 2).mean(dim=2) * w).mean(dim=1) * mask).sum() / denom
         trajs = expert if critic_trajs is None else as_tensor(critic_trajs, "critic_trajs").to(self.device).float()
-        value = self.denoiser.predict_value(trajectory_to_target(trajs), cache)
+        value = self.denoiser.predict_value(trajectory_to_target(trajs, self.cfg.target), cache)
         critic = (((value - safety) ** 2) * mask).sum() / denom
         return {"loss": actor + self.cfg.loss.critic_weight * critic, "actor": actor, "critic": critic}
 
@@ -349,7 +361,7 @@ class NavPolicy(nn.Module):
         n = tokens.shape[0]
         cache = self.denoiser.condition(tokens, self.goal_token(goal, n, goal_type))
         x = self._sample_targets(cache, int(num_samples), sampler or inf.sampler, steps or inf.steps, generator)
-        return target_to_trajectory(x).reshape(n, int(num_samples), self.cfg.horizon, 3)
+        return target_to_trajectory(x, self.cfg.target).reshape(n, int(num_samples), self.cfg.horizon, 3)
 
     @torch.no_grad()
     def critic(self, tokens: torch.Tensor, trajs: torch.Tensor) -> torch.Tensor:
@@ -363,7 +375,7 @@ class NavPolicy(nn.Module):
             raise InputError(f"trajs: expected ({n}, S, {self.cfg.horizon}, 3), got {tuple(trajs.shape)}")
         cache = self.denoiser.condition(tokens, tokens.new_zeros(n, self.cfg.d_model))
         s = trajs.shape[1]
-        v = self.denoiser.predict_value(trajectory_to_target(trajs.reshape(n * s, -1, 3)), cache)
+        v = self.denoiser.predict_value(trajectory_to_target(trajs.reshape(n * s, -1, 3), self.cfg.target), cache)
         return v.reshape(n, s)
 
     # -- acting -------------------------------------------------------------------------------
@@ -393,7 +405,7 @@ class NavPolicy(nn.Module):
         goal = self.goal_features(obs, goal_type)
         cache = self.denoiser.condition(tokens, self.goal_token(goal, n, goal_type))
         x = self._sample_targets(cache, s, inf.sampler, inf.steps, generator)
-        cand = target_to_trajectory(x).reshape(n, s, self.cfg.horizon, 3)
+        cand = target_to_trajectory(x, self.cfg.target).reshape(n, s, self.cfg.horizon, 3)
         if inf.rank:
             values = self.denoiser.predict_value(x.clamp(-1.0, 1.0), cache).reshape(n, s)
             best = values.argmax(dim=1)

@@ -22,8 +22,9 @@ from navol.policy.compressor import CompressorConfig
 from navol.policy.denoiser import DenoiserConfig
 from navol.policy.encoder import EncoderConfig
 from navol.policy.goal import PointGoalConfig
-from navol.policy.policy import InferenceConfig, NavPolicyConfig
+from navol.policy.policy import InferenceConfig, LossConfig, NavPolicyConfig
 from navol.policy.preprocess import PreprocessConfig
+from navol.policy.trajectory import NAVDP_TARGET
 
 __all__ = ["PRESETS", "policy_config"]
 
@@ -47,6 +48,8 @@ _PAPER = replace(
                             dropout=0.1),
     point_goal=PointGoalConfig(clip=10.0, forward_only=True, third_input=0.0),
     inference=InferenceConfig(num_samples=16, sampler="ddpm", steps=10, stop_rule="turn"),
+    target=NAVDP_TARGET,
+    loss=LossConfig(near_waypoints=0, near_weight=1.0),
 )
 
 _PAPER_16 = replace(_PAPER, name="paper-16", compressor=replace(_PAPER.compressor, num_queries=16))

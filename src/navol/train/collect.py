@@ -23,6 +23,7 @@ import numpy as np
 from navol.config import to_dict
 from navol.train.config import CollectConfig
 from navol.train.dataset import FieldSpec, ShardWriter
+from navol.train.execution_noise import ExecutionNoise
 from navol.train.negatives import perturb_trajectories
 from navol.train.rollout import labels_from_info
 from navol.train.schedule import SceneSchedule, SceneSpec
@@ -40,13 +41,15 @@ def collect_fields(height: int, width: int, horizon: int, num_negatives: int) ->
     float32 point goal, base frame [m]; expert (K, 3) float32 cumulative (x, y, yaw),
     base frame; valid () bool; safety () float32; neg_trajs (S, K, 3) float32 and
     neg_safety (S,) float32 critic negatives; pose (3,) float32 world (x, y, yaw);
-    env () int32; episode () int64 (global episode id); step () int32 (step in episode).
+    env () int32; episode () int64 (global episode id); step () int32 (step in episode);
+    exec_offset () float32 heading offset of the executed trajectory [rad] (DART noise, 0 = clean).
     """
     f = {"rgb": FieldSpec((height, width, 3), "uint8"), "depth": FieldSpec((height, width), "float32"),
          "goal": FieldSpec((2,), "float32"), "expert": FieldSpec((horizon, 3), "float32"),
          "valid": FieldSpec((), "bool"), "safety": FieldSpec((), "float32"),
          "pose": FieldSpec((3,), "float32"), "env": FieldSpec((), "int32"),
-         "episode": FieldSpec((), "int64"), "step": FieldSpec((), "int32")}
+         "episode": FieldSpec((), "int64"), "step": FieldSpec((), "int32"),
+         "exec_offset": FieldSpec((), "float32")}
     if num_negatives:
         f["neg_trajs"] = FieldSpec((num_negatives, horizon, 3), "float32")
         f["neg_safety"] = FieldSpec((num_negatives,), "float32")
@@ -99,6 +102,8 @@ def collect_dataset(cfg: CollectConfig, make_env: Callable[[list, int], Any], ou
     writer = ShardWriter(out, collect_fields(h, w, k, cfg.num_negatives), cfg.shard_size)
     rng = np.random.default_rng([cfg.seed, 0xDA7A])
     epi = _EpisodeIds(cfg.num_envs)
+    noise = ExecutionNoise(cfg.noise, cfg.num_envs, np.random.default_rng([cfg.seed, 0xDA27]))
+    noise.reset(np.ones(cfg.num_envs, bool))
     stats = {"episodes": 0, "successes": 0.0, "invalid": 0}
     steps = range(cfg.num_steps)
     if progress:
@@ -120,14 +125,16 @@ def collect_dataset(cfg: CollectConfig, make_env: Callable[[list, int], Any], ou
         if cfg.num_negatives:
             neg = perturb_trajectories(wp, cfg.num_negatives, cfg.perturb_scale, rng)
             sample["neg_trajs"], sample["neg_safety"] = neg, env_negative_safety(env, neg)
+        executed = np.where(valid[:, None, None], noise.apply(wp), 0.0).astype(np.float32)  # no label: stay
+        sample["exec_offset"] = noise.theta.astype(np.float32)
         writer.add(sample)
-        executed = np.where(valid[:, None, None], wp, 0.0).astype(np.float32)  # no label: stay
         obs, _r, term, trunc, info = env.step(executed)
         done = np.asarray(term, bool) | np.asarray(trunc, bool)
         stats["episodes"] += int(done.sum())
         stats["successes"] += float(np.asarray(info["episode"]["success"], np.float64)[done].sum())
         stats["invalid"] += int((~valid).sum())
         epi.advance(done)
+        noise.reset(done)
         lab = labels_from_info(info)
     dt = time.perf_counter() - t0
     manifest = {"config": to_dict(cfg), "scenes": [{**sp.to_json(), "hash": h} for sp, h in used.values()],

@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 
 from navol.config import check, check_choice, check_range
 from navol.sim.env import NavEnvConfig
+from navol.train.diagnostics import DiagnosticsConfig
+from navol.train.execution_noise import ExecutionNoiseConfig
 
 __all__ = [
     "SceneSetConfig",
@@ -121,9 +123,12 @@ class OnlineConfig:
     run_root: str = "runs"
     scenes: SceneSetConfig = field(default_factory=SceneSetConfig)
     env: NavEnvConfig = field(default_factory=NavEnvConfig)
+    diag: DiagnosticsConfig = DiagnosticsConfig()
 
     __field_docs__ = {
         "preset": "preset the other flags modify: 'cpu-small' or 'paper' (recorded in the run name)",
+        "diag": "held-out diagnostics diag/* (open-loop error, goal sensitivity, critic Spearman) and "
+                "closed-loop validation val/* (SR, SPL, collisions, stuck, critic Spearman on own samples)",
         "init": "'scratch' or a policy checkpoint directory to start from (e.g. an offline run's)",
         "seed": "master seed: scenes schedule, episodes, rho draws, minibatch order, diffusion noise",
         "iterations": "number of rollout + update iterations",
@@ -203,12 +208,14 @@ class CollectConfig:
     num_negatives: int = 4
     perturb_scale: float = 0.6
     torch_threads: int = 1
+    noise: ExecutionNoiseConfig = ExecutionNoiseConfig()
     scenes: SceneSetConfig = field(default_factory=SceneSetConfig)
     env: NavEnvConfig = field(default_factory=NavEnvConfig)
 
     __field_docs__ = {
         "preset": "preset the other flags modify: 'cpu-small' or 'paper'",
         "seed": "seed of the episodes and randomisation",
+        "noise": "DART-style heading noise on the executed expert trajectory; labels stay the clean expert's",
         "num_envs": "parallel envs N",
         "num_steps": "env steps; total samples = num_steps x num_envs",
         "shard_size": "samples per shard file",
@@ -262,10 +269,13 @@ class OfflineConfig:
     device: str = "cpu"
     torch_threads: int = 0
     run_root: str = "runs"
+    diag: DiagnosticsConfig = DiagnosticsConfig()
 
     __field_docs__ = {
         "preset": "preset the other flags modify: 'cpu-small' or 'paper'",
         "data": "dataset directory written by `navol data collect` (several: comma-separated)",
+        "diag": "held-out diagnostics diag/* (open-loop error, goal sensitivity, critic Spearman); "
+                "the val_* fields are used by `navol train online` only",
         "init": "'scratch' or a policy checkpoint directory to start from",
         "seed": "seed of initialisation, sampling order and diffusion noise",
         "steps": "optimizer steps",

@@ -25,6 +25,7 @@ from navol.train import factory
 from navol.train.checkpoint import CheckpointManager, generator_states, restore_generators
 from navol.train.config import OfflineConfig
 from navol.train.dataset import ExpertDataset
+from navol.train.diagnostics import TrainingDiagnostics
 from navol.train.distributed import DistContext, all_reduce_mean, barrier
 from navol.train.learner import Learner, LearnerConfig
 from navol.train.run import MetricsLogger
@@ -117,6 +118,7 @@ class OfflineTrainer:
         self.ckpt = CheckpointManager(Path(run_dir) / "checkpoints", cfg.keep_checkpoints) if main else None
         self.metrics = MetricsLogger(run_dir if main else None,
                                      console_keys=("train/loss", "train/actor", "train/critic", "train/samples_per_s"))
+        self.diag = TrainingDiagnostics.from_config(cfg.diag, policy.cfg.memory_size) if main else None
         valid = np.nonzero(data.arrays["valid"])[0]
         if len(valid) == 0:
             from navol.errors import InputError
@@ -153,6 +155,7 @@ class OfflineTrainer:
                 sums, n, t0 = {}, 0, time.perf_counter()
             over = limit > 0 and all_reduce_mean(
                 {"o": float(time.perf_counter() - start > limit)}, self.ctx)["o"] > 0
+            self._diagnose(final=over or self.step_count == self.cfg.steps)
             if self.step_count % self.cfg.checkpoint_every == 0 or self.step_count == self.cfg.steps or over:
                 if over and n:
                     last = self._log(sums, n, time.perf_counter() - t0)
@@ -166,6 +169,13 @@ class OfflineTrainer:
             progress.close()
         self.metrics.close()
         return last
+
+    def _diagnose(self, final: bool) -> None:
+        """Held-out ``diag/*`` metrics when due (rank 0), into metrics.jsonl and TensorBoard."""
+        if self.diag is not None:
+            scalars = self.diag(self.policy, self.step_count, final=final)
+            if scalars:
+                self.metrics.log(self.step_count, scalars)
 
     def _log(self, sums: dict[str, float], n: int, dt: float) -> dict[str, float]:
         means = all_reduce_mean({k: v / max(n, 1) for k, v in sums.items()}, self.ctx)

@@ -24,6 +24,7 @@ navol.train.online ...`` (same flags).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import sys
 import time
@@ -39,6 +40,7 @@ from navol.train import factory
 from navol.train.checkpoint import (CheckpointManager, generator_states, numpy_states, restore_generators,
                                     restore_numpy)
 from navol.train.config import OnlineConfig
+from navol.train.diagnostics import TrainingDiagnostics
 from navol.train.distributed import DistContext, all_reduce_sum, barrier
 from navol.train.learner import Learner, LearnerConfig
 from navol.train.mixer import ExecutionMixer
@@ -135,6 +137,8 @@ class OnlineTrainer:
         self.metrics = MetricsLogger(run_dir if main else None, console_keys=CONSOLE_KEYS)
         self.worker: RolloutWorker | None = None
         self.env = None
+        self.diag = TrainingDiagnostics.from_config(cfg.diag, policy.cfg.memory_size, self._make_val_env,
+                                                    self.safety_fn) if self.ctx.is_main else None
 
     # -- construction --------------------------------------------------------------------------
     def _make_storage(self) -> RolloutStorage:
@@ -163,6 +167,15 @@ class OnlineTrainer:
             logger.info("env: %d envs on scenes %s", self.cfg.num_envs,
                         ", ".join(f"{s.style}#{s.seed}" for s in specs))
 
+    def _make_val_env(self, num_envs: int):
+        """Closed-loop validation env: the schedule's first scene subset (fixed), time cap
+        ``diag.val_max_time``; built with ``make_env`` like the rollout env."""
+        specs = SceneSchedule(self.cfg.scenes, DistContext(), self.cfg.seed).specs()
+        env = self.make_env(self.make_scenes(specs), num_envs)
+        term = dataclasses.replace(env.cfg.termination, max_time=self.cfg.diag.val_max_time)
+        env.cfg = dataclasses.replace(env.cfg, termination=term)
+        return env
+
     # -- phases --------------------------------------------------------------------------------
     def _rollout(self) -> RolloutStats:
         if self.worker is None or self.schedule.advance(self.iteration):
@@ -181,6 +194,8 @@ class OnlineTrainer:
         scalars.update({f"train/{k}": v for k, v in train.items()})
         scalars.update(self.timer.pop())
         scalars["time/elapsed_s"] = time.perf_counter() - self._started
+        if self.diag is not None:
+            scalars.update(self.diag(self.policy, self.iteration, final=self.iteration == self.cfg.iterations))
         self.metrics.log(self.iteration, scalars)
         return scalars
 
