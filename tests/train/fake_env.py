@@ -89,7 +89,8 @@ class PointEnv:
         done = terminated | truncated
         success = terminated.astype(np.float32)
         spl = success * self.start_dist / np.maximum(self.start_dist, self.travelled)
-        episode = {"success": success, "spl": spl, "collisions": np.zeros(self.num_envs)}
+        episode = {"success": success, "spl": spl, "collisions": np.zeros(self.num_envs),
+                   "reason": np.where(terminated, "arrive", np.where(truncated, "timeout", ""))}
         if done.any():
             self._new(np.nonzero(done)[0])
         obs, info = self._obs_info()

@@ -83,3 +83,38 @@ def test_probe_reports_goal_sensitivity_and_open_loop_error(tmp_path):
     assert math.isclose(good["diag/goal_sensitivity"], float(np.mean(2 * np.abs(np.arctan2(goal[side, 1], 3.0)))),
                         rel_tol=1e-4)
     assert math.isclose(good["diag/critic_spearman"], 1.0)  # longer candidates were the safer ones here
+
+
+def _episode_env(n):
+    from tests.train.fake_env import PointEnv
+    return PointEnv(n, size=32, max_steps=6)
+
+
+def test_closed_loop_validation_is_repeatable_and_keeps_the_rollout_memory():
+    from navol.train.diagnostics import closed_loop_validation
+    from navol.train.factory import build_policy
+    torch.manual_seed(0)
+    policy = build_policy("cpu-small", image_size=32)
+    obs, _ = _episode_env(3).reset(0)
+    policy.encode(obs)  # a rollout in progress holds 3 envs of memory
+    before = policy.memory.buffer.clone()
+    cfg = DiagnosticsConfig(val_envs=5, val_samples=3, val_seed=4)
+    safety = lambda env, trajs: -np.abs(trajs[..., 1]).max(axis=-1)  # noqa: E731
+    a = closed_loop_validation(policy, _episode_env, cfg, safety)
+    b = closed_loop_validation(policy, _episode_env, cfg, safety)
+    assert a == b
+    assert set(a) == {"val/success", "val/spl", "val/collisions", "val/stuck", "val/critic_spearman"}
+    assert 0.0 <= a["val/success"] <= 1.0 and -1.0 <= a["val/critic_spearman"] <= 1.0
+    assert torch.equal(policy.memory.buffer, before)
+
+
+def test_online_run_logs_diag_and_val_metrics(tmp_path):
+    import json
+    from tests.train.test_online_loop import _trainer
+    test_probe_reports_goal_sensitivity_and_open_loop_error(tmp_path)  # writes tmp_path / "d"
+    diag = DiagnosticsConfig(data=str(tmp_path / "d"), every=1, val_every=2, val_envs=2, val_samples=2)
+    tr, _ = _trainer(tmp_path / "run", diag=diag)
+    tr.run()
+    rows = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    assert all("diag/ade_near" in r for r in rows)
+    assert "val/success" in rows[-1] and "val/success" not in rows[0]

@@ -97,7 +97,7 @@ class NavPolicyConfig:
     name: str = "cpu-small"  # name of the preset this config came from (informational)
     d_model: int = 128  # width of goal/visual tokens and of the denoiser (NavDP: 384)
     horizon: int = 24  # waypoints K per trajectory
-    memory_size: int = 4  # RGB frames in the memory, current included (NavDP: 8)
+    memory_size: int = 1  # RGB frames in the memory, current included (NavDP: 8; 4 frames span only 0.45 s here)
     goal_types: tuple[str, ...] = ("point", "none")  # goal encoders built; the first is the default
     freeze_encoder: bool = True  # RGB/depth backbones and compressor get no gradients
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)  # observation checks and preprocessing

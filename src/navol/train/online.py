@@ -172,8 +172,9 @@ class OnlineTrainer:
         ``diag.val_max_time``; built with ``make_env`` like the rollout env."""
         specs = SceneSchedule(self.cfg.scenes, DistContext(), self.cfg.seed).specs()
         env = self.make_env(self.make_scenes(specs), num_envs)
-        term = dataclasses.replace(env.cfg.termination, max_time=self.cfg.diag.val_max_time)
-        env.cfg = dataclasses.replace(env.cfg, termination=term)
+        if hasattr(env, "cfg"):  # NavEnv reads its termination config at every step
+            term = dataclasses.replace(env.cfg.termination, max_time=self.cfg.diag.val_max_time)
+            env.cfg = dataclasses.replace(env.cfg, termination=term)
         return env
 
     # -- phases --------------------------------------------------------------------------------

@@ -1,0 +1,46 @@
+"""Held-out diagnostics of policy checkpoints (the ``diag/*`` metrics of training runs).
+
+    python benchmarks/diagnose_policy.py CKPT [CKPT ...] --data HELDOUT_DATASET --out diag.json
+
+For each checkpoint: open-loop error of the executed window (first 1 m) and of the
+whole trajectory, first-metre heading error, goal sensitivity and critic Spearman on
+the held-out dataset (see ``navol.train.diagnostics``). Writes one JSON object
+{checkpoint: {metric: value}}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from pathlib import Path
+
+import torch
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("checkpoints", nargs="+", help="policy checkpoint directories")
+    ap.add_argument("--data", required=True, help="held-out dataset written by `navol data collect`")
+    ap.add_argument("--num-states", type=int, default=256, help="held-out states used")
+    ap.add_argument("--out", required=True, help="JSON file to write")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    torch.set_num_threads(1)
+    from navol.policy import load_checkpoint
+    from navol.train.dataset import ExpertDataset
+    from navol.train.diagnostics import DiagnosticsConfig, OpenLoopProbe
+    data = ExpertDataset.open(args.data)
+    out = {}
+    for ck in args.checkpoints:
+        policy, _ = load_checkpoint(ck)
+        probe = OpenLoopProbe(data, DiagnosticsConfig(num_states=args.num_states), policy.cfg.memory_size)
+        out[ck] = probe.evaluate(policy)
+        logging.info("%s: %s", ck, out[ck])
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(out, indent=2, sort_keys=True))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,132 @@
+"""The recipe that trains ``checkpoints/cpu-small-v1`` from scratch on 2 CPU cores, in resumable stages.
+
+    python benchmarks/recipe_cpu_small_v1.py --stage all          # or one stage name
+    python benchmarks/recipe_cpu_small_v1.py --stage online --print   # show the commands, run nothing
+
+Stages (each skips itself when its ``results/cpu-small-v1/<stage>/DONE`` exists; a killed
+stage restarts from the previous stage's committed checkpoint, or resumes its own run
+directory under ``runs/`` when that is still there):
+
+1. ``heldout`` — a held-out diagnostics set from *training* seeds (scene seeds 500-503,
+   episode seed 99; DART noise; 8 s episodes so the states are diverse);
+2. ``data`` — DART expert data: 32 envs × 1500 steps on a pool of 40 training scenes
+   (8 at a time, rotated), heading noise up to ±45° on the executed trajectory (labels stay
+   the clean expert's), start yaw offsets up to ±90°, episodes capped at 40 s;
+3. ``prior`` — offline pretraining (encoder trained), NavOL target encoding, executed-window
+   loss weight, held-out ``diag/*`` every 200 steps;
+4. ``online`` — NavOL online imitation from the prior (frozen encoder, ρ = 0.8 per
+   episode, the expert labels every visited state), ``diag/*`` every 10 iterations;
+5. ``export`` — the last online checkpoint, without optimizer state, to checkpoints/cpu-small-v1.
+
+Datasets are not committed (1.3 GB); they are regenerated bit-identically from their seeds.
+Each stage's artifacts (final checkpoint, metrics.jsonl, the exact command) are copied to
+``results/cpu-small-v1/<stage>/`` for committing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "results" / "cpu-small-v1"
+WORK = ROOT / "runs" / "cpu-small-v1"
+NAVOL = [sys.executable, "-m", "navol.cli"]
+
+ENV = ["--env.termination.max-time", "40", "--env.randomize.yaw-offset-deg", "90"]
+POOL = ["--scenes.num-scenes", "40", "--scenes.rotate-every", "4", "--scenes.scenes-per-build", "8"]
+
+
+def stage_commands(minutes: dict[str, float]) -> dict[str, list[list[str]]]:
+    """The commands of every stage (lists of argv)."""
+    heldout, data = WORK / "heldout", WORK / "data"
+    prior_ck = RESULTS / "prior" / "checkpoint"
+    return {
+        "heldout": [NAVOL + ["data", "collect", "--out", str(heldout), "--num-envs", "32", "--num-steps", "120",
+                             "--seed", "99", "--noise.max-deg", "45", "--scenes.seed", "500", "--scenes.num-scenes",
+                             "4", "--env.termination.max-time", "8", "--env.randomize.yaw-offset-deg", "90",
+                             "--no-progress"]],
+        "data": [NAVOL + ["data", "collect", "--out", str(data), "--num-envs", "32", "--num-steps", "1500",
+                          "--seed", "1", "--noise.max-deg", "45", *POOL, *ENV, "--no-progress"]],
+        "prior": [NAVOL + ["train", "offline", "--data", str(data), "--steps", "100000", "--time-limit-min",
+                           str(minutes["prior"]), "--batch-size", "64", "--lr", "3e-4", "--torch-threads", "1",
+                           "--checkpoint-every", "250", "--keep-checkpoints", "1000", "--diag.data", str(heldout), "--diag.every", "200",
+                           "--run-root", str(WORK), "--run-name", "prior", "--no-progress"]],
+        "online": [NAVOL + ["train", "online", "--init", str(prior_ck), "--iterations", "100000",
+                            "--time-limit-min", str(minutes["online"]), "--num-envs", "16", *POOL, *ENV,
+                            "--diag.data", str(heldout), "--diag.every", "10", "--checkpoint-every", "10",
+                            "--keep-checkpoints", "1000", "--run-root", str(WORK),
+                            "--run-name", "online", "--no-progress"]],
+    }
+
+
+def _latest_checkpoint(run: Path) -> Path:
+    cks = sorted((run / "checkpoints").glob("iter-*"))
+    if not cks:
+        raise SystemExit(f"{run}: no checkpoint written")
+    return cks[-1]
+
+
+def _copy_checkpoint(src: Path, dst: Path, training_state: bool = False) -> None:
+    if dst.exists():
+        shutil.rmtree(dst)
+    shutil.copytree(src, dst, ignore=None if training_state else shutil.ignore_patterns("training_state"))
+
+
+def _finish(stage: str, cmds: list[list[str]], seconds: float) -> None:
+    out = RESULTS / stage
+    out.mkdir(parents=True, exist_ok=True)
+    run = WORK / stage
+    if stage in ("prior", "online"):
+        _copy_checkpoint(_latest_checkpoint(run), out / "checkpoint")
+        shutil.copy(run / "metrics.jsonl", out / "metrics.jsonl")
+        shutil.copy(run / "config.json", out / "run_config.json")
+    rel = [[str(Path(a).relative_to(ROOT)) if a.startswith(str(ROOT)) else a for a in c] for c in cmds]
+    (out / "DONE").write_text(json.dumps({"commands": [" ".join(["navol", *c[3:]]) for c in rel],
+                                          "wall_seconds": round(seconds, 1)}, indent=2) + "\n")
+
+
+def run_stage(stage: str, minutes: dict[str, float], dry: bool) -> None:
+    if (RESULTS / stage / "DONE").exists():
+        print(f"[{stage}] done already ({RESULTS / stage / 'DONE'})")
+        return
+    if stage == "export":
+        dst = ROOT / "checkpoints" / "cpu-small-v1"
+        if not dry:
+            _copy_checkpoint(RESULTS / "online" / "checkpoint", dst)
+        print(f"[export] {RESULTS / 'online' / 'checkpoint'} -> {dst}")
+        return
+    cmds = stage_commands(minutes)[stage]
+    t0 = time.time()
+    for c in cmds:
+        run = WORK / stage
+        if stage in ("prior", "online") and (run / "checkpoints").is_dir():
+            c = NAVOL + ["train", c[4], "--resume", str(run), "--no-progress"]  # continue the killed run
+        print(f"[{stage}] {' '.join(c)}", flush=True)
+        if not dry:
+            subprocess.run(c, check=True, cwd=ROOT)
+    if not dry:
+        _finish(stage, cmds, time.time() - t0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    stages = ["heldout", "data", "prior", "online", "export"]
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--stage", default="all", choices=["all", *stages])
+    ap.add_argument("--prior-minutes", type=float, default=25.0, help="wall-time budget of the prior stage")
+    ap.add_argument("--online-minutes", type=float, default=60.0, help="wall-time budget of the online stage")
+    ap.add_argument("--print", action="store_true", help="print the commands only")
+    args = ap.parse_args(argv)
+    minutes = {"prior": args.prior_minutes, "online": args.online_minutes}
+    for s in stages if args.stage == "all" else [args.stage]:
+        run_stage(s, minutes, args.print)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
