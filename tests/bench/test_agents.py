@@ -108,3 +108,25 @@ def test_reactive_agent_turns_when_blocked():
     obs = {"depth": render_depth(room, pose), "goal": np.array([[-2.0, 1.0]])}
     out = ReactiveDepthAgent().act(obs)[0]
     assert out[:, 1].max() > 0.05 and out[:, 0].max() < 0.45  # turns left, never reaches the wall
+
+
+def test_policy_agent_inference_overrides_and_bad_options():
+    from pathlib import Path
+
+    import pytest
+
+    from navol.bench.manifest import BenchmarkManifest
+    from navol.bench.registry import make_agent
+    from navol.errors import InputError
+
+    root = Path(__file__).resolve().parents[2]
+    manifest = BenchmarkManifest.load(root / "benchmarks" / "navol-procedural-v1")
+    ck = root / "tests" / "policy" / "fixtures" / "tiny_policy"
+    agent = make_agent(f"policy:{ck}@num_samples=1,rank=false,sampler=ddim,steps=3", manifest)
+    inf = agent.policy.cfg.inference
+    assert (inf.num_samples, inf.rank, inf.sampler, inf.steps) == (1, False, "ddim", 3)
+    assert agent.name.endswith("@num_samples=1,rank=false,sampler=ddim,steps=3")
+    for bad, words in (("rank=maybe", "true/false"), ("colour=red", "KEY=VALUE"), ("steps=x", "bad value"),
+                       ("num_samples=0", "num_samples"), ("steps", "KEY=VALUE")):
+        with pytest.raises(InputError, match=words):
+            make_agent(f"policy:{ck}@{bad}", manifest)

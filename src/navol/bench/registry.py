@@ -3,13 +3,16 @@
 Names: ``oracle`` (privileged expert, upper bound), ``straight`` (straight to
 the goal), ``reactive`` (depth cost map + arc search), ``random`` (seeded
 arcs), ``policy:CHECKPOINT_DIR`` (a NavOL / imported NavDP policy checkpoint,
-evaluated with a seeded sampler). Baselines are configured from the
+evaluated with a seeded sampler; ``policy:DIR@num_samples=1,rank=false`` overrides
+fields of the checkpoint's ``InferenceConfig`` — num_samples, sampler, steps, rank,
+stop_rule, stop_threshold, stay_radius — for this evaluation). Baselines are configured from the
 benchmark manifest (agent radius and height, camera) so they see what the
 benchmark's robot sees.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Mapping
 
 import numpy as np
@@ -54,6 +57,35 @@ class PolicyAgent:
         return out.trajectory.cpu().numpy().astype(np.float32)
 
 
+_OVERRIDABLE = {"num_samples": int, "sampler": str, "steps": int, "rank": None, "stop_rule": str,
+                "stop_threshold": float, "stay_radius": float}
+
+
+def _inference_overrides(inf, opts: str):
+    """``InferenceConfig`` ``inf`` with ``key=value,...`` from a ``policy:DIR@...`` spec applied."""
+    from navol.errors import ConfigError
+    changes: dict[str, Any] = {}
+    for item in opts.split(","):
+        key, eq, val = item.partition("=")
+        key = key.strip()
+        if not eq or key not in _OVERRIDABLE:
+            raise InputError(f"policy agent option {item!r}: expected KEY=VALUE with KEY one of "
+                             f"{sorted(_OVERRIDABLE)}")
+        if _OVERRIDABLE[key] is None:
+            if val.lower() not in ("true", "false", "1", "0"):
+                raise InputError(f"policy agent option {key}: expected true/false, got {val!r}")
+            changes[key] = val.lower() in ("true", "1")
+        else:
+            try:
+                changes[key] = _OVERRIDABLE[key](val)
+            except ValueError:
+                raise InputError(f"policy agent option {key}: bad value {val!r}") from None
+    try:
+        return dataclasses.replace(inf, **changes)
+    except ConfigError as e:
+        raise InputError(f"policy agent options {opts!r}: {e}") from None
+
+
 def make_agent(spec: str, manifest: BenchmarkManifest, seed: int = 0):
     """The agent named ``spec`` configured for ``manifest`` (see the module docstring)."""
     cam = manifest.camera
@@ -71,9 +103,12 @@ def make_agent(spec: str, manifest: BenchmarkManifest, seed: int = 0):
     if spec.startswith("policy:"):
         from navol.policy.checkpoint import load_checkpoint
 
-        path = spec.split(":", 1)[1]
+        path, _, opts = spec.split(":", 1)[1].partition("@")
         policy, _ = load_checkpoint(path)
+        if opts:
+            policy.cfg = dataclasses.replace(policy.cfg, inference=_inference_overrides(policy.cfg.inference, opts))
         policy.eval()
-        return PolicyAgent(policy, seed, name=f"policy:{path.rstrip('/').split('/')[-1]}")
+        suffix = f"@{opts}" if opts else ""
+        return PolicyAgent(policy, seed, name=f"policy:{path.rstrip('/').split('/')[-1]}{suffix}")
     raise InputError(f"unknown agent {spec!r}; choose one of {AGENT_NAMES} or policy:CHECKPOINT_DIR")
 
