@@ -170,5 +170,24 @@ def test_cpu_small_preset_shapes():
     obs = make_obs(2, h=90, w=160)
     res = pol.plan(obs, generator=torch.Generator().manual_seed(0))
     assert res.candidates.shape == (2, 8, 24, 3) and res.values.dtype == torch.float32
-    assert pol.encode(obs).shape == (2, 16, 128)
+    assert pol.encode(obs).shape == (2, 32, 128)  # grid: (1 RGB frame + depth) x 4 x 4 patch tokens
     assert pol.plan(obs, rank=False).candidates.shape == (2, 1, 24, 3)
+
+
+def test_grid_tokens_carry_the_image():
+    """The cpu-small grid compressor hands on patch tokens: different images give different tokens
+    (the learned-query compressor trained from scratch averaged images away)."""
+    from navol.policy.presets import policy_config
+
+    torch.manual_seed(0)
+    pol = NavPolicy(policy_config("cpu-small")).eval()
+    a, b = make_obs(2, h=64, w=64, seed=1), make_obs(2, h=64, w=64, seed=2)
+    ta, tb = pol.encode_sequence(a["rgb"][:, None], a["depth"]), pol.encode_sequence(b["rgb"][:, None], b["depth"])
+    assert ta.shape == (2, 32, 128)
+    # a depth change in the left half of the image moves only left-side tokens
+    d = a["depth"].copy()
+    d[:, :, :32] = 0.5
+    tl = pol.encode_sequence(a["rgb"][:, None], d)
+    delta = (tl - ta).abs().mean(-1)[0, 16:].reshape(4, 4)  # depth tokens as the 4 x 4 grid
+    assert delta[:, :2].mean() > 1e-3 and delta[:, 3].max() < 1e-6
+    assert not torch.allclose(ta, tb)

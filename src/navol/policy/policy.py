@@ -101,10 +101,10 @@ class NavPolicyConfig:
     goal_types: tuple[str, ...] = ("point", "none")  # goal encoders built; the first is the default
     freeze_encoder: bool = True  # RGB/depth backbones and compressor get no gradients
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)  # observation checks and preprocessing
-    rgb_encoder: EncoderConfig = field(default_factory=EncoderConfig)  # RGB backbone
-    depth_encoder: EncoderConfig = field(default_factory=EncoderConfig)  # depth backbone
+    rgb_encoder: EncoderConfig = EncoderConfig(patch=16)  # RGB backbone (cpu-small: 4 × 4 tokens of 64 px)
+    depth_encoder: EncoderConfig = EncoderConfig(patch=16)  # depth backbone
     goal_encoder: EncoderConfig = field(default_factory=EncoderConfig)  # image/pixel goal backbones
-    compressor: CompressorConfig = field(default_factory=CompressorConfig)  # learned-query token compressor
+    compressor: CompressorConfig = CompressorConfig(kind="grid")  # patch tokens -> visual tokens (cpu-small: grid)
     denoiser: DenoiserConfig = field(default_factory=DenoiserConfig)  # denoiser/critic transformer
     point_goal: PointGoalConfig = field(default_factory=PointGoalConfig)  # point-goal clipping and input
     target: TargetConfig = NAVOL_TARGET  # trajectory <-> network target encoding (paper preset: NavDP's)
@@ -137,6 +137,8 @@ class NavPolicyConfig:
     @property
     def num_tokens(self) -> int:
         """Fused visual tokens T the compressor emits."""
+        if self.compressor.kind == "grid":
+            return (self.memory_size + 1) * self.num_patches
         return self.compressor.num_queries
 
 

@@ -1,0 +1,146 @@
+"""Write docs/policy_results.md (and its curve PNG) from committed result files — no typed numbers.
+
+    python benchmarks/policy_results.py --results results/cpu-small-v1 --out docs/policy_results.md
+
+Reads, under ``--results``:
+
+* ``eval/*.csv`` — ``navol bench eval`` records on all 800 episodes of
+  ``benchmarks/navol-procedural-v1`` at the manifest's 120 s cap (the shipped policy,
+  straight-to-goal, reactive; optional extra policy variants such as ``@rank=false``);
+* ``diag.json`` — ``benchmarks/diagnose_policy.py`` output for the checkpoints named in
+  ``diag_labels.json`` (label -> checkpoint key);
+* ``curve.csv`` — ``minutes,stage,checkpoint,episodes,success,spl`` rows: SR of
+  intermediate checkpoints on the first episodes of every scene;
+* ``<stage>/DONE`` — the commands and wall time of every recipe stage.
+
+Every difference is written as "A − B = d [lo, hi]" with A and B named: the paired
+bootstrap of ``navol.bench.metrics.paired_difference`` (episodes matched by scene and id,
+stratified by scene, 2000 resamples, seed 0).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from navol.bench import metrics
+from navol.bench.records import read_records
+from navol.bench.report import markdown_report
+
+
+def _summ(r):
+    scenes = [x.scene for x in r.records]
+    vals = {"success": np.array([x.success for x in r.records], float), "spl": np.array([x.spl for x in r.records]),
+            "spl_euclidean": np.array([x.spl_euclidean for x in r.records])}
+    return metrics.aggregate(scenes, vals)
+
+
+def _diff(a, b, field: str) -> str:
+    """'A − B = d [lo, hi] points' (paired, same episodes)."""
+    get = (lambda x: float(x.success)) if field == "success" else (lambda x: float(getattr(x, field)))
+    est = metrics.paired_difference([x.key for x in b.records], np.array([get(x) for x in b.records]),
+                                    [x.key for x in a.records], np.array([get(x) for x in a.records]))
+    scale, unit = (100.0, " points") if field in ("success", "spl") else (1.0, "")
+    return (f"{a.agent} − {b.agent} = {est.mean * scale:+.1f} [{est.lo * scale:+.1f}, {est.hi * scale:+.1f}]"
+            f"{unit}")
+
+
+def _difficulty_table(results) -> list[str]:
+    lines = ["| agent | easy SR | medium SR | hard SR |", "|---|---|---|---|"]
+    for r in results:
+        cells = []
+        for d in ("easy", "medium", "hard"):
+            s = [x.success for x in r.records if x.difficulty == d]
+            cells.append(f"{100 * np.mean(s):.1f} % (n = {len(s)})" if s else "–")
+        lines.append(f"| {r.agent} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _diag_section(root: Path) -> list[str]:
+    path, labels = root / "diag.json", root / "diag_labels.json"
+    if not path.exists() or not labels.exists():
+        return ["(no diagnostics file)"]
+    diag, names = json.loads(path.read_text()), json.loads(labels.read_text())
+    keys = ["diag/ade_near", "diag/ade_all", "diag/heading_err_near", "diag/goal_sensitivity", "diag/critic_spearman"]
+    lines = ["| checkpoint | " + " | ".join(k.split("/")[1] for k in keys) + " |", "|---" * (len(keys) + 1) + "|"]
+    for label, ck in names.items():
+        d = diag[ck]
+        lines.append(f"| {label} | " + " | ".join(f"{d[k]:.3f}" if k in d else "–" for k in keys) + " |")
+    return lines
+
+
+def _curve(root: Path, out_png: Path) -> list[str]:
+    path = root / "curve.csv"
+    if not path.exists():
+        return ["(no curve file)"]
+    rows = list(csv.DictReader(path.open()))
+    lines = ["| training minutes | stage | checkpoint | episodes | SR | SPL |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {float(r['minutes']):.1f} | {r['stage']} | {r['checkpoint']} | {r['episodes']} | "
+                     f"{100 * float(r['success']):.1f} % | {100 * float(r['spl']):.1f} % |")
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for stage in dict.fromkeys(r["stage"] for r in rows):
+        pts = [(float(r["minutes"]), 100 * float(r["success"])) for r in rows if r["stage"] == stage]
+        ax.plot(*zip(*pts), marker="o", label=stage)
+    ax.set_xlabel("training wall time [min] (one core)")
+    ax.set_ylabel("SR [%]")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=120)
+    plt.close(fig)
+    return lines + ["", f"![SR vs training minutes]({out_png.name})"]
+
+
+def _cost(root: Path) -> list[str]:
+    lines, total = ["| stage | wall time | command |", "|---|---|---|"], 0.0
+    for st in ("heldout", "data", "prior", "online"):
+        f = root / st / "DONE"
+        if f.exists():
+            d = json.loads(f.read_text())
+            total += d["wall_seconds"]
+            lines.append(f"| {st} | {d['wall_seconds'] / 60:.1f} min | `{'; '.join(d['commands'])}` |")
+    lines += ["", f"Total: {total / 60:.1f} min wall, {total / 3600:.2f} CPU-core-hours (each stage ran on one core)."]
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--results", default="results/cpu-small-v1")
+    ap.add_argument("--policy", default="cpu-small-v1", help="agent name of the shipped policy in eval/")
+    ap.add_argument("--out", default="docs/policy_results.md")
+    args = ap.parse_args(argv)
+    root, out = Path(args.results), Path(args.out)
+    res = {r.agent: r for r in (read_records(p) for p in sorted((root / "eval").glob("*.csv")))}
+    pol = res[args.policy]
+    order = [pol] + [r for k, r in res.items() if k != args.policy]
+    text = [markdown_report(order, [_summ(r) for r in order], "navol-procedural-v1", 0).replace(
+        "# Benchmark", "# Shipped policy `checkpoints/cpu-small-v1` on benchmark", 1)]
+    text += ["", "_Generated by `python benchmarks/policy_results.py`; do not edit by hand._", "",
+             "## Paired differences (same 800 episodes)", "",
+             "Each line reads \"A − B\": positive means A is better. Paired bootstrap, stratified by scene.", ""]
+    for other in order[1:]:
+        for f in ("success", "spl", "collisions"):
+            text.append(f"- {f}: {_diff(pol, other, f)}")
+    text += ["", "## By difficulty (shortest-path corners: easy / medium / hard)", "", *_difficulty_table(order),
+             "", "## Held-out diagnostics (training seeds, DART states; `benchmarks/diagnose_policy.py`)", "",
+             "ade = mean xy error [m] of one sample vs the expert label (near: first 1 m of arc, the part the "
+             "tracker executes); heading_err_near [rad]; goal_sensitivity = change of the first-metre heading "
+             "[rad] when only the goal is mirrored (0 = ignores the goal); critic_spearman = per-state rank "
+             "correlation of critic value and true safety of the label and 4 perturbed candidates.", "",
+             *_diag_section(root), "", "## SR vs training time", "", *_curve(root, out.with_name(out.stem + "_curve.png")),
+             "", "## Training cost and commands", "", *_cost(root), ""]
+    out.write_text("\n".join(text))
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
