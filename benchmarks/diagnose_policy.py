@@ -4,8 +4,10 @@
 
 For each checkpoint: open-loop error of the executed window (first 1 m) and of the
 whole trajectory, first-metre heading error, goal sensitivity and critic Spearman on
-the held-out dataset (see ``navol.train.diagnostics``). Writes one JSON object
-{checkpoint: {metric: value}}.
+the held-out dataset (see ``navol.train.diagnostics``). Two blind references are scored
+on the same states (keys ``reference:ahead`` — always drive straight ahead — and
+``reference:goal-line`` — the straight line to the goal): a policy that does not beat them
+is not using its observations. Writes one JSON object {checkpoint: {metric: value}}.
 """
 
 from __future__ import annotations
@@ -16,6 +18,23 @@ import logging
 from pathlib import Path
 
 import torch
+
+
+class _LineReference(torch.nn.Module):
+    """A blind 'policy' for the probe: 24 waypoints 0.25 m apart straight ahead or towards the goal."""
+
+    def __init__(self, towards_goal: bool):
+        super().__init__()
+        self.towards_goal = towards_goal
+
+    def encode_sequence(self, frames, depth):
+        return torch.zeros(frames.shape[0], 1, 1)
+
+    def sample(self, tokens, goal, num_samples, generator=None):
+        h = torch.atan2(goal[:, 1], goal[:, 0]) if self.towards_goal else torch.zeros(len(goal))
+        s = torch.arange(1, 25) * 0.25
+        traj = torch.stack([s[None] * h.cos()[:, None], s[None] * h.sin()[:, None], h[:, None].expand(-1, 24)], -1)
+        return traj[:, None].expand(-1, num_samples, -1, -1)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -32,6 +51,10 @@ def main(argv: list[str] | None = None) -> int:
     from navol.train.diagnostics import DiagnosticsConfig, OpenLoopProbe
     data = ExpertDataset.open(args.data)
     out = {}
+    ref_probe = OpenLoopProbe(data, DiagnosticsConfig(num_states=args.num_states), 1)
+    ref_probe.cand = None  # no critic
+    for name, towards in (("reference:ahead", False), ("reference:goal-line", True)):
+        out[name] = ref_probe.evaluate(_LineReference(towards))
     for ck in args.checkpoints:
         policy, _ = load_checkpoint(ck)
         probe = OpenLoopProbe(data, DiagnosticsConfig(num_states=args.num_states), policy.cfg.memory_size)

@@ -14,9 +14,13 @@ directory under ``runs/`` when that is still there):
    the clean expert's), start yaw offsets up to ±90°, episodes capped at 40 s;
 3. ``prior`` — offline pretraining (encoder trained), NavOL target encoding, executed-window
    loss weight, held-out ``diag/*`` every 200 steps;
-4. ``online`` — NavOL online imitation from the prior (frozen encoder, ρ = 0.8 per
-   episode, the expert labels every visited state), ``diag/*`` every 10 iterations;
-5. ``export`` — the last online checkpoint, without optimizer state, to checkpoints/cpu-small-v1.
+4. ``online-frozen`` / ``online-finetune`` — NavOL online imitation from the prior (ρ = 0.8
+   per episode, the expert labels every visited state), with NavOL's frozen encoder or
+   with the encoder trained on (raw frames stored and re-encoded); ``diag/*`` every 10
+   iterations, closed-loop validation ``val/*`` on 16 fixed training-pool episodes every 20;
+5. ``export`` — the last checkpoint of the arm named by ``--ship`` (chosen on ``val/*``,
+   training seeds only), without optimizer state, to checkpoints/cpu-small-v1, with
+   ``training.json`` (commands, wall time per stage).
 
 Datasets are not committed (1.3 GB); they are regenerated bit-identically from their seeds.
 Each stage's artifacts (final checkpoint, metrics.jsonl, the exact command) are copied to
@@ -38,6 +42,8 @@ RESULTS = ROOT / "results" / "cpu-small-v1"
 WORK = ROOT / "runs" / "cpu-small-v1"
 NAVOL = [sys.executable, "-m", "navol.cli"]
 
+#: online arms from the same prior: NavOL's frozen encoder, or the encoder trained on as well
+ONLINE_VARIANTS = ("frozen", "finetune")
 ENV = ["--env.termination.max-time", "40", "--env.randomize.yaw-offset-deg", "90"]
 POOL = ["--scenes.num-scenes", "40", "--scenes.rotate-every", "4", "--scenes.scenes-per-build", "8"]
 
@@ -58,11 +64,15 @@ def stage_commands(minutes: dict[str, float]) -> dict[str, list[list[str]]]:
                            "--torch-threads", "1",
                            "--checkpoint-every", "250", "--keep-checkpoints", "1000", "--diag.data", str(heldout), "--diag.every", "200",
                            "--run-root", str(WORK), "--run-name", "prior", "--no-progress"]],
-        "online": [NAVOL + ["train", "online", "--init", str(prior_ck), "--iterations", "100000",
-                            "--time-limit-min", str(minutes["online"]), "--num-envs", "16", *POOL, *ENV,
-                            "--diag.data", str(heldout), "--diag.every", "10", "--checkpoint-every", "10",
-                            "--keep-checkpoints", "1000", "--run-root", str(WORK),
-                            "--run-name", "online", "--no-progress"]],
+        **{f"online-{v}": [NAVOL + ["train", "online", "--init", str(prior_ck), "--iterations", "100000",
+                                     "--time-limit-min", str(minutes["online"]), "--num-envs", "16",
+                                     "--finetune-encoder", "true" if v == "finetune" else "false",
+                                     "--critic-weight", "0.002", *POOL, *ENV,
+                                     "--diag.data", str(heldout), "--diag.every", "10", "--diag.val-every", "20",
+                                     "--diag.val-envs", "16", "--diag.val-samples", "4",
+                                     "--checkpoint-every", "10", "--keep-checkpoints", "1000",
+                                     "--run-root", str(WORK), "--run-name", f"online-{v}", "--no-progress"]]
+           for v in ONLINE_VARIANTS},
     }
 
 
@@ -83,7 +93,7 @@ def _finish(stage: str, cmds: list[list[str]], seconds: float) -> None:
     out = RESULTS / stage
     out.mkdir(parents=True, exist_ok=True)
     run = WORK / stage
-    if stage in ("prior", "online"):
+    if stage == "prior" or stage.startswith("online"):
         _copy_checkpoint(_latest_checkpoint(run), out / "checkpoint")
         shutil.copy(run / "metrics.jsonl", out / "metrics.jsonl")
         shutil.copy(run / "config.json", out / "run_config.json")
@@ -92,21 +102,26 @@ def _finish(stage: str, cmds: list[list[str]], seconds: float) -> None:
                                           "wall_seconds": round(seconds, 1)}, indent=2) + "\n")
 
 
-def run_stage(stage: str, minutes: dict[str, float], dry: bool) -> None:
+def run_stage(stage: str, minutes: dict[str, float], dry: bool, ship: str = "frozen") -> None:
     if (RESULTS / stage / "DONE").exists():
         print(f"[{stage}] done already ({RESULTS / stage / 'DONE'})")
         return
     if stage == "export":
-        dst = ROOT / "checkpoints" / "cpu-small-v1"
+        dst, src = ROOT / "checkpoints" / "cpu-small-v1", RESULTS / f"online-{ship}" / "checkpoint"
         if not dry:
-            _copy_checkpoint(RESULTS / "online" / "checkpoint", dst)
-        print(f"[export] {RESULTS / 'online' / 'checkpoint'} -> {dst}")
+            _copy_checkpoint(src, dst)
+            done = [json.loads((RESULTS / s / "DONE").read_text()) for s in ("heldout", "data", "prior", f"online-{ship}")]
+            (dst / "training.json").write_text(json.dumps({
+                "command": f"python benchmarks/recipe_cpu_small_v1.py --stage all --ship {ship}",
+                "stages": done, "wall_minutes": round(sum(d["wall_seconds"] for d in done) / 60, 1),
+                "metrics": f"results/cpu-small-v1/online-{ship}/metrics.jsonl"}, indent=2) + "\n")
+        print(f"[export] {src} -> {dst}")
         return
     cmds = stage_commands(minutes)[stage]
     t0 = time.time()
     for c in cmds:
         run = WORK / stage
-        if stage in ("prior", "online") and (run / "checkpoints").is_dir():
+        if (stage == "prior" or stage.startswith("online")) and (run / "checkpoints").is_dir():
             c = NAVOL + ["train", c[4], "--resume", str(run), "--no-progress"]  # continue the killed run
         print(f"[{stage}] {' '.join(c)}", flush=True)
         if not dry:
@@ -116,16 +131,18 @@ def run_stage(stage: str, minutes: dict[str, float], dry: bool) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    stages = ["heldout", "data", "prior", "online", "export"]
+    stages = ["heldout", "data", "prior", *(f"online-{v}" for v in ONLINE_VARIANTS), "export"]
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--stage", default="all", choices=["all", *stages])
     ap.add_argument("--prior-minutes", type=float, default=25.0, help="wall-time budget of the prior stage")
     ap.add_argument("--online-minutes", type=float, default=60.0, help="wall-time budget of the online stage")
+    ap.add_argument("--ship", default="frozen", choices=ONLINE_VARIANTS,
+                    help="online arm exported to checkpoints/cpu-small-v1 (chosen on the training-seed val/* metrics)")
     ap.add_argument("--print", action="store_true", help="print the commands only")
     args = ap.parse_args(argv)
     minutes = {"prior": args.prior_minutes, "online": args.online_minutes}
     for s in stages if args.stage == "all" else [args.stage]:
-        run_stage(s, minutes, args.print)
+        run_stage(s, minutes, args.print, args.ship)
     return 0
 
 
