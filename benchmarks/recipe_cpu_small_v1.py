@@ -67,9 +67,10 @@ def stage_commands(minutes: dict[str, float]) -> dict[str, list[list[str]]]:
         **{f"online-{v}": [NAVOL + ["train", "online", "--init", str(prior_ck), "--iterations", "100000",
                                      "--time-limit-min", str(minutes["online"]), "--num-envs", "16",
                                      "--finetune-encoder", "true" if v == "finetune" else "false",
-                                     "--critic-weight", "0.002", *POOL, *ENV,
-                                     "--diag.data", str(heldout), "--diag.every", "10", "--diag.val-every", "20",
-                                     "--diag.val-envs", "16", "--diag.val-samples", "4",
+                                     "--critic-weight", "0.002", "--lr", "2e-5", "--keep-rollouts", "3",
+                                     "--epochs", "1", *POOL, *ENV,
+                                     "--diag.data", str(heldout), "--diag.every", "10", "--diag.val-every", "40",
+                                     "--diag.val-envs", "16", "--diag.val-samples", "1",
                                      "--checkpoint-every", "10", "--keep-checkpoints", "1000",
                                      "--run-root", str(WORK), "--run-name", f"online-{v}", "--no-progress"]]
            for v in ONLINE_VARIANTS},

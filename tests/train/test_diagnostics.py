@@ -117,4 +117,5 @@ def test_online_run_logs_diag_and_val_metrics(tmp_path):
     tr.run()
     rows = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
     assert all("diag/ade_near" in r for r in rows)
-    assert "val/success" in rows[-1] and "val/success" not in rows[0]
+    assert rows[0]["step"] == 0 and "val/success" in rows[0]  # the starting point is measured too
+    assert "val/success" in rows[-1] and "val/success" not in rows[1]

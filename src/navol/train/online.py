@@ -224,6 +224,8 @@ class OnlineTrainer:
         """Iterate until ``cfg.iterations`` (or the time limit); returns the last iteration's scalars."""
         last: dict[str, float] = {}
         t0 = time.perf_counter()
+        if self.diag is not None and self.iteration == 0:  # the starting point (e.g. the prior) as step 0
+            self.metrics.log(0, self.diag(self.policy, 0, final=True))
         while self.iteration < self.cfg.iterations:
             last = self.run_iteration()
             if self._out_of_time(t0):
