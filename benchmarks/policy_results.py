@@ -49,6 +49,35 @@ def _diff(a, b, field: str) -> str:
             f"{unit}")
 
 
+def _validation(root: Path) -> list[str]:
+    path = root / "validation.json"
+    if not path.exists():
+        return ["(no validation file)"]
+    v = json.loads(path.read_text())
+    lines = [f"{v['episodes']} fixed episodes in the training scene pool (env seed {v['seed']}, "
+             f"{v['max_time']:.0f} s cap, one sample per step), written by `benchmarks/validate_policy.py`:", "",
+             "| checkpoint | SR | SPL | collisions / episode | stuck |", "|---|---|---|---|---|"]
+    for ck, r in v["results"].items():
+        lines.append(f"| `{ck}` | {100 * r['val/success']:.1f} % | {100 * r['val/spl']:.1f} % | "
+                     f"{r['val/collisions']:.1f} | {100 * r['val/stuck']:.1f} % |")
+    return lines
+
+
+def _subset(root: Path, pol) -> list[str]:
+    """Paired comparisons of variants evaluated on a subset against the shipped policy's records there."""
+    from navol.bench.records import ResultSet
+    lines = []
+    for p in sorted((root / "eval-subset").glob("*.csv")):
+        other = read_records(p)
+        keys = {x.key for x in other.records}
+        mine = ResultSet(pol.agent, pol.benchmark, [x for x in pol.records if x.key in keys], pol.meta)
+        lines.append(f"- {other.agent} on {len(keys)} episodes (first episodes of every scene): SR "
+                     f"{100 * np.mean([x.success for x in other.records]):.1f} % vs "
+                     f"{100 * np.mean([x.success for x in mine.records]):.1f} %; {_diff(other, mine, 'success')}; "
+                     f"{_diff(other, mine, 'spl')}")
+    return lines or ["(no subset evaluations)"]
+
+
 def _difficulty_table(results) -> list[str]:
     lines = ["| agent | easy SR | medium SR | hard SR |", "|---|---|---|---|"]
     for r in results:
@@ -73,26 +102,44 @@ def _diag_section(root: Path) -> list[str]:
     return lines
 
 
-def _curve(root: Path, out_png: Path) -> list[str]:
-    path = root / "curve.csv"
-    if not path.exists():
-        return ["(no curve file)"]
-    rows = list(csv.DictReader(path.open()))
-    lines = ["| training minutes | stage | checkpoint | episodes | SR | SPL |", "|---|---|---|---|---|---|"]
+def _val_rows(root: Path, arm: str) -> list[dict]:
+    """Closed-loop validation (training-pool episodes) logged in the recipe's prior + online runs."""
+    prior = json.loads((root / "prior" / "DONE").read_text())["wall_seconds"] / 60
+    rows = []
+    path = root / arm / "metrics.jsonl"
+    if path.exists():
+        elapsed = 0.0
+        for line in path.read_text().splitlines():
+            r = json.loads(line)
+            elapsed = r.get("time/elapsed_s", elapsed)
+            if "val/success" in r:
+                rows.append({"minutes": prior + elapsed / 60, "stage": f"{arm} (val: training-pool episodes)",
+                             "checkpoint": f"iter-{int(r['step']):06d}", "episodes": "16",
+                             "success": r["val/success"], "spl": r["val/spl"]})
+    return rows
+
+
+def _curve(root: Path, out_png: Path, arm: str) -> list[str]:
+    rows = _val_rows(root, arm)
+    if (root / "curve.csv").exists():
+        rows += [dict(r, stage=f"{r['stage']} (benchmark subset)") for r in csv.DictReader((root / "curve.csv").open())]
+    if not rows:
+        return ["(no curve data)"]
+    lines = ["| training minutes | series | checkpoint | episodes | SR | SPL |", "|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {float(r['minutes']):.1f} | {r['stage']} | {r['checkpoint']} | {r['episodes']} | "
                      f"{100 * float(r['success']):.1f} % | {100 * float(r['spl']):.1f} % |")
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+    fig, ax = plt.subplots(figsize=(6.5, 3.5))
     for stage in dict.fromkeys(r["stage"] for r in rows):
-        pts = [(float(r["minutes"]), 100 * float(r["success"])) for r in rows if r["stage"] == stage]
+        pts = sorted((float(r["minutes"]), 100 * float(r["success"])) for r in rows if r["stage"] == stage)
         ax.plot(*zip(*pts), marker="o", label=stage)
-    ax.set_xlabel("training wall time [min] (one core)")
+    ax.set_xlabel("training wall time [min] (one core; prior, then online)")
     ax.set_ylabel("SR [%]")
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out_png, dpi=120)
     plt.close(fig)
@@ -101,7 +148,7 @@ def _curve(root: Path, out_png: Path) -> list[str]:
 
 def _cost(root: Path) -> list[str]:
     lines, total = ["| stage | wall time | command |", "|---|---|---|"], 0.0
-    for st in ("heldout", "data", "prior", "online"):
+    for st in ("heldout", "data", "prior", "online-frozen", "online-finetune"):
         f = root / st / "DONE"
         if f.exists():
             d = json.loads(f.read_text())
@@ -115,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--results", default="results/cpu-small-v1")
     ap.add_argument("--policy", default="cpu-small-v1", help="agent name of the shipped policy in eval/")
+    ap.add_argument("--arm", default="online-frozen", help="the shipped online arm (results/<arm>/)")
     ap.add_argument("--out", default="docs/policy_results.md")
     args = ap.parse_args(argv)
     root, out = Path(args.results), Path(args.out)
@@ -130,12 +178,14 @@ def main(argv: list[str] | None = None) -> int:
         for f in ("success", "spl", "collisions"):
             text.append(f"- {f}: {_diff(pol, other, f)}")
     text += ["", "## By difficulty (shortest-path corners: easy / medium / hard)", "", *_difficulty_table(order),
+             "", "## Variants on a subset (same episodes, paired)", "", *_subset(root, pol),
+             "", "## Model selection: closed-loop validation on training scenes", "", *_validation(root),
              "", "## Held-out diagnostics (training seeds, DART states; `benchmarks/diagnose_policy.py`)", "",
              "ade = mean xy error [m] of one sample vs the expert label (near: first 1 m of arc, the part the "
              "tracker executes); heading_err_near [rad]; goal_sensitivity = change of the first-metre heading "
              "[rad] when only the goal is mirrored (0 = ignores the goal); critic_spearman = per-state rank "
              "correlation of critic value and true safety of the label and 4 perturbed candidates.", "",
-             *_diag_section(root), "", "## SR vs training time", "", *_curve(root, out.with_name(out.stem + "_curve.png")),
+             *_diag_section(root), "", "## SR vs training time", "", *_curve(root, out.with_name(out.stem + "_curve.png"), args.arm),
              "", "## Training cost and commands", "", *_cost(root), ""]
     out.write_text("\n".join(text))
     print(f"wrote {out}")

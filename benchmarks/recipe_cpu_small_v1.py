@@ -42,8 +42,9 @@ RESULTS = ROOT / "results" / "cpu-small-v1"
 WORK = ROOT / "runs" / "cpu-small-v1"
 NAVOL = [sys.executable, "-m", "navol.cli"]
 
-#: online arms from the same prior: NavOL's frozen encoder, or the encoder trained on as well
-ONLINE_VARIANTS = ("frozen", "finetune")
+#: online arms from the same prior: NavOL's frozen encoder, the encoder trained on as well, or the
+#: frozen encoder with half of every update replayed from the offline DART data (DAgger's aggregation)
+ONLINE_VARIANTS = ("frozen", "finetune", "replay")
 ENV = ["--env.termination.max-time", "40", "--env.randomize.yaw-offset-deg", "90"]
 POOL = ["--scenes.num-scenes", "40", "--scenes.rotate-every", "4", "--scenes.scenes-per-build", "8"]
 
@@ -67,6 +68,7 @@ def stage_commands(minutes: dict[str, float]) -> dict[str, list[list[str]]]:
         **{f"online-{v}": [NAVOL + ["train", "online", "--init", str(prior_ck), "--iterations", "100000",
                                      "--time-limit-min", str(minutes["online"]), "--num-envs", "16",
                                      "--finetune-encoder", "true" if v == "finetune" else "false",
+                                     *(["--replay-data", str(data), "--replay-fraction", "0.5"] if v == "replay" else []),
                                      "--critic-weight", "0.002", "--lr", "2e-5", "--keep-rollouts", "3",
                                      "--epochs", "1", *POOL, *ENV,
                                      "--diag.data", str(heldout), "--diag.every", "10", "--diag.val-every", "40",

@@ -112,6 +112,8 @@ class OnlineConfig:
     critic_weight: float = 0.01
     critic_on_policy: float = 0.5
     keep_rollouts: int = 0
+    replay_data: str = ""
+    replay_fraction: float = 0.5
     finetune_encoder: bool = False
     memory_limit_gb: float = 2.0
     checkpoint_every: int = 5
@@ -149,6 +151,9 @@ class OnlineConfig:
         "critic_on_policy": "fraction of entries whose critic target is the policy's own sampled trajectory "
                             "(safety from the map) instead of the expert's (NavOL: 0)",
         "keep_rollouts": "also train on this many past rollouts (0 = latest rollout only, as NavOL)",
+        "replay_data": "offline dataset(s) (`navol data collect`, comma-separated) mixed into every update, as "
+                       "DAgger aggregates data ('' = off, NavOL: off); frozen encoder only",
+        "replay_fraction": "fraction of every update minibatch drawn from replay_data",
         "finetune_encoder": "train the visual encoder too (stores observations, re-encodes in the update)",
         "memory_limit_gb": "refuse to start if the rollout buffer would exceed this many GB",
         "checkpoint_every": "write a checkpoint every this many iterations (and at the end)",
@@ -182,6 +187,9 @@ class OnlineConfig:
         check_range(self, "critic_weight", 0.0)
         check_range(self, "critic_on_policy", 0.0, 1.0)
         check_range(self, "keep_rollouts", 0)
+        check_range(self, "replay_fraction", 0.0, 0.95)
+        check(not (self.replay_data and self.finetune_encoder), "OnlineConfig", "replay_data",
+              "needs the frozen encoder (replayed samples use tokens cached once); set finetune_encoder false")
         check_range(self, "memory_limit_gb", 0.0, lo_open=True)
         check_range(self, "checkpoint_every", 1)
         check_range(self, "keep_checkpoints", 1)

@@ -111,11 +111,13 @@ class Learner:
     def update(self, storage: RolloutStorage, batch_size: int, epochs: int,
                generator: torch.Generator | None = None,
                noise_generator: torch.Generator | None = None,
-               progress: bool = False) -> dict[str, float]:
+               progress: bool = False, extra=None) -> dict[str, float]:
         """E epochs of minibatches over ``storage``; metrics averaged over steps and ranks.
 
         batch_size is global: each rank takes ``batch_size // world_size`` of
         its own entries per step, so every rank makes the same number of steps.
+        ``extra(b)``, if given, returns a :class:`Minibatch` appended to each rollout
+        minibatch of b entries (the online loop's replay of offline data).
         Returns loss/actor/critic/grad_norm means, ``steps``, ``samples`` and
         ``samples_per_s`` (all ranks together).
         """
@@ -129,6 +131,8 @@ class Learner:
             batches = tqdm(batches, total=storage.num_minibatches(local, epochs), desc="update",
                            leave=False, unit="mb")
         for mb in batches:
+            if extra is not None:  # e.g. replayed offline samples (OnlineConfig.replay_data)
+                mb = mb.cat(extra(mb.tokens.shape[0]))
             m = self.step(mb, generator=noise_generator)
             for k, v in m.items():
                 sums[k] = sums.get(k, 0.0) + v

@@ -137,6 +137,7 @@ class OnlineTrainer:
         self.metrics = MetricsLogger(run_dir if main else None, console_keys=CONSOLE_KEYS)
         self.worker: RolloutWorker | None = None
         self.env = None
+        self.replay = self._make_replay()
         self.diag = TrainingDiagnostics.from_config(cfg.diag, policy.cfg.memory_size, self._make_val_env,
                                                     self.safety_fn) if self.ctx.is_main else None
 
@@ -167,6 +168,28 @@ class OnlineTrainer:
             logger.info("env: %d envs on scenes %s", self.cfg.num_envs,
                         ", ".join(f"{s.style}#{s.seed}" for s in specs))
 
+    def _make_replay(self):
+        """``extra(b)`` for the learner: b · f / (1 − f) offline samples per rollout minibatch of b
+        (tokens of the frozen encoder cached once), or None without ``replay_data``."""
+        cfg = self.cfg
+        if not cfg.replay_data:
+            return None
+        from navol.train.dataset import ExpertDataset
+        from navol.train.offline import DatasetBatcher
+        data = ExpertDataset.open(cfg.replay_data)
+        batcher = DatasetBatcher(data, self.policy.cfg.memory_size, self.ctx.device)
+        t0 = time.perf_counter()
+        batcher.cache_tokens(self.policy)
+        logger.info("replay: cached the tokens of %d offline samples in %.1f s", len(data), time.perf_counter() - t0)
+        valid = np.nonzero(data.arrays["valid"])[0]
+        rng = np.random.default_rng([cfg.seed, self.ctx.rank, 0x5E])
+        frac = cfg.replay_fraction
+
+        def extra(b: int):
+            k = max(1, round(b * frac / (1.0 - frac)))
+            return batcher(rng.choice(valid, size=min(k, len(valid)), replace=False), rng)
+        return extra
+
     def _make_val_env(self, num_envs: int):
         """Closed-loop validation env: the schedule's first scene subset (fixed), time cap
         ``diag.val_max_time``; built with ``make_env`` like the rollout env."""
@@ -185,7 +208,7 @@ class OnlineTrainer:
 
     def _update(self) -> dict[str, float]:
         m = self.learner.update(self.storage, self.cfg.batch_size, self.cfg.epochs, self.rngs.order,
-                                self.rngs.noise, progress=self.progress)
+                                self.rngs.noise, progress=self.progress, extra=self.replay)
         self.storage.clear()
         return m
 

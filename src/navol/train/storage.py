@@ -100,6 +100,21 @@ class Minibatch:
     depth: torch.Tensor | None = None
     critic_trajs: torch.Tensor | None = None
 
+    def cat(self, other: "Minibatch") -> "Minibatch":
+        """This batch followed by ``other`` (both with or both without raw frames).
+
+        A side without ``critic_trajs`` contributes its expert trajectories (what None means)."""
+        def both(a, b):
+            return None if a is None and b is None else torch.cat([a, b])
+        ct = None
+        if self.critic_trajs is not None or other.critic_trajs is not None:
+            ct = torch.cat([self.expert if self.critic_trajs is None else self.critic_trajs,
+                            other.expert if other.critic_trajs is None else other.critic_trajs])
+        return Minibatch(torch.cat([self.tokens, other.tokens]), torch.cat([self.goal, other.goal]),
+                         torch.cat([self.expert, other.expert]), torch.cat([self.safety, other.safety]),
+                         torch.cat([self.valid, other.valid]), torch.cat([self.by_expert, other.by_expert]),
+                         both(self.rgb_frames, other.rgb_frames), both(self.depth, other.depth), ct)
+
 
 class RolloutStorage:
     """Preallocated buffer of ``slots x T x N`` entries on ``device``.
