@@ -248,7 +248,9 @@ class OnlineTrainer:
         last: dict[str, float] = {}
         t0 = time.perf_counter()
         if self.diag is not None and self.iteration == 0:  # the starting point (e.g. the prior) as step 0
-            self.metrics.log(0, self.diag(self.policy, 0, final=True))
+            start = self.diag(self.policy, 0, final=True)
+            if start:
+                self.metrics.log(0, start)
         while self.iteration < self.cfg.iterations:
             last = self.run_iteration()
             if self._out_of_time(t0):
