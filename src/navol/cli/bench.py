@@ -101,7 +101,7 @@ def cmd_build(args: argparse.Namespace) -> int:
     import dataclasses
 
     from navol.bench.build import BenchmarkBuildConfig, build_benchmark, parse_scene_arg
-    from navol.bench.seeds import RESERVED_SEED_MIN
+    from navol.seeds import RESERVED_SEED_MIN
     from navol.config import config_from_args
     from navol.errors import InputError
 

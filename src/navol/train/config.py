@@ -13,7 +13,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from navol.config import check, check_choice, check_range
+from navol.config import check_choice, check_range
+from navol.seeds import check_training_seeds
 from navol.sim.env import NavEnvConfig
 from navol.train.diagnostics import DiagnosticsConfig
 from navol.train.execution_noise import ExecutionNoiseConfig
@@ -32,15 +33,6 @@ __all__ = [
 ]
 
 SCENE_STYLES = ("mixed", "home", "office", "cluttered")
-
-
-def _reserved_seed_min() -> int | None:
-    """First seed reserved for held-out benchmark scenes (``navol.bench``), or None if unknown."""
-    try:
-        from navol.bench import RESERVED_SEED_MIN  # type: ignore[attr-defined]
-    except ImportError:
-        return None
-    return int(RESERVED_SEED_MIN)
 
 
 @dataclass(frozen=True)
@@ -77,11 +69,9 @@ class SceneSetConfig:
         check_range(self, "scenes_per_build", 1)
         check_range(self, "rotate_every", 0)
         check_range(self, "size", 0.0, lo_open=True)
-        reserved = _reserved_seed_min()
-        if reserved is not None:
-            check(self.seed + self.num_scenes <= reserved, type(self).__name__, "seed",
-                  f"training scenes seed..seed+num_scenes-1 = {self.seed}..{self.seed + self.num_scenes - 1} "
-                  f"overlap the held-out benchmark seeds (>= {reserved}); pick a lower seed or fewer scenes")
+        # fail closed: the guard is a plain import below train and bench (navol.seeds)
+        check_training_seeds(range(self.seed, self.seed + self.num_scenes),
+                             f"{type(self).__name__}.seed (scenes {self.seed}..{self.seed + self.num_scenes - 1})")
 
 
 @dataclass(frozen=True)

@@ -94,6 +94,8 @@ class SceneSchedule:
 def generate_scenes(specs: list[SceneSpec], size: float = 1.0) -> list:
     """Generate the procedural scenes of ``specs`` (navol.scenes.procedural), in order."""
     from navol.scenes.procedural import ProceduralConfig, generate_scene
+    from navol.seeds import check_training_seeds
+    check_training_seeds([s.seed for s in specs], "training scene seed")
     out = []
     for s in specs:
         out.append(generate_scene(ProceduralConfig(style=s.style, seed=s.seed, size=size)))

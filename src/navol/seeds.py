@@ -1,10 +1,14 @@
 """The seed range reserved for held-out benchmark scenes.
 
 Procedural benchmark scenes (``benchmarks/navol-procedural-v1``) are generated
-from seeds ``>= RESERVED_SEED_MIN``. No training preset may use them, so the
-benchmark stays held out: training code calls :func:`check_training_seeds`
-on every scene seed it is about to generate and gets a
-:class:`~navol.errors.ConfigError` naming the field when one is reserved.
+from seeds ``>= RESERVED_SEED_MIN``. No training scene may use them, so the
+benchmark stays held out. The guard lives here, below both ``train`` and
+``bench``, so neither imports the other for it and it cannot be switched off by
+an import failure: :class:`navol.train.config.SceneSetConfig` checks its whole
+seed range when constructed and :func:`navol.train.schedule.generate_scenes`
+checks every seed again before it generates a training scene; ``navol bench
+build`` refuses seeds below the range unless told otherwise. A reserved seed
+raises :class:`~navol.errors.ConfigError` naming the field.
 """
 
 from __future__ import annotations
