@@ -130,6 +130,41 @@ def test_eval_rejects_unknown_scene_and_changed_scene(tiny_bench, tmp_path):
         evaluate(OracleAgent(), Benchmark(copy), EvalConfig(num_envs=2))
 
 
+def test_moved_episode_fails_eval_and_verify(tiny_bench, tmp_path, capsys):
+    """A start moved by 0.25 m is caught by its episode hash; a manifest without hashes fails verify."""
+    import json
+    import shutil
+
+    from navol.bench.episodes import load_episodes, save_episodes
+    from navol.cli import main
+
+    root, _ = tiny_bench
+    copy = tmp_path / "b"
+    shutil.copytree(root, copy)
+    for layout, f in (("navol", copy / "episodes/navol/two-rooms/sample_4.npy"),
+                      ("navdp", copy / "episodes/navdp/two-rooms_start_goal_pairs.npy")):
+        eps = load_episodes(f, layout)
+        eps.start[0, 0] += 0.25
+        save_episodes(f, eps, layout)
+    for argv in (["bench", "verify", str(copy)],
+                 ["bench", "eval", "--agent", "straight", "--benchmark", str(copy), "--out", str(tmp_path / "r")]):
+        capsys.readouterr()
+        assert main(["-q", *argv]) == 1
+        err = capsys.readouterr().err
+        assert "episodes_hash" in err and "changed" in err and "Traceback" not in err
+    assert not (tmp_path / "r").exists()
+    old = tmp_path / "old"
+    shutil.copytree(root, old)
+    m = json.loads((old / "manifest.json").read_text())
+    for s in m["scenes"]:
+        del s["episodes_hash"]
+    (old / "manifest.json").write_text(json.dumps(m))
+    capsys.readouterr()
+    assert main(["-q", "bench", "verify", str(old)]) == 1
+    err = capsys.readouterr().err
+    assert "no episodes_hash" in err and "two-rooms" in err
+
+
 def test_cli_build_eval_report(tiny_bench, tmp_path, capsys):
     from navol.cli import main
 

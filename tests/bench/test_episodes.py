@@ -158,3 +158,18 @@ def test_written_files_are_not_private(tmp_path):
     for f in (p, tmp_path / "manifest.json"):
         assert os.stat(f).st_mode & stat.S_IRGRP  # group-readable like open(..., "w"), not mkstemp's 0600
     assert not [f for f in os.listdir(tmp_path) if f.endswith(".tmp")]
+
+
+def test_content_hash_changes_with_any_episode_value():
+    from navol.bench.episodes import EpisodeSet
+
+    start = np.array([[1.0, 2.0, 0.0], [3.0, 1.0, 0.0]])
+    goal = np.array([[4.0, 4.0, 0.0], [0.5, 0.5, 0.0]])
+    e = EpisodeSet(start, goal, np.array([0.1, -0.2]))
+    h = e.content_hash()
+    assert len(h) == 64 and h == EpisodeSet(start.copy(), goal.copy(), np.array([0.1, -0.2])).content_hash()
+    moved = start.copy()
+    moved[0, 0] += 0.25
+    assert EpisodeSet(moved, goal, e.yaw).content_hash() != h
+    assert EpisodeSet(start, goal, np.array([0.1, -0.2 + 1e-9])).content_hash() != h
+    assert e.subset(np.array([1, 0])).content_hash() != h

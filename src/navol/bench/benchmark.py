@@ -12,7 +12,10 @@ Scenes with a procedural spec are regenerated from it on load (the default
 procedural scenes too with ``scene_source="file"`` when their file was
 shipped). Either way the scene's ``content_hash()`` must
 equal the manifest's, else :class:`~navol.errors.SceneError` — a benchmark
-never silently runs on a different scene.
+never silently runs on a different scene. Likewise every scene's episodes must
+hash to the manifest's ``episodes_hash`` (else :class:`~navol.errors.InputError`):
+a start moved by a centimetre is caught on load, by ``navol bench eval`` and
+``navol bench verify`` alike.
 """
 
 from __future__ import annotations
@@ -95,7 +98,13 @@ class Benchmark:
         self._verify = verify
         self._source = scene_source
         self._scenes: dict[str, Any] = {}
+        #: scenes whose manifest entry has no episode hash (old manifests): loaded, but verify_all fails
+        self.unhashed: list[str] = []
         self.episodes: dict[str, EpisodeSet] = {s.name: self._load_episodes(s) for s in self.manifest.scenes}
+        if self.unhashed:
+            logger.warning("%s: the manifest has no episode hash for scenes %s (written before episodes were "
+                           "hashed): their episode files are not checked; rebuild the benchmark",
+                           self.root, self.unhashed)
 
     def _load_episodes(self, entry: SceneEntry) -> EpisodeSet:
         infos = self.manifest.episodes_of(entry.name)
@@ -112,6 +121,12 @@ class Benchmark:
             dp = load_episodes(navdp_path, "navdp")
             if not np.array_equal(dp.to_array("navdp"), eps.to_array("navdp")):
                 raise InputError(f"{navdp_path}: NavDP episodes differ from {navol_path}")
+        if not entry.episodes_hash:
+            self.unhashed.append(entry.name)
+        elif eps.content_hash() != entry.episodes_hash:
+            raise InputError(f"{navol_path}: episodes of scene {entry.name!r} hash to {eps.content_hash()[:16]}..., "
+                             f"the manifest's episodes_hash is {entry.episodes_hash[:16]}...: the episode file "
+                             "was changed after the benchmark was built; restore it or rebuild the benchmark")
         return eps
 
     @property
@@ -132,7 +147,15 @@ class Benchmark:
         return self._scenes[name]
 
     def verify_all(self) -> None:
-        """Load every scene, checking its hash (raises :class:`SceneError` on the first mismatch)."""
+        """Load every scene, checking its hash (raises :class:`SceneError` on the first mismatch).
+
+        The episodes were checked against their hashes on load; a manifest that
+        lacks an episode hash fails here (:class:`InputError`): unverifiable is
+        not verified.
+        """
+        if self.unhashed:
+            raise InputError(f"{self.root}: the manifest has no episodes_hash for scenes {self.unhashed}, so "
+                             "their episodes cannot be verified; rebuild the benchmark with navol bench build")
         for name in self.scene_names:
             self.scene(name)
 
@@ -147,14 +170,23 @@ def write_benchmark(root: str | os.PathLike, manifest: BenchmarkManifest, episod
     episodes: scene name -> :class:`EpisodeSet` whose length matches the
     manifest; scenes: scene name -> Scene, saved to ``scenes/<name>.npz`` for
     entries that have a ``path`` (procedural ones are regenerated instead).
+    Entries without an ``episodes_hash`` get it filled in (``manifest`` is
+    updated in place); one that does not match its episodes is an error.
     """
+    import dataclasses
+
     root = Path(root)
-    for entry in manifest.scenes:
+    for k, entry in enumerate(list(manifest.scenes)):
         eps = episodes.get(entry.name)
         n = len(manifest.episodes_of(entry.name))
         if eps is None or len(eps) != n:
             raise InputError(f"write_benchmark: scene {entry.name!r} needs {n} episodes, got "
                              f"{None if eps is None else len(eps)}")
+        if not entry.episodes_hash:
+            entry = manifest.scenes[k] = dataclasses.replace(entry, episodes_hash=eps.content_hash())
+        elif entry.episodes_hash != eps.content_hash():
+            raise InputError(f"write_benchmark: scene {entry.name!r}: the manifest's episodes_hash does not match "
+                             "the episodes written")
         save_episodes(navol_episode_file(root / "episodes" / "navol", entry.name, n), eps, "navol")
         save_episodes(navdp_episode_file(root / "episodes" / "navdp", entry.name), eps, "navdp")
         if entry.path is not None and scenes is not None and entry.name in scenes:

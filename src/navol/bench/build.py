@@ -246,11 +246,11 @@ def _scene_block(src: SceneSource, scene, cfg: BenchmarkBuildConfig, expert, wal
     infos = [EpisodeInfo(src.name, i, int(e.num_keypoints), float(e.geodesic_length),
                          float(np.hypot(*(e.goal - e.start[:2]))), difficulty_of(int(e.num_keypoints), cfg))
              for i, e in enumerate(eps)]
+    episodes = EpisodeSet(start, goal, yaw)
     entry = SceneEntry(src.name, scene.content_hash(), spec=src.spec,
                        path=f"scenes/{src.name}.npz" if (src.spec is None or cfg.save_scene_files) else None,
-                       level=src.level,
-                       floor_z=float(z))
-    return entry, EpisodeSet(start, goal, yaw), infos
+                       level=src.level, floor_z=float(z), episodes_hash=episodes.content_hash())
+    return entry, episodes, infos
 
 
 def build_benchmark(sources: Sequence[SceneSource], out_dir: str | Path, cfg: BenchmarkBuildConfig,
@@ -337,7 +337,7 @@ def import_benchmark(src: SceneSource, episode_file: str | Path, out_dir: str | 
     infos = [EpisodeInfo(src.name, i, kp, L, float(np.hypot(*(eps.goal[i, :2] - eps.start[i, :2]))),
                          difficulty_of(kp, cfg)) for i, (L, kp) in enumerate(facts)]
     entry = SceneEntry(src.name, scene.content_hash(), spec=src.spec, path=f"scenes/{src.name}.npz",
-                       level=src.level, floor_z=float(level.floor_z))
+                       level=src.level, floor_z=float(level.floor_z), episodes_hash=eps.content_hash())
     manifest = BenchmarkManifest(cfg.name, cfg.version, [entry], infos, cfg.agent_radius, cfg.agent_height,
                                  camera=cfg.camera_dict(), planner={"navol_version": __version__,
                                                                     "walkable": to_dict(walk_cfg),

@@ -106,6 +106,20 @@ class EpisodeSet:
         z = np.full((n, 1), float(floor_z))
         return cls(np.concatenate([arr[:, 0:2], z], 1), np.concatenate([arr[:, 2:4], z], 1), arr[:, 4])
 
+    def content_hash(self) -> str:
+        """SHA-256 (64 hex) of the episodes' contents: the ``(N, 7)`` NavOL array as little-endian float64.
+
+        Any change of a start, goal or yaw (or of their number or order) changes
+        it; the benchmark manifest stores it per scene so that moved episodes are
+        caught (:class:`navol.bench.benchmark.Benchmark`).
+        """
+        import hashlib
+
+        arr = np.ascontiguousarray(self.to_array("navol"), dtype="<f8")
+        h = hashlib.sha256(f"navol-episodes:{arr.shape[0]}x{arr.shape[1]}:".encode())
+        h.update(arr.tobytes())
+        return h.hexdigest()
+
     def subset(self, index: np.ndarray) -> "EpisodeSet":
         """The episodes at ``index`` (int array or boolean mask)."""
         return EpisodeSet(self.start[index], self.goal[index], self.yaw[index])

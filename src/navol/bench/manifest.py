@@ -38,7 +38,10 @@ class SceneEntry:
     JSON-able procedural generator spec to regenerate it (or None); path:
     scene file, relative to the benchmark directory or absolute (or None);
     level: the level (index or name) the episodes live on; floor_z: that
-    level's floor height [m].
+    level's floor height [m]; episodes_hash:
+    :meth:`navol.bench.episodes.EpisodeSet.content_hash` of the scene's
+    episodes ("" in manifests written before episodes were hashed: such a
+    benchmark loads with a warning and fails ``navol bench verify``).
     """
 
     name: str
@@ -47,6 +50,7 @@ class SceneEntry:
     path: str | None = None
     level: int | str = 0
     floor_z: float = 0.0
+    episodes_hash: str = ""
 
     def __post_init__(self) -> None:
         if not self.name or "/" in self.name or self.name.startswith("."):
@@ -55,6 +59,12 @@ class SceneEntry:
             raise InputError(f"SceneEntry {self.name!r}: needs a generator spec or a path")
         if len(self.content_hash) != 64:
             raise InputError(f"SceneEntry {self.name!r}: content_hash must be a 64-hex SHA-256")
+        if self.episodes_hash and not _is_sha256(self.episodes_hash):
+            raise InputError(f"SceneEntry {self.name!r}: episodes_hash must be a 64-hex SHA-256 (or empty)")
+
+
+def _is_sha256(text: object) -> bool:
+    return isinstance(text, str) and len(text) == 64 and all(c in "0123456789abcdef" for c in text)
 
 
 @dataclass(frozen=True)

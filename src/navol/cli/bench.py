@@ -58,7 +58,7 @@ def register(subparsers) -> None:
     add_config_args(i, BenchmarkBuildConfig)
     i.set_defaults(func=cmd_import)
 
-    v = sub.add_parser("verify", help="load every scene of a benchmark and check its content hash")
+    v = sub.add_parser("verify", help="check every scene and episode file of a benchmark against the manifest hashes")
     v.add_argument("benchmark", help="benchmark directory")
     v.add_argument("--scene-source", choices=("spec", "file"), default="spec", help="as for eval")
     v.set_defaults(func=cmd_verify)
@@ -210,10 +210,11 @@ def _summary_line(res) -> str:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    """Check every scene hash of a benchmark."""
+    """Check every scene hash and every scene's episode hash of a benchmark."""
     bench = _load_benchmark(args.benchmark, args.scene_source)
     bench.verify_all()
-    print(f"benchmark {bench.name!r}: {len(bench.scene_names)} scenes verified, {len(bench)} episodes")
+    print(f"benchmark {bench.name!r}: {len(bench.scene_names)} scenes and {len(bench)} episodes verified "
+          "against the manifest hashes")
     return 0
 
 
