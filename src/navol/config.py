@@ -161,15 +161,43 @@ def to_dict(cfg: Any) -> dict[str, Any]:
     return json.loads(json.dumps(dataclasses.asdict(cfg)))
 
 
-def _coerce(tp: Any, value: Any) -> Any:
+def _type_ok(tp: Any, value: Any) -> bool:
+    """Whether a JSON value fits a plain annotated type (bool, int, float, str, Literal); others pass."""
+    if tp is bool:
+        return isinstance(value, bool)
+    if tp is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if tp is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if tp is str:
+        return isinstance(value, str)
+    if typing.get_origin(tp) is typing.Literal:
+        return value in typing.get_args(tp)
+    if typing.get_origin(tp) in (tuple, list):
+        return isinstance(value, (list, tuple))
+    return True
+
+
+def _coerce(tp: Any, value: Any, where: str = "") -> Any:
     if _is_dataclass_type(tp):
+        if not isinstance(value, dict):
+            raise ConfigError(f"{where}: expected an object of {tp.__name__} fields, got {value!r}")
         return from_dict(tp, value)
     origin = typing.get_origin(tp)
+    if origin is typing.Union or str(origin) == "<class 'types.UnionType'>":
+        opts = typing.get_args(tp)
+        if value is None and type(None) in opts:
+            return None
+    elif where and not _type_ok(tp, value):
+        name = getattr(tp, "__name__", str(tp))
+        raise ConfigError(f"{where}: expected {name}, got {type(value).__name__} {value!r}")
     if origin is tuple and isinstance(value, list):
         args = typing.get_args(tp)
         if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_coerce(args[0], v) for v in value)
-        return tuple(_coerce(a, v) for a, v in zip(args, value))
+            return tuple(_coerce(args[0], v, f"{where}[{i}]") for i, v in enumerate(value))
+        if where and len(args) != len(value):
+            raise ConfigError(f"{where}: expected {len(args)} values, got {len(value)}")
+        return tuple(_coerce(a, v, f"{where}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
     if origin is typing.Union:
         for a in typing.get_args(tp):
             if _is_dataclass_type(a) and isinstance(value, dict):
@@ -180,14 +208,25 @@ def _coerce(tp: Any, value: Any) -> Any:
 
 
 def from_dict(cls: type[T], data: dict[str, Any]) -> T:
-    """Rebuild config ``cls`` from :func:`to_dict` output; unknown keys are an error."""
+    """Rebuild config ``cls`` from :func:`to_dict` output.
+
+    Unknown keys and values of the wrong JSON type (a string where an int
+    belongs, ...) are a :class:`ConfigError` naming ``Class.field``.
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(f"{cls.__name__}: expected an object of fields, got {type(data).__name__}")
     hints = _hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = set(data) - names
     if unknown:
         raise ConfigError(f"{cls.__name__}: unknown fields {sorted(unknown)}")
-    kwargs = {k: _coerce(hints[k], v) for k, v in data.items()}
-    return cls(**kwargs)
+    kwargs = {k: _coerce(hints[k], v, f"{cls.__name__}.{k}") for k, v in data.items()}
+    try:
+        return cls(**kwargs)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"{cls.__name__}: {e}") from None
 
 
 def dumps(cfg: Any) -> str:

@@ -58,7 +58,7 @@ def register(subparsers) -> None:
     add_config_args(i, BenchmarkBuildConfig)
     i.set_defaults(func=cmd_import)
 
-    v = sub.add_parser("verify", help="check every scene and episode file of a benchmark against the manifest hashes")
+    v = sub.add_parser("verify", help="check every scene and episode file of a benchmark against its manifest")
     v.add_argument("benchmark", help="benchmark directory")
     v.add_argument("--scene-source", choices=("spec", "file"), default="spec", help="as for eval")
     v.set_defaults(func=cmd_verify)

@@ -10,13 +10,18 @@ Sub-verbs::
 Both run under torchrun unchanged (``torchrun --nproc_per_node=P -m navol.cli
 train online ...`` or ``-m navol.train.online ...``): DDP, rank 0 logs and
 checkpoints. A run directory ``<run_root>/<kind>-<preset>-s<seed>-<time>``
-holds config.json, checkpoints/, tb/ (TensorBoard) and metrics.jsonl.
+holds config.json, checkpoints/, tb/ (TensorBoard) and metrics.jsonl. A new
+run that fails before its first iteration (bad ``--init``, dataset, config)
+(and logs nothing) leaves no run directory behind; ``--resume`` continues from the newest readable
+checkpoint and drops the metrics rows the interrupted run logged after it.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
+import shutil
 from pathlib import Path
 
 from navol.config import add_config_args, apply_overrides
@@ -37,12 +42,13 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 
 def _resolve(args, kind: str, cls, preset_fn):
     """(config, run_dir or None, checkpoint or None) for a new or resumed run."""
+    from navol.policy.checkpoint import load_checkpoint
     from navol.train.checkpoint import CheckpointManager
     from navol.train.run import read_config
     if args.resume:
         run_dir = Path(args.resume)
         cfg = apply_overrides(read_config(run_dir, cls, kind), _overrides(args))
-        return cfg, run_dir, CheckpointManager(run_dir / "checkpoints").latest()
+        return cfg, run_dir, CheckpointManager(run_dir / "checkpoints").latest_loadable(load_checkpoint)
     over = _overrides(args)
     return apply_overrides(preset_fn(over.pop("preset", "cpu-small")), over), None, None
 
@@ -53,20 +59,43 @@ def _threads(cfg) -> None:
         torch.set_num_threads(cfg.torch_threads)
 
 
-def _shared_run_dir(ctx, cfg, kind: str, run_dir, name):
-    """Rank 0 creates the run directory (unless resuming); every rank learns its path."""
-    from navol.train.run import create_run_dir, write_config
+def _shared_run_dir(ctx, cfg, kind: str, run_dir, name, ckpt=None):
+    """Rank 0 creates the run directory (unless resuming); every rank learns its path.
+
+    When resuming, rank 0 drops the metrics rows logged after ``ckpt`` (all of them without one).
+    """
+    from navol.train.checkpoint import CheckpointManager
+    from navol.train.run import create_run_dir, truncate_metrics, write_config
     if ctx.is_main:
         if run_dir is None:
             run_dir = create_run_dir(cfg.run_root, kind, cfg, name=name)
         else:
             write_config(run_dir, kind, cfg)
+            truncate_metrics(run_dir, CheckpointManager.iteration_of(ckpt) if ckpt is not None else 0)
     if ctx.distributed:
         import torch.distributed as dist
         box = [str(run_dir) if run_dir is not None else None]
         dist.broadcast_object_list(box, src=0)
         run_dir = Path(box[0])
     return Path(run_dir)
+
+
+def _has_progress(run_dir: Path) -> bool:
+    """True once a run directory holds a checkpoint or a logged metrics row."""
+    metrics = run_dir / "metrics.jsonl"
+    return any((run_dir / "checkpoints").glob("iter-*")) or (metrics.is_file() and metrics.stat().st_size > 0)
+
+
+@contextlib.contextmanager
+def _removed_on_failure(run_dir: Path, fresh: bool, is_main: bool):
+    """Remove a run directory this command just created if the run fails before logging anything."""
+    try:
+        yield
+    except BaseException:
+        if fresh and is_main and run_dir.is_dir() and not _has_progress(run_dir):
+            shutil.rmtree(run_dir, ignore_errors=True)
+            logger.info("removed %s: the run failed before its first logged step", run_dir)
+        raise
 
 
 def cmd_online(args: argparse.Namespace) -> int:
@@ -80,15 +109,17 @@ def cmd_online(args: argparse.Namespace) -> int:
     _threads(cfg)
     ctx = init_distributed(cfg.device)
     try:
-        run_dir = _shared_run_dir(ctx, cfg, "online", run_dir, args.run_name)
         init = str(ckpt) if ckpt is not None else cfg.init
         policy = init_policy(init, cfg.policy_preset, cfg.finetune_encoder, cfg.image_size)
-        trainer = OnlineTrainer(cfg, policy, env_factory(cfg), ctx, run_dir, progress=not args.no_progress)
-        if ckpt is not None:
-            trainer.resume(ckpt)
-        elif args.resume and ctx.is_main:
-            logger.info("%s: no checkpoint yet, starting the run from iteration 0", run_dir)
-        last = trainer.run()
+        fresh = run_dir is None
+        run_dir = _shared_run_dir(ctx, cfg, "online", run_dir, args.run_name, ckpt)
+        with _removed_on_failure(run_dir, fresh, ctx.is_main):
+            trainer = OnlineTrainer(cfg, policy, env_factory(cfg), ctx, run_dir, progress=not args.no_progress)
+            if ckpt is not None:
+                trainer.resume(ckpt)
+            elif args.resume and ctx.is_main:
+                logger.info("%s: no checkpoint yet, starting the run from iteration 0", run_dir)
+            last = trainer.run()
         if ctx.is_main:
             shown = {k: round(v, 4) for k, v in last.items() if k.split("/")[0] in ("train", "rollout")}
             print(f"run {run_dir}: {trainer.iteration} iterations; " +
@@ -113,14 +144,16 @@ def cmd_offline(args: argparse.Namespace) -> int:
     _threads(cfg)
     ctx = init_distributed(cfg.device)
     try:
-        run_dir = _shared_run_dir(ctx, cfg, "offline", run_dir, args.run_name)
         data = ExpertDataset.open(cfg.data)
         init = str(ckpt) if ckpt is not None else cfg.init
         policy = init_policy(init, cfg.policy_preset, cfg.finetune_encoder, cfg.image_size)
-        trainer = OfflineTrainer(cfg, policy, data, ctx, run_dir, progress=not args.no_progress)
-        if ckpt is not None:
-            trainer.resume(ckpt)
-        last = trainer.run()
+        fresh = run_dir is None
+        run_dir = _shared_run_dir(ctx, cfg, "offline", run_dir, args.run_name, ckpt)
+        with _removed_on_failure(run_dir, fresh, ctx.is_main):
+            trainer = OfflineTrainer(cfg, policy, data, ctx, run_dir, progress=not args.no_progress)
+            if ckpt is not None:
+                trainer.resume(ckpt)
+            last = trainer.run()
         if ctx.is_main:
             final = trainer.ckpt.latest() if trainer.ckpt else None
             print(f"run {run_dir}: {trainer.step_count} steps on {len(data)} samples; checkpoint {final}; " +

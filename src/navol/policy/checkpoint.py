@@ -119,9 +119,10 @@ def _read_training_state(d: Path) -> TrainingState:
             meta = json.loads((d / "optimizer.json").read_text())
             opt = unflatten_optimizer_state(load_file(str(d / "optimizer.safetensors")), meta)
         rng = load_file(str(d / "rng.safetensors"))["torch_rng"] if (d / "rng.safetensors").exists() else None
-    except (OSError, ValueError, KeyError) as e:
-        raise CheckpointError(f"{d}: unreadable training state: {e}") from None
-    return TrainingState(int(state["iteration"]), opt, rng, state.get("numpy_rng"), state.get("extra", {}))
+        iteration = int(state["iteration"])
+    except Exception as e:  # noqa: BLE001 - any reader failure (SafetensorError included) is a bad checkpoint
+        raise CheckpointError(f"{d}: unreadable training state ({type(e).__name__}: {e})") from None
+    return TrainingState(iteration, opt, rng, state.get("numpy_rng"), state.get("extra", {}))
 
 
 def save_checkpoint(directory: str | os.PathLike, policy, training_state: TrainingState | None = None) -> Path:
@@ -234,6 +235,8 @@ def load_checkpoint(directory: str | os.PathLike, map_location: str | torch.devi
         meta = json.loads(cfg_path.read_text())
     except ValueError as e:
         raise CheckpointError(f"{cfg_path}: invalid JSON: {e}") from None
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"{cfg_path}: not a checkpoint config (a JSON object expected)")
     version = meta.get("schema_version")
     if not isinstance(version, int) or version > SCHEMA_VERSION or meta.get("format") != FORMAT:
         raise CheckpointError(f"{cfg_path}: unsupported checkpoint (format {meta.get('format')!r}, "
@@ -250,7 +253,10 @@ def load_checkpoint(directory: str | os.PathLike, map_location: str | torch.devi
     weights = d / "model.safetensors"
     if not weights.is_file():
         raise CheckpointError(f"{d}: missing model.safetensors")
-    sd = load_file(str(weights))
+    try:
+        sd = load_file(str(weights))
+    except Exception as e:  # noqa: BLE001 - SafetensorError, OSError: a corrupt or truncated file
+        raise CheckpointError(f"{weights}: corrupt or truncated weights file ({type(e).__name__}: {e})") from None
     check_state_dict(policy.state_dict(), sd, str(weights))
     policy.load_state_dict(sd, strict=True)
     policy.to(map_location)

@@ -9,7 +9,11 @@ expert/policy mixer) are stored per rank in the JSON extras, encoded by the
 helpers here. A checkpoint is written into a hidden temporary directory and
 renamed into place only when complete, so a directory named ``iter-*`` is
 always whole: a run killed at any moment loses at most the iteration in
-progress.
+progress. Temporaries of killed runs (the manager's ``.tmp-*`` / ``.old-*``
+and the policy writer's own hidden ``.<name>.tmp-*`` inside them) are removed
+at the next save. A checkpoint that is whole but unreadable (a disk error, a
+file truncated by hand) is skipped by :meth:`CheckpointManager.latest_loadable`
+in favour of the one before it.
 """
 
 from __future__ import annotations
@@ -32,6 +36,9 @@ logger = logging.getLogger(__name__)
 __all__ = ["CheckpointManager", "generator_states", "restore_generators", "numpy_states", "restore_numpy"]
 
 _NAME = re.compile(r"^iter-(\d{6,})$")
+#: Hidden temporaries: the manager's ``.tmp-iter-N-PID`` / ``.old-iter-N-PID`` and the policy
+#: writer's ``.<target>.tmp-PID-HEX`` / ``.<target>.old-HEX`` (see navol.policy.checkpoint.save_checkpoint).
+_TEMP = re.compile(r"^\.(?:.*\.)?(?:tmp|old)-")
 
 
 def _fsync_dir(path: Path) -> None:
@@ -74,6 +81,36 @@ class CheckpointManager:
         items = self.list()
         return items[-1][1] if items else None
 
+    def latest_loadable(self, load: Callable[[Path], object]) -> Path | None:
+        """The newest checkpoint that ``load(path)`` reads without :class:`CheckpointError`, or None.
+
+        An unreadable newer checkpoint is logged and skipped (the previous one
+        is used); when checkpoints exist but none is readable the error names
+        them all, rather than silently restarting the run from scratch.
+        """
+        items = self.list()
+        problems = []
+        for _, path in reversed(items):
+            try:
+                load(path)
+            except CheckpointError as e:
+                logger.warning("%s is unreadable (%s); falling back to the previous checkpoint", path, e)
+                problems.append(str(e))
+                continue
+            return path
+        if items:
+            raise CheckpointError(f"{self.root}: none of the {len(items)} checkpoints is readable: "
+                                  + "; ".join(problems))
+        return None
+
+    @staticmethod
+    def iteration_of(path: str | os.PathLike) -> int:
+        """The iteration (or step) count of a checkpoint directory named ``iter-NNNNNN``."""
+        m = _NAME.match(Path(path).name)
+        if not m:
+            raise CheckpointError(f"{path}: not a run checkpoint (named iter-NNNNNN)")
+        return int(m.group(1))
+
     def save(self, iteration: int, write: Callable[[Path], None]) -> Path:
         """Call ``write(tmp_dir)`` then rename ``tmp_dir`` to ``iter-NNNNNN`` atomically.
 
@@ -109,8 +146,9 @@ class CheckpointManager:
         items = self.list()
         for _, p in items[:-self.keep]:
             shutil.rmtree(p, ignore_errors=True)
+        mine = re.compile(rf"-{os.getpid()}(?:-|$)")
         for p in self.root.iterdir():
-            if p.name.startswith((".tmp-", ".old-")) and not p.name.endswith(f"-{os.getpid()}"):
+            if _TEMP.match(p.name) and not mine.search(p.name):
                 shutil.rmtree(p, ignore_errors=True)
 
 

@@ -24,7 +24,7 @@ from navol.errors import ConfigError
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["create_run_dir", "run_name", "MetricsLogger", "PhaseTimer"]
+__all__ = ["create_run_dir", "run_name", "read_config", "truncate_metrics", "MetricsLogger", "PhaseTimer"]
 
 
 def run_name(kind: str, preset: str, seed: int, when: float | None = None) -> str:
@@ -57,10 +57,46 @@ def read_config(path: str | os.PathLike, cls: type, kind: str) -> Any:
     f = Path(path) / "config.json"
     if not f.is_file():
         raise ConfigError(f"{path}: not a run directory (config.json missing)")
-    data = json.loads(f.read_text())
+    try:
+        data = json.loads(f.read_text())
+    except (ValueError, UnicodeDecodeError) as e:
+        raise ConfigError(f"{f}: not valid JSON ({e})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("config"), dict):
+        raise ConfigError(f"{f}: not a run config (expected {{\"kind\": ..., \"config\": {{...}}}})")
     if data.get("kind") != kind:
         raise ConfigError(f"{f}: a {data.get('kind')!r} run, not a {kind!r} run")
-    return from_dict(cls, data["config"])
+    try:
+        return from_dict(cls, data["config"])
+    except ConfigError as e:
+        raise ConfigError(f"{f}: {e}") from None
+
+
+def truncate_metrics(run_dir: str | os.PathLike, last_step: int) -> int:
+    """Drop the ``metrics.jsonl`` rows logged after ``last_step``; returns how many were dropped.
+
+    A run resumed from the checkpoint of step S repeats the steps after S that
+    the interrupted run had already logged; without this the file would hold
+    those steps twice. Unparseable lines (a line cut by a kill) are dropped too.
+    The file is rewritten atomically.
+    """
+    f = Path(run_dir) / "metrics.jsonl"
+    if not f.is_file():
+        return 0
+    kept, dropped = [], 0
+    for line in f.read_text().splitlines():
+        try:
+            step = int(json.loads(line)["step"])
+        except (ValueError, KeyError, TypeError):
+            dropped += 1
+            continue
+        if step <= last_step:
+            kept.append(line)
+        else:
+            dropped += 1
+    if dropped:
+        write_atomic(f, "".join(k + "\n" for k in kept))
+        logger.info("%s: dropped %d rows logged after step %d (they are re-run)", f, dropped, last_step)
+    return dropped
 
 
 class MetricsLogger:
