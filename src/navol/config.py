@@ -102,7 +102,12 @@ def _parse_value(tp: Any, text: str) -> Any:
         if low in ("0", "false", "no", "off"):
             return False
         raise ValueError(f"{text!r} is not a boolean")
-    if tp in (int, float, str):
+    if tp is float:
+        v = float(text)
+        if v != v or v in (float("inf"), float("-inf")):
+            raise ValueError(f"must be a finite number, got {text!r}")
+        return v
+    if tp in (int, str):
         return tp(text)
     raise TypeError(f"unsupported config type {tp}")
 

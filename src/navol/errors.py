@@ -34,3 +34,14 @@ class CheckpointError(NavolError):
 
 class InputError(NavolError, ValueError):
     """An observation or request has the wrong shape, dtype, unit or frame."""
+
+
+class NotFoundError(NavolError, KeyError):
+    """A named item (a scene level, a benchmark scene) does not exist; the message names the choices.
+
+    Also a ``KeyError`` so lookups keep their usual contract; ``str()`` is the
+    plain message (not ``KeyError``'s quoted repr).
+    """
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from navol.atomic import write_atomic
-from navol.errors import InputError
+from navol.errors import InputError, NotFoundError
 
 __all__ = ["MANIFEST_FORMAT_VERSION", "MANIFEST_FILE", "SceneEntry", "EpisodeInfo", "BenchmarkManifest",
            "DIFFICULTIES"]
@@ -142,11 +142,11 @@ class BenchmarkManifest:
                              "must be > 0")
 
     def scene(self, name: str) -> SceneEntry:
-        """The entry of scene ``name`` (KeyError naming the choices)."""
+        """The entry of scene ``name`` (:class:`~navol.errors.NotFoundError`, a KeyError, naming the choices)."""
         for s in self.scenes:
             if s.name == name:
                 return s
-        raise KeyError(f"benchmark {self.name!r} has no scene {name!r}; scenes: {[s.name for s in self.scenes]}")
+        raise NotFoundError(f"benchmark {self.name!r} has no scene {name!r}; scenes: {[s.name for s in self.scenes]}")
 
     def episodes_of(self, scene: str) -> list[EpisodeInfo]:
         """Episodes of ``scene`` in id order."""

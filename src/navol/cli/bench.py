@@ -15,6 +15,8 @@ import argparse
 import json
 import logging
 
+from navol.cli.argtypes import int_at_least, nonneg_int, positive_int
+
 log = logging.getLogger(__name__)
 
 
@@ -32,7 +34,7 @@ def register(subparsers) -> None:
     b = sub.add_parser("build", help="sample fixed start-goal pairs (easy to hard) and write a benchmark")
     b.add_argument("--scenes", nargs="+", required=True,
                    help="scenes: STYLE:SEED[:SIZE] (procedural, e.g. home:1000003) or .npz files")
-    b.add_argument("--episodes", type=int, default=None, help="pairs per scene (= --episodes-per-scene)")
+    b.add_argument("--episodes", type=positive_int, default=None, help="pairs per scene (= --episodes-per-scene)")
     b.add_argument("--out", required=True, help="benchmark directory to write")
     b.add_argument("--allow-training-seeds", action="store_true",
                    help="allow procedural seeds below the reserved benchmark range (not held out!)")
@@ -69,20 +71,20 @@ def register(subparsers) -> None:
                     help="evaluate this benchmark (default: build a small one from --scenes into OUT/benchmark)")
     pl.add_argument("--scenes", nargs="+", default=["home:1000101", "office:1000102", "cluttered:1000103"],
                     help="scenes of the small benchmark [default: one per style, reserved seeds]")
-    pl.add_argument("--episodes", type=int, default=8, help="episodes per scene [default: 8]")
+    pl.add_argument("--episodes", type=positive_int, default=8, help="episodes per scene [default: 8]")
     pl.add_argument("--agents", default="oracle,straight,reactive,random",
                     help="comma-separated agents (policy:DIR allowed) [default: oracle,straight,reactive,random]")
-    pl.add_argument("--num-envs", type=int, default=16, help="parallel envs [default: 16]")
-    pl.add_argument("--size", type=int, default=64, help="image width = height [px] [default: 64]")
-    pl.add_argument("--seed", type=int, default=0, help="eval / bootstrap seed [default: 0]")
+    pl.add_argument("--num-envs", type=positive_int, default=16, help="parallel envs [default: 16]")
+    pl.add_argument("--size", type=int_at_least(8), default=64, help="image width = height [px] [default: 64]")
+    pl.add_argument("--seed", type=nonneg_int, default=0, help="eval / bootstrap seed [default: 0]")
     pl.add_argument("--scene-source", choices=("spec", "file"), default="spec", help="as for eval")
     pl.set_defaults(func=cmd_pipeline)
 
     c = sub.add_parser("compare", help="paired difference of two agents on the same episodes")
     c.add_argument("a", help="results file of agent A (.csv or .json)")
     c.add_argument("b", help="results file of agent B (.csv or .json)")
-    c.add_argument("--seed", type=int, default=0, help="bootstrap seed [default: 0]")
-    c.add_argument("--resamples", type=int, default=2000, help="bootstrap resamples [default: 2000]")
+    c.add_argument("--seed", type=nonneg_int, default=0, help="bootstrap seed [default: 0]")
+    c.add_argument("--resamples", type=int_at_least(100), default=2000, help="bootstrap resamples [default: 2000]")
     c.add_argument("--json", dest="json_out", default=None, help="also write the comparison as JSON here")
     c.set_defaults(func=cmd_compare)
 
@@ -91,8 +93,8 @@ def register(subparsers) -> None:
     r.add_argument("--out", required=True, help="output directory")
     r.add_argument("--benchmark", default=None,
                    help="benchmark directory: draws scene walls under failure traces")
-    r.add_argument("--seed", type=int, default=0, help="bootstrap / failure-sample seed [default: 0]")
-    r.add_argument("--failures", type=int, default=6, help="failure traces per agent [default: 6]")
+    r.add_argument("--seed", type=nonneg_int, default=0, help="bootstrap / failure-sample seed [default: 0]")
+    r.add_argument("--failures", type=nonneg_int, default=6, help="failure traces per agent [default: 6]")
     r.set_defaults(func=cmd_report)
 
 

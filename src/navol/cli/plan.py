@@ -17,6 +17,7 @@ import json
 import logging
 import math
 
+from navol.cli.argtypes import finite_float, positive_float
 from navol.config import add_config_args, apply_overrides
 
 logger = logging.getLogger(__name__)
@@ -120,12 +121,12 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("plan", help="plan a path with the privileged expert and draw it (PNG)",
                               description=__doc__.splitlines()[0])
     p.add_argument("scene", help="scene file or procedural:STYLE:SEED")
-    p.add_argument("--start", nargs=2, type=float, required=True, metavar=("X", "Y"), help="start, world [m]")
-    p.add_argument("--goal", nargs=2, type=float, required=True, metavar=("X", "Y"), help="goal, world [m]")
+    p.add_argument("--start", nargs=2, type=finite_float, required=True, metavar=("X", "Y"), help="start, world [m]")
+    p.add_argument("--goal", nargs=2, type=finite_float, required=True, metavar=("X", "Y"), help="goal, world [m]")
     p.add_argument("--out", required=True, help="output picture (.png)")
     p.add_argument("--level", default="0", help="level index or name")
-    p.add_argument("--radius", type=float, default=0.2, help="agent radius [m]")
-    p.add_argument("--height", type=float, default=1.0, help="agent height [m]")
+    p.add_argument("--radius", type=positive_float, default=0.2, help="agent radius [m]")
+    p.add_argument("--height", type=positive_float, default=1.0, help="agent height [m]")
     add_config_args(p, ExpertConfig, prefix="expert.")
     add_config_args(p, WalkableMapConfig, prefix="map.")
     p.set_defaults(func=cmd_plan)

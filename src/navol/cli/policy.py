@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from navol.cli.argtypes import int_at_least, nonneg_int, positive_int
+
 
 def register(subparsers) -> None:
     from navol.config import add_config_args
@@ -28,13 +30,13 @@ def register(subparsers) -> None:
 
     bench = sub.add_parser("bench", help="latency per stage on synthetic observations")
     bench.add_argument("--preset", default="cpu-small")
-    bench.add_argument("--num-envs", type=int, default=64)
-    bench.add_argument("--samples", type=int, default=None, help="S (default: the preset's)")
-    bench.add_argument("--sampler", default=None, help="ddpm | ddim")
-    bench.add_argument("--steps", type=int, default=None)
-    bench.add_argument("--repeats", type=int, default=5)
-    bench.add_argument("--threads", type=int, default=None, help="torch threads")
-    bench.add_argument("--train-batch", type=int, default=64, help="rows per timed training step (0: skip)")
+    bench.add_argument("--num-envs", type=positive_int, default=64)
+    bench.add_argument("--samples", type=positive_int, default=None, help="S (default: the preset's)")
+    bench.add_argument("--sampler", choices=("ddpm", "ddim"), default=None, help="ddpm | ddim")
+    bench.add_argument("--steps", type=positive_int, default=None, help="denoising steps (default: the preset's)")
+    bench.add_argument("--repeats", type=positive_int, default=5)
+    bench.add_argument("--threads", type=positive_int, default=None, help="torch threads")
+    bench.add_argument("--train-batch", type=nonneg_int, default=64, help="rows per timed training step (0: skip)")
     add_config_args(bench, NavPolicyConfig)
     bench.set_defaults(func=cmd_bench)
 
@@ -42,7 +44,7 @@ def register(subparsers) -> None:
     imp.add_argument("--navdp", required=True, help="NavDP state dict (navdp-cross-modal.ckpt)")
     imp.add_argument("--navol", default=None, help="NavOL policy state dict (navol-mpc-iter*.pt)")
     imp.add_argument("--out", required=True, help="output checkpoint directory")
-    imp.add_argument("--image-size", type=int, default=224)
+    imp.add_argument("--image-size", type=int_at_least(14), default=224)
     imp.set_defaults(func=cmd_import)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
@@ -80,9 +82,9 @@ def cmd_bench(args) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     pol = _policy(args).eval()
-    s = args.samples or pol.cfg.inference.num_samples
+    s = args.samples if args.samples is not None else pol.cfg.inference.num_samples
     lat = measure_latency(pol, args.num_envs, s, args.repeats, args.sampler, args.steps)
-    steps = args.steps or pol.cfg.inference.steps
+    steps = args.steps if args.steps is not None else pol.cfg.inference.steps
     print(f"preset {pol.cfg.name}, {args.num_envs} envs, S={s}, {args.sampler or pol.cfg.inference.sampler} "
           f"{steps} steps, torch threads {torch.get_num_threads()} (median of {args.repeats}):")
     for k, v in lat.items():

@@ -20,6 +20,7 @@ import json
 import logging
 from typing import Any
 
+from navol.cli.argtypes import nonneg_float, positive_float
 from navol.config import add_config_args, apply_overrides
 
 logger = logging.getLogger(__name__)
@@ -187,8 +188,8 @@ def register(subparsers) -> None:
     p = sub.add_parser("stack", help="stack scenes vertically into one compound scene")
     p.add_argument("files", nargs="+", help="scene files, bottom first")
     p.add_argument("--out", required=True, help="output scene file (.npz)")
-    p.add_argument("--spacing", type=float, default=10.0, help="vertical distance between floors [m]")
-    p.add_argument("--min-gap", type=float, default=0.5, help="least gap [m] between stacked scenes")
+    p.add_argument("--spacing", type=positive_float, default=10.0, help="vertical distance between floors [m]")
+    p.add_argument("--min-gap", type=nonneg_float, default=0.5, help="least gap [m] between stacked scenes")
     p.add_argument("--names", default=None, help="comma-separated level names (default: file stems)")
     p.set_defaults(func=cmd_stack)
     p = sub.add_parser("preview", help="top-down picture of a scene level (PNG)")

@@ -17,6 +17,7 @@ import argparse
 import json
 import logging
 
+from navol.cli.argtypes import nonneg_float, nonneg_int, positive_float
 from navol.config import add_config_args, apply_overrides
 
 logger = logging.getLogger(__name__)
@@ -94,12 +95,12 @@ def register(scenes_subparsers) -> None:
     p = scenes_subparsers.add_parser("check", help="walkable area, islands and usability at an agent size",
                                      description=__doc__.splitlines()[0])
     p.add_argument("scene", help="scene file or procedural:STYLE:SEED")
-    p.add_argument("--radius", type=float, default=0.2, help="agent radius [m]")
-    p.add_argument("--height", type=float, default=1.0, help="agent height [m]")
+    p.add_argument("--radius", type=positive_float, default=0.2, help="agent radius [m]")
+    p.add_argument("--height", type=positive_float, default=1.0, help="agent height [m]")
     p.add_argument("--level", default="all", help="level index or name, or 'all'")
-    p.add_argument("--episodes", type=int, default=3, help="start-goal pairs the sampler must find (0: skip)")
-    p.add_argument("--min-area", type=float, default=4.0, help="least area of the largest island [m^2]")
-    p.add_argument("--seed", type=int, default=0, help="seed of the sampling test")
+    p.add_argument("--episodes", type=nonneg_int, default=3, help="start-goal pairs the sampler must find (0: skip)")
+    p.add_argument("--min-area", type=nonneg_float, default=4.0, help="least area of the largest island [m^2]")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="seed of the sampling test")
     p.add_argument("--json", action="store_true", help="machine-readable JSON output")
     add_config_args(p, WalkableMapConfig, prefix="map.")
     add_config_args(p, EpisodeSamplerConfig, prefix="sampler.")

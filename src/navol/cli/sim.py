@@ -17,6 +17,7 @@ import argparse
 import json
 import time
 
+from navol.cli.argtypes import nonneg_int, positive_int
 from navol.config import add_config_args, config_from_args
 
 
@@ -120,9 +121,9 @@ def register(subparsers) -> None:
     r = sub.add_parser("run", help="drive envs with the expert or straight-line agent; print steps/s")
     r.add_argument("--scenes", nargs="+", required=True,
                    help="scene files (.npz, meshes) or procedural:STYLE:SEED; stacked into one asset")
-    r.add_argument("--steps", type=int, default=200, help="env steps to run")
+    r.add_argument("--steps", type=positive_int, default=200, help="env steps to run")
     r.add_argument("--agent", choices=["expert", "straight"], default="expert")
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--seed", type=nonneg_int, default=0)
     r.add_argument("--preset", default="cpu-small", choices=["cpu-small", "paper"])
     r.add_argument("--json", action="store_true", help="print JSON")
     add_config_args(r, NavEnvConfig)
@@ -130,8 +131,8 @@ def register(subparsers) -> None:
     s = sub.add_parser("snapshot", help="save RGB and depth PNGs of randomised views of a scene")
     s.add_argument("--scene", required=True, help="scene file or procedural:STYLE:SEED")
     s.add_argument("--out", required=True, help="output directory")
-    s.add_argument("--views", type=int, default=4, help="number of views (random start poses)")
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--views", type=positive_int, default=4, help="number of views (random start poses)")
+    s.add_argument("--seed", type=nonneg_int, default=0)
     s.add_argument("--preset", default="cpu-small", choices=["cpu-small", "paper"])
     s.add_argument("--camera-preset", default="anchor",
                    help="camera resolution preset (anchor, cpu-64, cpu-96, cpu-128, paper-224; '' = flags)")

@@ -17,6 +17,8 @@ from __future__ import annotations
 import argparse
 import logging
 
+from navol.cli.argtypes import nonneg_int, positive_float, positive_int
+
 log = logging.getLogger(__name__)
 
 
@@ -33,17 +35,17 @@ def register(subparsers) -> None:
     e.add_argument("--checkpoint", required=True, help="policy checkpoint directory")
     e.add_argument("--scene", required=True, help="STYLE:SEED[:SIZE] or a .npz scene file")
     e.add_argument("--episode", default="random", help="random | SX,SY,YAW,GX,GY | FILE.npy:INDEX [random]")
-    e.add_argument("--level", type=int, default=0, help="scene level of a given episode [0]")
+    e.add_argument("--level", type=nonneg_int, default=0, help="scene level of a given episode [0]")
     e.add_argument("--out", required=True, help="output directory")
-    e.add_argument("--seed", type=int, default=0, help="env and sampling seed [0]")
-    e.add_argument("--max-steps", type=int, default=400, help="longest episode recorded [400]")
-    e.add_argument("--samples", type=int, default=None, help="trajectories sampled per step [checkpoint's]")
+    e.add_argument("--seed", type=nonneg_int, default=0, help="env and sampling seed [0]")
+    e.add_argument("--max-steps", type=positive_int, default=400, help="longest episode recorded [400]")
+    e.add_argument("--samples", type=positive_int, default=None, help="trajectories sampled per step [checkpoint's]")
     e.add_argument("--sampler", choices=("ddpm", "ddim"), default=None, help="sampler [checkpoint's]")
-    e.add_argument("--steps", type=int, default=None, help="denoising steps [checkpoint's]")
-    e.add_argument("--fps", type=float, default=1 / 0.15, help="video frame rate [real time: 6.67]")
-    e.add_argument("--scale", type=int, default=4, help="camera image upscaling in the pictures [4]")
+    e.add_argument("--steps", type=positive_int, default=None, help="denoising steps [checkpoint's]")
+    e.add_argument("--fps", type=positive_float, default=1 / 0.15, help="video frame rate [real time: 6.67]")
+    e.add_argument("--scale", type=positive_int, default=4, help="camera image upscaling in the pictures [4]")
     e.add_argument("--no-video", action="store_true", help="skip the mp4")
-    e.add_argument("--torch-threads", type=int, default=1,
+    e.add_argument("--torch-threads", type=nonneg_int, default=1,
                    help="torch threads (1 is far faster on a shared CPU; 0 = torch's default) [1]")
     add_config_args(e, NavEnvConfig)
     e.set_defaults(func=cmd_episode)

@@ -184,6 +184,9 @@ class Expert:
         n = poses.shape[0]
         if poses.ndim != 2 or poses.shape[1] != 3:
             raise InputError(f"Expert: poses must be (N, 3) world (x, y, yaw), got {poses.shape}")
+        if not np.isfinite(poses).all():
+            bad = np.flatnonzero(~np.isfinite(poses).all(1))
+            raise InputError(f"Expert: poses hold NaN or infinity (rows {bad[:5].tolist()})")
         if len(fields) != n:
             raise InputError(f"Expert: {len(fields)} fields for {n} agents")
         maps = _maps_for(fields, wmaps, n)

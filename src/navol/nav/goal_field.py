@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from navol.config import check_choice, check_range
-from navol.errors import PlanningError
+from navol.errors import InputError, PlanningError
 from navol.nav.walkable import WalkableMap, grid_cell
 
 __all__ = ["GoalFieldConfig", "GoalField", "geodesic_distance", "descent_directions", "COSTS", "STOP"]
@@ -108,6 +108,8 @@ class GoalField:
         if cost not in COSTS:
             raise PlanningError(f"{wmap.name}: unknown goal-field cost {cost!r}; choose from {COSTS}")
         req = np.asarray(goal_xy, np.float64).reshape(2)
+        if not np.isfinite(req).all():
+            raise InputError(f"{wmap.name}: goal {req.tolist()} is not a finite world (x, y) [m]")
         goal, island = _snap_goal(wmap, req, cfg.goal_snap)
         values = np.full(wmap.shape, np.inf, np.float32)
         if island < 0:
@@ -228,6 +230,8 @@ def geodesic_distance(wmap: WalkableMap, start: np.ndarray, goal: np.ndarray,
 
     field = GoalField.compute(wmap, goal, "geodesic", cfg)
     s = np.asarray(start, np.float64).reshape(1, 2)
+    if not np.isfinite(s).all():
+        raise InputError(f"{wmap.name}: start {s[0].tolist()} is not a finite world (x, y) [m]")
     d = float(field.distance_at(s)[0])
     if not np.isfinite(d) or not wmap.is_free(s)[0]:
         return d

@@ -56,6 +56,7 @@ class WalkableMapConfig:
     two_sided: bool = False  # ignore face winding (for meshes with unreliable normals)
     height_bin: float = 0.05  # agent heights are rounded up to this bin for caching [m]
     num_threads: int = 0  # ray-cast threads (0 = all cores)
+    max_cells: int = 4_000_000  # largest grid built (100 m x 100 m at 0.05 m); bigger is an error, not a 300 GB cast
 
     __field_docs__ = {
         "resolution": "grid cell size [m]",
@@ -69,6 +70,7 @@ class WalkableMapConfig:
         "two_sided": "ignore face winding (meshes with unreliable normals)",
         "height_bin": "agent heights are rounded up to this bin for caching [m]",
         "num_threads": "ray-cast threads (0 = all cores)",
+        "max_cells": "largest grid (cells) a level may need; a bigger level is refused with its size named",
     }
 
     def __post_init__(self) -> None:
@@ -82,6 +84,7 @@ class WalkableMapConfig:
         check_range(self, "skip_eps", 1e-6, 0.1)
         check_range(self, "height_bin", 1e-3, 1.0)
         check_range(self, "num_threads", 0)
+        check_range(self, "max_cells", 1)
 
 
 @dataclass
@@ -154,6 +157,11 @@ class WalkableMap:
         xmin, ymin, xmax, ymax = lv.bounds
         w = int(math.ceil((xmax - xmin + 2 * m) / res))
         h = int(math.ceil((ymax - ymin + 2 * m) / res))
+        if w * h > cfg.max_cells:
+            raise SceneError(name, f"level bounds {xmax - xmin:.1f} x {ymax - ymin:.1f} m need a {w} x {h} grid "
+                             f"({w * h:,} cells at {res} m) > max_cells {cfg.max_cells:,}; coarsen the grid "
+                             "(--map.resolution), raise --map.max-cells, or check the scene's units (a mesh "
+                             "in millimetres imports 1000x too large)")
         origin = np.array([xmin - m + res / 2, ymin - m + res / 2])
         caster = RayCaster(scene.vertices, faces, num_threads=cfg.num_threads or None)
         try:

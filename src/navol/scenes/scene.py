@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from navol.atomic import write_atomic
-from navol.errors import SceneError
+from navol.errors import NotFoundError, SceneError
 
 __all__ = ["Material", "Level", "Scene", "SCENE_FORMAT_VERSION", "PATTERNS"]
 
@@ -154,15 +154,21 @@ class Scene:
         return np.stack([self.vertices.min(axis=0), self.vertices.max(axis=0)])
 
     def level_index(self, level: int | str) -> int:
-        """Index of a level given by index or name; raises ``KeyError`` naming the choices."""
+        """Index of a level given by index or name.
+
+        Raises :class:`~navol.errors.NotFoundError` (a ``KeyError``) naming the scene and the choices.
+        """
+        names = [lv.name for lv in self.levels]
+        label = self.metadata.get("name", "scene") if isinstance(self.metadata, dict) else "scene"
         if isinstance(level, (int, np.integer)):
             if not 0 <= int(level) < len(self.levels):
-                raise KeyError(f"level {level} out of range: scene has {len(self.levels)} levels")
+                raise NotFoundError(f"{label}: level {level} out of range: the scene has {len(self.levels)} "
+                                    f"levels (0..{len(self.levels) - 1}: {names})")
             return int(level)
         for i, lv in enumerate(self.levels):
             if lv.name == level:
                 return i
-        raise KeyError(f"no level {level!r}; levels are {[lv.name for lv in self.levels]}")
+        raise NotFoundError(f"{label}: no level {level!r}; levels are {names} (or an index 0..{len(names) - 1})")
 
     def triangles(self) -> np.ndarray:
         """(F, 3, 3) float32 triangle corner coordinates [m]."""

@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from navol.config import check, check_range
+from navol.errors import ConfigError
 from navol.geometry import camera_pose
 
 __all__ = ["Intrinsics", "CameraConfig", "ANCHOR_FX", "ANCHOR_HFOV_DEG", "INTRINSICS_PRESETS",
@@ -55,7 +56,7 @@ class Intrinsics:
     def from_hfov(cls, width: int, height: int, hfov_deg: float = ANCHOR_HFOV_DEG) -> "Intrinsics":
         """Square pixels, centred principal point, horizontal field of view ``hfov_deg`` [deg]."""
         if not 0.0 < hfov_deg < 180.0:
-            raise ValueError(f"Intrinsics.from_hfov: hfov_deg must be in (0, 180), got {hfov_deg}")
+            raise ConfigError(f"Intrinsics.from_hfov: hfov_deg must be in (0, 180), got {hfov_deg}")
         f = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
         return cls(int(width), int(height), f, f, width / 2.0, height / 2.0)
 
@@ -92,7 +93,7 @@ INTRINSICS_PRESETS: dict[str, Intrinsics] = {
 def intrinsics_preset(name: str) -> Intrinsics:
     """Look up :data:`INTRINSICS_PRESETS`; the error names the choices."""
     if name not in INTRINSICS_PRESETS:
-        raise ValueError(f"unknown intrinsics preset {name!r}; choose from {sorted(INTRINSICS_PRESETS)}")
+        raise ConfigError(f"unknown camera (intrinsics) preset {name!r}; choose from {sorted(INTRINSICS_PRESETS)}")
     return INTRINSICS_PRESETS[name]
 
 
