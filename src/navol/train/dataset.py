@@ -109,6 +109,48 @@ class ShardWriter:
         return write_atomic(self.out / "manifest.json", json.dumps(data, indent=1, sort_keys=True))
 
 
+def _read_manifest(path: Path, mf: Path) -> dict[str, Any]:
+    """The parsed ``manifest.json`` of a dataset directory (InputError naming the file otherwise)."""
+    if not mf.is_file():
+        raise InputError(f"{path}: not a NavOL dataset (manifest.json missing)")
+    try:
+        manifest = json.loads(mf.read_text())
+    except (ValueError, UnicodeDecodeError) as e:
+        raise InputError(f"{mf}: dataset manifest is not valid JSON ({e}); re-collect the dataset") from None
+    if not isinstance(manifest, dict):
+        raise InputError(f"{mf}: dataset manifest must be a JSON object")
+    if manifest.get("kind") != DATASET_KIND or manifest.get("schema_version") != DATASET_SCHEMA:
+        raise InputError(f"{mf}: kind/schema {manifest.get('kind')!r}/"
+                         f"{manifest.get('schema_version')!r}, expected {DATASET_KIND!r}/{DATASET_SCHEMA}")
+    return manifest
+
+
+def _read_shard(f: Path, samples: int, fields: dict[str, FieldSpec]) -> dict[str, np.ndarray]:
+    """Every field of one ``.npz`` shard, checked against the manifest (InputError naming the shard)."""
+    import zipfile
+    import zlib
+
+    if not f.is_file():
+        raise InputError(f"{f}: shard listed in the manifest is missing")
+    out = {}
+    try:
+        with np.load(f, allow_pickle=False) as z:
+            for k, spec in fields.items():
+                if k not in z.files:
+                    raise InputError(f"{f}: field {k!r} missing")
+                a = z[k]
+                if a.shape != (samples, *spec.shape) or a.dtype != np.dtype(spec.dtype):
+                    raise InputError(f"{f}: field {k!r} is {a.shape} {a.dtype}, manifest says "
+                                     f"({samples}, {spec.shape}) {spec.dtype}")
+                out[k] = a
+    except InputError:
+        raise
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError) as e:
+        raise InputError(f"{f}: corrupt or truncated shard ({type(e).__name__}: {e}); re-collect the dataset") \
+            from None
+    return out
+
+
 class ExpertDataset:
     """A dataset directory loaded into memory, checked against its manifest.
 
@@ -118,31 +160,20 @@ class ExpertDataset:
     def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
         mf = self.path / "manifest.json"
-        if not mf.is_file():
-            raise InputError(f"{self.path}: not a NavOL dataset (manifest.json missing)")
-        self.manifest = json.loads(mf.read_text())
-        if self.manifest.get("kind") != DATASET_KIND or self.manifest.get("schema_version") != DATASET_SCHEMA:
-            raise InputError(f"{mf}: kind/schema {self.manifest.get('kind')!r}/"
-                             f"{self.manifest.get('schema_version')!r}, expected {DATASET_KIND!r}/{DATASET_SCHEMA}")
-        self.fields = {k: FieldSpec(tuple(v["shape"]), v["dtype"]) for k, v in self.manifest["fields"].items()}
+        self.manifest = _read_manifest(self.path, mf)
+        try:
+            self.fields = {k: FieldSpec(tuple(v["shape"]), v["dtype"]) for k, v in self.manifest["fields"].items()}
+            shards = [(self.path / sh["file"], int(sh["samples"])) for sh in self.manifest["shards"]]
+            n = int(self.manifest["counts"]["samples"])
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
+            raise InputError(f"{mf}: malformed dataset manifest ({type(e).__name__}: {e})") from None
         parts: dict[str, list[np.ndarray]] = {k: [] for k in self.fields}
-        for sh in self.manifest["shards"]:
-            f = self.path / sh["file"]
-            if not f.is_file():
-                raise InputError(f"{f}: shard listed in the manifest is missing")
-            with np.load(f, allow_pickle=False) as z:
-                for k, spec in self.fields.items():
-                    if k not in z.files:
-                        raise InputError(f"{f}: field {k!r} missing")
-                    a = z[k]
-                    if a.shape != (sh["samples"], *spec.shape) or a.dtype != np.dtype(spec.dtype):
-                        raise InputError(f"{f}: field {k!r} is {a.shape} {a.dtype}, manifest says "
-                                         f"({sh['samples']}, {spec.shape}) {spec.dtype}")
-                    parts[k].append(a)
+        for f, samples in shards:
+            for k, a in _read_shard(f, samples, self.fields).items():
+                parts[k].append(a)
         self.arrays = {k: np.concatenate(v, axis=0) if v else np.zeros((0, *self.fields[k].shape),
                                                                          self.fields[k].dtype)
                        for k, v in parts.items()}
-        n = self.manifest["counts"]["samples"]
         if any(len(a) != n for a in self.arrays.values()):
             raise InputError(f"{mf}: counts.samples = {n} does not match the shards")
 
