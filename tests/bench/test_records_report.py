@@ -86,8 +86,13 @@ def test_cli_compare_and_report_end_to_end(tmp_path, capsys):
     pb = write_records(tmp_path / "b.json", b)
     assert main(["-q", "bench", "compare", str(pa), str(pb), "--json", str(tmp_path / "c.json")]) == 0
     text = capsys.readouterr().out
-    assert "SR" in text and "B - A" in text and "*" in text
-    assert json.loads((tmp_path / "c.json").read_text())["diff"]["success"]["lo"] > 0
+    assert "SR" in text and "*" in text
+    # the sign is spelled with the names: B = oracle (0.95) minus A = straight (0.3) is positive
+    assert "difference = oracle − straight" in text and "positive = oracle higher" in text
+    sr_line = next(line for line in text.splitlines() if line.startswith("SR "))
+    assert sr_line.split("%")[-1].split()[0].startswith("+")
+    c = json.loads((tmp_path / "c.json").read_text())
+    assert c["diff"]["success"]["lo"] > 0 and c["diff_sign"] == "oracle − straight"
 
     out = tmp_path / "report"
     assert main(["-q", "bench", "report", str(pa), str(pb), "--out", str(out), "--failures", "4"]) == 0

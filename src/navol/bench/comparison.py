@@ -43,10 +43,17 @@ class Comparison:
         d = self.diff[metric]
         return d.lo > 0 or d.hi < 0
 
+    @property
+    def sign(self) -> str:
+        """The difference spelled with the agents' names: ``"<B> − <A>"`` (positive = B is higher)."""
+        return f"{self.agent_b} − {self.agent_a}"
+
     def to_text(self) -> str:
-        """A plain-text table in percentage points."""
-        head = f"{'metric':<26}{self.agent_a[:18]:>20}{self.agent_b[:18]:>20}   B - A [95% CI]"
-        lines = [f"paired comparison on {self.n} episodes (B = {self.agent_b}, A = {self.agent_a})", head]
+        """A plain-text table in percentage points; the sign of the difference is spelled out in names."""
+        head = (f"{'metric':<26}{self.agent_a[:18]:>20}{self.agent_b[:18]:>20}   "
+                f"{self.agent_b[:18]} − {self.agent_a[:18]} [95% CI]")
+        lines = [f"paired comparison on {self.n} episodes: difference = {self.sign} "
+                 f"(B − A; positive = {self.agent_b} higher)", head]
         for m, label in COMPARED_METRICS.items():
             d = self.diff[m]
             flag = "  *" if self.significant(m) else ""
@@ -57,7 +64,7 @@ class Comparison:
 
     def to_dict(self) -> dict:
         """JSON-able dict."""
-        return {"agent_a": self.agent_a, "agent_b": self.agent_b, "n": self.n,
+        return {"agent_a": self.agent_a, "agent_b": self.agent_b, "n": self.n, "diff_sign": self.sign,
                 "a": {k: v.to_dict() for k, v in self.a.items()},
                 "b": {k: v.to_dict() for k, v in self.b.items()},
                 "diff": {k: v.to_dict() for k, v in self.diff.items()}}
@@ -76,6 +83,8 @@ def compare_results(a: ResultSet, b: ResultSet, num_resamples: int = 2000, seed:
     for m in COMPARED_METRICS:
         diff[m] = metrics.paired_difference(a.keys, a.column(m), b.keys, b.column(m), num_resamples,
                                             seed=seed)
-        ea[m] = metrics.bootstrap_mean(a.column(m), a.scenes, num_resamples, seed=seed)
-        eb[m] = metrics.bootstrap_mean(b.column(m), b.scenes, num_resamples, seed=seed)
+        ea[m] = metrics.bootstrap_mean(a.column(m), a.scenes, num_resamples, seed=seed,
+                                       label=f"column {m!r} of agent {a.agent!r} {a.source}".rstrip())
+        eb[m] = metrics.bootstrap_mean(b.column(m), b.scenes, num_resamples, seed=seed,
+                                       label=f"column {m!r} of agent {b.agent!r} {b.source}".rstrip())
     return Comparison(a.agent, b.agent, len(a.records), ea, eb, diff)

@@ -206,7 +206,8 @@ class Evaluator:
         records.sort(key=lambda r: (self.scene_names.index(r.scene), r.episode_id))
         meta = {"eval": to_dict(self.cfg), "num_envs": n, "episodes": total, "env_steps": steps,
                 "wall_seconds": wall, "episodes_per_minute": 60.0 * total / wall, "env_steps_per_second": steps / wall,
-                "success_radius": self.bench.manifest.success_radius, "benchmark_version": self.bench.manifest.version}
+                "success_radius": self.bench.manifest.success_radius, "stop_speed": self.bench.manifest.stop_speed,
+                "benchmark_version": self.bench.manifest.version}
         logger.info("%s: %d episodes in %.1f s (%.1f episodes/min, %.0f env-steps/s, N = %d)", label, total, wall,
                     meta["episodes_per_minute"], meta["env_steps_per_second"], n)
         return ResultSet(label, self.bench.name, records, meta)

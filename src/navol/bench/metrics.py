@@ -192,19 +192,22 @@ def _stratified_boot(values: np.ndarray, index_sets: list[np.ndarray], num_resam
 
 
 def bootstrap_mean(values: np.ndarray, groups: Sequence[Hashable] | None = None, num_resamples: int = 2000,
-                   confidence: float = 0.95, seed: int = 0) -> Estimate:
+                   confidence: float = 0.95, seed: int = 0, label: str = "values") -> Estimate:
     """Mean of ``values`` with a percentile-bootstrap CI (Efron & Tibshirani 1993).
 
     values: (N,) float (e.g. success as 0/1, SPL). groups: optional (N,)
     labels (scene names); then the estimate is the mean of per-group means
     (the paper's mSR/mSPL) and resampling is stratified by group. The same
-    ``seed`` gives the same interval. Returns an :class:`Estimate`.
+    ``seed`` gives the same interval. label: what the values are (a metric
+    and its source), named in errors. Returns an :class:`Estimate`.
     """
     v = np.asarray(values, dtype=np.float64).reshape(-1)
     if v.size == 0:
-        raise InputError("bootstrap_mean: no values")
+        raise InputError(f"bootstrap_mean: no {label}")
     if not np.isfinite(v).all():
-        raise InputError("bootstrap_mean: values contain NaN or infinity")
+        bad = np.flatnonzero(~np.isfinite(v))
+        raise InputError(f"bootstrap_mean: {label} contain NaN or infinity ({bad.size} of {v.size}, "
+                         f"first at rows {bad[:5].tolist()})")
     if not 0 < confidence < 1:
         raise InputError(f"bootstrap_mean: confidence must be in (0, 1), got {confidence}")
     if num_resamples < 1:
@@ -223,7 +226,7 @@ def bootstrap_mean(values: np.ndarray, groups: Sequence[Hashable] | None = None,
 
 
 def aggregate(scenes: Sequence[str], metrics: Mapping[str, np.ndarray], num_resamples: int = 2000,
-              confidence: float = 0.95, seed: int = 0) -> dict[str, dict[str, Estimate]]:
+              confidence: float = 0.95, seed: int = 0, source: str = "") -> dict[str, dict[str, Estimate]]:
     """Per-scene and overall estimates with bootstrap CIs.
 
     scenes: (N,) scene name of each episode; metrics: name -> (N,) values
@@ -231,14 +234,18 @@ def aggregate(scenes: Sequence[str], metrics: Mapping[str, np.ndarray], num_resa
     Estimate}}`` for every scene (sorted) plus :data:`OVERALL`, the mean of
     per-scene means (paper's mSR/mSPL) with a scene-stratified bootstrap.
     Each (scene, metric) uses its own seed derived from ``seed`` so results do
-    not depend on which other metrics are asked for.
+    not depend on which other metrics are asked for. source: where the values
+    come from (e.g. a results file), named in errors with the metric.
     """
     names, index_sets = _groups(scenes)
+    src = f" of {source}" if source else ""
     out: dict[str, dict[str, Estimate]] = {}
     for k, (scene, idx) in enumerate(zip(names, index_sets)):
         out[scene] = {m: bootstrap_mean(np.asarray(v, np.float64)[idx], None, num_resamples, confidence,
-                                        _sub_seed(seed, k, m)) for m, v in metrics.items()}
-    out[OVERALL] = {m: bootstrap_mean(v, scenes, num_resamples, confidence, _sub_seed(seed, -1, m))
+                                        _sub_seed(seed, k, m), f"column {m!r}{src} (scene {scene})")
+                      for m, v in metrics.items()}
+    out[OVERALL] = {m: bootstrap_mean(v, scenes, num_resamples, confidence, _sub_seed(seed, -1, m),
+                                      f"column {m!r}{src}")
                     for m, v in metrics.items()}
     return out
 

@@ -24,6 +24,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from navol.bench import metrics
+from navol.bench.manifest import DIFFICULTIES
 from navol.atomic import write_atomic
 from navol.errors import InputError
 
@@ -75,15 +76,39 @@ class EpisodeRecord:
     trajectory: tuple[tuple[float, float], ...] | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
+        where = f"EpisodeRecord {self.scene}/{self.episode_id}"
         if self.termination not in TERMINATIONS:
-            raise InputError(f"EpisodeRecord {self.scene}/{self.episode_id}: termination must be one of "
-                             f"{TERMINATIONS}, got {self.termination!r}")
+            raise InputError(f"{where}: termination must be one of {TERMINATIONS}, got {self.termination!r}")
+        if self.difficulty not in DIFFICULTIES:
+            raise InputError(f"{where}: difficulty must be one of {DIFFICULTIES}, got {self.difficulty!r}")
+        if not isinstance(self.success, (bool, np.bool_)):
+            raise InputError(f"{where}: success must be True or False, got {self.success!r}")
+        for name in _INT_FIELDS:
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 0:
+                raise InputError(f"{where}: {name} must be an integer >= 0, got {v!r}")
+        for name, lo, hi in _FLOAT_RANGES:
+            v = getattr(self, name)
+            ok = isinstance(v, (int, float, np.floating)) and not isinstance(v, bool) and np.isfinite(v)
+            if not ok or (lo is not None and v < lo) or (hi is not None and v > hi):
+                span = f"[{lo}, {hi}]" if hi is not None else (f">= {lo}" if lo is not None else "finite")
+                raise InputError(f"{where}: {name} must be a finite number {span}, got {v!r}")
+        if not self.success and (self.spl > 0 or self.spl_euclidean > 0):
+            raise InputError(f"{where}: a failed episode has SPL 0, got spl {self.spl!r}, "
+                             f"spl_euclidean {self.spl_euclidean!r}")
 
     @property
     def key(self) -> tuple[str, int]:
         """``(scene, episode_id)``: how records of two agents are paired."""
         return (self.scene, self.episode_id)
 
+
+_INT_FIELDS = ("episode_id", "keypoints", "collisions", "steps")
+#: (field, lowest, highest) of every float field; None = unbounded (finite is always required).
+_FLOAT_RANGES = (("start_x", None, None), ("start_y", None, None), ("goal_x", None, None), ("goal_y", None, None),
+                 ("spl", 0.0, 1.0), ("spl_euclidean", 0.0, 1.0), ("geodesic_length", 0.0, None),
+                 ("euclidean_length", 0.0, None), ("path_length", 0.0, None), ("final_distance", 0.0, None),
+                 ("sim_time", 0.0, None), ("wall_time", 0.0, None))
 
 #: CSV columns, in order (every field but the trajectory).
 CSV_COLUMNS = tuple(f.name for f in dataclasses.fields(EpisodeRecord) if f.name != "trajectory")
@@ -132,13 +157,14 @@ class ResultSet:
 
     agent: agent label (table row); benchmark: benchmark name; records: list
     of :class:`EpisodeRecord`; meta: JSON-able run facts (agent config, seed,
-    throughput, ...).
+    throughput, ...); source: the file it was read from ("" in memory), named in errors.
     """
 
     agent: str
     benchmark: str
     records: list[EpisodeRecord]
     meta: dict[str, Any] = field(default_factory=dict)
+    source: str = field(default="", compare=False)
 
     def column(self, name: str) -> np.ndarray:
         """(N,) array of one record field (success as float 0/1)."""
@@ -161,7 +187,8 @@ class ResultSet:
             raise InputError(f"results of agent {self.agent!r} hold no records")
         return metrics.aggregate(self.scenes, {"success": self.column("success"), "spl": self.column("spl"),
                                                "spl_euclidean": self.column("spl_euclidean")},
-                                 num_resamples=num_resamples, seed=seed)
+                                 num_resamples=num_resamples, seed=seed,
+                                 source=f"agent {self.agent!r}" + (f" ({self.source})" if self.source else ""))
 
 
 # ------------------------------------------------------------------- files
@@ -218,7 +245,10 @@ def _record_from_strings(row: dict[str, str], source: str, line: int) -> Episode
                 kw[c] = _TYPES.get(c, float)(v)
             except ValueError:
                 raise InputError(f"{source}:{line}: column {c!r} has bad value {v!r}") from None
-    return EpisodeRecord(**kw)
+    try:
+        return EpisodeRecord(**kw)
+    except InputError as e:
+        raise InputError(f"{source}:{line}: {e}") from None
 
 
 def _read_csv(path: Path) -> ResultSet:
@@ -232,7 +262,7 @@ def _read_csv(path: Path) -> ResultSet:
         raise InputError(f"{path}: one results file holds one agent on one benchmark; found agents "
                          f"{sorted(map(str, agents))}, benchmarks {sorted(map(str, benches))}")
     recs = [_record_from_strings(r, str(path), i + 2) for i, r in enumerate(rows)]
-    return ResultSet(agents.pop() or path.stem, benches.pop() or "", recs)
+    return ResultSet(agents.pop() or path.stem, benches.pop() or "", recs, source=str(path))
 
 
 def _read_json(path: Path) -> ResultSet:
@@ -243,13 +273,23 @@ def _read_json(path: Path) -> ResultSet:
     if not isinstance(data, dict) or data.get("format_version") != RECORDS_FORMAT_VERSION:
         raise InputError(f"{path}: not a NavOL results file (format_version {RECORDS_FORMAT_VERSION})")
     recs = []
-    for i, d in enumerate(data.get("records", [])):
+    records = data.get("records")
+    if not isinstance(records, list) or not records:
+        raise InputError(f"{path}: results file holds no records (a non-empty \"records\" list expected)")
+    for i, d in enumerate(records):
+        if not isinstance(d, dict):
+            raise InputError(f"{path}: record {i} is not a JSON object")
         traj = d.pop("trajectory", None)
         try:
             recs.append(EpisodeRecord(**d, trajectory=None if traj is None else tuple(map(tuple, traj))))
+        except InputError as e:
+            raise InputError(f"{path}: record {i}: {e}") from None
         except TypeError as e:
             raise InputError(f"{path}: record {i} is malformed ({e})") from None
-    return ResultSet(data.get("agent") or path.stem, data.get("benchmark", ""), recs, data.get("meta", {}))
+    meta = data.get("meta", {})
+    if not isinstance(meta, dict):
+        raise InputError(f"{path}: \"meta\" must be a JSON object")
+    return ResultSet(data.get("agent") or path.stem, data.get("benchmark", ""), recs, meta, source=str(path))
 
 
 def read_records(path: str | os.PathLike) -> ResultSet:

@@ -55,6 +55,17 @@ def _radius_text(results: Sequence[ResultSet]) -> str:
     return " / ".join(f"{r:g} m" for r in radii) + (" (differs between agents!)" if len(radii) > 1 else "")
 
 
+def _stop_text(results: Sequence[ResultSet]) -> str:
+    """The stop speed(s) the results were scored with, from their meta (the evaluator records the manifest's)."""
+    speeds = sorted({float(r.meta["stop_speed"]) for r in results if "stop_speed" in r.meta})
+    text = " / ".join(f"{v:g} m/s" for v in speeds) + (" (differs between agents!)" if len(speeds) > 1 else "")
+    if len(speeds) < len(results):
+        missing = [r.agent for r in results if "stop_speed" not in r.meta]
+        text += ("; " if text else "") + (f"not recorded for {', '.join(missing)} (scored with the default "
+                                          f"{metrics.DEFAULT_STOP_SPEED:g} m/s unless their benchmark says otherwise)")
+    return text
+
+
 def _pct(x: float) -> str:
     return f"{100.0 * x:.1f}"
 
@@ -67,7 +78,8 @@ def markdown_report(results: Sequence[ResultSet], summaries: Sequence[dict[str, 
     lines = [f"# Benchmark `{benchmark}`", "",
              "SR = success rate, SPL = success weighted by (geodesic) path length "
              "(Anderson et al. 2018), both in %. mSR / mSPL = mean over scenes. "
-             f"Success: stopped (< 0.5 m/s) within {_radius_text(results)} of the goal; stuck = failure.", "",
+             f"Success: stopped (slower than {_stop_text(results)}) within {_radius_text(results)} of the goal; "
+             "stuck = failure.", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r, summ in zip(results, summaries):
         cells = [r.agent] + [_pct(summ[s][m].mean) if s in summ else "–" for s in scenes

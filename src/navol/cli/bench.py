@@ -221,7 +221,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    """Print the paired comparison B - A."""
+    """Print the paired comparison B − A, the sign spelled with the agents' names."""
     from navol.bench.comparison import compare_results
     from navol.bench.records import read_records
 
