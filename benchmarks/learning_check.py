@@ -1,7 +1,9 @@
 """The learning check: online imitation (NavOL) vs continued offline training, same prior, same compute.
 
 Run: ``.venv/bin/python benchmarks/learning_check.py --workdir runs/learning-check
-[--minutes-per-arm 30] [--episodes-per-scene 40] [--quick]``.
+[--minutes-per-arm 30] [--episodes-per-scene 40] [--quick]``. Rewrite only the tables of
+``docs/learning_check.md`` from stored results, running nothing:
+``.venv/bin/python benchmarks/learning_check.py --docs-from docs/learning_check_summary.json``.
 
 Steps, each a ``navol`` command a user could type (printed as it runs):
 
@@ -17,10 +19,12 @@ Steps, each a ``navol`` command a user could type (printed as it runs):
    arm, so both arms train the same parameters);
 5. ``navol bench eval`` of P0 and both arms' final checkpoints on the same held-out
    episodes (``benchmarks/navol-procedural-v1``, first K episodes of each of its 8
-   scenes, 64 x 64 images as in training), ``navol bench compare online offline``
-   (paired difference, bootstrap 95 % CI);
-6. learning curves (PNG) from both runs' ``metrics.jsonl`` and a Markdown summary,
-   written to ``docs/`` (``--docs``).
+   scenes, 64 x 64 images as in training), ``navol bench compare offline online``
+   (paired difference online − offline, bootstrap 95 % CI);
+6. the per-episode CSVs are copied to ``results/learning-check/`` (``--results``);
+   learning curves (PNG) from both runs' ``metrics.jsonl``, the summary
+   (``learning_check_summary.json``) and the tables of ``learning_check.md``
+   (:mod:`learning_check_docs`) are written to ``docs/`` (``--docs``).
 
 Why this setting: a prototype here found that a memoryless policy with a narrow view
 plateaus for both arms because it cannot find doorways it no longer sees. The cpu-small
@@ -135,7 +139,7 @@ def run_arms(work: Path, prior: Path, minutes: float, d_steps: int, envs: int, p
         wait(on)
         timing["online"] = time.perf_counter() - t0
     t1 = time.perf_counter()
-    t_d1 = collect(work, "d1", d_steps, seed=1, envs=envs)
+    t_d1 = timing["collect_d1"] = collect(work, "d1", d_steps, seed=1, envs=envs)
     left = max(minutes - t_d1 / 60.0, 0.5)
     wait(start(offline_cmd(work, prior, left), work / "offline.log"))
     timing["offline"] = time.perf_counter() - t1
@@ -157,13 +161,51 @@ def run_evals(work: Path, ckpts: dict[str, Path], episodes: int, max_seconds: fl
     return {name: work / "eval" / f"{name}.csv" for name in ckpts}
 
 
+def _last_step(run: Path) -> int | None:
+    rows = [x for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()]
+    return int(json.loads(rows[-1])["step"]) if rows else None
+
+
+def write_outputs(a: argparse.Namespace, work: Path, results: dict, cmp_json: Path, timing: dict,
+                  facts: dict) -> None:
+    """Copy the CSVs to ``--results``, write the curves, the summary and the tables of the doc."""
+    import shutil
+
+    from learning_check_docs import arm_stats, paired_collisions, write_docs
+
+    res_dir = Path(a.results)
+    res_dir.mkdir(parents=True, exist_ok=True)
+    for name, csv_path in results.items():
+        shutil.copy2(csv_path, res_dir / f"{name}.csv")
+    docs = Path(a.docs)
+    docs.mkdir(parents=True, exist_ok=True)
+    png = docs / "learning_check_curves.png"
+    curves({"online": work / "online", "offline": work / "offline"}, png)
+    summary = {**facts, "parallel": a.parallel, "argv": sys.argv[1:], "timing_s": timing,
+               "compare": json.loads(cmp_json.read_text()), "curves": str(png),
+               "arms": {k: arm_stats(p) for k, p in results.items()},
+               "paired_collisions": paired_collisions(results["offline"], results["online"]),
+               "last_step": {k: _last_step(work / k) for k in ("online", "offline")},
+               "eval_logs": {k: (work / f"eval-{k}.log").read_text().strip().splitlines()[-3:] for k in results}}
+    text = json.dumps(summary, indent=1)
+    (work / "summary.json").write_text(text)
+    (docs / "learning_check_summary.json").write_text(text)
+    write_docs(docs / "learning_check.md", docs / "learning_check_summary.json", res_dir)
+    print(text)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workdir", default="runs/learning-check")
     ap.add_argument("--minutes-per-arm", type=float, default=30.0)
     ap.add_argument("--prior-steps", type=int, default=3000)
     ap.add_argument("--episodes-per-scene", type=int, default=40, help="held-out episodes per scene (8 scenes)")
-    ap.add_argument("--docs", default="docs", help="where the PNG and the summary go")
+    ap.add_argument("--docs", default="docs", help="where the PNG, the summary and learning_check.md go")
+    ap.add_argument("--results", default=str(ROOT / "results" / "learning-check"),
+                    help="where the per-episode result CSVs are copied (committed, so the tables can be rewritten)")
+    ap.add_argument("--docs-from", default=None, metavar="SUMMARY_JSON",
+                    help="run nothing: rewrite the tables of DOCS/learning_check.md from this stored summary "
+                         "(and the CSVs in --results, when there)")
     ap.add_argument("--quick", action="store_true", help="a smoke run: minutes, not hours")
     ap.add_argument("--parallel", action="store_true",
                     help="run the two arms (and the evaluations) side by side, one core each")
@@ -173,6 +215,10 @@ def main() -> int:
                     help="evaluate only the two arms, not the shared prior")
     ap.add_argument("--max-seconds", type=float, default=0.0, help="evaluation episode time limit (0 = manifest)")
     a = ap.parse_args()
+    if a.docs_from:
+        from learning_check_docs import write_docs
+        print(write_docs(Path(a.docs) / "learning_check.md", Path(a.docs_from), Path(a.results)))
+        return 0
     work = Path(a.workdir).resolve()
     work.mkdir(parents=True, exist_ok=True)
     minutes, prior_steps, episodes = a.minutes_per_arm, a.prior_steps, a.episodes_per_scene
@@ -193,18 +239,10 @@ def main() -> int:
     results = run_evals(work, ckpts, episodes, 8.0 if a.quick else a.max_seconds, a.parallel)
     timing["eval"] = time.perf_counter() - t0
     cmp_json = work / "online_vs_offline.json"
-    sh([*NAVOL, "bench", "compare", str(results["online"]), str(results["offline"]), "--json", str(cmp_json)],
+    sh([*NAVOL, "bench", "compare", str(results["offline"]), str(results["online"]), "--json", str(cmp_json)],
        work / "compare.log")
-    docs = Path(a.docs)
-    docs.mkdir(parents=True, exist_ok=True)
-    png = docs / "learning_check_curves.png"
-    curves({"online": work / "online", "offline": work / "offline"}, png)
-    summary = {"minutes_per_arm": minutes, "parallel": a.parallel, "prior_steps": prior_steps,
-               "argv": sys.argv[1:], "timing_s": timing, "episodes": 8 * episodes,
-               "compare": json.loads(cmp_json.read_text()), "curves": str(png),
-               "eval_logs": {k: (work / f"eval-{k}.log").read_text().strip().splitlines()[-3:] for k in results}}
-    (work / "summary.json").write_text(json.dumps(summary, indent=1))
-    print(json.dumps(summary, indent=1))
+    write_outputs(a, work, results, cmp_json, timing, {"minutes_per_arm": minutes, "prior_steps": prior_steps,
+                                                       "episodes": 8 * episodes})
     return 0
 
 
