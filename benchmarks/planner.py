@@ -324,7 +324,7 @@ def bench_optimality(styles, seeds: int, pairs: int) -> bool:
 
 
 def bench_closed_loop(episodes: int, num_envs: int = 8, max_steps: int = 20000) -> None:
-    """Item 9 of the issue: the expert driven in closed loop (NavEnv + MPC + diff-drive robot,
+    """The expert driven in closed loop (NavEnv + MPC + diff-drive robot,
     rendering off) on procedural scenes, per planning cost: success rate and SPL."""
     from navol.scenes.procedural import ProceduralConfig, generate_scene
     from navol.sim.agent import ExpertAgent

@@ -10,9 +10,9 @@ are measured in the same process, interleaved with ours:
 
 * ``cpu-small`` vs a plain 4-layer d-128 ``nn.TransformerDecoder`` denoiser
   (memory repeated per sample, K/V recomputed every step), 10 steps × 8
-  samples × 64 envs — the figure the issue quotes (≈ 2.4 s here).
-* ``paper`` vs a NavDP-equivalent network built from REFERENCE.md's
-  description (not NavDP's code): two ViT-S/14 (transformers Dinov2Model) over
+  samples × 64 envs (a straightforward denoiser of that size, as a yardstick).
+* ``paper`` vs a NavDP-equivalent network built from the NavDP paper's and
+  code's description of it (InternRobotics/NavDP; not NavDP's code): two ViT-S/14 (transformers Dinov2Model) over
   8 memory RGB frames + depth every step, 2-layer compressor with 128 queries,
   16-layer pre-norm ``nn.TransformerDecoder`` with the conditioning repeated per
   sample, diffusers DDPM 10 steps, 16 samples, critic pass.
@@ -79,7 +79,7 @@ class PlainDenoiser(nn.Module):
 
 
 class NavDPReference(nn.Module):
-    """NavDP's network as REFERENCE.md describes it, written with torch/transformers modules."""
+    """NavDP's network as its paper and code describe it, written with torch/transformers modules."""
 
     def __init__(self, memory=8, d=384, layers=16):
         super().__init__()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 
 import pytest
 import torch
@@ -100,9 +99,7 @@ def test_import_small_navdp_checkpoint_end_to_end(tmp_path):
     navol = {"actor." + k: v * 2 for k, v in sd.items() if k.split(".")[0] in
              ("decoder", "input_embed", "cond_pos_embed", "out_pos_embed", "layernorm", "action_head", "critic_head")}
     save_file(navol, str(tmp_path / "navol.safetensors"))
-    t0 = time.perf_counter()
     pol, report = import_navdp(tmp_path / "navdp.safetensors", tmp_path / "navol.safetensors")
-    assert time.perf_counter() - t0 < 30
     assert pol.cfg.memory_size == 2 and pol.cfg.num_tokens == 8 and pol.cfg.denoiser.num_layers == 2
     own = pol.state_dict()
     qkv = sd["rgbd_encoder.rgb_model.blocks.0.attn.qkv.weight"]

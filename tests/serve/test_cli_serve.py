@@ -61,4 +61,4 @@ def test_serve_process_answers_and_stops(checkpoint_dir):
         assert reply.trajectory.shape == (1, 24, 3) and reply.all_values.shape == (1, 16)
     finally:
         proc.terminate()
-        assert proc.wait(timeout=30) is not None
+        assert proc.wait(timeout=30) in (0, -15), proc.stdout.read().decode()[-2000:]  # our SIGTERM, no crash

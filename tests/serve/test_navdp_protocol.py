@@ -103,13 +103,18 @@ def test_memory_is_per_env_and_per_session(server, service):
     mem = service.session(NAVDP_SESSION).memory.clone()
     blank = service.policy._blank_tokens()
     assert not torch.allclose(mem[0, -1], blank) and not torch.allclose(mem[1, -1], blank)
-    others = {k: service.session(k).memory for k in list(service._sessions) if k != NAVDP_SESSION}
+    service.reset_session("probe-other", B)  # a second session with memory: must not be touched
+    service.session("probe-other").memory = torch.randn_like(mem)
+    others = {k: service.session(k).memory.clone() for k in list(service._sessions)
+              if k != NAVDP_SESSION and service.session(k).memory is not None}  # copies, not live tensors
     client.reset_env(1)
     after = service.session(NAVDP_SESSION).memory
     assert torch.equal(after[0], mem[0])  # env 0 untouched
     assert torch.allclose(after[1], blank.expand_as(after[1]))  # env 1 cleared
+    assert "probe-other" in others
     for k, m in others.items():  # other sessions untouched
-        assert m is None or torch.equal(service.session(k).memory, m)
+        assert torch.equal(service.session(k).memory, m)
+    del service._sessions["probe-other"]
     client.reset(INTR.matrix(), B)
     assert service.session(NAVDP_SESSION).memory is None
     client.close()

@@ -1,6 +1,6 @@
 """The ``Agent`` protocol the benchmark evaluates, and the two simplest baselines.
 
-An Agent drives N envs at once (DESIGN.md seam):
+An Agent drives N envs at once (the protocol of :mod:`navol.sim.agent`):
 
 * ``reset(env_ids)``: envs ``env_ids`` ((M,) int) start a new episode; the
   agent clears any per-env memory for them.
@@ -32,7 +32,7 @@ from navol.geometry import wrap_angle
 __all__ = ["Agent", "OracleAgent", "StraightToGoalConfig", "StraightToGoalAgent", "RandomAgentConfig", "RandomAgent",
            "point_goal", "arc_waypoints", "NUM_WAYPOINTS"]
 
-#: Waypoints per trajectory (DESIGN.md).
+#: Waypoints per trajectory (NavDP's and NavOL's 24-waypoint action).
 NUM_WAYPOINTS = 24
 
 

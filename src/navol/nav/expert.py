@@ -9,14 +9,12 @@ packed into persistent :class:`~navol.nav.grid_batch.GridBank` buffers so only
 fields that changed since the last call are copied.
 
 Planning cost: ``cost="clearance"`` (travel time, slower near obstacles) is the
-provisional default because a prototype on this machine reached 98 % closed-loop
-success with it against 25 % for pure shortest paths (REFERENCE.md); the final
-default is to be chosen by closed-loop success in the simulator. A first check in
-NavEnv (``benchmarks/planner.py --closed-loop 120``: expert-driven, 6 procedural
-scenes, 120 episodes per cost) gave SR 100 % for both costs, SPL 0.993 (geodesic) vs
-0.920 (clearance), episodes with a collision 37.5 % vs 34.7 % — not yet decisive.
-``cost="geodesic"`` gives the paper's pure shortest paths. SPL's L is always the
-pure geodesic (:func:`navol.nav.goal_field.geodesic_distance`).
+default: its paths keep away from walls, which a waypoint tracker would otherwise
+clip at corners. ``cost="geodesic"`` gives the paper's pure shortest paths. Both
+are measured in closed loop (expert-driven NavEnv, success, SPL and collisions per
+cost) by ``benchmarks/sim.py expert`` and ``benchmarks/planner.py --closed-loop N``;
+the README lists the latest figures with their command. SPL's L is always the pure
+geodesic (:func:`navol.nav.goal_field.geodesic_distance`).
 """
 
 from __future__ import annotations
@@ -49,7 +47,7 @@ class ExpertConfig:
 
     num_waypoints: int = 24  # waypoints per label (K)
     spacing: float = 0.25  # arc length between waypoints [m]
-    cost: str = "clearance"  # goal-field cost: "clearance" (provisional default) or "geodesic"
+    cost: str = "clearance"  # goal-field cost: "clearance" (the default) or "geodesic"
     on_failure: str = "invalid"  # "invalid" marks the label invalid, "raise" raises PlanningError
     lookahead_margin: float = 1.0  # path planned beyond the last waypoint (spline support) [m]
     start_snap: float = 0.3  # poses off free space are moved onto it within this [m]
@@ -64,7 +62,7 @@ class ExpertConfig:
     __field_docs__ = {
         "num_waypoints": "waypoints per label (K)",
         "spacing": "arc length between waypoints [m]",
-        "cost": "goal-field cost: 'clearance' (travel time, provisional default) or 'geodesic'",
+        "cost": "goal-field cost: 'clearance' (travel time, keeps away from walls) or 'geodesic'",
         "on_failure": "'invalid' marks failed labels invalid, 'raise' raises PlanningError",
         "lookahead_margin": "path planned beyond the last waypoint [m]",
         "start_snap": "poses off free space are moved onto it within this [m]",

@@ -5,8 +5,8 @@ Two costs:
 * ``"geodesic"``: the shortest-path distance [m] over the free grid (``skfmm.distance``).
 * ``"clearance"``: travel time [s] with speed ``clip((d - r) / ramp, min_speed, 1)``
   where ``d`` is the clearance and ``r`` the agent radius (``skfmm.travel_time``), so
-  paths keep away from obstacles (REFERENCE.md: pure shortest paths hug the inflated
-  boundary and a tracker cuts corners into it). SPL's L always uses the geodesic
+  paths keep away from obstacles (pure shortest paths hug the inflated boundary, and a
+  tracker cuts corners into it). SPL's L always uses the geodesic
   (:func:`geodesic_distance`).
 
 The fast-marching front is initialised on a disc of radius ``goal_radius`` cells

@@ -3,7 +3,7 @@
 All rays of a call are split into ``num_threads`` contiguous chunks that run
 concurrently (embreex releases the GIL), which is how the measured ~13 Mray/s
 on two cores is reached. The wrapper avoids trimesh's ray helpers, which are
-~6x slower in hot paths (DESIGN.md).
+several times slower in hot paths (one wrapper call per query).
 """
 
 from __future__ import annotations

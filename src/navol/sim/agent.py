@@ -1,6 +1,6 @@
 """The ``Agent`` protocol and the simulator's two reference agents.
 
-An Agent drives N envs (DESIGN.md seam): ``reset(env_ids)`` forgets per-env state
+An Agent drives N envs (docs/sim.md): ``reset(env_ids)`` forgets per-env state
 of envs starting new episodes; ``act(obs) -> (N, K, 3) float32`` cumulative
 waypoints (x, y, yaw) [m, rad] in each env's current base frame, first waypoint
 one step ahead. Privileged agents (``privileged = True``) also read the env's

@@ -1,6 +1,6 @@
 """Pinhole ``Intrinsics``, the ``CameraConfig`` mount and float32 ray generation.
 
-Conventions (DESIGN.md): pixel (u right, v down); camera optical frame x right,
+Conventions (docs/sim.md): pixel (u right, v down); camera optical frame x right,
 y down, z forward; the camera sits on the base at ``height`` above the floor
 with ``pitch`` (negative looks down) and no roll (:func:`navol.geometry.camera_pose`).
 

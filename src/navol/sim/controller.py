@@ -1,6 +1,6 @@
 """``MPCTracker``: a batched model-predictive waypoint tracker for N diff-drive bases.
 
-Problem per env (the anchors' MPC, REFERENCE.md), solved for all envs at once:
+Problem per env (the unicycle MPC of the NavOL code, LogosRoboticsGroup/NavOL), solved for all envs at once:
 
     min_U  sum_{k=1..T} (p_k - r_k)^T Q (p_k - r_k) + sum_{k=0..T-1} u_k^T R u_k
     s.t.   x_{k+1} = x_k + dt (v_k cos th_k, v_k sin th_k, w_k),  x_0 = (0, 0, 0)

@@ -1,6 +1,6 @@
 """``NavEnv``: N point-goal navigation envs over the levels of one (compound) scene.
 
-Batched, gymnasium ``VectorEnv``-style (DESIGN.md seam):
+Batched, gymnasium ``VectorEnv``-style (docs/sim.md):
 
 * ``reset(seed) -> obs`` starts every env (``last_info`` holds the info);
 * ``step(actions) -> obs, reward, terminated, truncated, info`` with actions either

@@ -1,6 +1,6 @@
 """Pure functions deciding how NavEnv episodes end and what they earn.
 
-Terminations as the anchors (REFERENCE.md): **arrive** = planar distance to the
+Terminations as in NavDP's and NavOL's evaluation code: **arrive** = planar distance to the
 goal < 1.0 m and speed < 0.5 m/s; **stuck** = the largest displacement from the
 position at the start of the last 30 steps is < 0.1 m; **timeout** (truncation)
 = 120 s. Terminated and truncated stay separate. Success = arrive. SPL =

@@ -2,7 +2,7 @@
 
 Three frozen dataclasses, each with CPU-runnable defaults (the ``cpu-small``
 preset) and a ``paper`` preset built with :func:`dataclasses.replace` from the
-NavOL paper / code hyperparameters (REFERENCE.md). The training scene pool is
+NavOL paper's hyperparameters and those of its code (LogosRoboticsGroup/NavOL). The training scene pool is
 described by :class:`SceneSetConfig`, shared by the three workflows so that
 offline data is collected with the same scenes and randomisation the online
 loop trains in.

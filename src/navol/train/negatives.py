@@ -15,7 +15,7 @@ import numpy as np
 
 __all__ = ["perturb_trajectories"]
 
-MAX_STEP = 0.25  # [m] the network's per-step clip (DESIGN.md trajectory convention)
+MAX_STEP = 0.25  # [m] the network's per-step clip (NavDP's target: per-step deltas x 4 clipped to [-1, 1])
 
 
 def perturb_trajectories(expert: np.ndarray, num: int, scale: float, rng: np.random.Generator) -> np.ndarray:
