@@ -40,3 +40,22 @@ def test_shipped_scenes_regenerate_from_specs():
         b.verify_all()
     except Exception as e:  # pragma: no cover - message for whoever changed the generator
         raise AssertionError(f"{e}\n{REBUILD}") from e
+
+
+def test_shipped_benchmark_is_found_explicitly_not_by_install_path(tmp_path, monkeypatch):
+    import pytest
+
+    from navol.bench.benchmark import find_shipped_benchmark
+    from navol.errors import InputError
+
+    monkeypatch.delenv("NAVOL_BENCHMARKS", raising=False)
+    assert find_shipped_benchmark().resolve() == ROOT.resolve()  # the source checkout's, when run from it
+    assert find_shipped_benchmark(explicit=ROOT) == ROOT
+    with pytest.raises(InputError, match="no manifest.json"):
+        find_shipped_benchmark(explicit=tmp_path)
+    monkeypatch.setenv("NAVOL_BENCHMARKS", str(ROOT.parent))
+    assert find_shipped_benchmark() == ROOT.parent / "navol-procedural-v1"
+    monkeypatch.setenv("NAVOL_BENCHMARKS", str(tmp_path))
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(InputError, match="NAVOL_BENCHMARKS"):
+        find_shipped_benchmark("no-such-benchmark")

@@ -31,7 +31,13 @@ from navol.bench.episodes import EpisodeSet, load_episodes, navdp_episode_file, 
 from navol.bench.manifest import BenchmarkManifest, SceneEntry
 from navol.errors import InputError, SceneError
 
-__all__ = ["Benchmark", "write_benchmark", "load_scene_entry", "SceneRegenerator"]
+__all__ = ["Benchmark", "write_benchmark", "load_scene_entry", "SceneRegenerator", "find_shipped_benchmark",
+           "SHIPPED_BENCHMARK"]
+
+#: The held-out benchmark shipped in the repository's ``benchmarks/`` directory.
+SHIPPED_BENCHMARK = "navol-procedural-v1"
+#: Environment variable naming a directory that holds the shipped benchmarks (``$NAVOL_BENCHMARKS/<name>``).
+BENCHMARKS_ENV = "NAVOL_BENCHMARKS"
 
 logger = logging.getLogger(__name__)
 
@@ -80,6 +86,34 @@ def load_scene_entry(entry: SceneEntry, root: str | os.PathLike,
                              f"{entry.content_hash[:16]}...: the scene differs from the one the benchmark "
                              f"was built on (changed generator version or file); rebuild the benchmark{hint}")
     return scene
+
+
+def find_shipped_benchmark(name: str = SHIPPED_BENCHMARK, explicit: str | os.PathLike | None = None) -> Path:
+    """The directory of a shipped benchmark, looked up explicitly (no guessing from install paths).
+
+    In order: ``explicit`` (a benchmark directory, e.g. a ``--benchmark`` flag);
+    ``$NAVOL_BENCHMARKS/<name>``; ``./benchmarks/<name>`` in the current
+    directory; ``benchmarks/<name>`` of the source checkout this package was
+    imported from (an editable install). The first that holds a
+    ``manifest.json`` wins; none is an :class:`InputError` listing where it looked.
+    """
+    if explicit is not None:
+        p = Path(explicit)
+        if not (p / "manifest.json").is_file():
+            raise InputError(f"{p}: not a benchmark directory (no manifest.json)")
+        return p
+    tried = []
+    if os.environ.get(BENCHMARKS_ENV):
+        tried.append(Path(os.environ[BENCHMARKS_ENV]) / name)
+    tried.append(Path.cwd() / "benchmarks" / name)
+    src = Path(__file__).resolve().parent.parent.parent  # .../src when imported from a checkout
+    if src.name == "src":
+        tried.append(src.parent / "benchmarks" / name)
+    for p in tried:
+        if (p / "manifest.json").is_file():
+            return p
+    raise InputError(f"benchmark {name!r} not found in {[str(t) for t in tried]}: pass its directory (--benchmark "
+                     f"DIR), set ${BENCHMARKS_ENV}, or run from the repository root")
 
 
 class Benchmark:

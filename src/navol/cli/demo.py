@@ -32,8 +32,6 @@ from navol.config import add_config_args, check_range, config_from_args
 
 log = logging.getLogger("navol.demo")
 
-#: The shipped held-out benchmark, relative to the repository root.
-BENCHMARK = Path(__file__).resolve().parents[3] / "benchmarks" / "navol-procedural-v1"
 
 
 @dataclass(frozen=True)
@@ -80,6 +78,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                                     "benchmark -> report (CPU, ~10 min)",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="runs/demo", help="output directory [default: runs/demo]")
+    p.add_argument("--benchmark", default=None,
+                   help="the shipped benchmark navol-procedural-v1 [default: $NAVOL_BENCHMARKS/navol-procedural-v1, "
+                        "./benchmarks/navol-procedural-v1, or the source checkout's]")
     add_config_args(p, DemoConfig)
     p.set_defaults(func=run)
 
@@ -143,10 +144,10 @@ def _train(cfg: DemoConfig, out: Path, t: dict[str, float]) -> tuple[Path, Path]
     return prior, _latest(out / "online")
 
 
-def _evaluate(cfg: DemoConfig, out: Path, agents: dict[str, str], t: dict[str, float]) -> list[Path]:
+def _evaluate(cfg: DemoConfig, out: Path, agents: dict[str, str], bench: Path, t: dict[str, float]) -> list[Path]:
     results = []
     for name, agent in agents.items():
-        _navol(["bench", "eval", "--agent", agent, "--name", name, "--benchmark", str(BENCHMARK),
+        _navol(["bench", "eval", "--agent", agent, "--name", name, "--benchmark", str(bench),
                 "--out", str(out / "eval"), "--episodes-per-scene", str(cfg.eval_episodes_per_scene),
                 "--num-envs", str(cfg.eval_envs), "--seed", str(cfg.seed),
                 "--max-seconds", str(cfg.eval_max_seconds)], "evaluate", t)
@@ -157,7 +158,10 @@ def _evaluate(cfg: DemoConfig, out: Path, agents: dict[str, str], t: dict[str, f
 def run(args: argparse.Namespace) -> int:
     import torch
 
+    from navol.bench.benchmark import find_shipped_benchmark
+
     cfg = config_from_args(DemoConfig, args)
+    bench = find_shipped_benchmark(explicit=args.benchmark)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.torch_threads)
@@ -168,8 +172,8 @@ def run(args: argparse.Namespace) -> int:
     prior, online = _train(cfg, out, t)
     agents = {b: b for b in cfg.baselines}
     agents.update({"offline-prior": f"policy:{prior}", "navol-online": f"policy:{online}"})
-    results = _evaluate(cfg, out, agents, t)
-    _navol(["bench", "report", *map(str, results), "--out", str(out / "report"), "--benchmark", str(BENCHMARK)],
+    results = _evaluate(cfg, out, agents, bench, t)
+    _navol(["bench", "report", *map(str, results), "--out", str(out / "report"), "--benchmark", str(bench)],
            "report", t)
     t["total"] = time.perf_counter() - start
     summary = {"config": dataclasses.asdict(cfg), "seconds": {k: round(v, 1) for k, v in t.items()},
