@@ -44,3 +44,59 @@ def test_manager_atomic_latest_and_prune(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         mgr.save(4, crash)
     assert mgr.latest().name == "iter-000003"  # the partial write is invisible
+
+
+def test_prune_removes_temporaries_of_killed_runs_inner_ones_too(tmp_path):
+    mgr = CheckpointManager(tmp_path / "ck", keep=2)
+    mgr.root.mkdir()
+    dead = 2 ** 22 + 12345  # not our pid
+    leftovers = [f".tmp-iter-000007-{dead}", f"..tmp-iter-000007-{dead}.tmp-{dead}-1a2b3c4d",
+                 ".iter-000006.tmp-77-deadbeef", f".old-iter-000005-{dead}"]
+    for name in leftovers:
+        (mgr.root / name / "half").mkdir(parents=True)
+    (mgr.root / "notes").mkdir()
+    mgr.save(1, lambda d: d.mkdir())
+    assert sorted(p.name for p in mgr.root.iterdir()) == ["iter-000001", "notes"]
+
+
+def test_latest_loadable_skips_an_unreadable_newest_checkpoint(tmp_path, caplog):
+    mgr = CheckpointManager(tmp_path / "ck", keep=5)
+    assert mgr.latest_loadable(lambda p: None) is None
+    for it in (2, 4, 6):
+        mgr.save(it, lambda d: (d.mkdir(), (d / "w").write_text("ok")))
+    (mgr.path_for(6) / "w").write_text("truncated")
+
+    def load(p):
+        if (p / "w").read_text() != "ok":
+            raise CheckpointError(f"{p}: corrupt")
+    assert mgr.latest_loadable(load) == mgr.path_for(4)
+    assert "iter-000006" in caplog.text and "falling back" in caplog.text
+    for it in (2, 4):
+        (mgr.path_for(it) / "w").write_text("bad")
+    with pytest.raises(CheckpointError, match="none of the 3 checkpoints"):
+        mgr.latest_loadable(load)
+    assert CheckpointManager.iteration_of(mgr.path_for(4)) == 4
+    with pytest.raises(CheckpointError, match="iter-NNNNNN"):
+        CheckpointManager.iteration_of(tmp_path / "final")
+
+
+def test_resume_cli_falls_back_to_the_previous_readable_checkpoint(tmp_path):
+    """A real policy checkpoint truncated on disk: _resolve picks the one before it."""
+    import argparse
+    import shutil
+    from pathlib import Path
+
+    from navol.cli.train import _resolve
+    from navol.config import to_dict
+    from navol.train.config import OfflineConfig, offline_preset
+
+    fixture = Path(__file__).parents[1] / "policy" / "fixtures" / "tiny_policy"
+    run = tmp_path / "run"
+    for it in (3, 5):
+        shutil.copytree(fixture, run / "checkpoints" / f"iter-{it:06d}")
+    w = run / "checkpoints" / "iter-000005" / "model.safetensors"
+    w.write_bytes(w.read_bytes()[:100])
+    (run / "config.json").write_text(json.dumps({"kind": "offline", "config": to_dict(OfflineConfig(data="d"))}))
+    args = argparse.Namespace(resume=str(run))
+    cfg, run_dir, ckpt = _resolve(args, "offline", OfflineConfig, offline_preset)
+    assert run_dir == run and ckpt == run / "checkpoints" / "iter-000003" and cfg.data == "d"

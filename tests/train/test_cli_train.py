@@ -68,6 +68,8 @@ def test_resume_after_sigkill_loses_at_most_the_iteration_in_progress(tmp_path):
     assert main(["train", "online", "--resume", str(run), "--iterations", str(done + 1), "--no-progress"]) == 0
     rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()]
     assert rows[-1]["step"] == done + 1
+    steps = [r["step"] for r in rows]
+    assert len(steps) == len(set(steps))  # rows logged after the checkpoint were dropped, not duplicated
     final = sorted(p.name for p in (run / "checkpoints").iterdir() if p.name.startswith("iter-"))
     assert final[-1] == f"iter-{done + 1:06d}" and len(final) <= 2
     state = json.loads((run / "checkpoints" / final[-1] / "training_state" / "state.json").read_text())
