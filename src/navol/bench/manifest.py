@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from navol.atomic import write_atomic
-from navol.errors import InputError
+from navol.errors import InputError, NotFoundError
 
 __all__ = ["MANIFEST_FORMAT_VERSION", "MANIFEST_FILE", "SceneEntry", "EpisodeInfo", "BenchmarkManifest",
            "DIFFICULTIES"]
@@ -38,7 +38,10 @@ class SceneEntry:
     JSON-able procedural generator spec to regenerate it (or None); path:
     scene file, relative to the benchmark directory or absolute (or None);
     level: the level (index or name) the episodes live on; floor_z: that
-    level's floor height [m].
+    level's floor height [m]; episodes_hash:
+    :meth:`navol.bench.episodes.EpisodeSet.content_hash` of the scene's
+    episodes ("" in manifests written before episodes were hashed: such a
+    benchmark loads with a warning and fails ``navol bench verify``).
     """
 
     name: str
@@ -47,6 +50,7 @@ class SceneEntry:
     path: str | None = None
     level: int | str = 0
     floor_z: float = 0.0
+    episodes_hash: str = ""
 
     def __post_init__(self) -> None:
         if not self.name or "/" in self.name or self.name.startswith("."):
@@ -55,6 +59,12 @@ class SceneEntry:
             raise InputError(f"SceneEntry {self.name!r}: needs a generator spec or a path")
         if len(self.content_hash) != 64:
             raise InputError(f"SceneEntry {self.name!r}: content_hash must be a 64-hex SHA-256")
+        if self.episodes_hash and not _is_sha256(self.episodes_hash):
+            raise InputError(f"SceneEntry {self.name!r}: episodes_hash must be a 64-hex SHA-256 (or empty)")
+
+
+def _is_sha256(text: object) -> bool:
+    return isinstance(text, str) and len(text) == 64 and all(c in "0123456789abcdef" for c in text)
 
 
 @dataclass(frozen=True)
@@ -132,11 +142,11 @@ class BenchmarkManifest:
                              "must be > 0")
 
     def scene(self, name: str) -> SceneEntry:
-        """The entry of scene ``name`` (KeyError naming the choices)."""
+        """The entry of scene ``name`` (:class:`~navol.errors.NotFoundError`, a KeyError, naming the choices)."""
         for s in self.scenes:
             if s.name == name:
                 return s
-        raise KeyError(f"benchmark {self.name!r} has no scene {name!r}; scenes: {[s.name for s in self.scenes]}")
+        raise NotFoundError(f"benchmark {self.name!r} has no scene {name!r}; scenes: {[s.name for s in self.scenes]}")
 
     def episodes_of(self, scene: str) -> list[EpisodeInfo]:
         """Episodes of ``scene`` in id order."""
