@@ -11,7 +11,7 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["write_atomic"]
+__all__ = ["write_atomic", "normal_permissions"]
 
 
 def _umask() -> int:
@@ -36,3 +36,13 @@ def write_atomic(path: str | os.PathLike, data: bytes | str) -> Path:
             os.unlink(tmp)
         raise
     return path
+
+
+def normal_permissions(root: str | os.PathLike) -> None:
+    """Give ``root`` and everything below it the permissions plain ``open``/``mkdir`` would
+    (0666 / 0777 minus the umask): some writers (safetensors' ``save_file``) create private 0600 files."""
+    mask = _umask()
+    root = Path(root)
+    for p in [root, *root.rglob("*")]:
+        if not p.is_symlink():
+            os.chmod(p, (0o777 if p.is_dir() else 0o666) & ~mask)

@@ -1,4 +1,6 @@
 import argparse
+import os
+import stat
 
 import torch
 from safetensors.torch import save_file
@@ -26,12 +28,23 @@ def test_import_navdp_cli(tmp_path, capsys):
     g = torch.Generator().manual_seed(1)
     sd = navdp_state_dict(lambda s: torch.randn(s, generator=g) * 0.02, width=64, vit_depth=1, d=64,
                           layers=1, memory=1, queries=4, comp_ff=32, pos=17)
-    save_file(sd, str(tmp_path / "navdp.safetensors"))
-    assert _run(["policy", "import-navdp", "--navdp", str(tmp_path / "navdp.safetensors"),
-                 "--out", str(tmp_path / "ck")]) == 0
-    assert "decoder_layer" in capsys.readouterr().out
+    sd = {"module." + k: v for k, v in sd.items()}
+    sd["module.ema_decay"] = torch.tensor(0.999)
+    torch.save({"state_dict": sd, "epoch": 3}, tmp_path / "navdp.ckpt")
+    old = os.umask(0o022)
+    try:
+        assert _run(["policy", "import-navdp", "--navdp", str(tmp_path / "navdp.ckpt"),
+                     "--out", str(tmp_path / "ck")]) == 0
+    finally:
+        os.umask(old)
+    out = capsys.readouterr().out
+    assert "module.decoder_layer.norm1.weight: NavDP's unused template layer" in out
+    assert "module.ema_decay: no NavDP_Policy parameter has this name" in out
+    assert "epoch: top-level entry" in out and "third input 1" in out
     pol, _ = load_checkpoint(tmp_path / "ck")
-    assert pol.cfg.memory_size == 1 and pol.cfg.num_tokens == 4
+    assert pol.cfg.memory_size == 1 and pol.cfg.num_tokens == 4 and pol.cfg.point_goal.third_input == 1.0
+    for f in [tmp_path / "ck", *(tmp_path / "ck").iterdir()]:  # normal permissions, not mkstemp's 0600
+        assert stat.S_IMODE(f.stat().st_mode) == (0o755 if f.is_dir() else 0o644), f
 
 
 def test_bench_cli_prints_stages(capsys):

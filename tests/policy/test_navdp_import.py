@@ -10,7 +10,7 @@ from safetensors.torch import save_file
 
 from navol.errors import CheckpointError
 from navol.policy.checkpoint import check_state_dict, load_checkpoint, save_checkpoint
-from navol.policy.navdp_import import import_navdp, map_navdp_state_dict
+from navol.policy.navdp_import import IGNORE_REASONS, import_navdp, map_navdp_state_dict
 from navol.policy.policy import NavPolicy
 from navol.policy.presets import policy_config
 
@@ -115,8 +115,58 @@ def test_import_small_navdp_checkpoint_end_to_end(tmp_path):
     obs_tok = torch.randn(1, 8, 64)
     a = pol.eval().critic(obs_tok, torch.zeros(1, 2, 24, 3))
     assert torch.equal(a, again.eval().critic(obs_tok, torch.zeros(1, 2, 24, 3)))
-    bad = dict(navol)
-    bad["actor.bogus.weight"] = torch.zeros(1)
-    save_file(bad, str(tmp_path / "bad.safetensors"))
-    with pytest.raises(CheckpointError, match="bogus"):
-        import_navdp(tmp_path / "navdp.safetensors", tmp_path / "bad.safetensors")
+    extra = dict(navol)
+    extra["actor.bogus.weight"] = torch.zeros(1)
+    save_file(extra, str(tmp_path / "extra.safetensors"))
+    _, report = import_navdp(tmp_path / "navdp.safetensors", tmp_path / "extra.safetensors")
+    assert report["navol_ignored"] == {"actor.bogus.weight": IGNORE_REASONS["unknown"]}
+    short = {k: v for k, v in navol.items() if k != "actor.critic_head.bias"}
+    save_file(short, str(tmp_path / "short.safetensors"))
+    with pytest.raises(CheckpointError, match="denoiser.critic_head.bias"):
+        import_navdp(tmp_path / "navdp.safetensors", tmp_path / "short.safetensors")
+
+
+def _small(seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return navdp_state_dict(lambda s: torch.randn(s, generator=g) * 0.02, width=64, vit_depth=1, d=64,
+                            layers=1, memory=1, queries=4, comp_ff=32, pos=17)
+
+
+def test_real_world_checkpoint_variants_load_and_report_ignored_keys(tmp_path):
+    """A DDP/Lightning-style file: nested state dict, module. prefixes, EMA copies, optimizer, epoch."""
+    sd = _small()
+    wrapped = {"module." + k: v for k, v in sd.items()}
+    wrapped["module.noise_scheduler_betas"] = torch.zeros(10)
+    wrapped["module.version"] = 3
+    wrapped["ema.point_encoder.weight"] = torch.zeros(64, 3)
+    wrapped["module.point_encoder.weight_unused_copy"] = torch.zeros(1)
+    wrapped["point_encoder.bias"] = torch.ones(64)  # also present under module.: the first one wins
+    torch.save({"epoch": 7, "optimizer": {"state": {}, "param_groups": [{"lr": 1e-4}]}, "state_dict": wrapped},
+               tmp_path / "navdp.ckpt")
+    pol, report = import_navdp(tmp_path / "navdp.ckpt")
+    own = pol.state_dict()
+    assert torch.equal(own["goal_encoders.point.point_encoder.weight"], sd["point_encoder.weight"])
+    ign = report["ignored"]
+    assert ign["epoch"] == ign["optimizer"] == IGNORE_REASONS["entry"]
+    assert ign["module.version"] == IGNORE_REASONS["tensor"]
+    assert ign["ema.point_encoder.weight"] == IGNORE_REASONS["unknown"]
+    assert ign["module.noise_scheduler_betas"] == IGNORE_REASONS["unknown"]
+    assert ign["module.point_encoder.bias"] == IGNORE_REASONS["duplicate"]
+    assert ign["module.decoder_layer.norm1.weight"] == IGNORE_REASONS["template"]
+    assert torch.equal(own["goal_encoders.point.point_encoder.bias"], torch.ones(64))
+    unused = [k for k, r in ign.items() if r == IGNORE_REASONS["unused"]]
+    assert unused == ["goal_encoders.point.point_encoder.weight_unused_copy"]
+    assert pol.cfg.point_goal.third_input == 1.0 and pol.cfg.point_goal.forward_only
+
+
+def test_missing_model_keys_still_fail_by_name(tmp_path):
+    sd = _small()
+    for k in ("critic_head.bias", "rgbd_encoder.rgb_model.blocks.0.ls1.gamma"):
+        sd.pop(k)
+    torch.save({"model": sd, "step": 1}, tmp_path / "navdp.pt")
+    with pytest.raises(CheckpointError, match="denoiser.critic_head.bias.*|.*layer_scale1") as e:
+        import_navdp(tmp_path / "navdp.pt")
+    assert "critic_head.bias" in str(e.value) and "layer_scale1.lambda1" in str(e.value)
+    torch.save({"epoch": 1, "weights": [1, 2]}, tmp_path / "empty.pt")
+    with pytest.raises(CheckpointError, match="no state dict of tensors"):
+        import_navdp(tmp_path / "empty.pt")

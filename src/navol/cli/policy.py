@@ -43,6 +43,8 @@ def register(subparsers) -> None:
     imp.add_argument("--navol", default=None, help="NavOL policy state dict (navol-mpc-iter*.pt)")
     imp.add_argument("--out", required=True, help="output checkpoint directory")
     imp.add_argument("--image-size", type=int, default=224)
+    imp.add_argument("--point-third-input", type=float, default=1.0,
+                     help="constant third input of the point encoder (NavDP's server: 1; NavOL's env: 0)")
     imp.set_defaults(func=cmd_import)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
@@ -97,9 +99,17 @@ def cmd_import(args) -> int:
     from navol.policy.checkpoint import save_checkpoint
     from navol.policy.navdp_import import import_navdp
 
-    pol, report = import_navdp(args.navdp, args.navol, image_size=args.image_size)
+    pol, report = import_navdp(args.navdp, args.navol, image_size=args.image_size,
+                               third_input=args.point_third_input)
     save_checkpoint(args.out, pol)
     print(f"wrote {args.out}: preset {report['preset']}, {report['num_navdp_keys']} NavDP keys, "
-          f"{len(report['dropped'])} dropped ({', '.join(sorted({k.split('.')[0] for k in report['dropped']}))}), "
-          f"filled {', '.join(report['filled'])}, {len(report['overlaid'])} NavOL keys overlaid")
+          f"filled {', '.join(report['filled'])}, {len(report['overlaid'])} NavOL keys overlaid; "
+          f"position tables resized to {report['pos_grid']}x{report['pos_grid']} as NavDP, "
+          f"point goal third input {report['third_input']:g}")
+    for label, path, ignored in (("NavDP", args.navdp, report["ignored"]),
+                                 ("NavOL", args.navol, report["navol_ignored"])):
+        if ignored:
+            print(f"ignored {len(ignored)} keys of {label} file {path}:")
+            for key, reason in ignored.items():
+                print(f"  {key}: {reason}")
     return 0

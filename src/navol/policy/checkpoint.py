@@ -28,6 +28,7 @@ from typing import Any, Mapping
 
 import torch
 
+from navol.atomic import normal_permissions
 from navol.config import from_dict, to_dict
 from navol.errors import CheckpointError, ConfigError
 from navol.policy.trajectory import NAVDP_TARGET
@@ -145,6 +146,7 @@ def save_checkpoint(directory: str | os.PathLike, policy, training_state: Traini
         save_file(sd, str(tmp / "model.safetensors"), metadata={"format": FORMAT})
         if training_state is not None:
             _write_training_state(tmp / "training_state", training_state)
+        normal_permissions(tmp)
         old = None
         if target.exists():
             old = target.parent / f".{target.name}.old-{uuid.uuid4().hex[:8]}"
