@@ -113,12 +113,3 @@ def test_memory_is_per_env_and_per_session(server, service):
     client.reset(INTR.matrix(), B)
     assert service.session(NAVDP_SESSION).memory is None
     client.close()
-
-
-def test_stop_threshold_from_reset_turns_in_place(server):
-    client = NavDPClient(server.url)
-    client.reset(INTR.matrix(), B, stop_threshold=1e6)  # every critic value is below: the stop rule fires
-    rgb, depth = frames(seed=2)
-    reply = client.pointgoal_step(np.ones((B, 2)), rgb, depth)
-    assert np.allclose(reply.trajectory[..., :2], 0.0) and np.abs(reply.trajectory[:, -1, 2]).min() > 1.0
-    client.close()

@@ -118,14 +118,20 @@ class Denoiser(nn.Module):
                   t: torch.Tensor | None = None) -> ConditionCache:
         """Keys/values of ``[time, goal × G, tokens]`` for every layer.
 
-        tokens: (N, T, d) visual tokens; goal_token: (N, d) (zeros for no goal);
+        tokens: (N, T, d) visual tokens; goal_token: (N, d) (zeros for no goal), copied
+        into every goal slot, or (N, G, d) one token per slot (NavDP's mixed goals);
         t: (N,) integer diffusion steps for training (one per row), or None at
         inference (then call :meth:`set_time` before each step).
         """
         n = tokens.shape[0]
         time = (sinusoidal_embedding(t, self.d_model) if t is not None
                 else tokens.new_zeros(n, self.d_model))
-        goal = goal_token[:, None, :].expand(n, self.goal_slots, self.d_model)
+        if goal_token.ndim == 3:
+            if goal_token.shape[1] != self.goal_slots:
+                raise ValueError(f"goal_token: {goal_token.shape[1]} slot tokens for {self.goal_slots} goal slots")
+            goal = goal_token
+        else:
+            goal = goal_token[:, None, :].expand(n, self.goal_slots, self.d_model)
         cond = torch.cat([time[:, None, :], goal, tokens], dim=1)
         cond = cond + self.cond_pos_embed(cond.shape[1])[None]
         kv = [layer.memory_kv(cond) for layer in self.decoder.layers]

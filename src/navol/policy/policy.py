@@ -364,6 +364,18 @@ class NavPolicy(nn.Module):
         return target_to_trajectory(x, self.cfg.target).reshape(n, int(num_samples), self.cfg.horizon, 3)
 
     @torch.no_grad()
+    def sample_goal_tokens(self, tokens: torch.Tensor, goal_tokens: torch.Tensor, num_samples: int,
+                           generator: torch.Generator | None = None, sampler: str | None = None,
+                           steps: int | None = None) -> torch.Tensor:
+        """:meth:`sample` from goal tokens already embedded (:meth:`goal_token`): (N, d), or
+        (N, G, d) one per goal slot (NavDP's mixed point + image goal) -> (N, S, K, 3) float32."""
+        inf = self.cfg.inference
+        n = tokens.shape[0]
+        cache = self.denoiser.condition(tokens, goal_tokens)
+        x = self._sample_targets(cache, int(num_samples), sampler or inf.sampler, steps or inf.steps, generator)
+        return target_to_trajectory(x).reshape(n, int(num_samples), self.cfg.horizon, 3)
+
+    @torch.no_grad()
     def critic(self, tokens: torch.Tensor, trajs: torch.Tensor) -> torch.Tensor:
         """Critic values: tokens (N, T, d), trajs (N, S, K, 3) base frame -> (N, S) float32.
 

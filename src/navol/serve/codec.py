@@ -30,7 +30,7 @@ import numpy as np
 
 from navol.errors import InputError
 
-__all__ = ["DEPTH_PNG_SCALE", "encode_jpeg_stack", "decode_jpeg_stack", "encode_depth_png", "decode_depth_png",
+__all__ = ["DEPTH_PNG_SCALE", "PayloadTooLarge", "encode_jpeg_stack", "decode_jpeg_stack", "encode_depth_png", "decode_depth_png",
            "encode_array", "decode_array", "ARRAY_DTYPES"]
 
 #: NavDP depth PNG unit: stored value = depth [m] × 10000.
@@ -39,17 +39,45 @@ DEPTH_PNG_SCALE = 10000.0
 ARRAY_DTYPES = {"float32": np.dtype("<f4"), "uint8": np.dtype("u1")}
 
 
-def _open_image(data: bytes, field: str):
-    from PIL import Image, UnidentifiedImageError
+class PayloadTooLarge(InputError):
+    """A request part is larger than the server accepts (HTTP 413); the message names the field."""
+
+
+def _open_image(data: bytes, field: str, max_pixels: int, formats: tuple[str, ...]):
+    """Parse only the header of a JPEG/PNG and check its size; pixels are not decoded yet.
+
+    Raises PayloadTooLarge for images above ``max_pixels`` (PIL's decompression-bomb
+    guard included: it fires inside ``Image.open``) and InputError for anything
+    that is not a readable image of ``formats``.
+    """
+    from PIL import Image
 
     if not data:
         raise InputError(f"{field}: empty file")
     try:
-        img = Image.open(io.BytesIO(data))
-        img.load()
-    except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as e:
-        raise InputError(f"{field}: not a decodable image ({e})") from None
+        img = Image.open(io.BytesIO(data), formats=formats)
+    except Image.DecompressionBombError as e:
+        raise PayloadTooLarge(f"{field}: image exceeds the server's {max_pixels}-pixel limit ({e})") from None
+    except Exception as e:  # noqa: BLE001 - PIL's header parsers raise many types on hostile input
+        raise InputError(f"{field}: not a decodable {'/'.join(formats)} image ({type(e).__name__}: {e})") from None
+    w, h = img.size
+    if w * h > max_pixels:
+        raise PayloadTooLarge(f"{field}: {w}x{h} image exceeds the server's {max_pixels}-pixel limit")
     return img
+
+
+def _decoded(img, field: str, mode: str | None = None) -> np.ndarray:
+    """Decode the pixels of a checked image (converted to ``mode``) -> numpy array; InputError names the field."""
+    try:
+        img.load()
+        return np.asarray(img.convert(mode) if mode else img)
+    except Exception as e:  # noqa: BLE001 - truncated or corrupt data: any decoder error is a bad file
+        raise InputError(f"{field}: not a decodable image ({type(e).__name__}: {e})") from None
+
+
+def _check_stack(h: int, batch_size: int, field: str) -> None:
+    if batch_size < 1 or h % batch_size != 0:
+        raise InputError(f"{field}: stacked height {h} is not a multiple of batch_size {batch_size}")
 
 
 def encode_jpeg_stack(frames: np.ndarray, quality: int = 95, bgr: bool = True) -> bytes:
@@ -72,16 +100,16 @@ def encode_jpeg_stack(frames: np.ndarray, quality: int = 95, bgr: bool = True) -
 
 def decode_jpeg_stack(data: bytes, batch_size: int, field: str = "image", bgr: bool = True,
                       max_pixels: int = 1 << 26) -> np.ndarray:
-    """JPEG/PNG bytes of a vertical stack -> (B, H, W, 3) uint8 RGB (channel order as the client's array)."""
-    img = _open_image(data, field)
+    """JPEG/PNG bytes of a vertical stack -> (B, H, W, 3) uint8 RGB (channel order as the client's array).
+
+    The size is checked from the header before any pixel is decoded (PayloadTooLarge).
+    """
+    img = _open_image(data, field, max_pixels, ("JPEG", "PNG"))
     w, h = img.size
-    if w * h > max_pixels:
-        raise InputError(f"{field}: {w}x{h} image exceeds the server's {max_pixels}-pixel limit")
-    arr = np.asarray(img.convert("RGB"))
+    _check_stack(h, batch_size, field)
+    arr = _decoded(img, field, "RGB")
     if bgr:
         arr = arr[..., ::-1]
-    if batch_size < 1 or h % batch_size != 0:
-        raise InputError(f"{field}: stacked height {h} is not a multiple of batch_size {batch_size}")
     return np.ascontiguousarray(arr.reshape(batch_size, h // batch_size, w, 3))
 
 
@@ -102,20 +130,18 @@ def decode_depth_png(data: bytes, batch_size: int, field: str = "depth", max_pix
     """16-bit PNG bytes (metres × 10000) -> (B, H, W) float32 depth [m].
 
     Raises InputError for 8-bit or colour images (wrong encoding) and stacks
-    whose height is not a multiple of ``batch_size``.
+    whose height is not a multiple of ``batch_size``, PayloadTooLarge (from the
+    header, before decoding) for images above ``max_pixels``.
     """
-    img = _open_image(data, field)
+    img = _open_image(data, field, max_pixels, ("PNG",))
     w, h = img.size
-    if w * h > max_pixels:
-        raise InputError(f"{field}: {w}x{h} image exceeds the server's {max_pixels}-pixel limit")
-    if img.format != "PNG" or img.mode not in ("I;16", "I;16B", "I;16L", "I"):
+    if img.mode not in ("I;16", "I;16B", "I;16L", "I"):
         raise InputError(f"{field}: expected a 16-bit greyscale PNG of depth x 10000, got a {img.format} "
                          f"image in mode {img.mode!r}")
-    raw = np.asarray(img).astype(np.float32)
+    _check_stack(h, batch_size, field)
+    raw = _decoded(img, field).astype(np.float32)
     if raw.ndim != 2:
         raise InputError(f"{field}: expected one greyscale channel, got shape {raw.shape}")
-    if batch_size < 1 or h % batch_size != 0:
-        raise InputError(f"{field}: stacked height {h} is not a multiple of batch_size {batch_size}")
     return (raw / np.float32(DEPTH_PNG_SCALE)).reshape(batch_size, h // batch_size, w)
 
 

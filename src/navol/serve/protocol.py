@@ -166,7 +166,13 @@ def _goal(req: PlanRequest, b: int, h: int, w: int, max_elements: int) -> tuple[
             pt = world_to_base(pt, pose)
         return pt.astype(np.float32), None
     if g.type == "pixel":
-        return _matrix(g.pixel, "goal.pixel", b, 2).astype(np.float32), None
+        uv = _matrix(g.pixel, "goal.pixel", b, 2)
+        outside = ~((uv[:, 0] >= 0) & (uv[:, 0] <= w) & (uv[:, 1] >= 0) & (uv[:, 1] <= h))
+        if outside.any():
+            i = int(np.flatnonzero(outside)[0])
+            raise InputError(f"goal.pixel: (u, v) = ({uv[i, 0]:.6g}, {uv[i, 1]:.6g}) of env {i} is outside the "
+                             f"{w}x{h} image (expected 0 <= u <= {w}, 0 <= v <= {h} px)")
+        return uv.astype(np.float32), None
     if g.type == "image":
         if g.image is None:
             raise InputError("goal.image: required for goal type 'image'")

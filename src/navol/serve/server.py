@@ -10,13 +10,24 @@ server, so its benchmark and robot clients work unchanged):
   PNG, metres x 10000), ``goal_data`` (JSON {goal_x: [...], goal_y: [...]}: base-frame
   metres, or pixels for pixel goals), ``goal`` (JPEG stack, image goals) ->
   {trajectory (B, K, 3), all_trajectory (B, S, K, 3), all_values (B, S)}.
+* ``POST /navdp_step_ip_mixgoal``: ``image``, ``depth``, ``goal_data`` (point goal) and
+  ``image_goal`` (JPEG stack): NavDP's mixed point + image goal (goal slots [image,
+  point, image]; needs a checkpoint with point and image encoders and 3 goal slots).
+
+The NavDP endpoints apply NavDP's selection rules (:mod:`navol.serve.navdp_rules`:
+stay, no-goal length penalty, stop test on the batch's best value, stop plan
+x = 0, y = ±1). With ``navdp_compat`` they also plan on frames NavDP plans on but
+the strict checks refuse (all depth below 0.1 m, > 90 % of depth saturated, the
+principal point outside the image), logging a warning; ``/v1/plan`` stays strict.
 
 Native protocol (see :mod:`navol.serve.protocol`): ``POST /v1/plan``,
 ``POST /v1/reset``, ``GET /v1/info``, ``GET /healthz``; the OpenAPI schema is at
 ``/openapi.json``.
 
 Errors: a bad request gets 4xx JSON {"error": "<field>: <problem>"} (422 invalid
-input, 409 session state, 413 body too large) and the server keeps serving.
+input, 409 session state, 413 body or image too large — bodies are counted while
+they stream, chunked ones included; image sizes are read from the header before
+decoding) and the server keeps serving.
 Model calls are serialised by :class:`~navol.serve.service.PolicyService`'s
 lock; run uvicorn with one worker (one model, one memory).
 """
@@ -35,6 +46,7 @@ import numpy as np
 
 from navol.config import check_choice, check_range
 from navol.errors import InputError, NavolError
+from navol.serve.codec import PayloadTooLarge
 from navol.serve.service import PlanInput, PolicyService, ServiceConfig, SessionError
 
 __all__ = ["ServerConfig", "create_app", "ServerThread", "serve", "NAVDP_SESSION"]
@@ -55,6 +67,7 @@ class ServerConfig:
     max_body_mb: float = 64.0  # larger request bodies get 413
     max_pixels: int = 1 << 24  # largest decoded image (all envs stacked) [px]
     navdp_bgr: bool = True  # NavDP image channel convention (cv2.imencode of RGB arrays): reverse channels
+    navdp_compat: bool = False  # NavDP endpoints plan on frames NavDP accepts but the strict checks refuse (warns)
     log_level: str = "warning"  # uvicorn log level
     service: ServiceConfig = field(default_factory=ServiceConfig)
 
@@ -65,6 +78,8 @@ class ServerConfig:
         "max_body_mb": "largest request body [MiB]",
         "max_pixels": "largest decoded image, all envs stacked [px]",
         "navdp_bgr": "NavDP channel convention: reverse the JPEG's channels (as NavDP's server)",
+        "navdp_compat": "NavDP endpoints: plan (with a logged warning) on frames NavDP plans on that the strict "
+                        "checks refuse: all depth < 0.1 m, > 90% saturated depth, principal point outside the image",
         "log_level": "uvicorn log level",
     }
 
@@ -118,7 +133,10 @@ def _goal_data(form, batch_size: int) -> np.ndarray:
                 isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
             raise InputError(f"goal_data.{key}: expected {batch_size} numbers (one per env), got {v!r:.80}")
         cols.append(v)
-    goal = np.asarray(cols, np.float64).T
+    try:
+        goal = np.asarray(cols, np.float64).T
+    except (OverflowError, ValueError) as e:
+        raise InputError(f"goal_data: numbers out of range ({e})") from None
     if not np.all(np.isfinite(goal)):
         raise InputError("goal_data: contains NaN or inf")
     return goal.astype(np.float32)
@@ -130,6 +148,20 @@ class _App:
     def __init__(self, service: PolicyService, cfg: ServerConfig):
         self.service, self.cfg = service, cfg
         self.depth_min = float(service.policy.cfg.preprocess.depth_min)
+        self.compat_counts: dict[str, int] = {}
+
+    def _navdp_check(self, check, *args) -> None:
+        """Run a plausibility check; in NavDP-compatibility mode a failure is logged, not answered."""
+        try:
+            check(*args)
+        except InputError as e:
+            if not self.cfg.navdp_compat:
+                raise
+            field = str(e).split(":", 1)[0]
+            n = self.compat_counts[field] = self.compat_counts.get(field, 0) + 1
+            if n & (n - 1) == 0:  # 1st, 2nd, 4th, 8th ... occurrence: the log stays readable at 10 Hz
+                logger.warning("NavDP compatibility mode: planning on a frame the strict check refuses "
+                               "(%d times so far): %s", n, e)
 
     def navdp_reset(self, body: dict[str, Any]) -> dict[str, Any]:
         from navol.serve.protocol import NavDPReset
@@ -166,17 +198,19 @@ class _App:
         depth = decode_depth_png(files["depth"], b, "depth", mp)
         if depth.shape != rgb.shape[:3]:
             raise InputError(f"depth: stacked shape {list(depth.shape)} does not match image's {list(rgb.shape[:3])}")
-        check_navdp_depth(depth, self.depth_min)
+        self._navdp_check(check_navdp_depth, depth, self.depth_min)
         if "intrinsic" in sess.extra:
-            check_intrinsics(np.asarray(sess.extra["intrinsic"]), rgb.shape[2], rgb.shape[1], "intrinsic")
+            self._navdp_check(check_intrinsics, np.asarray(sess.extra["intrinsic"]), rgb.shape[2], rgb.shape[1],
+                              "intrinsic")
         image_goal = None
-        if goal_type == "image":
-            image_goal = decode_jpeg_stack(files["goal"], b, "goal", self.cfg.navdp_bgr, mp)
+        if goal_type in ("image", "mix"):
+            name = "goal" if goal_type == "image" else "image_goal"
+            image_goal = decode_jpeg_stack(files[name], b, name, self.cfg.navdp_bgr, mp)
             if image_goal.shape != rgb.shape:
-                raise InputError(f"goal: image goal shape {list(image_goal.shape)} does not match image's "
+                raise InputError(f"{name}: image goal shape {list(image_goal.shape)} does not match image's "
                                  f"{list(rgb.shape)}")
         decode_ms = (time.perf_counter() - t_start) * 1e3
-        out = self.service.plan(NAVDP_SESSION, PlanInput(rgb, depth, goal_type, goal, image_goal))
+        out = self.service.plan(NAVDP_SESSION, PlanInput(rgb, depth, goal_type, goal, image_goal, rules="navdp"))
         logger.debug("navdp %s step: decode %.1f ms, %s", goal_type, decode_ms, out.timings_ms)
         return navdp_response(out)
 
@@ -205,18 +239,67 @@ def create_app(service: PolicyService, cfg: ServerConfig | None = None):
     return app
 
 
+class BodyLimit:
+    """ASGI middleware: answer 413 once a request body exceeds ``max_body`` bytes.
+
+    The declared ``content-length`` is checked first; every body, chunked ones
+    included, is also counted while it streams, and reading stops at the limit
+    (whatever the endpoint would have answered is replaced by the 413).
+    """
+
+    class _Exceeded(Exception):
+        pass
+
+    def __init__(self, app, max_body: int):
+        self.app, self.max_body = app, int(max_body)
+
+    async def _reply_413(self, send, what: str) -> None:
+        body = json.dumps({"error": f"body: {what} exceed the server's limit of {self.max_body} bytes",
+                           "field": "body"}).encode()
+        await send({"type": "http.response.start", "status": 413,
+                    "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]})
+        await send({"type": "http.response.body", "body": body})
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        length = dict(scope.get("headers") or ()).get(b"content-length")
+        if length is not None and (not length.isdigit() or int(length) > self.max_body):
+            return await self._reply_413(send, f"{length.decode(errors='replace')[:32]} bytes")
+        state = {"received": 0, "exceeded": False, "started": False}
+
+        async def limited_receive():
+            msg = await receive()
+            if msg.get("type") == "http.request":
+                state["received"] += len(msg.get("body", b""))
+                if state["received"] > self.max_body:
+                    state["exceeded"] = True
+                    raise self._Exceeded()
+            return msg
+
+        async def guarded_send(msg):
+            if state["exceeded"]:
+                return  # the endpoint's own answer to a truncated body is dropped
+            if msg.get("type") == "http.response.start":
+                state["started"] = True
+            await send(msg)
+
+        try:
+            await self.app(scope, limited_receive, guarded_send)
+        except Exception:
+            if not state["exceeded"]:
+                raise
+        if state["exceeded"] and not state["started"]:
+            await self._reply_413(send, f"more than {self.max_body} bytes (streamed)")
+
+
 def _install_guards(app, max_body: int) -> None:
-    """Body-size limit (413) and the error handlers (422 invalid input, 409 session state)."""
+    """Body-size limit (413) and the error handlers (422 invalid input, 409 session state, 413 too large)."""
     from fastapi import Request
     from fastapi.exceptions import RequestValidationError
     from pydantic import ValidationError
 
-    @app.middleware("http")
-    async def limit_body(request: Request, call_next):
-        length = request.headers.get("content-length")
-        if length is not None and (not length.isdigit() or int(length) > max_body):
-            return _error(413, f"body: {length} bytes exceed the server's limit of {max_body}")
-        return await call_next(request)
+    app.add_middleware(BodyLimit, max_body=max_body)
 
     @app.exception_handler(RequestValidationError)
     async def on_validation(request: Request, exc: RequestValidationError):
@@ -229,6 +312,10 @@ def _install_guards(app, max_body: int) -> None:
     @app.exception_handler(SessionError)
     async def on_session(request: Request, exc: SessionError):
         return _error(409, str(exc))
+
+    @app.exception_handler(PayloadTooLarge)
+    async def on_too_large(request: Request, exc: PayloadTooLarge):
+        return _error(413, str(exc))
 
     @app.exception_handler(NavolError)
     async def on_input(request: Request, exc: NavolError):
@@ -276,6 +363,7 @@ def _add_navdp_routes(app, h: _App) -> None:
     navdp_route("/pixelgoal_step", "pixel", ("image", "depth"), True)
     navdp_route("/nogoal_step", "none", ("image", "depth"), False)
     navdp_route("/imagegoal_step", "image", ("image", "depth", "goal"), False)
+    navdp_route("/navdp_step_ip_mixgoal", "mix", ("image", "depth", "image_goal"), True)
 
 
 def _add_native_routes(app, h: _App) -> None:

@@ -32,6 +32,7 @@ import torch
 
 from navol.config import check_choice, check_range
 from navol.errors import InputError
+from navol.serve.navdp_rules import STOP_SCOPES, navdp_select
 
 __all__ = ["ServiceConfig", "PlanInput", "PlanOutput", "PolicyService", "SessionError"]
 
@@ -55,6 +56,7 @@ class ServiceConfig:
     max_batch: int = 64  # largest batch of envs in one request
     seed: int = 0  # seed of the server's sampling generator (requests may pass their own)
     torch_threads: int = 1  # torch intra-op threads (1: far faster on a shared CPU, see docs; 0 = leave)
+    navdp_stop_scope: str = "batch"  # NavDP endpoints' stop test: "batch" (NavDP: the batch's best value) or "env"
 
     __field_docs__ = {
         "num_samples": "trajectories sampled per env (NavDP: 16)",
@@ -66,12 +68,15 @@ class ServiceConfig:
         "max_batch": "largest batch of envs per request",
         "seed": "seed of the server's sampling generator",
         "torch_threads": "torch intra-op threads, process-wide (1: far faster on a shared CPU; 0 = leave)",
+        "navdp_stop_scope": "NavDP endpoints: stop when the best value of the batch (batch, NavDP) or of each env "
+                            "(env) is below the threshold",
     }
 
     def __post_init__(self) -> None:
         check_range(self, "num_samples", 1, 256)
         check_choice(self, "sampler", ("ddpm", "ddim"))
         check_choice(self, "stop_rule", ("turn", "stay", "none"))
+        check_choice(self, "navdp_stop_scope", STOP_SCOPES)
         check_range(self, "steps", 0, 1000)
         check_range(self, "max_sessions", 1, 10000)
         check_range(self, "max_batch", 1, 4096)
@@ -85,11 +90,13 @@ class PlanInput:
     """One decoded request.
 
     rgb: (B, H, W, 3) uint8; depth: (B, H, W) float32 z-depth [m], 0 = invalid;
-    goal_type: "point" | "none" | "image" | "pixel"; goal: (B, 2) float32 base-frame
-    (x, y) [m] for point goals, (B, 2) (u, v) [px] for pixel goals, None otherwise;
-    image_goal: (B, H, W, 3) uint8 for image goals; reset: (B,) bool, envs whose
+    goal_type: "point" | "none" | "image" | "pixel" | "mix"; goal: (B, 2) float32 base-frame
+    (x, y) [m] for point and mixed goals, (B, 2) (u, v) [px] for pixel goals, None otherwise;
+    image_goal: (B, H, W, 3) uint8 for image and mixed goals ("mix": NavDP's
+    ``navdp_step_ip_mixgoal``, goal slots [image, point, image]); reset: (B,) bool, envs whose
     memory is cleared before this frame; sampler/steps/num_samples/stop_threshold/seed:
-    overrides (None = the service's default).
+    overrides (None = the service's default); rules: "navol" (NavPolicy.plan's stay and
+    stop rules) or "navdp" (NavDP's, :mod:`navol.serve.navdp_rules`).
     """
 
     rgb: np.ndarray
@@ -103,6 +110,7 @@ class PlanInput:
     num_samples: int | None = None
     stop_threshold: float | None = None
     seed: int | None = None
+    rules: str = "navol"
 
 
 @dataclass
@@ -225,17 +233,31 @@ class PolicyService:
         return sampler, steps, s, thr
 
     def _obs(self, inp: PlanInput) -> dict[str, Any]:
-        if inp.goal_type not in self.goal_types:
+        needs = ("point", "image") if inp.goal_type == "mix" else (inp.goal_type,)
+        if not all(g in self.goal_types for g in needs):
             raise InputError(f"goal.type: {inp.goal_type!r} is not served by this checkpoint "
                              f"(it has {list(self.goal_types)})")
+        slots = self.policy.cfg.denoiser.goal_slots
+        if inp.goal_type == "mix" and slots != 3:
+            raise InputError(f"goal.type: a mixed point + image goal needs NavDP's 3 goal slots "
+                             f"(image, point, image); this checkpoint has {slots}")
         obs: dict[str, Any] = {"rgb": inp.rgb, "depth": inp.depth}
-        if inp.goal_type == "point":
+        if inp.goal_type in ("point", "mix"):
             obs["goal"] = inp.goal
-        elif inp.goal_type == "pixel":
+        if inp.goal_type == "pixel":
             obs["pixel_goal"] = inp.goal
-        elif inp.goal_type == "image":
+        if inp.goal_type in ("image", "mix"):
             obs["image_goal"] = inp.image_goal
         return obs
+
+    def _goal_tokens(self, obs: dict[str, Any], inp: PlanInput, n: int) -> torch.Tensor:
+        """(B, d) goal token, or (B, 3, d) for a mixed goal: slots [image, point, image] as NavDP."""
+        pol = self.policy
+        if inp.goal_type != "mix":
+            return pol.goal_token(pol.goal_features(obs, inp.goal_type), n, inp.goal_type)
+        point = pol.goal_token(pol.goal_features(obs, "point"), n, "point")
+        image = pol.goal_token(pol.goal_features(obs, "image"), n, "image")
+        return torch.stack([image, point, image], dim=1)
 
     def plan(self, session_name: str, inp: PlanInput, create: bool = False) -> PlanOutput:
         """Plan for every env of ``inp`` in session ``session_name`` (created if ``create``)."""
@@ -274,11 +296,14 @@ class PolicyService:
         try:
             t0 = time.perf_counter()
             tokens = pol.encode(obs)
-            goal = pol.goal_features(obs, inp.goal_type)
+            goal = self._goal_tokens(obs, inp, tokens.shape[0])
             t1 = time.perf_counter()
-            cand = pol.sample(tokens, goal, s, generator=gen, goal_type=inp.goal_type, sampler=sampler, steps=steps)
+            cand = pol.sample_goal_tokens(tokens, goal, s, generator=gen, sampler=sampler, steps=steps)
             t2 = time.perf_counter()
-            out = self._rank(tokens, cand, thr)
+            if inp.rules == "navdp":
+                out = navdp_select(cand, pol.critic(tokens, cand), inp.goal_type, thr, self.cfg.navdp_stop_scope)
+            else:
+                out = self._rank(tokens, cand, thr)
             t3 = time.perf_counter()
             sess.memory = pol.memory.buffer
         finally:
