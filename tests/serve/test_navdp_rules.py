@@ -11,6 +11,7 @@ import requests
 import torch
 
 from navol.policy import NavPolicy, policy_config
+from navol.serve.client import NavDPClient
 from navol.serve.navdp_rules import navdp_select
 from navol.serve.server import ServerConfig, ServerThread, create_app
 from navol.serve.service import PolicyService, ServiceConfig
@@ -97,6 +98,8 @@ def test_mixgoal_endpoint_answers_like_navdp(mix_server, server):
     files["image_goal"] = navdp_files(rgb[::-1], depth)["image"]
     goals = np.array([[2.0, 0.5], [1.0, -1.0]])
     check_reply(navdp_post(mix_server.url, "/navdp_step_ip_mixgoal", files, goals), B)
+    with NavDPClient(mix_server.url) as client:
+        assert client.mixgoal_step(goals, rgb[::-1], rgb, depth).trajectory.shape == (B, 24, 3)
     missing = navdp_post(mix_server.url, "/navdp_step_ip_mixgoal", navdp_files(rgb, depth), goals)
     assert missing.status_code == 422 and missing.json()["field"] == "image_goal"
     navdp_reset(server.url, B)  # one goal slot: a mixed goal cannot be represented -> 4xx naming goal.type

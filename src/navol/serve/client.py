@@ -89,11 +89,11 @@ class NavDPClient(_Base):
         """``/navigator_reset_env``: clear env ``env_id``'s memory."""
         return _reply(self.http.post(f"{self.url}/navigator_reset_env", json={"env_id": int(env_id)}))["algo"]
 
-    def _step(self, path: str, rgb, depth, goal_data=None, goal_image=None) -> PlanReply:
+    def _step(self, path: str, rgb, depth, goal_data=None, goal_image=None, goal_field: str = "goal") -> PlanReply:
         files = {"image": ("image.jpg", encode_jpeg_stack(rgb), "image/jpeg"),
                  "depth": ("depth.png", encode_depth_png(depth), "image/png")}
         if goal_image is not None:
-            files["goal"] = ("goal.jpg", encode_jpeg_stack(goal_image), "image/jpeg")
+            files[goal_field] = ("goal.jpg", encode_jpeg_stack(goal_image), "image/jpeg")
         data = {} if goal_data is None else {"goal_data": json.dumps(goal_data)}
         return _plan_reply(_reply(self.http.post(f"{self.url}{path}", files=files, data=data)))
 
@@ -113,6 +113,14 @@ class NavDPClient(_Base):
     def imagegoal_step(self, goal_images: np.ndarray, rgb: np.ndarray, depth: np.ndarray) -> PlanReply:
         """goal_images (B, H, W, 3) uint8, the same size as rgb."""
         return self._step("/imagegoal_step", rgb, depth, goal_image=goal_images)
+
+    def mixgoal_step(self, goals: np.ndarray, goal_images: np.ndarray, rgb: np.ndarray,
+                     depth: np.ndarray) -> PlanReply:
+        """NavDP's ``/navdp_step_ip_mixgoal``: point goals (B, 2) [m] and goal images (B, H, W, 3) uint8."""
+        g = np.asarray(goals, float)
+        return self._step("/navdp_step_ip_mixgoal", rgb, depth, {"goal_x": g[:, 0].tolist(),
+                                                                 "goal_y": g[:, 1].tolist()},
+                          goal_image=goal_images, goal_field="image_goal")
 
 
 class NativeClient(_Base):
