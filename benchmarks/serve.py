@@ -6,7 +6,8 @@ client (JPEG + 16-bit PNG), the error count, the per-stage split the native endp
 reports (decode / queue / encode / sample / rank), and the in-process baseline (the
 same plan without HTTP) for the HTTP overhead ratio.
 
-Run: ``.venv/bin/python benchmarks/serve.py [--duration 12] [--size 96] [--samples 16]``.
+Run: ``.venv/bin/python benchmarks/serve.py [--duration 12] [--size 96] [--samples 16]
+[--clients 1 8] [--navdp-clients 1 8]``.
 The CPU may be shared with other work: absolute numbers are noisy; compare figures
 from one run.
 """
@@ -73,6 +74,8 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=96, help="square image side [px] (cpu-96 camera) [96]")
     ap.add_argument("--samples", type=int, default=16, help="trajectories sampled per request [16]")
     ap.add_argument("--clients", type=int, nargs="+", default=[1, 8], help="concurrent native clients [1 8]")
+    ap.add_argument("--navdp-clients", type=int, nargs="+", default=[1],
+                    help="concurrent NavDP-protocol clients (sharing NavDP's one navigator) [1]")
     ap.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads (0 = torch's default) [1]")
     args = ap.parse_args()
 
@@ -120,11 +123,14 @@ def main() -> None:
             print("        stage medians [ms]: " + ", ".join(f"{k} {s[k]:.1f}" for k in
                                                               ("decode", "queue", "encode", "sample", "rank", "total")))
 
-        navdp = NavDPClient(st.url)
-        navdp.reset(intr.matrix(), 1)
-        r = run_clients(1, args.duration, lambda i: (lambda: navdp.pointgoal_step(goal, rgb, depth) and None))
-        print(f"navdp   1 client:    {r['n']} requests, {r['rps']:.2f} req/s, p50 {r['p50']:.1f} ms, "
-              f"p95 {r['p95']:.1f} ms, errors {len(r['errors'])}")
+        NavDPClient(st.url).reset(intr.matrix(), 1)
+        for n in args.navdp_clients:  # NavDP has one navigator: concurrent clients share it, as on NavDP's server
+            def make_navdp(i):
+                navdp = NavDPClient(st.url)
+                return lambda: navdp.pointgoal_step(goal, rgb, depth) and None
+            r = run_clients(n, args.duration, make_navdp)
+            print(f"navdp   {n} client(s): {r['n']} requests, {r['rps']:.2f} req/s, p50 {r['p50']:.1f} ms, "
+                  f"p95 {r['p95']:.1f} ms, errors {len(r['errors'])}")
 
 
 if __name__ == "__main__":

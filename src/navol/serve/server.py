@@ -79,7 +79,7 @@ class ServerConfig:
         "max_pixels": "largest decoded image, all envs stacked [px]",
         "navdp_bgr": "NavDP channel convention: reverse the JPEG's channels (as NavDP's server)",
         "navdp_compat": "NavDP endpoints: plan (with a logged warning) on frames NavDP plans on that the strict "
-                        "checks refuse: all depth < 0.1 m, > 90% saturated depth, principal point outside the image",
+                        "checks refuse: all depth < 0.1 m, > 90 percent saturated depth, principal point outside the image",
         "log_level": "uvicorn log level",
     }
 
