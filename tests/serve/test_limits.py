@@ -109,7 +109,8 @@ def test_chunked_bodies_are_limited_while_streaming(small_body_server):
     _reset(url)
     with httpx.Client(base_url=url, timeout=60) as c:  # a streamed body under the limit still works
         rgb, depth = frames(1)
-        body = json.dumps(NativeClient.request(rgb, depth, INTR, "point", [[1.0, 0.0]], num_samples=2, steps=2))
+        body = json.dumps(NativeClient.request(rgb, depth, INTR, "point", [[1.0, 0.0]], num_samples=2, steps=2,
+                                               session="chunked", reset=[True]))
         r = c.post("/v1/plan", content=iter([body[:100].encode(), body[100:].encode()]),
                    headers={"content-type": "application/json"})
         assert r.status_code == 200 and "content-length" not in r.request.headers, r.text[:300]
@@ -175,7 +176,7 @@ def test_compat_mode_plans_on_frames_navdp_accepts(server, compat_server, caplog
 def test_compat_mode_keeps_native_endpoint_strict(compat_server):
     rgb, depth = frames()
     body = NativeClient.request(rgb, np.full_like(depth, 25.0), INTR, "point", np.ones((B, 2)), num_samples=2,
-                                steps=2)
+                                steps=2, session="strict", reset=[True] * B)
     r = httpx.post(f"{compat_server.url}/v1/plan", json=body, timeout=60)
     assert r.status_code == 422 and r.json()["field"] == "depth"
 
@@ -183,9 +184,11 @@ def test_compat_mode_keeps_native_endpoint_strict(compat_server):
 def test_native_pixel_goal_outside_the_image_is_422(server):
     rgb, depth = frames(1)
     for uv in ([1e6, 1e6], [-1.0, 3.0], [3.0, H + 0.5]):
-        body = NativeClient.request(rgb, depth, INTR, "pixel", [uv], num_samples=2, steps=2)
+        body = NativeClient.request(rgb, depth, INTR, "pixel", [uv], num_samples=2, steps=2, session="px",
+                                    reset=[True])
         r = httpx.post(f"{server.url}/v1/plan", json=body, timeout=60)
         assert r.status_code == 422 and r.json()["field"] == "goal.pixel", r.text
         assert "outside the 32x24 image" in r.json()["error"]
-    body = NativeClient.request(rgb, depth, INTR, "pixel", [[W, H]], num_samples=2, steps=2)  # the edge is inside
+    body = NativeClient.request(rgb, depth, INTR, "pixel", [[W, H]], num_samples=2, steps=2, session="px",
+                                reset=[True])  # the image's edge is inside
     assert httpx.post(f"{server.url}/v1/plan", json=body, timeout=60).status_code == 200
