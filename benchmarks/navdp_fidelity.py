@@ -78,7 +78,7 @@ def compare(sd, pol, n=1, s=4, seed=1) -> dict[str, float]:
             eps.append(pol.denoiser.predict_noise(x, cache) - ref.predict_noise(
                 sd, x, t, want_gt.repeat_interleave(s, 0), want_tok.repeat_interleave(s, 0)))
         out["eps (t = 9, 4, 0), end to end"] = torch.stack(eps)
-        values = pol.critic(tok, target_to_trajectory(x).reshape(n, s, 24, 3))
+        values = pol.critic(tok, target_to_trajectory(x, pol.cfg.target).reshape(n, s, 24, 3))
         out["critic value, end to end"] = values - ref.predict_critic(sd, x, want_tok.repeat_interleave(s, 0)).reshape(n, s)
     return {k: float(v.abs().max()) for k, v in out.items()}
 

@@ -12,7 +12,7 @@ import torch.nn.functional as F
 from safetensors.torch import save_file
 
 from navol.policy.navdp_import import import_navdp, navdp_pos_embed
-from navol.policy.trajectory import target_to_trajectory
+from navol.policy.trajectory import NAVDP_TARGET, target_to_trajectory
 
 from . import navdp_reference as ref
 from .test_navdp_import import navdp_state_dict
@@ -59,6 +59,7 @@ def test_position_table_is_navdp_interpolation(imported):
     sd, pol, report = imported
     ours = pol.rgbd_encoder.rgb_model.vit.embeddings.position_embeddings
     assert report["pos_grid"] == 16 and ours.shape == (1, 257, 64)
+    assert pol.cfg.target == NAVDP_TARGET  # NavDP's trajectory = cumsum(output / 4), yaw included
     table = sd["rgbd_encoder.rgb_model.pos_embed"][:, 1:].reshape(1, 37, 37, 64).permute(0, 3, 1, 2)
     navdp = F.interpolate(table, scale_factor=(16.1 / 37, 16.1 / 37), mode="bicubic", antialias=False)
     assert torch.allclose(ours[0, 1:], navdp.permute(0, 2, 3, 1).reshape(256, 64), atol=1e-6)
@@ -110,7 +111,7 @@ def test_noise_and_critic_match_navdp(imported):
             eps = pol.denoiser.predict_noise(x, cache)
             want = ref.predict_noise(sd, x, t, rep_goal, rep_tok)
             assert (eps - want).abs().max() < TOL, t
-        values = pol.critic(tokens, target_to_trajectory(x).reshape(N, S, 24, 3))
+        values = pol.critic(tokens, target_to_trajectory(x, pol.cfg.target).reshape(N, S, 24, 3))
         want_v = ref.predict_critic(sd, x, rep_tok).reshape(N, S)
     assert want_v.abs().max() > 1e-2  # a non-trivial critic
     assert (values - want_v).abs().max() < TOL

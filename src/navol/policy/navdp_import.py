@@ -80,6 +80,7 @@ from navol.errors import CheckpointError
 from navol.policy.checkpoint import build_for_loading, check_state_dict
 from navol.policy.encoder import convert_dinov2_state_dict
 from navol.policy.preprocess import IMAGENET_MEAN, IMAGENET_STD
+from navol.policy.trajectory import NAVDP_TARGET
 
 __all__ = ["NAVDP_KEY_MAP", "NAVOL_PREFIXES", "IGNORE_REASONS", "map_navdp_state_dict", "navdp_config",
            "navdp_pos_embed", "unwrap_checkpoint", "import_navdp"]
@@ -329,6 +330,7 @@ def navdp_config(sd: Mapping[str, torch.Tensor], base=None, image_size: int = 22
         preprocess=dataclasses.replace(cfg.preprocess, image_size=image_size),
         rgb_encoder=vit, depth_encoder=vit, goal_encoder=vit,
         point_goal=dataclasses.replace(cfg.point_goal, forward_only=True, third_input=float(third_input)),
+        target=NAVDP_TARGET,  # NavDP: trajectory = cumsum(output / 4), yaw included
         compressor=dataclasses.replace(cfg.compressor, num_queries=queries, num_layers=comp_layers,
                                        dim_ff=comp_ff, num_heads=8 if width % 8 == 0 else 1),
         denoiser=dataclasses.replace(cfg.denoiser, num_layers=layers, dim_ff=ff, num_heads=heads,

@@ -373,7 +373,7 @@ class NavPolicy(nn.Module):
         n = tokens.shape[0]
         cache = self.denoiser.condition(tokens, goal_tokens)
         x = self._sample_targets(cache, int(num_samples), sampler or inf.sampler, steps or inf.steps, generator)
-        return target_to_trajectory(x).reshape(n, int(num_samples), self.cfg.horizon, 3)
+        return target_to_trajectory(x, self.cfg.target).reshape(n, int(num_samples), self.cfg.horizon, 3)
 
     @torch.no_grad()
     def critic(self, tokens: torch.Tensor, trajs: torch.Tensor) -> torch.Tensor:
