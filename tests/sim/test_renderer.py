@@ -154,3 +154,18 @@ def test_warp_backend_matches_embree(generated):
     same = (fe == fw).reshape(n, 32, 32)
     assert same.mean() > 0.95
     assert np.mean(np.abs(rgb_e.astype(int) - rgb_w.astype(int))[same] > 1) < 0.002
+
+
+def test_cameras_are_split_over_threads_with_identical_images(furnished):
+    cfg1, cfg2 = RendererConfig(num_threads=1), RendererConfig(num_threads=2)
+    r1, r2 = Renderer(furnished, cfg1), Renderer(furnished, cfg2)
+    k = Intrinsics.from_hfov(16, 16, 70.0)
+    # 6 cameras of 256 rays fit one 64 k-ray chunk: two threads still get one chunk each
+    assert r2._chunks(6, 256) == [(0, 3), (3, 6)] and r1._chunks(6, 256) == [(0, 6)]
+    poses = np.stack([np.linspace(1, 7, 6), np.full(6, 3.0), np.linspace(-3, 3, 6)], 1)
+    cams = mount_poses(poses, 0.0, 0.5, -0.2)
+    (a, da), (b, db) = r1.render(cams, k, np.zeros(6, int)), r2.render(cams, k, np.zeros(6, int))
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(da, db)
+    r1.close()
+    r2.close()

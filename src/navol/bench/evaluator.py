@@ -18,6 +18,19 @@ Observations passed to agents: the env's ``rgb``, ``depth``, ``goal`` plus
 ``camera_height`` / ``camera_pitch`` (N,) (the robot knows its own mount).
 Privileged agents (``agent.privileged``) also get ``expert_waypoints`` and
 ``expert_valid`` (the env's expert labels of the current state).
+
+Cost: only privileged agents pay for expert labels. For every other agent the
+env builds no goal field at all: SPL's L is the manifest's (computed once, when
+the benchmark was built), the env does not track the geodesic distance per step
+and plans no labels; terminations and path lengths are the same as with them
+(``EvalConfig.always_label`` runs the slow reference path). One Evaluator keeps
+its env (stacked scene, renderer BVH, walkable maps) across :meth:`Evaluator.run`
+calls, so several agents (:meth:`Evaluator.run_many`, ``navol bench eval --agent A
+--agent B``) pay for the scene builds once; each agent starts from a fresh
+``reset(seed)`` and gets the records a separate evaluation would give.
+Each result's ``meta`` holds the throughput (episodes/min, env-steps/s, the
+seconds spent in the agent and in the env) and the agent's ``settings`` where
+it has them (a policy's sampler: samples, sampler, steps, rank).
 """
 
 from __future__ import annotations
@@ -25,7 +38,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -53,6 +66,7 @@ class EvalConfig:
     episodes_per_scene: int = 0  # evaluate only the first K episodes of each scene (0 = all)
     keep_trajectories: bool = True  # store executed xy paths in the records (JSON)
     max_seconds: float = 0.0  # episode time limit override [s] (0 = the manifest's)
+    always_label: bool = False  # compute expert labels and geodesic distances for every agent (reference path)
 
     __field_docs__ = {
         "num_envs": "parallel envs N", "seed": "env reset seed",
@@ -62,6 +76,8 @@ class EvalConfig:
         "episodes_per_scene": "only the first K episodes per scene (0 = all)",
         "keep_trajectories": "keep executed xy paths in the JSON records",
         "max_seconds": "episode time limit override [s] (0 = manifest)",
+        "always_label": "compute expert labels and per-step geodesic distances for every agent, not only "
+                        "privileged ones (slow reference path; same records)",
     }
 
     def __post_init__(self) -> None:
@@ -74,7 +90,8 @@ class EvalConfig:
         check_range(self, "max_seconds", 0.0)
 
 
-def env_config_for(bench: Benchmark, cfg: EvalConfig, num_envs: int, expert_labels: bool):
+def env_config_for(bench: Benchmark, cfg: EvalConfig, num_envs: int, expert_labels: bool,
+                   track_geodesic: bool = True):
     """The NavEnvConfig of an evaluation: randomisation off, the manifest's camera, agent and rule."""
     from navol.config import from_dict
     from navol.nav.walkable import WalkableMapConfig
@@ -96,7 +113,8 @@ def env_config_for(bench: Benchmark, cfg: EvalConfig, num_envs: int, expert_labe
                              max_time=cfg.max_seconds or m.max_episode_seconds)
     walk = from_dict(WalkableMapConfig, m.planner["walkable"]) if "walkable" in m.planner else WalkableMapConfig()
     return NavEnvConfig(num_envs=num_envs, camera=camera, renderer=RendererConfig(backend=cfg.backend),
-                        randomize=rand, termination=term, walkable=walk, expert_labels=expert_labels)
+                        randomize=rand, termination=term, walkable=walk, expert_labels=expert_labels,
+                        track_geodesic=track_geodesic)
 
 
 class _Slots:
@@ -120,7 +138,9 @@ class _Slots:
 
 
 class Evaluator:
-    """Runs agents on a benchmark. ``Evaluator(benchmark, cfg)``; :meth:`run` one agent."""
+    """Runs agents on a benchmark. ``Evaluator(benchmark, cfg)``; :meth:`run` one agent,
+    :meth:`run_many` several over the same episodes; :meth:`close` (or ``with``) releases the
+    env it keeps between runs."""
 
     def __init__(self, benchmark: Benchmark, cfg: EvalConfig = EvalConfig()):
         self.bench = benchmark
@@ -132,6 +152,19 @@ class Evaluator:
                              f"scenes: {benchmark.scene_names}")
         self.scene_names = [s for s in benchmark.scene_names if s in names]
         self.queue = self._queue()
+        self._env = None
+
+    def __enter__(self) -> "Evaluator":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Release the kept env (its renderer threads); a later run builds a new one."""
+        if self._env is not None:
+            self._env.close()
+            self._env = None
 
     def _queue(self) -> list[dict[str, Any]]:
         """Episodes in evaluation order: scene order, then episode id."""
@@ -147,15 +180,29 @@ class Evaluator:
         return q
 
     def _make_env(self, num_envs: int, expert_labels: bool):
+        """A NavEnv over the selected scenes running the queue; without ``always_label`` it
+        takes L from the manifest and tracks no geodesic distance (no goal fields)."""
         from navol.sim.env import FixedEpisode, NavEnv
 
         scenes = [self.bench.scene(n) for n in self.scene_names]
         for n, s in zip(self.scene_names, scenes):
             if len(s.levels) != 1:
                 raise InputError(f"eval: scene {n!r} has {len(s.levels)} levels; benchmark scenes must have one")
-        fixed = [FixedEpisode(q["level"], q["start"], q["goal"]) for q in self.queue]
-        return NavEnv.from_scenes(scenes, env_config_for(self.bench, self.cfg, num_envs, expert_labels),
-                                  episodes=fixed)
+        ref = self.cfg.always_label
+        fixed = [FixedEpisode(q["level"], q["start"], q["goal"], None if ref else float(q["info"].geodesic_length))
+                 for q in self.queue]
+        cfg = env_config_for(self.bench, self.cfg, num_envs, expert_labels or ref, track_geodesic=ref)
+        return NavEnv.from_scenes(scenes, cfg, episodes=fixed)
+
+    def _env_for(self, num_envs: int, privileged: bool):
+        """The kept env (built on first use, rebuilt for another N), labels switched for the agent."""
+        labels = privileged or self.cfg.always_label
+        if self._env is not None and self._env.num_envs != num_envs:
+            self.close()
+        if self._env is None:
+            self._env = self._make_env(num_envs, labels)
+        self._env.set_expert_labels(labels)
+        return self._env
 
     def _agent_obs(self, obs: dict, info: dict, privileged: bool) -> dict:
         out = dict(obs)
@@ -194,24 +241,41 @@ class Evaluator:
             raise InputError("eval: no episodes selected")
         n = min(self.cfg.num_envs, total)
         privileged = bool(getattr(agent, "privileged", False))
-        env = self._make_env(n, privileged)
         label = name or getattr(agent, "name", type(agent).__name__)
         t_start = time.perf_counter()
-        try:
-            records, steps = self._loop(env, agent, n, total, privileged, tqdm(total=total, disable=not progress,
-                                                                                  desc=f"eval {label}"))
-        finally:
-            env.close()
+        env = self._env_for(n, privileged)
+        t_loop = time.perf_counter()
+        records, steps, split = self._loop(env, agent, n, total, privileged,
+                                           tqdm(total=total, disable=not progress, desc=f"eval {label}"))
         wall = time.perf_counter() - t_start
         records.sort(key=lambda r: (self.scene_names.index(r.scene), r.episode_id))
         meta = {"eval": to_dict(self.cfg), "num_envs": n, "episodes": total, "env_steps": steps,
                 "wall_seconds": wall, "episodes_per_minute": 60.0 * total / wall, "env_steps_per_second": steps / wall,
+                "setup_seconds": t_loop - t_start, "agent_seconds": split[0], "env_seconds": split[1],
+                "privileged": privileged, "expert_labels": bool(env.cfg.expert_labels),
                 "success_radius": self.bench.manifest.success_radius, "benchmark_version": self.bench.manifest.version}
-        logger.info("%s: %d episodes in %.1f s (%.1f episodes/min, %.0f env-steps/s, N = %d)", label, total, wall,
-                    meta["episodes_per_minute"], meta["env_steps_per_second"], n)
+        settings = getattr(agent, "settings", None)
+        if settings is not None:
+            meta["agent_settings"] = dict(settings)
+        logger.info("%s: %d episodes in %.1f s (%.1f episodes/min, %.0f env-steps/s, N = %d; agent %.1f s, "
+                    "env %.1f s)", label, total, wall, meta["episodes_per_minute"], meta["env_steps_per_second"], n,
+                    split[0], split[1])
         return ResultSet(label, self.bench.name, records, meta)
 
-    def _loop(self, env, agent: Agent, n: int, total: int, privileged: bool, bar) -> tuple[list, int]:
+    def run_many(self, agents: Sequence[Agent], names: Sequence[str | None] | None = None,
+                 progress: bool = True) -> list[ResultSet]:
+        """Evaluate several agents over the same episodes, one after the other on the kept env;
+        each result equals a separate :meth:`run` (``names``: labels, None = the agent's)."""
+        names = list(names) if names is not None else [None] * len(agents)
+        if len(names) != len(agents):
+            raise InputError(f"eval: {len(names)} names for {len(agents)} agents")
+        labels = [nm or getattr(a, "name", type(a).__name__) for a, nm in zip(agents, names)]
+        dup = sorted({x for x in labels if labels.count(x) > 1})
+        if dup:
+            raise InputError(f"eval: agent labels must be unique, got {dup} more than once (give names)")
+        return [self.run(a, nm, progress) for a, nm in zip(agents, labels)]
+
+    def _loop(self, env, agent: Agent, n: int, total: int, privileged: bool, bar) -> tuple[list, int, tuple]:
         dt = env.cfg.robot.control_dt
         obs = env.reset(self.cfg.seed)
         info = env.last_info
@@ -221,10 +285,13 @@ class Evaluator:
             slots.paths[e] = [info["pose"][e, :2].copy()]
         agent.reset(np.arange(n))
         records, steps = [], 0
+        t_agent = t_env = 0.0
         while slots.active().any():
             t0 = time.perf_counter()
             actions = agent.act(self._agent_obs(obs, info, privileged))
+            t1 = time.perf_counter()
             obs, _, term, trunc, info = env.step(actions)
+            t_agent, t_env = t_agent + t1 - t0, t_env + time.perf_counter() - t1
             active = slots.active()
             steps += int(active.sum())
             slots.wall[active] += (time.perf_counter() - t0) / max(1, int(active.sum()))
@@ -245,11 +312,12 @@ class Evaluator:
             if done.any():
                 agent.reset(np.flatnonzero(done))
         bar.close()
-        return records, steps
+        return records, steps, (t_agent, t_env)
 
 
 def evaluate(agent: Agent, benchmark: Benchmark, cfg: EvalConfig = EvalConfig(), name: str | None = None,
              progress: bool = False) -> ResultSet:
     """Evaluate ``agent`` on ``benchmark`` (see :class:`Evaluator`)."""
-    return Evaluator(benchmark, cfg).run(agent, name, progress)
+    with Evaluator(benchmark, cfg) as ev:
+        return ev.run(agent, name, progress)
 

@@ -28,20 +28,48 @@ __all__ = ["AGENT_NAMES", "make_agent", "PolicyAgent"]
 AGENT_NAMES = ("oracle", "straight", "reactive", "random")
 
 
+_OVERRIDABLE = {"num_samples": int, "sampler": str, "steps": int, "rank": None, "stop_rule": str,
+                "stop_threshold": float, "stay_radius": float}
+
+
 class PolicyAgent:
     """A NavPolicy (or anything with ``plan(obs, generator=...)`` and ``reset``) as an Agent.
 
     Sampling noise comes from a ``torch.Generator`` seeded with ``seed`` so a
     run is repeatable on CPU. ``reset(env_ids)`` clears the policy's
-    per-env frame memory.
+    per-env frame memory. ``overrides``: ``InferenceConfig`` fields (those of
+    ``policy:DIR@...``) passed to every ``plan`` call; :attr:`settings` is what
+    is used, recorded in the evaluation's result files.
     """
 
-    def __init__(self, policy, seed: int = 0, name: str = "policy"):
+    def __init__(self, policy, seed: int = 0, name: str = "policy", **overrides: Any):
         import torch
 
+        bad = sorted(set(overrides) - set(_OVERRIDABLE))
+        if bad:
+            raise InputError(f"PolicyAgent: unknown sampler settings {bad}; known: {sorted(_OVERRIDABLE)}")
         self.policy = policy
         self.name = name
-        self.generator = torch.Generator().manual_seed(int(seed))
+        self.seed = int(seed)
+        self.generator = torch.Generator().manual_seed(self.seed)
+        self._overrides = dict(overrides)
+        self._inference()  # checks the overrides against the policy's InferenceConfig
+
+    def _inference(self):
+        inf = getattr(getattr(self.policy, "cfg", None), "inference", None)
+        return None if inf is None else dataclasses.replace(inf, **self._overrides)
+
+    @property
+    def settings(self) -> dict[str, Any]:
+        """The sampler settings in use: samples (S actually drawn), sampler, steps, rank,
+        stop_rule and the seed (only the overrides and the seed for policies without a
+        ``cfg.inference``)."""
+        inf = self._inference()
+        if inf is None:
+            return {**self._overrides, "seed": self.seed}
+        samples = int(self._overrides.get("num_samples") or (inf.num_samples if inf.rank else 1))  # plan's rule
+        return {"samples": samples, "sampler": inf.sampler, "steps": int(inf.steps), "rank": bool(inf.rank),
+                "stop_rule": inf.stop_rule, "seed": self.seed}
 
     def reset(self, env_ids: np.ndarray) -> None:
         """Clear the memory of envs ``env_ids``."""
@@ -53,12 +81,8 @@ class PolicyAgent:
         import torch
 
         with torch.no_grad():
-            out = self.policy.plan(obs, generator=self.generator)
+            out = self.policy.plan(obs, generator=self.generator, **self._overrides)
         return out.trajectory.cpu().numpy().astype(np.float32)
-
-
-_OVERRIDABLE = {"num_samples": int, "sampler": str, "steps": int, "rank": None, "stop_rule": str,
-                "stop_threshold": float, "stay_radius": float}
 
 
 def _inference_overrides(inf, opts: str):

@@ -1,7 +1,8 @@
 """``navol bench``: build benchmarks, evaluate agents, compare and report results.
 
 Verbs: ``build --scenes ... --out DIR`` (fixed episodes + manifest),
-``eval --agent NAME --benchmark DIR --out DIR`` (one record per episode),
+``eval --agent NAME [--agent NAME ...] --benchmark DIR --out DIR`` (one record
+per episode and agent; several agents run over the same episodes on one env),
 ``compare A B`` (paired difference in SR / SPL with bootstrap 95 % CI),
 ``report RESULTS... --out DIR`` (paper-style table, CSV, plots),
 ``import --scene S --episodes FILE --out DIR`` (existing NavOL/NavDP pairs),
@@ -39,12 +40,14 @@ def register(subparsers) -> None:
     add_config_args(b, BenchmarkBuildConfig)
     b.set_defaults(func=cmd_build)
 
-    e = sub.add_parser("eval", help="evaluate an agent on a benchmark (records per episode)")
-    e.add_argument("--agent", required=True,
-                   help="oracle | straight | reactive | random | policy:CHECKPOINT_DIR")
+    e = sub.add_parser("eval", help="evaluate agents on a benchmark (records per episode)")
+    e.add_argument("--agent", required=True, action="append",
+                   help="oracle | straight | reactive | random | policy:CHECKPOINT_DIR"
+                        "[@num_samples=S,sampler=ddpm|ddim,steps=T,rank=true|false,...]; repeat for several agents")
     e.add_argument("--benchmark", required=True, help="benchmark directory")
-    e.add_argument("--out", required=True, help="output directory (AGENT.csv and AGENT.json)")
-    e.add_argument("--name", default=None, help="agent label in records and reports")
+    e.add_argument("--out", required=True, help="output directory (AGENT.csv and AGENT.json per agent)")
+    e.add_argument("--name", default=None, action="append",
+                   help="agent label in records and reports (one per --agent, in order)")
     e.add_argument("--scene-source", choices=("spec", "file"), default="spec",
                    help="regenerate procedural scenes from their specs (default) or read shipped files")
     add_config_args(e, EvalConfig)
@@ -139,24 +142,34 @@ def _load_benchmark(path: str, source: str):
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    """Evaluate one agent; write AGENT.csv / AGENT.json; print SR / SPL and throughput."""
+    """Evaluate agents over the same episodes; write AGENT.csv / AGENT.json each; print SR / SPL
+    and throughput per agent."""
     from pathlib import Path
 
     from navol.bench.evaluator import EvalConfig, Evaluator
     from navol.bench.records import write_records
     from navol.bench.registry import make_agent
     from navol.config import config_from_args
+    from navol.errors import InputError
 
     cfg = config_from_args(EvalConfig, args)
+    specs = list(args.agent)
+    names = list(args.name or [None] * len(specs))
+    if len(names) != len(specs):
+        raise InputError(f"bench eval: {len(names)} --name for {len(specs)} --agent (give one per agent or none)")
     bench = _load_benchmark(args.benchmark, args.scene_source)
-    agent = make_agent(args.agent, bench.manifest, cfg.seed)
-    res = Evaluator(bench, cfg).run(agent, args.name, progress=not args.quiet)
+    agents = [make_agent(s, bench.manifest, cfg.seed) for s in specs]
     out = Path(args.out)
-    stem = _stem(res.agent)
-    paths = [write_records(out / f"{stem}.csv", res), write_records(out / f"{stem}.json", res)]
-    print(f"{res.agent} on {bench.name}: {_summary_line(res)}")
-    for p in paths:
-        print(f"wrote {p}")
+    with Evaluator(bench, cfg) as ev:
+        results = ev.run_many(agents, names, progress=not args.quiet)
+    stems = [_stem(r.agent) for r in results]
+    if len(set(stems)) != len(stems):
+        raise InputError(f"bench eval: agent labels {[r.agent for r in results]} give clashing file names {stems}")
+    for res, stem in zip(results, stems):
+        paths = [write_records(out / f"{stem}.csv", res), write_records(out / f"{stem}.json", res)]
+        print(f"{res.agent} on {bench.name}: {_summary_line(res)}")
+        for p in paths:
+            print(f"wrote {p}")
     return 0
 
 
@@ -178,15 +191,15 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
                                    camera_width=args.size, camera_height_px=args.size)
         build_benchmark([parse_scene_arg(s) for s in args.scenes], bench_dir, cfg)
     bench = _load_benchmark(str(bench_dir), args.scene_source)
-    ev = Evaluator(bench, EvalConfig(num_envs=args.num_envs, seed=args.seed, width=args.size, height=args.size,
-                                     episodes_per_scene=args.episodes if args.benchmark else 0))
     results = []
-    for spec in args.agents.split(","):
-        res = ev.run(make_agent(spec.strip(), bench.manifest, args.seed), progress=not args.quiet)
-        write_records(out / "results" / f"{_stem(res.agent)}.json", res)
-        write_records(out / "results" / f"{_stem(res.agent)}.csv", res)
-        results.append(res)
-        print(f"{res.agent}: {_summary_line(res)}")
+    with Evaluator(bench, EvalConfig(num_envs=args.num_envs, seed=args.seed, width=args.size, height=args.size,
+                                     episodes_per_scene=args.episodes if args.benchmark else 0)) as ev:
+        for spec in args.agents.split(","):
+            res = ev.run(make_agent(spec.strip(), bench.manifest, args.seed), progress=not args.quiet)
+            write_records(out / "results" / f"{_stem(res.agent)}.json", res)
+            write_records(out / "results" / f"{_stem(res.agent)}.csv", res)
+            results.append(res)
+            print(f"{res.agent}: {_summary_line(res)}")
     paths = write_report(results, out / "report", seed=args.seed, scene_lookup=bench.scene)
     print(f"report: {paths['markdown']}")
     return 0
@@ -206,7 +219,17 @@ def _summary_line(res) -> str:
             f"{100 * o['success'].hi:.1f}], mSPL {100 * o['spl'].mean:.1f} % [{100 * o['spl'].lo:.1f}, "
             f"{100 * o['spl'].hi:.1f}], Euclidean mSPL {100 * o['spl_euclidean'].mean:.1f} %; "
             f"{res.meta['episodes_per_minute']:.1f} episodes/min, {res.meta['env_steps_per_second']:.0f} "
-            f"env-steps/s at N = {res.meta['num_envs']}")
+            f"env-steps/s at N = {res.meta['num_envs']}{_split(res.meta)}")
+
+
+def _split(meta: dict) -> str:
+    """' (agent A s, env E s; samples=...)' where the result has those facts."""
+    parts = []
+    if "agent_seconds" in meta:
+        parts.append(f"agent {meta['agent_seconds']:.1f} s, env {meta['env_seconds']:.1f} s")
+    if meta.get("agent_settings"):
+        parts.append(", ".join(f"{k}={v}" for k, v in meta["agent_settings"].items()))
+    return f" ({'; '.join(parts)})" if parts else ""
 
 
 def cmd_verify(args: argparse.Namespace) -> int:

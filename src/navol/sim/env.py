@@ -17,7 +17,9 @@ optionally ``image_goal`` (N, H, W, 3) uint8 rendered at the goal and
 the image; ``info["pixel_goal_visible"]`` says whether it is in view).
 
 ``info``: ``expert`` {waypoints (N, 24, 3) float32 base frame, valid (N,), safety
-(N,)} — labels for the state of the returned obs; ``geodesic_distance`` (N,) [m];
+(N,)} — labels for the state of the returned obs (only with ``expert_labels`` on: an
+agent that does not use them need not pay for them); ``geodesic_distance`` (N,) [m]
+(NaN with ``track_geodesic`` off);
 ``distance_to_goal`` (N,) planar [m]; ``path_length`` (N,) travelled this
 episode [m]; ``collisions`` (N,) int; ``collided`` (N,) bool this step;
 ``elapsed`` (N,) [s]; ``steps`` (N,); ``reason`` (N,) str ('' / arrive / stuck /
@@ -75,6 +77,7 @@ class NavEnvConfig:
     termination: TerminationConfig = TerminationConfig()
     reward: RewardConfig = RewardConfig()
     expert_labels: bool = True
+    track_geodesic: bool = True
     render: bool = True
     image_goal: bool = False
     pixel_goal: bool = False
@@ -83,7 +86,11 @@ class NavEnvConfig:
     __field_docs__ = {
         "num_envs": "number of parallel envs N",
         "levels": "scene levels the envs use, assigned round-robin (empty = all)",
-        "expert_labels": "compute the expert's labels for every returned observation (info['expert'])",
+        "expert_labels": "compute the expert's labels for every returned observation (info['expert']); "
+                         "off: the expert's goal fields are only built when something asks for them",
+        "track_geodesic": "look the geodesic distance to the goal up every step (info['geodesic_distance'], "
+                          "the reward's progress term); off: NaN and no progress reward, and fixed episodes "
+                          "that carry their geodesic length need no goal field at all (fast evaluation)",
         "render": "render rgb/depth (off: obs has only the goals; for expert-only evaluations)",
         "image_goal": "add obs['image_goal']: the view rendered at the goal",
         "pixel_goal": "add obs['pixel_goal']: the goal's floor point projected into the image",
@@ -109,11 +116,13 @@ class NavEnvConfig:
 @dataclass(frozen=True)
 class FixedEpisode:
     """A given episode (used when ``randomize.start_goal`` is off): level index, start
-    (x, y, yaw) world [m, rad], goal (x, y) world [m]."""
+    (x, y, yaw) world [m, rad], goal (x, y) world [m] and optionally the shortest-path
+    length L [m] (e.g. a benchmark's; None: the env measures it on the geodesic field)."""
 
     level: int
     start: tuple[float, float, float]
     goal: tuple[float, float]
+    geodesic_length: float | None = None
 
 
 class NavEnv:
@@ -164,8 +173,10 @@ class NavEnv:
         self.goal = np.zeros((n, 2))
         self.start = np.zeros((n, 3))
         self.wmaps: list = [None] * n
-        self.fields: list = [None] * n
-        self.geo_fields: list = [None] * n
+        self._fields: list = [None] * n  # expert goal fields (built lazily when labels are off)
+        self._geo: list = [None] * n  # geodesic goal fields (None when not needed)
+        self._geo_bank = None  # GridBank of the geodesic fields (vectorised per-step lookups)
+        self._geo_batch = None  # GridBatch view of it; None after any reset
         self.shortest = np.zeros(n)
         self.geodesic = np.zeros(n)
         self.path_length = np.zeros(n)
@@ -227,7 +238,6 @@ class NavEnv:
         self.collisions[ids] = 0
         self.steps[ids] = 0
         self.history[ids] = self.start[ids, None, :2]
-        self.geodesic[ids] = self.shortest[ids]
         if cfg.image_goal and cfg.render:
             self._render_image_goals(ids)
 
@@ -248,7 +258,7 @@ class NavEnv:
         ~0.5 m ahead) + U(-yaw_offset, +yaw_offset). The sampler's yaw follows the pure
         geodesic path, which for the clearance cost may leave the other way round an
         obstacle: the base would first turn ~180 deg in place, longer than the stuck window."""
-        wp = self.expert.query(self.start[ids], self.goal[ids], [self.fields[e] for e in ids],
+        wp = self.expert.query(self.start[ids], self.goal[ids], self._expert_fields(ids),
                                [self.wmaps[e] for e in ids])
         k = min(1, wp.waypoints.shape[1] - 1)
         head = self.start[ids, 2] + np.arctan2(wp.waypoints[:, k, 1], wp.waypoints[:, k, 0])
@@ -262,6 +272,7 @@ class NavEnv:
             wmap = self._map_for(lv, radius, height)
             ep = self._sample_episode(wmap)
             start, goal = np.asarray(ep.start, np.float64), np.asarray(ep.goal, np.float64)
+            length = None
         else:
             fe = self._fixed[self._next_fixed % len(self._fixed)]
             self._next_fixed += 1
@@ -274,15 +285,54 @@ class NavEnv:
                                                         self.cfg.walkable)
             wmap = self._map_for(lv, radius, height)
             start, goal = np.asarray(fe.start, np.float64), np.asarray(fe.goal, np.float64)
+            length = fe.geodesic_length
         self.wmaps[e] = wmap
         self.robot.collider.set(e, wmap)
         self.start[e], self.goal[e] = start, goal
-        self.fields[e] = self.expert.field(wmap, goal)
-        if self.expert.cfg.cost == "geodesic":
-            self.geo_fields[e] = self.fields[e]
-        else:
-            self.geo_fields[e] = GoalField.compute(wmap, goal, "geodesic", self.expert.cfg.goal_field)
-        self.shortest[e] = float(self.geo_fields[e].distance_at(start[None, :2])[0])
+        self._fields[e] = self.expert.field(wmap, goal) if self.cfg.expert_labels else None
+        self._geo[e] = None
+        self._geo_batch = None
+        track = self.cfg.track_geodesic
+        d0 = float(self._geodesic_fields([e])[0].distance_at(start[None, :2])[0]) if track or length is None \
+            else np.nan
+        self.geodesic[e] = d0 if track else np.nan
+        self.shortest[e] = d0 if length is None else float(length)
+
+    # ----------------------------------------------------------- goal fields
+    @property
+    def fields(self) -> list:
+        """Per-env expert goal fields (cost ``expert.cost``) of the current episodes (N,); with
+        ``expert_labels`` off they are built here, on first use."""
+        self._expert_fields(range(self.num_envs))
+        return self._fields
+
+    @property
+    def geo_fields(self) -> list:
+        """Per-env geodesic goal fields of the current episodes (N,), built on first use."""
+        self._geodesic_fields(range(self.num_envs))
+        return self._geo
+
+    def _expert_fields(self, ids) -> list:
+        """The expert fields of envs ``ids``, building missing ones (a geodesic field is shared)."""
+        for e in ids:
+            if self._fields[e] is None and self.wmaps[e] is not None:
+                geo = self._geo[e] if self.expert.cfg.cost == "geodesic" else None
+                self._fields[e] = geo if geo is not None else self.expert.field(self.wmaps[e], self.goal[e])
+        return [self._fields[e] for e in ids]
+
+    def _geodesic_fields(self, ids) -> list:
+        """The geodesic fields of envs ``ids``, building missing ones (the expert's is shared)."""
+        for e in ids:
+            if self._geo[e] is None and self.wmaps[e] is not None:
+                f = self._fields[e] if self.expert.cfg.cost == "geodesic" else None
+                self._geo[e] = f if f is not None else GoalField.compute(self.wmaps[e], self.goal[e], "geodesic",
+                                                                         self.expert.cfg.goal_field)
+        return [self._geo[e] for e in ids]
+
+    def set_expert_labels(self, on: bool) -> None:
+        """Switch ``cfg.expert_labels`` (e.g. between evaluated agents); applies from the next
+        observation. Nothing else changes: episodes and outcomes are the same either way."""
+        self.cfg = dataclasses.replace(self.cfg, expert_labels=bool(on))
 
     # -------------------------------------------------------------------- step
     def step(self, actions: np.ndarray):
@@ -334,7 +384,27 @@ class NavEnv:
                          f"commands ({n}, 2) (v, w), got shape {a.shape}")
 
     def _geodesic_now(self, xy: np.ndarray) -> np.ndarray:
-        return np.array([float(f.distance_at(xy[e:e + 1])[0]) for e, f in enumerate(self.geo_fields)])
+        """(N,) geodesic distance [m] of world xy (N, 2) to each env's goal: one vectorised
+        bilinear lookup over all envs' fields (NaN with ``track_geodesic`` off)."""
+        if not self.cfg.track_geodesic:
+            return np.full(self.num_envs, np.nan)
+        if self._geo_batch is None:
+            self._geo_batch = self._pack_geodesic()
+        return self._geo_batch.field_at(np.asarray(xy, np.float64))
+
+    def _pack_geodesic(self):
+        from navol.nav.grid_batch import GridBank, GridBatch
+
+        if self._geo_bank is None:
+            self._geo_bank = GridBank(np.inf)
+        fields = self.geo_fields
+        n = self.num_envs
+        off = self._geo_bank.offsets([f.values for f in fields])
+        shape = np.array([f.values.shape for f in fields], np.int64).reshape(n, 2)
+        res = np.array([f.wmap.resolution for f in fields], np.float64)
+        origin = np.stack([np.asarray(f.wmap.origin, np.float64) for f in fields])
+        return GridBatch(shape[:, 0], shape[:, 1], res, origin, self._geo_bank.flat, off,
+                         np.zeros(0, np.float32), np.zeros(n, np.int64), np.zeros(n))
 
     # ------------------------------------------------------------ observation
     def camera_poses(self, shake: bool = True) -> np.ndarray:

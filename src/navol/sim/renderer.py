@@ -228,8 +228,9 @@ class Renderer:
         return rgb, depth
 
     def _chunks(self, n: int, r: int) -> list[tuple[int, int]]:
-        """Camera ranges of about ``chunk_rays`` rays each."""
-        per = max(1, self.cfg.chunk_rays // max(r, 1))
+        """Camera ranges of about ``chunk_rays`` rays each, and at least one per worker thread
+        (16 cameras of 64 x 64 fit one 64 k-ray chunk: without the split one core renders them)."""
+        per = max(1, min(self.cfg.chunk_rays // max(r, 1), -(-n // self.num_threads)))
         return [(a, min(a + per, n)) for a in range(0, n, per)]
 
     def _map(self, fn, items):
