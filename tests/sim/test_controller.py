@@ -96,3 +96,15 @@ def test_rollout_and_validation():
         MPCTracker(2).track(np.zeros((3, 24, 3)))
     with pytest.raises(ConfigError, match="MPCConfig.apply_index"):
         MPCConfig(apply_index=20)
+
+
+def test_each_env_solution_is_independent_of_the_batch():
+    # every env stops iterating on its own convergence: solving it alone gives the same bits
+    rng = np.random.default_rng(0)
+    n = 12
+    trajs = arc_plans(rng, n)
+    batch, alone = MPCTracker(n), [MPCTracker(1) for _ in range(n)]
+    for _ in range(3):  # warm starts too
+        got = batch.track(trajs)
+        ref = np.concatenate([alone[i].track(trajs[i:i + 1]) for i in range(n)])
+        np.testing.assert_array_equal(got, ref)

@@ -6,9 +6,10 @@ start-goal pairs, the manifest's camera and agent size, default light and
 palette); its termination rule is the manifest's (success radius, stop speed,
 time limit). Episodes are handed to envs in benchmark order as envs finish.
 The same benchmark, agent, N and seed give identical records (wall time
-apart); another N runs the same episodes with the same outcomes up to
-floating-point noise of the batched solvers (measured: path lengths differ
-by < 1e-6 m, step counts equal, for the oracle and straight-to-goal).
+apart); another N runs the same episodes with the same outcomes: every env's
+MPC solve, expert label and render is independent of the other envs of the
+batch (measured: identical records at N = 1 and 3 for the oracle and
+straight-to-goal); a policy's batched torch maths may differ in the last bits.
 
 Each finished episode becomes an :class:`~navol.bench.records.EpisodeRecord`
 scored by :func:`~navol.bench.records.score_episode` with the manifest's
@@ -194,7 +195,7 @@ class Evaluator:
         cfg = env_config_for(self.bench, self.cfg, num_envs, expert_labels or ref, track_geodesic=ref)
         return NavEnv.from_scenes(scenes, cfg, episodes=fixed)
 
-    def _env_for(self, num_envs: int, privileged: bool):
+    def env_for(self, num_envs: int, privileged: bool):
         """The kept env (built on first use, rebuilt for another N), labels switched for the agent."""
         labels = privileged or self.cfg.always_label
         if self._env is not None and self._env.num_envs != num_envs:
@@ -243,7 +244,7 @@ class Evaluator:
         privileged = bool(getattr(agent, "privileged", False))
         label = name or getattr(agent, "name", type(agent).__name__)
         t_start = time.perf_counter()
-        env = self._env_for(n, privileged)
+        env = self.env_for(n, privileged)
         t_loop = time.perf_counter()
         records, steps, split = self._loop(env, agent, n, total, privileged,
                                            tqdm(total=total, disable=not progress, desc=f"eval {label}"))

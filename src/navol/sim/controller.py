@@ -76,7 +76,7 @@ class MPCConfig:
         "iterations": "Gauss-Newton iterations per solve",
         "probe_iterations": "iterations run from every start before the best start is refined",
         "warm_start": "start from the previous solution shifted by one step",
-        "tolerance": "stop iterating when no control changes by more than this [m/s, rad/s]",
+        "tolerance": "an env stops iterating when none of its controls changes by this much [m/s, rad/s]",
     }
 
     def __post_init__(self) -> None:
@@ -195,36 +195,46 @@ class MPCTracker:
         return self._gauss_newton(ref, u, cfg.iterations - probe)
 
     def _gauss_newton(self, ref: np.ndarray, u: np.ndarray, iterations: int) -> np.ndarray:
-        """Projected Gauss-Newton with an active set and backtracking, from u (N, T, 2)."""
+        """Projected Gauss-Newton with an active set and backtracking, from u (N, T, 2).
+
+        Each env stops iterating once none of its controls moves by ``tolerance`` or more;
+        only the others are iterated on, so an env's solution does not depend on the
+        other envs of the batch (nor on N)."""
+        u = np.clip(u, self._lo, self._hi)
+        cost = mpc_cost(u, ref, self.cfg)
+        todo = np.arange(ref.shape[0])
+        for _ in range(iterations):
+            if todo.size == 0:
+                break
+            ut, rt = u[todo], ref[todo]
+            u_new, c_new = self._line_search(ut, self._gn_step(ut, rt), rt, cost[todo])
+            moved = np.abs(u_new - ut).reshape(todo.size, -1).max(1) >= self.cfg.tolerance
+            u[todo], cost[todo] = u_new, c_new
+            todo = todo[moved]
+        return u
+
+    def _gn_step(self, u: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        """(N, 2T) projected Gauss-Newton step of controls u (N, T, 2) for references (N, T, 3)."""
         cfg = self.cfg
         n, t = ref.shape[:2]
-        u = np.clip(u, self._lo, self._hi)
         nr = 3 if cfg.q_yaw > 0 else 2
         wq = np.tile(np.array([cfg.q_xy, cfg.q_xy, cfg.q_yaw])[:nr], t)
         rw = np.tile([cfg.r_v, cfg.r_w], t)
         lo, hi = np.tile(self._lo, t), np.tile(self._hi, t)
-        cost = mpc_cost(u, ref, cfg)
         eye = np.eye(2 * t)
-        for _ in range(iterations):
-            xs = rollout(u, cfg.dt)
-            err = xs[:, 1:, :nr] - ref[..., :nr]
-            if nr == 3:
-                err[..., 2] = np.angle(np.exp(1j * err[..., 2]))
-            jac = self._jacobian(xs).reshape(n, nr * t, 2 * t)
-            wjt = (jac * wq[None, :, None]).transpose(0, 2, 1)
-            flat = u.reshape(n, -1)
-            grad = (wjt @ err.reshape(n, -1, 1))[..., 0] + rw * flat
-            hess = wjt @ jac + np.diag(rw) + 1e-6 * eye
-            active = ((flat <= lo + 1e-9) & (grad > 0)) | ((flat >= hi - 1e-9) & (grad < 0))
-            free = ~active
-            h = hess * (free[:, :, None] & free[:, None, :]) + eye * active[:, :, None]
-            step = -np.linalg.solve(h, (grad * free)[..., None])[..., 0]
-            u_new, cost = self._line_search(u, step, ref, cost)
-            converged = np.abs(u_new - u).max() < cfg.tolerance
-            u = u_new
-            if converged:
-                break
-        return u
+        xs = rollout(u, cfg.dt)
+        err = xs[:, 1:, :nr] - ref[..., :nr]
+        if nr == 3:
+            err[..., 2] = np.angle(np.exp(1j * err[..., 2]))
+        jac = self._jacobian(xs).reshape(n, nr * t, 2 * t)
+        wjt = (jac * wq[None, :, None]).transpose(0, 2, 1)
+        flat = u.reshape(n, -1)
+        grad = (wjt @ err.reshape(n, -1, 1))[..., 0] + rw * flat
+        hess = wjt @ jac + np.diag(rw) + 1e-6 * eye
+        active = ((flat <= lo + 1e-9) & (grad > 0)) | ((flat >= hi - 1e-9) & (grad < 0))
+        free = ~active
+        h = hess * (free[:, :, None] & free[:, None, :]) + eye * active[:, :, None]
+        return -np.linalg.solve(h, (grad * free)[..., None])[..., 0]
 
     def starts(self, ref: np.ndarray, u0: np.ndarray | None) -> np.ndarray:
         """(S, N, T, 2) solver starts: ``u0`` (warm start; zeros if None), a pursuit guess
