@@ -82,6 +82,7 @@ def test_several_agents_on_one_evaluator_equal_separate_evaluations(bench):
         assert res.records == separate[res.agent].records
         assert res.meta["episodes_per_minute"] > 0 and res.meta["env_steps_per_second"] > 0
         assert res.meta["agent_seconds"] >= 0 and res.meta["env_seconds"] > 0
+        assert 0.0 <= res.meta["idle_env_fraction"] < 1.0
     assert again.records == separate["straight-to-goal"].records
 
 

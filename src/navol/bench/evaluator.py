@@ -30,7 +30,8 @@ calls, so several agents (:meth:`Evaluator.run_many`, ``navol bench eval --agent
 --agent B``) pay for the scene builds once; each agent starts from a fresh
 ``reset(seed)`` and gets the records a separate evaluation would give.
 Each result's ``meta`` holds the throughput (episodes/min, env-steps/s, the
-seconds spent in the agent and in the env) and the agent's ``settings`` where
+seconds spent in the agent and in the env, the fraction of env-steps spent on
+envs with no episode left to run while the last episodes finish) and the agent's ``settings`` where
 it has them (a policy's sampler: samples, sampler, steps, rank).
 """
 
@@ -253,6 +254,7 @@ class Evaluator:
         meta = {"eval": to_dict(self.cfg), "num_envs": n, "episodes": total, "env_steps": steps,
                 "wall_seconds": wall, "episodes_per_minute": 60.0 * total / wall, "env_steps_per_second": steps / wall,
                 "setup_seconds": t_loop - t_start, "agent_seconds": split[0], "env_seconds": split[1],
+                "idle_env_fraction": 1.0 - steps / max(1, split[2] * n),
                 "privileged": privileged, "expert_labels": bool(env.cfg.expert_labels),
                 "success_radius": self.bench.manifest.success_radius, "benchmark_version": self.bench.manifest.version}
         settings = getattr(agent, "settings", None)
@@ -285,9 +287,10 @@ class Evaluator:
             self._check_env_episode(env, e, self.queue[e])
             slots.paths[e] = [info["pose"][e, :2].copy()]
         agent.reset(np.arange(n))
-        records, steps = [], 0
+        records, steps, batches = [], 0, 0
         t_agent = t_env = 0.0
         while slots.active().any():
+            batches += 1
             t0 = time.perf_counter()
             actions = agent.act(self._agent_obs(obs, info, privileged))
             t1 = time.perf_counter()
@@ -313,7 +316,7 @@ class Evaluator:
             if done.any():
                 agent.reset(np.flatnonzero(done))
         bar.close()
-        return records, steps, (t_agent, t_env)
+        return records, steps, (t_agent, t_env, batches)
 
 
 def evaluate(agent: Agent, benchmark: Benchmark, cfg: EvalConfig = EvalConfig(), name: str | None = None,
