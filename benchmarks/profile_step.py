@@ -275,6 +275,18 @@ def plot(rows: list[dict], sweep: list[dict], path: str) -> None:
     fig.savefig(path, dpi=110)
 
 
+def report_lines(args, rows: list[dict], sweep: list[dict], triangles: int, num_scenes: int) -> list[str]:
+    """The Markdown block: where and how it was measured, the component table, the sweep."""
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    cmd = "python benchmarks/profile_step.py " + " ".join(sys.argv[1:])
+    return [f"Written by `{cmd}` on {time.strftime('%Y-%m-%d')}: {os.cpu_count()} CPUs "
+            f"({platform.processor() or platform.machine()}), load average {load:.1f} at the end, "
+            f"{args.width}x{args.width} px, medians of {args.repeats}, "
+            f"{triangles:,} triangles ({num_scenes} benchmark scenes stacked).", "",
+            *table(rows), "", f"Cost vs scene triangles (the stacked scenes subdivided, N = {args.triangle_envs}):",
+            "", *triangle_table(sweep, args.triangle_envs)]
+
+
 def write_docs(path: str, lines: list[str]) -> None:
     p = Path(path)
     text = p.read_text()
@@ -331,14 +343,7 @@ def main() -> None:
         print(f"N = {n} done", file=sys.stderr)
     raw.close()
     sweep = triangles_sweep(args, stacked) if args.subdivide else []
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    cmd = "python benchmarks/profile_step.py " + " ".join(sys.argv[1:])
-    lines = [f"Written by `{cmd}` on {time.strftime('%Y-%m-%d')}: {os.cpu_count()} CPUs "
-             f"({platform.processor() or platform.machine()}), load average {load:.1f} at the end, "
-             f"{args.width}x{args.width} px, medians of {args.repeats}, "
-             f"{stacked.num_triangles:,} triangles ({len(scenes)} benchmark scenes stacked).", "",
-             *table(rows), "", f"Cost vs scene triangles (the stacked scenes subdivided, N = {args.triangle_envs}):",
-             "", *triangle_table(sweep, args.triangle_envs)]
+    lines = report_lines(args, rows, sweep, stacked.num_triangles, len(scenes))
     print("\n".join(lines))
     if args.docs:
         write_docs(args.docs, lines)

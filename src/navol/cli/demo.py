@@ -144,14 +144,13 @@ def _train(cfg: DemoConfig, out: Path, t: dict[str, float]) -> tuple[Path, Path]
 
 
 def _evaluate(cfg: DemoConfig, out: Path, agents: dict[str, str], t: dict[str, float]) -> list[Path]:
-    results = []
-    for name, agent in agents.items():
-        _navol(["bench", "eval", "--agent", agent, "--name", name, "--benchmark", str(BENCHMARK),
-                "--out", str(out / "eval"), "--episodes-per-scene", str(cfg.eval_episodes_per_scene),
-                "--num-envs", str(cfg.eval_envs), "--seed", str(cfg.seed),
-                "--max-seconds", str(cfg.eval_max_seconds)], "evaluate", t)
-        results.append(out / "eval" / f"{name}.csv")
-    return results
+    """One ``bench eval`` of every agent over the same episodes (the scenes are built once)."""
+    pairs = [a for name, agent in agents.items() for a in ("--agent", agent, "--name", name)]
+    _navol(["bench", "eval", *pairs, "--benchmark", str(BENCHMARK),
+            "--out", str(out / "eval"), "--episodes-per-scene", str(cfg.eval_episodes_per_scene),
+            "--num-envs", str(cfg.eval_envs), "--seed", str(cfg.seed),
+            "--max-seconds", str(cfg.eval_max_seconds)], "evaluate", t)
+    return [out / "eval" / f"{name}.csv" for name in agents]
 
 
 def run(args: argparse.Namespace) -> int:
