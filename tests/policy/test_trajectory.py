@@ -57,3 +57,12 @@ def test_navdp_target_clips_the_yaw_of_the_same_labels():
     dyaw = torch.remainder(back[..., 2] - traj[..., 2] + math.pi, 2 * math.pi) - math.pi
     assert dyaw.abs().max() > 0.5
     assert (back[..., :2] - traj[..., :2]).abs().max() < 1e-3  # x, y survive both encodings
+
+
+def test_navol_target_network_outputs_round_trip_including_clipped_yaw():
+    """Sampled targets (clipped to ±1) decode and re-encode to themselves: the critic scores what was sampled."""
+    from navol.policy.trajectory import NAVOL_TARGET
+    g = torch.Generator().manual_seed(1)
+    x = (torch.rand((16, 24, 3), generator=g) * 2.4 - 1.2).clamp(-1.0, 1.0)  # many exact ±1
+    back = trajectory_to_target(target_to_trajectory(x, NAVOL_TARGET), NAVOL_TARGET)
+    assert (back - x).abs().max() < 1e-4

@@ -132,7 +132,10 @@ def test_follows_a_served_trajectory(server):
     cands = reply.all_trajectory[0]
     steps = np.diff(np.concatenate([np.zeros((16, 1, 3)), cands], 1), axis=1)
     lengths = np.linalg.norm(steps[..., :2], axis=-1)  # (16, 24) step lengths [m]
-    traj = cands[np.argmax(lengths.sum(1))]  # the longest of the served candidates
+    heading = np.arctan2(steps[..., 1], steps[..., 0])
+    turning = np.abs(np.angle(np.exp(1j * np.diff(heading, axis=1)))).sum(1)  # (16,) total turning [rad]
+    turning[lengths.sum(1) < 1.0] = np.inf  # at least 1 m long
+    traj = cands[np.argmin(turning)]  # the smoothest served candidate: an untrained policy's samples wander
     capture = np.array([[2.0, 1.0, -0.4]])
     robot = DiffDriveRobot(1, RobotConfig(), OpenSpace())
     robot.reset([0], capture)

@@ -21,13 +21,13 @@ def test_units_and_frames_are_converted(server):
     rgb, depth = frames(1, seed=6)
     ref = _plan(c, rgb, depth)
     mm = _plan(c, rgb, depth * 1000.0, depth_unit="mm")
-    np.testing.assert_allclose(mm.all_trajectory, ref.all_trajectory, atol=1e-5)
+    np.testing.assert_allclose(mm.all_trajectory, ref.all_trajectory, atol=1e-5, rtol=1e-5)  # yaw sums grow
     pose = np.array([[3.0, -1.0, 2.0]])
     world_goal = base_to_world(np.array([[[2.0, 0.5]]]), pose)[:, 0]
     world = _plan(c, rgb, depth, goal=world_goal.tolist(), frame="world", base_pose=pose.tolist())
     np.testing.assert_allclose(world.all_trajectory, ref.all_trajectory, atol=1e-4)
     listed = _plan(c, rgb, depth, encoding="list")
-    np.testing.assert_allclose(listed.all_trajectory, ref.all_trajectory, atol=1e-5)
+    np.testing.assert_allclose(listed.all_trajectory, ref.all_trajectory, atol=1e-5, rtol=1e-5)
     c.close()
 
 

@@ -74,8 +74,10 @@ def trajectory_to_target(traj: torch.Tensor, cfg: TargetConfig = NAVDP_TARGET, c
     _check(traj, "traj")
     prev = torch.cat([torch.zeros_like(traj[..., :1, :]), traj[..., :-1, :]], dim=-2)
     delta = traj - prev
-    if cfg.wrap_yaw:
-        dyaw = torch.remainder(delta[..., 2] + math.pi, 2 * math.pi) - math.pi
+    if cfg.wrap_yaw:  # only steps beyond ±π are wrapped, so ±π (a clipped ±1 output) decodes and re-encodes exactly
+        dyaw = delta[..., 2]
+        far = dyaw.abs() > math.pi + 1e-3  # the margin absorbs float error of cumsum + diff
+        dyaw = torch.where(far, torch.remainder(dyaw + math.pi, 2 * math.pi) - math.pi, dyaw)
         delta = torch.cat([delta[..., :2], dyaw[..., None]], dim=-1)
     target = delta * cfg.scale(delta)
     return target.clamp(-1.0, 1.0) if clip else target

@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from navol.config import check_choice, check_range
+from navol.config import check, check_choice, check_range
 from navol.seeds import check_training_seeds
 from navol.sim.env import NavEnvConfig
 from navol.train.diagnostics import DiagnosticsConfig
