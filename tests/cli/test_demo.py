@@ -23,6 +23,8 @@ def test_tiny_demo_end_to_end(tmp_path):
     assert rc == 0
     summary = json.loads((out / "demo.json").read_text())
     assert set(summary["seconds"]) >= {"scenes", "plan", "data", "offline", "online", "evaluate", "report"}
-    for f in ("scenes/home-0.png", "plan.png", "report/report.md", "eval/oracle.csv", "eval/navol-online.csv"):
+    for f in ("scenes/home-0.png", "plan.png", "report/report.md", "eval/oracle.csv", "eval/navol-online.csv",
+              "eval/shipped-cpu-small-v1.csv"):
         assert (out / f).exists(), f
-    assert "navol-online" in (out / "report" / "report.md").read_text()
+    report = (out / "report" / "report.md").read_text()
+    assert "navol-online" in report and "shipped-cpu-small-v1" in report  # the trained checkpoint is evaluated too

@@ -8,13 +8,15 @@ and logs each command line so the run doubles as a recipe:
 3. data      — ``navol data collect``: expert rollouts with per-episode randomisation;
 4. offline   — ``navol train offline``: the NavDP-style prior on that data;
 5. online    — ``navol train online --init PRIOR``: NavOL online imitation iterations;
-6. evaluate  — ``navol bench eval`` of baselines and both policies on the first episodes
-               of each scene of the shipped held-out benchmark ``navol-procedural-v1``;
+6. evaluate  — ``navol bench eval`` of baselines, both policies and the shipped trained
+               policy ``checkpoints/cpu-small-v1`` on the first episodes of each scene of
+               the shipped held-out benchmark ``navol-procedural-v1``;
 7. report    — ``navol bench report``: the paper-style table, CSV and plots.
 
 The budgets are small so the whole job fits in ~10 minutes: the policies it trains
-are far from converged and their numbers say nothing about NavOL's merit (see
-docs/ for the learning check). Everything goes under ``--out``.
+are far from converged and their numbers say nothing about NavOL's merit; the
+shipped checkpoint (trained by ``benchmarks/recipe_cpu_small_v1.py``, results in
+docs/policy_results.md) is the trained one. Everything goes under ``--out``.
 """
 
 from __future__ import annotations
@@ -81,6 +83,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--benchmark", default=None,
                    help="the shipped benchmark navol-procedural-v1 [default: $NAVOL_BENCHMARKS/navol-procedural-v1, "
                         "./benchmarks/navol-procedural-v1, or the source checkout's]")
+    p.add_argument("--shipped-policy", default=None,
+                   help="trained checkpoint evaluated beside the demo's own tiny-budget policies "
+                        "[default: checkpoints/cpu-small-v1 of the repository holding the benchmark; 'none' = skip]")
     add_config_args(p, DemoConfig)
     p.set_defaults(func=run)
 
@@ -154,6 +159,20 @@ def _evaluate(cfg: DemoConfig, out: Path, agents: dict[str, str], bench: Path, t
     return [out / "eval" / f"{name}.csv" for name in agents]
 
 
+def _shipped_policy(explicit: str | None, bench: Path) -> Path | None:
+    """The shipped trained checkpoint to evaluate, or None ('none', or not found: logged)."""
+    if explicit == "none":
+        return None
+    path = Path(explicit) if explicit else Path(bench).resolve().parents[1] / "checkpoints" / "cpu-small-v1"
+    if not (path / "config.json").is_file():
+        if explicit:
+            from navol.errors import InputError
+            raise InputError(f"--shipped-policy {explicit}: not a policy checkpoint (no config.json)")
+        log.warning("no shipped checkpoint at %s: evaluating the demo's own policies only", path)
+        return None
+    return path
+
+
 def run(args: argparse.Namespace) -> int:
     import torch
 
@@ -171,6 +190,9 @@ def run(args: argparse.Namespace) -> int:
     prior, online = _train(cfg, out, t)
     agents = {b: b for b in cfg.baselines}
     agents.update({"offline-prior": f"policy:{prior}", "navol-online": f"policy:{online}"})
+    shipped = _shipped_policy(args.shipped_policy, bench)
+    if shipped is not None:
+        agents["shipped-cpu-small-v1"] = f"policy:{shipped}"
     results = _evaluate(cfg, out, agents, bench, t)
     _navol(["bench", "report", *map(str, results), "--out", str(out / "report"), "--benchmark", str(bench)],
            "report", t)
@@ -182,5 +204,6 @@ def run(args: argparse.Namespace) -> int:
     if table.exists():
         print(table.read_text())
     print(f"demo finished in {t['total']:.0f} s; outputs in {out} (report: {out / 'report'})")
-    print("note: the demo's training budgets are tiny; its policy numbers are a smoke test, not a result.")
+    print("note: the demo's own training budgets are tiny: its offline-prior / navol-online rows are a smoke "
+          "test; the trained policy is the shipped-cpu-small-v1 row (full results: docs/policy_results.md).")
     return 0
