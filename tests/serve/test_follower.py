@@ -125,25 +125,36 @@ def test_turn_in_place_and_stale_plans():
         f.set_plan(np.zeros((1, 24, 3)), np.zeros((1, 3)), 0.0)
 
 
-def test_follows_a_served_trajectory(server):
-    client = NativeClient(server.url, session="follower")
-    rgb, depth = frames(1, seed=4)
-    reply = client.plan(rgb, depth, INTR, "point", [[3.0, 0.0]], seed=1, reset=[True])
-    cands = reply.all_trajectory[0]
-    steps = np.diff(np.concatenate([np.zeros((16, 1, 3)), cands], 1), axis=1)
-    lengths = np.linalg.norm(steps[..., :2], axis=-1)  # (16, 24) step lengths [m]
-    heading = np.arctan2(steps[..., 1], steps[..., 0])
-    turning = np.abs(np.angle(np.exp(1j * np.diff(heading, axis=1)))).sum(1)  # (16,) total turning [rad]
-    turning[lengths.sum(1) < 1.0] = np.inf  # at least 1 m long
-    traj = cands[np.argmin(turning)]  # the smoothest served candidate: an untrained policy's samples wander
+def test_follows_a_served_trajectory(tmp_path):
+    """The shipped policy, served on loopback, plans; the follower drives a robot along that plan.
+
+    (An untrained policy's samples are random walks no diff-drive base can track exactly.)"""
+    from pathlib import Path
+
+    from navol.policy import load_checkpoint
+    from navol.serve.server import ServerConfig, create_app
+    from navol.serve.service import PolicyService, ServiceConfig
+    from navol.serve.server import ServerThread
+
+    policy, _ = load_checkpoint(Path(__file__).resolve().parents[2] / "checkpoints" / "cpu-small-v1")
+    app = create_app(PolicyService(policy, ServiceConfig(num_samples=4, seed=0, torch_threads=0)),
+                     ServerConfig(max_body_mb=4.0))
+    with ServerThread(app) as st:
+        client = NativeClient(st.url, session="follower")
+        rgb, depth = frames(1, seed=4)
+        depth[:] = 4.0  # an open view ahead
+        reply = client.plan(rgb, depth, INTR, "point", [[3.0, 0.0]], seed=1, reset=[True])
+        client.close()
+    traj = np.asarray(reply.trajectory[0])
+    length = float(np.linalg.norm(np.diff(np.concatenate([np.zeros((1, 3)), traj]), axis=0)[:, :2], axis=1).sum())
+    assert length > 1.0
     capture = np.array([[2.0, 1.0, -0.4]])
     robot = DiffDriveRobot(1, RobotConfig(), OpenSpace())
     robot.reset([0], capture)
     f = TrajectoryFollower(1, FollowerConfig(max_plan_age=60.0))
     f.set_plan(traj[None], capture, 0.0)
-    path, _ = drive(f, robot, int(1.5 * lengths.sum(1).max() / (0.5 * DT)) + 20)
+    path, _ = drive(f, robot, int(1.5 * length / (0.5 * DT)) + 20)
     plan_world = world_plan(traj, capture[0])
     dev = dist_to_polyline(path[:, :2], plan_world)
     assert np.linalg.norm(path[-1, :2] - plan_world[-1]) < 0.2
     assert dev.mean() < 0.1
-    client.close()

@@ -15,7 +15,7 @@ from .conftest import frames
 @pytest.mark.parametrize("stop_threshold", [-3.0, 1e6])
 def test_staged_plan_matches_policy_plan(service, stop_threshold):
     pol = service.policy
-    svc = PolicyService(pol, ServiceConfig(num_samples=5, sampler="ddim", steps=4, torch_threads=0))
+    svc = PolicyService(pol, ServiceConfig(num_samples=5, sampler="ddim", steps=4, torch_threads=0, stop_rule="turn"))
     rgb, depth = frames(2, seed=3)
     goal = np.array([[1.5, 0.2], [0.3, -2.0]], np.float32)
     svc.reset_session("s", 2)
@@ -56,3 +56,18 @@ def test_sessions_and_errors(service):
         svc.plan("c", PlanInput(rgb, depth, "none", steps=99))
     with pytest.raises(InputError, match="sampler"):
         svc.plan("c", PlanInput(rgb, depth, "none", sampler="euler"))
+
+
+def test_default_stop_rule_is_the_checkpoints(service):
+    """cpu-small checkpoints carry stop_rule 'none' (their critic is not on NavDP's -3 scale): by default the
+    native endpoint does not turn in place below the threshold; 'turn' does."""
+    pol = service.policy
+    assert pol.cfg.inference.stop_rule == "none"
+    rgb, depth = frames(1, seed=5)
+    goal = np.array([[2.0, 0.0]], np.float32)
+    outs = {}
+    for rule in ("checkpoint", "turn"):
+        svc = PolicyService(pol, ServiceConfig(num_samples=3, steps=2, torch_threads=0, stop_rule=rule))
+        svc.reset_session("s", 1)
+        outs[rule] = svc.plan("s", PlanInput(rgb, depth, "point", goal, seed=1, stop_threshold=1e6))
+    assert not outs["checkpoint"].stopped.any() and outs["turn"].stopped.all()

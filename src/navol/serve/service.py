@@ -51,7 +51,7 @@ class ServiceConfig:
     sampler: str = "ddpm"  # default sampler: "ddpm" (as trained) or "ddim"
     steps: int = 0  # default denoising steps (0 = the checkpoint's inference.steps)
     stop_threshold: float = -3.0  # best critic value below this -> turn in place (NavDP: -3; reset may set it)
-    stop_rule: str = "turn"  # what the server does below the threshold: "turn" (NavDP's server), "stay", "none"
+    stop_rule: str = "checkpoint"  # below the threshold: "checkpoint" (the policy's own), "turn" (NavDP), "stay", "none"
     max_sessions: int = 32  # native sessions kept (least recently used dropped beyond this)
     max_batch: int = 64  # largest batch of envs in one request
     seed: int = 0  # seed of the server's sampling generator (requests may pass their own)
@@ -63,7 +63,9 @@ class ServiceConfig:
         "sampler": "default sampler: ddpm or ddim",
         "steps": "default denoising steps (0 = the checkpoint's)",
         "stop_threshold": "best critic value below this -> turn in place (NavDP: -3)",
-        "stop_rule": "below the threshold: turn (NavDP's server), stay, or none (the checkpoint's own rule is not used)",
+        "stop_rule": "native endpoint, below the threshold: checkpoint (the policy's inference.stop_rule: cpu-small "
+                     "'none' — its critic is not calibrated to NavDP's -3; paper/imported NavDP 'turn'), turn (NavDP's "
+                     "server), stay, or none",
         "max_sessions": "native sessions kept in memory (LRU)",
         "max_batch": "largest batch of envs per request",
         "seed": "seed of the server's sampling generator",
@@ -75,7 +77,7 @@ class ServiceConfig:
     def __post_init__(self) -> None:
         check_range(self, "num_samples", 1, 256)
         check_choice(self, "sampler", ("ddpm", "ddim"))
-        check_choice(self, "stop_rule", ("turn", "stay", "none"))
+        check_choice(self, "stop_rule", ("checkpoint", "turn", "stay", "none"))
         check_choice(self, "navdp_stop_scope", STOP_SCOPES)
         check_range(self, "steps", 0, 1000)
         check_range(self, "max_sessions", 1, 10000)
@@ -317,7 +319,8 @@ class PolicyService:
     def _rank(self, tokens: torch.Tensor, cand: torch.Tensor, stop_threshold: float):
         """NavPolicy.plan's selection: critic values, stay rule, argmax, stop rule (turn in place)."""
         pol = self.policy
-        inf = replace(pol.cfg.inference, stop_threshold=stop_threshold, stop_rule=self.cfg.stop_rule)
+        rule = pol.cfg.inference.stop_rule if self.cfg.stop_rule == "checkpoint" else self.cfg.stop_rule
+        inf = replace(pol.cfg.inference, stop_threshold=stop_threshold, stop_rule=rule)
         n = cand.shape[0]
         values = pol.critic(tokens, cand)
         best = values.argmax(dim=1)
