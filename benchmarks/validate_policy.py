@@ -21,7 +21,8 @@ from pathlib import Path
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("checkpoints", nargs="+")
+    ap.add_argument("checkpoints", nargs="+", help="checkpoint dirs; CKPT@key=value,... overrides inference "
+                    "settings as `navol bench eval --agent policy:CKPT@...` does (e.g. @stay_radius=0)")
     ap.add_argument("--envs", type=int, default=64, help="validation episodes (one per env)")
     ap.add_argument("--seed", type=int, default=424243, help="env reset seed of the validation episodes")
     ap.add_argument("--max-time", type=float, default=60.0, help="episode time cap [s]")
@@ -49,8 +50,12 @@ def main(argv: list[str] | None = None) -> int:
     dcfg = DiagnosticsConfig(val_envs=args.envs, val_seed=args.seed, val_max_time=args.max_time,
                              val_samples=args.samples)
     out = {}
+    from navol.bench.registry import inference_overrides
     for ck in args.checkpoints:
-        policy, _ = load_checkpoint(ck)
+        path, _, opts = ck.partition("@")
+        policy, _ = load_checkpoint(path)
+        if opts:
+            policy.cfg = dataclasses.replace(policy.cfg, inference=inference_overrides(policy.cfg.inference, opts))
         out[ck] = closed_loop_validation(policy, make_env, dcfg, factory.env_negative_safety)
         logging.info("%s: %s", ck, out[ck])
     Path(args.out).write_text(json.dumps({"episodes": args.envs, "seed": args.seed, "max_time": args.max_time,

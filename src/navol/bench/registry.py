@@ -22,7 +22,7 @@ from navol.bench.manifest import BenchmarkManifest
 from navol.bench.reactive import ReactiveDepthAgent, ReactiveDepthConfig
 from navol.errors import InputError
 
-__all__ = ["AGENT_NAMES", "make_agent", "PolicyAgent"]
+__all__ = ["AGENT_NAMES", "make_agent", "PolicyAgent", "inference_overrides"]
 
 #: Built-in agent names (plus ``policy:DIR``).
 AGENT_NAMES = ("oracle", "straight", "reactive", "random")
@@ -85,7 +85,7 @@ class PolicyAgent:
         return out.trajectory.cpu().numpy().astype(np.float32)
 
 
-def _inference_overrides(inf, opts: str):
+def inference_overrides(inf, opts: str):
     """``InferenceConfig`` ``inf`` with ``key=value,...`` from a ``policy:DIR@...`` spec applied."""
     from navol.errors import ConfigError
     changes: dict[str, Any] = {}
@@ -130,7 +130,7 @@ def make_agent(spec: str, manifest: BenchmarkManifest, seed: int = 0):
         path, _, opts = spec.split(":", 1)[1].partition("@")
         policy, _ = load_checkpoint(path)
         if opts:
-            policy.cfg = dataclasses.replace(policy.cfg, inference=_inference_overrides(policy.cfg.inference, opts))
+            policy.cfg = dataclasses.replace(policy.cfg, inference=inference_overrides(policy.cfg.inference, opts))
         policy.eval()
         suffix = f"@{opts}" if opts else ""
         return PolicyAgent(policy, seed, name=f"policy:{path.rstrip('/').split('/')[-1]}{suffix}")
