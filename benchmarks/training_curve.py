@@ -48,7 +48,6 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     from navol.bench.benchmark import Benchmark
     from navol.bench.evaluator import EvalConfig, Evaluator
-    from navol.bench.registry import make_agent
 
     run, out = Path(args.run), Path(args.out)
     done = set()
@@ -59,23 +58,31 @@ def main(argv: list[str] | None = None) -> int:
     pick = [c for c in cks if int(c.name.split("-")[1]) % args.every == 0] + cks[-1:]
     bench = Benchmark(args.benchmark)
     cfg = EvalConfig(num_envs=args.num_envs, episodes_per_scene=args.episodes_per_scene, keep_trajectories=False)
-    for ck in dict.fromkeys(pick):
-        step = int(ck.name.split("-")[1])
-        if (args.stage, ck.name) in done or step not in elapsed:
-            continue
-        res = Evaluator(bench, cfg).run(make_agent(f"policy:{ck}", bench.manifest, 0), ck.name, progress=False)
-        row = {"minutes": round(args.offset_minutes + elapsed[step] / 60, 2), "stage": args.stage,
-               "checkpoint": ck.name, "episodes": len(res.records),
-               "success": float(np.mean([r.success for r in res.records])),
-               "spl": float(np.mean([r.spl for r in res.records]))}
-        new = not out.exists()
-        with out.open("a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(row))
-            if new:
-                w.writeheader()
-            w.writerow(row)
-        logging.info("%s", row)
+    with Evaluator(bench, cfg) as ev:  # one env (scene builds) for every checkpoint
+        for ck in dict.fromkeys(pick):
+            _evaluate_checkpoint(ev, bench, ck, args, done, elapsed, out)
     return 0
+
+
+def _evaluate_checkpoint(ev, bench, ck: Path, args, done: set, elapsed: dict, out: Path) -> None:
+    """Evaluate one checkpoint (unless done) and append its row to ``out``."""
+    from navol.bench.registry import make_agent
+
+    step = int(ck.name.split("-")[1])
+    if (args.stage, ck.name) in done or step not in elapsed:
+        return
+    res = ev.run(make_agent(f"policy:{ck}", bench.manifest, 0), ck.name, progress=False)
+    row = {"minutes": round(args.offset_minutes + elapsed[step] / 60, 2), "stage": args.stage,
+           "checkpoint": ck.name, "episodes": len(res.records),
+           "success": float(np.mean([r.success for r in res.records])),
+           "spl": float(np.mean([r.spl for r in res.records]))}
+    new = not out.exists()
+    with out.open("a", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(row))
+        if new:
+            w.writeheader()
+        w.writerow(row)
+    logging.info("%s", row)
 
 
 if __name__ == "__main__":
