@@ -105,7 +105,7 @@ def _finish(stage: str, cmds: list[list[str]], seconds: float) -> None:
                                           "wall_seconds": round(seconds, 1)}, indent=2) + "\n")
 
 
-def run_stage(stage: str, minutes: dict[str, float], dry: bool, ship: str = "frozen") -> None:
+def run_stage(stage: str, minutes: dict[str, float], dry: bool, ship: str = "frozen", ship_inference: str = "") -> None:
     if (RESULTS / stage / "DONE").exists():
         print(f"[{stage}] done already ({RESULTS / stage / 'DONE'})")
         return
@@ -113,9 +113,18 @@ def run_stage(stage: str, minutes: dict[str, float], dry: bool, ship: str = "fro
         dst, src = ROOT / "checkpoints" / "cpu-small-v1", RESULTS / f"online-{ship}" / "checkpoint"
         if not dry:
             _copy_checkpoint(src, dst)
+            if ship_inference:  # inference defaults chosen on the training-pool validation
+                meta = json.loads((dst / "config.json").read_text())
+                for item in ship_inference.split(","):
+                    key, _, val = item.partition("=")
+                    meta["config"]["inference"][key] = json.loads(val)
+                (dst / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
+                from navol.policy import load_checkpoint
+                load_checkpoint(dst)  # still a valid, strict checkpoint
             done = [json.loads((RESULTS / s / "DONE").read_text()) for s in ("heldout", "data", "prior", f"online-{ship}")]
             (dst / "training.json").write_text(json.dumps({
-                "command": f"python benchmarks/recipe_cpu_small_v1.py --stage all --ship {ship}",
+                "command": f"python benchmarks/recipe_cpu_small_v1.py --stage all --ship {ship}"
+                           + (f" --ship-inference {ship_inference}" if ship_inference else ""),
                 "stages": done, "wall_minutes": round(sum(d["wall_seconds"] for d in done) / 60, 1),
                 "metrics": f"results/cpu-small-v1/online-{ship}/metrics.jsonl"}, indent=2) + "\n")
         print(f"[export] {src} -> {dst}")
@@ -141,11 +150,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--online-minutes", type=float, default=60.0, help="wall-time budget of the online stage")
     ap.add_argument("--ship", default="frozen", choices=ONLINE_VARIANTS,
                     help="online arm exported to checkpoints/cpu-small-v1 (chosen on the training-seed val/* metrics)")
+    ap.add_argument("--ship-inference", default="", help="inference defaults written into the exported config, "
+                    "KEY=JSON,... (e.g. rank=false,num_samples=1), chosen on the training-pool validation")
     ap.add_argument("--print", action="store_true", help="print the commands only")
     args = ap.parse_args(argv)
     minutes = {"prior": args.prior_minutes, "online": args.online_minutes}
     for s in stages if args.stage == "all" else [args.stage]:
-        run_stage(s, minutes, args.print, args.ship)
+        run_stage(s, minutes, args.print, args.ship, args.ship_inference)
     return 0
 
 
