@@ -105,7 +105,7 @@ def _finish(stage: str, cmds: list[list[str]], seconds: float) -> None:
                                           "wall_seconds": round(seconds, 1)}, indent=2) + "\n")
 
 
-def run_stage(stage: str, minutes: dict[str, float], dry: bool, ship: str = "frozen", ship_inference: str = "") -> None:
+def run_stage(stage: str, minutes: dict[str, float], dry: bool, ship: str = "replay", ship_inference: str = "") -> None:
     if (RESULTS / stage / "DONE").exists():
         print(f"[{stage}] done already ({RESULTS / stage / 'DONE'})")
         return
@@ -148,14 +148,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--stage", default="all", choices=["all", *stages])
     ap.add_argument("--prior-minutes", type=float, default=25.0, help="wall-time budget of the prior stage")
     ap.add_argument("--online-minutes", type=float, default=60.0, help="wall-time budget of the online stage")
-    ap.add_argument("--ship", default="frozen", choices=ONLINE_VARIANTS,
+    ap.add_argument("--ship", default="replay", choices=ONLINE_VARIANTS,
                     help="online arm exported to checkpoints/cpu-small-v1 (chosen on the training-seed val/* metrics)")
-    ap.add_argument("--ship-inference", default="", help="inference defaults written into the exported config, "
+    ap.add_argument("--ship-inference", default="rank=false,num_samples=1", help="inference defaults written into the exported config, "
                     "KEY=JSON,... (e.g. rank=false,num_samples=1), chosen on the training-pool validation")
     ap.add_argument("--print", action="store_true", help="print the commands only")
     args = ap.parse_args(argv)
     minutes = {"prior": args.prior_minutes, "online": args.online_minutes}
-    for s in stages if args.stage == "all" else [args.stage]:
+    everything = [s for s in stages if s != "online-finetune"]  # that arm was stopped early: run it on its own
+    for s in everything if args.stage == "all" else [args.stage]:
         run_stage(s, minutes, args.print, args.ship, args.ship_inference)
     return 0
 
