@@ -73,9 +73,27 @@ def _subset(root: Path, pol) -> list[str]:
         mine = ResultSet(pol.agent, pol.benchmark, [x for x in pol.records if x.key in keys], pol.meta)
         lines.append(f"- {other.agent} on {len(keys)} episodes (first episodes of every scene): SR "
                      f"{100 * np.mean([x.success for x in other.records]):.1f} % vs "
-                     f"{100 * np.mean([x.success for x in mine.records]):.1f} %; {_diff(other, mine, 'success')}; "
-                     f"{_diff(other, mine, 'spl')}")
+                     f"{100 * np.mean([x.success for x in mine.records]):.1f} %; SR: {_diff(other, mine, 'success')}; "
+                     f"SPL: {_diff(other, mine, 'spl')}")
     return lines or ["(no subset evaluations)"]
+
+
+def _ablation(root: Path) -> list[str]:
+    """Paired comparisons between the runs in eval-ablation/ (listed in eval-ablation/pairs.json as [A, B])."""
+    path = root / "eval-ablation" / "pairs.json"
+    if not path.exists():
+        return ["(no ablation evaluations)"]
+    runs = {r.agent: r for r in (read_records(p) for p in sorted((root / "eval-ablation").glob("*.csv")))}
+    lines = []
+    for a, b in json.loads(path.read_text()):
+        if a not in runs or b not in runs:
+            lines.append(f"- {a} vs {b}: not evaluated (no results file)")
+            continue
+        ra, rb = runs[a], runs[b]
+        lines.append(f"- on {len(ra.records)} episodes: SR {a} {100 * np.mean([x.success for x in ra.records]):.1f} %, "
+                     f"{b} {100 * np.mean([x.success for x in rb.records]):.1f} %; SR: {_diff(ra, rb, 'success')}; "
+                     f"collisions: {_diff(ra, rb, 'collisions')}")
+    return lines
 
 
 def _difficulty_table(results) -> list[str]:
@@ -146,15 +164,18 @@ def _curve(root: Path, out_png: Path, arm: str) -> list[str]:
     return lines + ["", f"![SR vs training minutes]({out_png.name})"]
 
 
-def _cost(root: Path) -> list[str]:
-    lines, total = ["| stage | wall time | command |", "|---|---|---|"], 0.0
-    for st in ("heldout", "data", "prior", "online-frozen", "online-finetune"):
+def _cost(root: Path, arm: str) -> list[str]:
+    lines, total, shipped = ["| stage | wall time | command |", "|---|---|---|"], 0.0, 0.0
+    for st in ("heldout", "data", "prior", "online-frozen", "online-replay"):
         f = root / st / "DONE"
         if f.exists():
             d = json.loads(f.read_text())
             total += d["wall_seconds"]
+            shipped += d["wall_seconds"] if st in ("heldout", "data", "prior", arm) else 0.0
             lines.append(f"| {st} | {d['wall_seconds'] / 60:.1f} min | `{'; '.join(d['commands'])}` |")
-    lines += ["", f"Total: {total / 60:.1f} min wall, {total / 3600:.2f} CPU-core-hours (each stage ran on one core)."]
+    lines += ["", f"The shipped checkpoint's path (heldout, data, prior, {arm}): {shipped / 60:.1f} min wall, "
+              f"{shipped / 3600:.2f} CPU-core-hours (each stage on one core; the comparison arm ran beside it "
+              f"on the other core). All stages listed: {total / 3600:.2f} CPU-core-hours."]
     return lines
 
 
@@ -175,10 +196,11 @@ def main(argv: list[str] | None = None) -> int:
              "## Paired differences (same 800 episodes)", "",
              "Each line reads \"A − B\": positive means A is better. Paired bootstrap, stratified by scene.", ""]
     for other in order[1:]:
-        for f in ("success", "spl", "collisions"):
-            text.append(f"- {f}: {_diff(pol, other, f)}")
+        for f, label in (("success", "SR"), ("spl", "SPL"), ("collisions", "collisions / episode")):
+            text.append(f"- {label}: {_diff(pol, other, f)}")
     text += ["", "## By difficulty (shortest-path corners: easy / medium / hard)", "", *_difficulty_table(order),
              "", "## Variants on a subset (same episodes, paired)", "", *_subset(root, pol),
+             "", "## Ablations on a subset (same episodes, paired)", "", *_ablation(root),
              "", "## Model selection: closed-loop validation on training scenes", "", *_validation(root),
              "", "## Held-out diagnostics (training seeds, DART states; `benchmarks/diagnose_policy.py`)", "",
              "ade = mean xy error [m] of one sample vs the expert label (near: first 1 m of arc, the part the "
@@ -186,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
              "[rad] when only the goal is mirrored (0 = ignores the goal); critic_spearman = per-state rank "
              "correlation of critic value and true safety of the label and 4 perturbed candidates.", "",
              *_diag_section(root), "", "## SR vs training time", "", *_curve(root, out.with_name(out.stem + "_curve.png"), args.arm),
-             "", "## Training cost and commands", "", *_cost(root), ""]
+             "", "## Training cost and commands", "", *_cost(root, args.arm), ""]
     out.write_text("\n".join(text))
     print(f"wrote {out}")
     return 0
