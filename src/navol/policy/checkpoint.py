@@ -33,7 +33,7 @@ from navol.config import from_dict, to_dict
 from navol.errors import CheckpointError, ConfigError
 from navol.policy.trajectory import NAVDP_TARGET
 
-__all__ = ["SCHEMA_VERSION", "TrainingState", "save_checkpoint", "load_checkpoint", "check_state_dict",
+__all__ = ["SCHEMA_VERSION", "TrainingState", "save_checkpoint", "load_checkpoint", "check_state_dict", "read_weights_file",
            "read_state_dict", "build_for_loading", "flatten_optimizer_state", "unflatten_optimizer_state"]
 
 logger = logging.getLogger(__name__)
@@ -182,11 +182,9 @@ def check_state_dict(expected: Mapping[str, Any], got: Mapping[str, Any], source
     raise CheckpointError(f"{source}: state dict does not match the model; " + "; ".join(parts))
 
 
-def read_state_dict(path: str | os.PathLike) -> dict[str, torch.Tensor]:
-    """Tensors of a ``.safetensors`` file or a torch file (``weights_only=True``, no code runs).
-
-    A torch file holding {"state_dict": ...} or {"model": ...} is unwrapped.
-    """
+def read_weights_file(path: str | os.PathLike) -> Any:
+    """The object stored in a ``.safetensors`` file (a dict of tensors) or a torch file
+    (``weights_only=True``: no code runs). CheckpointError names the file on any failure."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{path}: no such file")
@@ -194,9 +192,18 @@ def read_state_dict(path: str | os.PathLike) -> dict[str, torch.Tensor]:
         if path.suffix == ".safetensors":
             from safetensors.torch import load_file
             return dict(load_file(str(path)))
-        obj = torch.load(str(path), map_location="cpu", weights_only=True)
+        return torch.load(str(path), map_location="cpu", weights_only=True)
     except Exception as e:  # noqa: BLE001 - any reader failure is a bad checkpoint
         raise CheckpointError(f"{path}: cannot read weights: {e}") from None
+
+
+def read_state_dict(path: str | os.PathLike) -> dict[str, torch.Tensor]:
+    """Tensors of a ``.safetensors`` file or a torch file (:func:`read_weights_file`).
+
+    A torch file holding {"state_dict": ...} or {"model": ...} is unwrapped.
+    """
+    path = Path(path)
+    obj = read_weights_file(path)
     for key in ("state_dict", "model", "model_state_dict"):
         if isinstance(obj, dict) and isinstance(obj.get(key), dict):
             obj = obj[key]

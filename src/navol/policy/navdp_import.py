@@ -77,7 +77,7 @@ import torch
 import torch.nn.functional as F
 
 from navol.errors import CheckpointError
-from navol.policy.checkpoint import build_for_loading, check_state_dict
+from navol.policy.checkpoint import build_for_loading, check_state_dict, read_weights_file
 from navol.policy.encoder import convert_dinov2_state_dict
 from navol.policy.preprocess import IMAGENET_MEAN, IMAGENET_STD
 from navol.policy.trajectory import NAVDP_TARGET
@@ -270,22 +270,6 @@ def unwrap_checkpoint(obj: Any, source: str) -> tuple[dict[str, torch.Tensor], d
     return sd, ignored
 
 
-def _read_file(path) -> Any:
-    """The object stored in a ``.safetensors`` or torch file (``weights_only=True``: no code runs)."""
-    from pathlib import Path
-
-    path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"{path}: no such file")
-    try:
-        if path.suffix == ".safetensors":
-            from safetensors.torch import load_file
-            return dict(load_file(str(path)))
-        return torch.load(str(path), map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001 - any reader failure is a bad checkpoint
-        raise CheckpointError(f"{path}: cannot read weights: {e}") from None
-
-
 def navdp_config(sd: Mapping[str, torch.Tensor], base=None, image_size: int = 224, third_input: float = 1.0):
     """The NavPolicyConfig matching a NavDP state dict's shapes (``paper`` preset otherwise).
 
@@ -340,7 +324,7 @@ def navdp_config(sd: Mapping[str, torch.Tensor], base=None, image_size: int = 22
 
 def _load_navol_overlay(navol_path, vit_keys, own, mapped, pos_grid: int) -> tuple[dict, dict[str, str]]:
     """The denoiser/critic (+ optional encoders) of a NavOL policy file, checked against NavDP's."""
-    navol, ignored = unwrap_checkpoint(_read_file(navol_path), str(navol_path))
+    navol, ignored = unwrap_checkpoint(read_weights_file(navol_path), str(navol_path))
     extra, _ = map_navdp_state_dict(navol, vit_keys, str(navol_path), pos_grid)
     missing_den = sorted(k for k in own if k.startswith("denoiser.") and k not in extra)
     if missing_den:
@@ -364,7 +348,7 @@ def import_navdp(navdp_path, navol_path=None, image_size: int = 224, third_input
     """
     from navol.policy.policy import NavPolicy
 
-    navdp, ignored = unwrap_checkpoint(_read_file(navdp_path), str(navdp_path))
+    navdp, ignored = unwrap_checkpoint(read_weights_file(navdp_path), str(navdp_path))
     cfg = navdp_config(navdp, image_size=image_size, third_input=third_input)
     policy = build_for_loading(NavPolicy, cfg)
     own = policy.state_dict()
