@@ -33,8 +33,8 @@ from navol.config import from_dict, to_dict
 from navol.errors import CheckpointError, ConfigError
 from navol.policy.trajectory import NAVDP_TARGET
 
-__all__ = ["SCHEMA_VERSION", "TrainingState", "save_checkpoint", "load_checkpoint", "check_state_dict", "read_weights_file",
-           "read_state_dict", "build_for_loading", "flatten_optimizer_state", "unflatten_optimizer_state"]
+__all__ = ["SCHEMA_VERSION", "TrainingState", "save_checkpoint", "load_checkpoint", "check_state_dict",
+           "read_weights_file", "read_state_dict", "build_for_loading", "flatten_optimizer_state", "unflatten_optimizer_state"]
 
 logger = logging.getLogger(__name__)
 

@@ -127,7 +127,7 @@ class OpenLoopProbe:
         idx = valid[np.linspace(0, len(valid) - 1, min(cfg.num_states, len(valid))).round().astype(int)]
         b = DatasetBatcher(data, memory_size)
         a = data.arrays
-        self.frames = torch.as_tensor(b._frames(idx))
+        self.frames = torch.as_tensor(b.frames(idx))
         self.depth = torch.as_tensor(np.ascontiguousarray(a["depth"][idx]), dtype=torch.float32)
         self.goal = torch.as_tensor(a["goal"][idx], dtype=torch.float32)
         self.expert = torch.as_tensor(a["expert"][idx], dtype=torch.float32)

@@ -47,7 +47,8 @@ class DatasetBatcher:
         self.has_negatives = "neg_trajs" in self.a
         self.tokens: torch.Tensor | None = None
 
-    def _frames(self, idx: np.ndarray) -> np.ndarray:
+    def frames(self, idx: np.ndarray) -> np.ndarray:
+        """RGB memory of samples ``idx`` (B,): (B, M, H, W, 3) uint8, oldest first, black before the episode."""
         m = self.mem[idx]                                     # (B, M), -1 = before the episode
         rgb = self.a["rgb"][np.maximum(m, 0)]                 # (B, M, H, W, 3)
         rgb[m < 0] = 0
@@ -67,7 +68,7 @@ class DatasetBatcher:
         policy.eval()  # no dropout in cached tokens
         for lo in range(0, n, chunk):
             idx = np.arange(lo, min(n, lo + chunk))
-            parts.append(policy.encode_sequence(torch.as_tensor(self._frames(idx), device=self.device),
+            parts.append(policy.encode_sequence(torch.as_tensor(self.frames(idx), device=self.device),
                                                 torch.as_tensor(np.ascontiguousarray(self.a["depth"][idx]),
                                                                 dtype=torch.float32, device=self.device)))
         self.tokens = torch.cat(parts)
@@ -90,7 +91,7 @@ class DatasetBatcher:
                       by_expert=torch.ones(len(idx), dtype=torch.bool, device=dev), critic_trajs=t(critic))
         if self.tokens is not None:
             return Minibatch(tokens=self.tokens[torch.as_tensor(idx, device=dev)], **common)
-        return Minibatch(tokens=torch.empty(len(idx), 0, device=dev), rgb_frames=t(self._frames(idx), torch.uint8),
+        return Minibatch(tokens=torch.empty(len(idx), 0, device=dev), rgb_frames=t(self.frames(idx), torch.uint8),
                          depth=t(a["depth"][idx]), **common)
 
 
