@@ -51,14 +51,19 @@ def main(argv: list[str] | None = None) -> int:
     from navol.train.diagnostics import DiagnosticsConfig, OpenLoopProbe
     data = ExpertDataset.open(args.data)
     out = {}
-    ref_probe = OpenLoopProbe(data, DiagnosticsConfig(num_states=args.num_states), 1)
-    ref_probe.cand = None  # no critic
+    cfg = DiagnosticsConfig(num_states=args.num_states)
+    probes: dict[int, OpenLoopProbe] = {}  # one per RGB-memory size: the held-out frames are gathered once
+
+    def probe_for(memory_size: int) -> OpenLoopProbe:
+        if memory_size not in probes:
+            probes[memory_size] = OpenLoopProbe(data, cfg, memory_size)
+        return probes[memory_size]
+    ref_probe = probe_for(1)
     for name, towards in (("reference:ahead", False), ("reference:goal-line", True)):
-        out[name] = ref_probe.evaluate(_LineReference(towards))
+        out[name] = ref_probe.evaluate(_LineReference(towards), critic=False)
     for ck in args.checkpoints:
         policy, _ = load_checkpoint(ck)
-        probe = OpenLoopProbe(data, DiagnosticsConfig(num_states=args.num_states), policy.cfg.memory_size)
-        out[ck] = probe.evaluate(policy)
+        out[ck] = probe_for(policy.cfg.memory_size).evaluate(policy)
         logging.info("%s: %s", ck, out[ck])
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=2, sort_keys=True))

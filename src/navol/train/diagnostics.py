@@ -137,8 +137,9 @@ class OpenLoopProbe:
             self.safety = np.concatenate([a["safety"][idx][:, None], a["neg_safety"][idx]], axis=1)
 
     @torch.no_grad()
-    def evaluate(self, policy: Any, seed: int = 0) -> dict[str, float]:
-        """``diag/*`` scalars of ``policy`` (eval mode; its RGB memory is not touched)."""
+    def evaluate(self, policy: Any, seed: int = 0, critic: bool = True) -> dict[str, float]:
+        """``diag/*`` scalars of ``policy`` (eval mode; its RGB memory is not touched);
+        ``critic = False`` skips ``diag/critic_spearman`` (policies without a critic)."""
         was = policy.training
         policy.eval()
         tok = torch.cat([policy.encode_sequence(self.frames[i:i + 128], self.depth[i:i + 128])
@@ -158,7 +159,7 @@ class OpenLoopProbe:
             mirrored = sample(self.goal * self.goal.new_tensor([1.0, -1.0]))
             change = _wrap(first_metre_heading(mirrored, d) - h_pred).abs()
             out["diag/goal_sensitivity"] = float(change[side].mean())
-        if self.cand is not None:
+        if critic and self.cand is not None:
             values = policy.critic(tok, self.cand).numpy()
             out["diag/critic_spearman"] = mean_spearman(values, self.safety)
         policy.train(was)
