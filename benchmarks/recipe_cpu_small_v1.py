@@ -46,6 +46,10 @@ NAVOL = [sys.executable, "-m", "navol.cli"]
 #: frozen encoder with half of every update replayed from the offline DART data (DAgger's aggregation)
 ONLINE_VARIANTS = ("frozen", "finetune", "replay")
 ENV = ["--env.termination.max-time", "40", "--env.randomize.yaw-offset-deg", "90"]
+#: the online stages behind each arm that can be shipped (``--ship``), in training order
+SHIP_PATHS = {"frozen": ["online-frozen"], "finetune": ["online-finetune"], "replay": ["online-replay"],
+              "replay-2": ["online-replay", "online-replay-2"],
+              "replay-2-keep12": ["online-replay", "online-replay-2-keep12"]}
 POOL = ["--scenes.num-scenes", "40", "--scenes.rotate-every", "4", "--scenes.scenes-per-build", "8"]
 
 
@@ -53,6 +57,18 @@ def stage_commands(minutes: dict[str, float]) -> dict[str, list[list[str]]]:
     """The commands of every stage (lists of argv)."""
     heldout, data = WORK / "heldout", WORK / "data"
     prior_ck = RESULTS / "prior" / "checkpoint"
+
+    def online(v: str, init: Path, budget: float, name: str, extra: tuple[str, ...] = ()) -> list[str]:
+        return NAVOL + ["train", "online", "--init", str(init), "--iterations", "100000",
+                        "--time-limit-min", str(budget), "--num-envs", "16",
+                        "--finetune-encoder", "true" if v == "finetune" else "false",
+                        *(["--replay-data", str(data), "--replay-fraction", "0.5"] if v == "replay" else []),
+                        "--critic-weight", "0.002", "--lr", "2e-5", "--keep-rollouts", "3",
+                        "--epochs", "1", *POOL, *ENV,
+                        "--diag.data", str(heldout), "--diag.every", "10", "--diag.val-every", "40",
+                        "--diag.val-envs", "16", "--diag.val-samples", "1",
+                        "--checkpoint-every", "10", "--keep-checkpoints", "1000",
+                        "--run-root", str(WORK), "--run-name", name, "--no-progress", *extra]
     return {
         "heldout": [NAVOL + ["data", "collect", "--out", str(heldout), "--num-envs", "32", "--num-steps", "120",
                              "--seed", "99", "--noise.max-deg", "45", "--scenes.seed", "500", "--scenes.num-scenes",
@@ -65,17 +81,12 @@ def stage_commands(minutes: dict[str, float]) -> dict[str, list[list[str]]]:
                            "--torch-threads", "1",
                            "--checkpoint-every", "250", "--keep-checkpoints", "1000", "--diag.data", str(heldout), "--diag.every", "200",
                            "--run-root", str(WORK), "--run-name", "prior", "--no-progress"]],
-        **{f"online-{v}": [NAVOL + ["train", "online", "--init", str(prior_ck), "--iterations", "100000",
-                                     "--time-limit-min", str(minutes["online"]), "--num-envs", "16",
-                                     "--finetune-encoder", "true" if v == "finetune" else "false",
-                                     *(["--replay-data", str(data), "--replay-fraction", "0.5"] if v == "replay" else []),
-                                     "--critic-weight", "0.002", "--lr", "2e-5", "--keep-rollouts", "3",
-                                     "--epochs", "1", *POOL, *ENV,
-                                     "--diag.data", str(heldout), "--diag.every", "10", "--diag.val-every", "40",
-                                     "--diag.val-envs", "16", "--diag.val-samples", "1",
-                                     "--checkpoint-every", "10", "--keep-checkpoints", "1000",
-                                     "--run-root", str(WORK), "--run-name", f"online-{v}", "--no-progress"]]
-           for v in ONLINE_VARIANTS},
+        **{f"online-{v}": [online(v, prior_ck, minutes["online"], f"online-{v}")] for v in ONLINE_VARIANTS},
+        # the replay arm continued from its own final checkpoint (fresh optimizer, new episodes: seed 1),
+        # as it was or with 12 rollouts aggregated instead of 3 (closer to DAgger's full aggregation)
+        **{name: [online("replay", RESULTS / "online-replay" / "checkpoint", minutes["online2"], name,
+                         ("--seed", "1", *extra))]
+           for name, extra in (("online-replay-2", ()), ("online-replay-2-keep12", ("--keep-rollouts", "12")))},
     }
 
 
@@ -110,7 +121,8 @@ def run_stage(stage: str, minutes: dict[str, float], dry: bool, ship: str = "rep
         print(f"[{stage}] done already ({RESULTS / stage / 'DONE'})")
         return
     if stage == "export":
-        dst, src = ROOT / "checkpoints" / "cpu-small-v1", RESULTS / f"online-{ship}" / "checkpoint"
+        path = SHIP_PATHS[ship]
+        dst, src = ROOT / "checkpoints" / "cpu-small-v1", RESULTS / path[-1] / "checkpoint"
         if not dry:
             _copy_checkpoint(src, dst)
             if ship_inference:  # inference defaults chosen on the training-pool validation
@@ -121,12 +133,12 @@ def run_stage(stage: str, minutes: dict[str, float], dry: bool, ship: str = "rep
                 (dst / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
                 from navol.policy import load_checkpoint
                 load_checkpoint(dst)  # still a valid, strict checkpoint
-            done = [json.loads((RESULTS / s / "DONE").read_text()) for s in ("heldout", "data", "prior", f"online-{ship}")]
+            done = [json.loads((RESULTS / s / "DONE").read_text()) for s in ("heldout", "data", "prior", *path)]
             (dst / "training.json").write_text(json.dumps({
                 "command": f"python benchmarks/recipe_cpu_small_v1.py --stage all --ship {ship}"
                            + (f" --ship-inference {ship_inference}" if ship_inference else ""),
                 "stages": done, "wall_minutes": round(sum(d["wall_seconds"] for d in done) / 60, 1),
-                "metrics": f"results/cpu-small-v1/online-{ship}/metrics.jsonl"}, indent=2) + "\n")
+                "metrics": [f"results/cpu-small-v1/{s}/metrics.jsonl" for s in path]}, indent=2) + "\n")
         print(f"[export] {src} -> {dst}")
         return
     cmds = stage_commands(minutes)[stage]
@@ -143,18 +155,20 @@ def run_stage(stage: str, minutes: dict[str, float], dry: bool, ship: str = "rep
 
 
 def main(argv: list[str] | None = None) -> int:
-    stages = ["heldout", "data", "prior", *(f"online-{v}" for v in ONLINE_VARIANTS), "export"]
+    stages = ["heldout", "data", "prior", *(f"online-{v}" for v in ONLINE_VARIANTS), "online-replay-2",
+              "online-replay-2-keep12", "export"]
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--stage", default="all", choices=["all", *stages])
     ap.add_argument("--prior-minutes", type=float, default=25.0, help="wall-time budget of the prior stage")
-    ap.add_argument("--online-minutes", type=float, default=60.0, help="wall-time budget of the online stage")
-    ap.add_argument("--ship", default="replay", choices=ONLINE_VARIANTS,
+    ap.add_argument("--online-minutes", type=float, default=45.0, help="wall-time budget of each online stage from the prior")
+    ap.add_argument("--online2-minutes", type=float, default=50.0, help="wall-time budget of each online-replay-2 arm")
+    ap.add_argument("--ship", default="replay", choices=list(SHIP_PATHS),
                     help="online arm exported to checkpoints/cpu-small-v1 (chosen on the training-seed val/* metrics)")
     ap.add_argument("--ship-inference", default="rank=false,num_samples=1", help="inference defaults written into the exported config, "
                     "KEY=JSON,... (e.g. rank=false,num_samples=1), chosen on the training-pool validation")
     ap.add_argument("--print", action="store_true", help="print the commands only")
     args = ap.parse_args(argv)
-    minutes = {"prior": args.prior_minutes, "online": args.online_minutes}
+    minutes = {"prior": args.prior_minutes, "online": args.online_minutes, "online2": args.online2_minutes}
     everything = [s for s in stages if s != "online-finetune"]  # that arm was stopped early: run it on its own
     for s in everything if args.stage == "all" else [args.stage]:
         run_stage(s, minutes, args.print, args.ship, args.ship_inference)
