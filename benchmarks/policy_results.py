@@ -50,17 +50,31 @@ def _diff(a, b, field: str) -> str:
 
 
 def _validation(root: Path) -> list[str]:
-    path = root / "validation.json"
-    if not path.exists():
-        return ["(no validation file)"]
-    v = json.loads(path.read_text())
-    lines = [f"{v['episodes']} fixed episodes in the training scene pool (env seed {v['seed']}, "
-             f"{v['max_time']:.0f} s cap, one sample per step), written by `benchmarks/validate_policy.py`:", "",
-             "| checkpoint | SR | SPL | collisions / episode | stuck |", "|---|---|---|---|---|"]
-    for ck, r in v["results"].items():
-        lines.append(f"| `{ck}` | {100 * r['val/success']:.1f} % | {100 * r['val/spl']:.1f} % | "
-                     f"{r['val/collisions']:.1f} | {100 * r['val/stuck']:.1f} % |")
-    return lines
+    lines = []
+    for path in sorted(root.glob("validation*.json")):
+        v = json.loads(path.read_text())
+        body = {"randomized": "randomised robot size and camera height / pitch, as in the training data",
+                "fixed": "the benchmark's robot and camera (radius 0.25 m, height 0.8 m, camera 0.3 m, pitch 0)"}
+        lines += [f"`{path.name}`: {v['episodes']} fixed episodes in the training scene pool (env seed {v['seed']}, "
+                  f"{v['max_time']:.0f} s cap, one sample per step, {body[v.get('embodiment', 'randomized')]}), "
+                  "written by `benchmarks/validate_policy.py`:", "",
+                  "| checkpoint | SR | SPL | collisions / episode | stuck |", "|---|---|---|---|---|"]
+        for ck, r in v["results"].items():
+            lines.append(f"| `{ck}` | {100 * r['val/success']:.1f} % | {100 * r['val/spl']:.1f} % | "
+                         f"{r['val/collisions']:.1f} | {100 * r['val/stuck']:.1f} % |")
+        lines.append("")
+    return lines or ["(no validation file)"]
+
+
+def _previous(root: Path, pol) -> list[str]:
+    """Paired comparisons on all 800 episodes against earlier releases' records (eval-previous/*.csv)."""
+    lines = []
+    for p in sorted((root / "eval-previous").glob("*.csv")):
+        old = read_records(p)
+        lines.append(f"- {old.agent}: SR {100 * np.mean([x.success for x in old.records]):.1f} % on "
+                     f"{len(old.records)} episodes; SR: {_diff(pol, old, 'success')}; SPL: {_diff(pol, old, 'spl')}; "
+                     f"collisions / episode: {_diff(pol, old, 'collisions')}")
+    return lines or ["(no earlier release evaluated)"]
 
 
 def _subset(root: Path, pol) -> list[str]:
@@ -120,25 +134,29 @@ def _diag_section(root: Path) -> list[str]:
     return lines
 
 
-def _val_rows(root: Path, arm: str) -> list[dict]:
-    """Closed-loop validation (training-pool episodes) logged in the recipe's prior + online runs."""
-    prior = json.loads((root / "prior" / "DONE").read_text())["wall_seconds"] / 60
+def _val_rows(root: Path, arms: list[str]) -> list[dict]:
+    """Closed-loop validation (training-pool episodes) logged in the online stages of the shipped path,
+    at cumulative training minutes (prior, then each stage in turn)."""
+    start = json.loads((root / "prior" / "DONE").read_text())["wall_seconds"] / 60
     rows = []
-    path = root / arm / "metrics.jsonl"
-    if path.exists():
-        elapsed = 0.0
-        for line in path.read_text().splitlines():
-            r = json.loads(line)
-            elapsed = r.get("time/elapsed_s", elapsed)
-            if "val/success" in r:
-                rows.append({"minutes": prior + elapsed / 60, "stage": f"{arm} (val: training-pool episodes)",
-                             "checkpoint": f"iter-{int(r['step']):06d}", "episodes": "16",
-                             "success": r["val/success"], "spl": r["val/spl"]})
+    for arm in arms:
+        path = root / arm / "metrics.jsonl"
+        if path.exists():
+            elapsed = 0.0
+            for line in path.read_text().splitlines():
+                r = json.loads(line)
+                elapsed = r.get("time/elapsed_s", elapsed)
+                if "val/success" in r:
+                    rows.append({"minutes": start + elapsed / 60, "stage": f"{arm} (val: training-pool episodes)",
+                                 "checkpoint": f"iter-{int(r['step']):06d}", "episodes": "16",
+                                 "success": r["val/success"], "spl": r["val/spl"]})
+        done = root / arm / "DONE"
+        start += json.loads(done.read_text())["wall_seconds"] / 60 if done.exists() else 0.0
     return rows
 
 
-def _curve(root: Path, out_png: Path, arm: str) -> list[str]:
-    rows = _val_rows(root, arm)
+def _curve(root: Path, out_png: Path, arms: list[str]) -> list[str]:
+    rows = _val_rows(root, arms)
     if (root / "curve.csv").exists():
         rows += [dict(r, stage=f"{r['stage']} (benchmark subset)") for r in csv.DictReader((root / "curve.csv").open())]
     if not rows:
@@ -164,17 +182,19 @@ def _curve(root: Path, out_png: Path, arm: str) -> list[str]:
     return lines + ["", f"![SR vs training minutes]({out_png.name})"]
 
 
-def _cost(root: Path, arm: str) -> list[str]:
+def _cost(root: Path, arms: list[str]) -> list[str]:
     lines, total, shipped = ["| stage | wall time | command |", "|---|---|---|"], 0.0, 0.0
-    for st in ("heldout", "data", "prior", "online-frozen", "online-replay"):
+    path = ["heldout", "data", "prior", *arms]
+    stages = path + sorted(p.parent.name for p in root.glob("*/DONE") if p.parent.name not in path)
+    for st in stages:
         f = root / st / "DONE"
         if f.exists():
             d = json.loads(f.read_text())
             total += d["wall_seconds"]
-            shipped += d["wall_seconds"] if st in ("heldout", "data", "prior", arm) else 0.0
+            shipped += d["wall_seconds"] if st in path else 0.0
             lines.append(f"| {st} | {d['wall_seconds'] / 60:.1f} min | `{'; '.join(d['commands'])}` |")
-    lines += ["", f"The shipped checkpoint's path (heldout, data, prior, {arm}): {shipped / 60:.1f} min wall, "
-              f"{shipped / 3600:.2f} CPU-core-hours (each stage on one core; the comparison arm ran beside it "
+    lines += ["", f"The shipped checkpoint's path ({', '.join(path)}): {shipped / 60:.1f} min wall, "
+              f"{shipped / 3600:.2f} CPU-core-hours (each stage on one core; a comparison arm ran beside it "
               f"on the other core). All stages listed: {total / 3600:.2f} CPU-core-hours."]
     return lines
 
@@ -183,10 +203,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--results", default="results/cpu-small-v1")
     ap.add_argument("--policy", default="cpu-small-v1", help="agent name of the shipped policy in eval/")
-    ap.add_argument("--arm", default="online-frozen", help="the shipped online arm (results/<arm>/)")
+    ap.add_argument("--arm", default="online-replay", help="the shipped online stages in training order, "
+                    "comma-separated (results/<stage>/), e.g. online-replay,online-replay-2")
     ap.add_argument("--out", default="docs/policy_results.md")
     args = ap.parse_args(argv)
-    root, out = Path(args.results), Path(args.out)
+    root, out, arms = Path(args.results), Path(args.out), args.arm.split(",")
     res = {r.agent: r for r in (read_records(p) for p in sorted((root / "eval").glob("*.csv")))}
     pol = res[args.policy]
     order = [pol] + [r for k, r in res.items() if k != args.policy]
@@ -198,7 +219,8 @@ def main(argv: list[str] | None = None) -> int:
     for other in order[1:]:
         for f, label in (("success", "SR"), ("spl", "SPL"), ("collisions", "collisions / episode")):
             text.append(f"- {label}: {_diff(pol, other, f)}")
-    text += ["", "## By difficulty (shortest-path corners: easy / medium / hard)", "", *_difficulty_table(order),
+    text += ["", "## Against earlier releases (same 800 episodes, paired)", "", *_previous(root, pol),
+             "", "## By difficulty (shortest-path corners: easy / medium / hard)", "", *_difficulty_table(order),
              "", "## Variants on a subset (same episodes, paired)", "", *_subset(root, pol),
              "", "## Ablations on a subset (same episodes, paired)", "", *_ablation(root),
              "", "## Model selection: closed-loop validation on training scenes", "", *_validation(root),
@@ -207,8 +229,8 @@ def main(argv: list[str] | None = None) -> int:
              "tracker executes); heading_err_near [rad]; goal_sensitivity = change of the first-metre heading "
              "[rad] when only the goal is mirrored (0 = ignores the goal); critic_spearman = per-state rank "
              "correlation of critic value and true safety of the label and 4 perturbed candidates.", "",
-             *_diag_section(root), "", "## SR vs training time", "", *_curve(root, out.with_name(out.stem + "_curve.png"), args.arm),
-             "", "## Training cost and commands", "", *_cost(root, args.arm), ""]
+             *_diag_section(root), "", "## SR vs training time", "", *_curve(root, out.with_name(out.stem + "_curve.png"), arms),
+             "", "## Training cost and commands", "", *_cost(root, arms), ""]
     out.write_text("\n".join(text))
     print(f"wrote {out}")
     return 0

@@ -27,6 +27,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=424243, help="env reset seed of the validation episodes")
     ap.add_argument("--max-time", type=float, default=60.0, help="episode time cap [s]")
     ap.add_argument("--samples", type=int, default=1, help="samples per step (1 = no ranking)")
+    ap.add_argument("--embodiment", choices=("randomized", "fixed"), default="randomized",
+                    help="randomised robot size and camera height/pitch (the recipe's data), or the defaults")
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
@@ -43,8 +45,10 @@ def main(argv: list[str] | None = None) -> int:
     cfg = online_preset("cpu-small")
     scenes_cfg = SceneSetConfig(num_scenes=40, rotate_every=4, scenes_per_build=8)
     term = dataclasses.replace(cfg.env.termination, max_time=args.max_time)
-    env_cfg = dataclasses.replace(cfg.env, termination=term,
-                                  randomize=dataclasses.replace(cfg.env.randomize, yaw_offset_deg=90.0))
+    fixed = args.embodiment == "fixed"
+    rand = dataclasses.replace(cfg.env.randomize, yaw_offset_deg=90.0, **({"agent_size": False, "camera_height": False,
+                                                                           "camera_pitch": False} if fixed else {}))
+    env_cfg = dataclasses.replace(cfg.env, termination=term, randomize=rand)
     scenes = factory.generate_scenes(SceneSchedule(scenes_cfg, DistContext(), cfg.seed).specs())
     make_env = lambda n: NavEnv.from_scenes(scenes, dataclasses.replace(env_cfg, num_envs=n))  # noqa: E731
     dcfg = DiagnosticsConfig(val_envs=args.envs, val_seed=args.seed, val_max_time=args.max_time,
@@ -59,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
         out[ck] = closed_loop_validation(policy, make_env, dcfg, factory.env_negative_safety)
         logging.info("%s: %s", ck, out[ck])
     Path(args.out).write_text(json.dumps({"episodes": args.envs, "seed": args.seed, "max_time": args.max_time,
-                                          "results": out}, indent=2, sort_keys=True))
+                                          "embodiment": args.embodiment, "results": out}, indent=2, sort_keys=True))
     return 0
 
 
