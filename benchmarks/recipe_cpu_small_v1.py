@@ -49,7 +49,9 @@ ENV = ["--env.termination.max-time", "40", "--env.randomize.yaw-offset-deg", "90
 #: the online stages behind each arm that can be shipped (``--ship``), in training order
 SHIP_PATHS = {"frozen": ["online-frozen"], "finetune": ["online-finetune"], "replay": ["online-replay"],
               "replay-2": ["online-replay", "online-replay-2"],
-              "replay-2-keep12": ["online-replay", "online-replay-2-keep12"]}
+              "replay-2-fixed": ["online-replay", "online-replay-2-fixed"]}
+FIXED_BODY = ("--env.randomize.agent-size", "false", "--env.randomize.camera-height", "false",
+              "--env.randomize.camera-pitch", "false")
 POOL = ["--scenes.num-scenes", "40", "--scenes.rotate-every", "4", "--scenes.scenes-per-build", "8"]
 
 
@@ -83,10 +85,11 @@ def stage_commands(minutes: dict[str, float]) -> dict[str, list[list[str]]]:
                            "--run-root", str(WORK), "--run-name", "prior", "--no-progress"]],
         **{f"online-{v}": [online(v, prior_ck, minutes["online"], f"online-{v}")] for v in ONLINE_VARIANTS},
         # the replay arm continued from its own final checkpoint (fresh optimizer, new episodes: seed 1),
-        # as it was or with 12 rollouts aggregated instead of 3 (closer to DAgger's full aggregation)
+        # as it was, or with the rollouts in one embodiment: robot size and camera height / pitch not
+        # randomised but left at the defaults (radius 0.25 m, height 0.8 m, camera 0.3 m, pitch 0)
         **{name: [online("replay", RESULTS / "online-replay" / "checkpoint", minutes["online2"], name,
                          ("--seed", "1", *extra))]
-           for name, extra in (("online-replay-2", ()), ("online-replay-2-keep12", ("--keep-rollouts", "12")))},
+           for name, extra in (("online-replay-2", ()), ("online-replay-2-fixed", FIXED_BODY))},
     }
 
 
@@ -156,7 +159,7 @@ def run_stage(stage: str, minutes: dict[str, float], dry: bool, ship: str = "rep
 
 def main(argv: list[str] | None = None) -> int:
     stages = ["heldout", "data", "prior", *(f"online-{v}" for v in ONLINE_VARIANTS), "online-replay-2",
-              "online-replay-2-keep12", "export"]
+              "online-replay-2-fixed", "export"]
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--stage", default="all", choices=["all", *stages])
     ap.add_argument("--prior-minutes", type=float, default=25.0, help="wall-time budget of the prior stage")
