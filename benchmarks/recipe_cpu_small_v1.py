@@ -1,7 +1,7 @@
 """The recipe that trains ``checkpoints/cpu-small-v1`` from scratch on 2 CPU cores, in resumable stages.
 
     python benchmarks/recipe_cpu_small_v1.py --stage all          # or one stage name
-    python benchmarks/recipe_cpu_small_v1.py --stage online --print   # show the commands, run nothing
+    python benchmarks/recipe_cpu_small_v1.py --stage online-replay --print   # show the commands, run nothing
 
 Stages (each skips itself when its ``results/cpu-small-v1/<stage>/DONE`` exists; a killed
 stage restarts from the previous stage's committed checkpoint, or resumes its own run
@@ -14,13 +14,20 @@ directory under ``runs/`` when that is still there):
    the clean expert's), start yaw offsets up to ±90°, episodes capped at 40 s;
 3. ``prior`` — offline pretraining (encoder trained), NavOL target encoding, executed-window
    loss weight, held-out ``diag/*`` every 200 steps;
-4. ``online-frozen`` / ``online-finetune`` — NavOL online imitation from the prior (ρ = 0.8
-   per episode, the expert labels every visited state), with NavOL's frozen encoder or
-   with the encoder trained on (raw frames stored and re-encoded); ``diag/*`` every 10
-   iterations, closed-loop validation ``val/*`` on 16 fixed training-pool episodes every 20;
-5. ``export`` — the last checkpoint of the arm named by ``--ship`` (chosen on ``val/*``,
-   training seeds only), without optimizer state, to checkpoints/cpu-small-v1, with
-   ``training.json`` (commands, wall time per stage).
+4. ``online-frozen`` / ``online-finetune`` / ``online-replay`` — NavOL online imitation from
+   the prior (ρ = 0.8 per episode, the expert labels every visited state), with NavOL's
+   frozen encoder, with the encoder trained on (raw frames stored and re-encoded; run only
+   on its own), or frozen with half of every update replayed from the offline DART data;
+   ``diag/*`` every 10 iterations, closed-loop validation ``val/*`` on 16 fixed
+   training-pool episodes every 40;
+5. ``online-replay-2`` / ``online-replay-2-fixed`` — the replay arm continued from its final
+   checkpoint (fresh optimizer, new episodes: ``--seed 1``), with the recipe's randomised
+   robot size and camera height / pitch, or with those left at their defaults, which are the
+   benchmark's robot and camera (radius 0.25 m, height 0.8 m, camera 0.3 m, pitch 0);
+6. ``export`` — the last checkpoint of the path named by ``--ship`` (chosen on closed-loop
+   validation in the training scene pool, ``benchmarks/validate_policy.py``), without
+   optimizer state, to checkpoints/cpu-small-v1, with ``training.json`` (commands, wall time
+   per stage).
 
 Datasets are not committed (1.3 GB); they are regenerated bit-identically from their seeds.
 Each stage's artifacts (final checkpoint, metrics.jsonl, the exact command) are copied to
