@@ -84,7 +84,7 @@ def test_straight_to_goal_fails_behind_a_wall_oracle_does_not(tmp_path):
     from navol.bench.benchmark import write_benchmark
     from navol.bench.episodes import EpisodeSet
     from navol.bench.manifest import BenchmarkManifest, EpisodeInfo, SceneEntry
-    from navol.nav.goal_field import geodesic_distance
+    from navol.nav.path import geodesic_distance
     from navol.nav.walkable import WalkableMap
 
     scene = _two_rooms()

@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from navol.errors import PlanningError
-from navol.nav.goal_field import GoalField, GoalFieldConfig, geodesic_distance
+from navol.nav.goal_field import GoalField, GoalFieldConfig
+from navol.nav.path import geodesic_distance
 
 
 def test_straight_distance_matches_euclidean(corridor_map):
@@ -57,7 +58,7 @@ def test_clearance_cost_is_travel_time_and_prefers_clearance(corridor_map):
 
 
 def test_descent_codes_match_brute_force(u_map):
-    from navol.nav.goal_field import STOP
+    from navol.nav.grid_batch import STOP
     from navol.nav.grid_batch import NEIGHBOUR_LEN, NEIGHBOURS
 
     f = GoalField.compute(u_map, np.array([1.0, 4.5]))

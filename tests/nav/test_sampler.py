@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from navol.errors import ConfigError, PlanningError
-from navol.nav.goal_field import geodesic_distance
+from navol.nav.path import geodesic_distance
 from navol.nav.sampler import EpisodeSampler, EpisodeSamplerConfig
 
 

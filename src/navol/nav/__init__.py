@@ -7,8 +7,8 @@
 """
 
 from navol.nav.expert import Expert, ExpertConfig, ExpertLabels, Plan
-from navol.nav.goal_field import COSTS, GoalField, GoalFieldConfig, geodesic_distance
-from navol.nav.path import Polylines, raw_paths
+from navol.nav.goal_field import COSTS, GoalField, GoalFieldConfig
+from navol.nav.path import Polylines, geodesic_distance, raw_paths
 from navol.nav.postprocess import RAW, PostprocessConfig
 from navol.nav.safety import SafetyConfig, safety_score, trajectory_safety
 from navol.nav.sampler import Episode, EpisodeSampler, EpisodeSamplerConfig

@@ -14,7 +14,7 @@ clip at corners. ``cost="geodesic"`` gives the paper's pure shortest paths. Both
 are measured in closed loop (expert-driven NavEnv, success, SPL and collisions per
 cost) by ``benchmarks/sim.py expert`` and ``benchmarks/planner.py --closed-loop N``;
 the README lists the latest figures with their command. SPL's L is always the pure
-geodesic (:func:`navol.nav.goal_field.geodesic_distance`).
+geodesic (:func:`navol.nav.path.geodesic_distance`).
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ import numpy as np
 from navol.config import check_choice, check_range
 from navol.errors import InputError, PlanningError
 from navol.geometry import world_to_base, wrap_angle
-from navol.nav.goal_field import COSTS, STOP, GoalField, GoalFieldConfig
-from navol.nav.grid_batch import GridBank, GridBatch
+from navol.nav.goal_field import COSTS, GoalField, GoalFieldConfig
+from navol.nav.grid_batch import STOP, GridBank, GridBatch
 from navol.nav.path import Polylines, descend, polyline_lengths, snap_to_free, string_pull, tighten
 from navol.nav.postprocess import PostprocessConfig, process_paths
 from navol.nav.safety import SafetyConfig, safety_score

@@ -7,7 +7,7 @@ Two costs:
   where ``d`` is the clearance and ``r`` the agent radius (``skfmm.travel_time``), so
   paths keep away from obstacles (pure shortest paths hug the inflated boundary, and a
   tracker cuts corners into it). SPL's L always uses the geodesic
-  (:func:`geodesic_distance`).
+  (:func:`navol.nav.path.geodesic_distance`).
 
 The fast-marching front is initialised on a disc of radius ``goal_radius`` cells
 around the goal, and the field is computed only inside the bounding box of the
@@ -23,9 +23,11 @@ import numpy as np
 
 from navol.config import check_choice, check_range
 from navol.errors import InputError, PlanningError
-from navol.nav.walkable import WalkableMap, grid_cell
+from navol.nav.grid_batch import NEIGHBOUR_LEN, NEIGHBOURS, STOP
+from navol.nav.grid_lookup import bilinear_finite
+from navol.nav.walkable import WalkableMap
 
-__all__ = ["GoalFieldConfig", "GoalField", "geodesic_distance", "descent_directions", "COSTS", "STOP"]
+__all__ = ["GoalFieldConfig", "GoalField", "descent_directions", "COSTS"]
 
 logger = logging.getLogger(__name__)
 
@@ -150,14 +152,9 @@ class GoalField:
         return bilinear_finite(self.values, self.wmap.world_to_grid(np.asarray(xy, np.float64).reshape(-1, 2)))
 
 
-STOP = 8  #: descent code of a cell without a lower neighbour
-
-
 def descent_directions(values: np.ndarray) -> np.ndarray:
     """(H, W) uint8 steepest-descent neighbour code of every cell of a cost grid (see
     :attr:`GoalField.descent_dirs`). Border cells never move off the grid."""
-    from navol.nav.grid_batch import NEIGHBOUR_LEN, NEIGHBOURS
-
     h, w = values.shape
     pad = np.full((h + 2, w + 2), np.inf, np.float32)
     pad[1:-1, 1:-1] = values
@@ -173,28 +170,6 @@ def descent_directions(values: np.ndarray) -> np.ndarray:
     code[~np.isfinite(values)] = STOP  # unreachable cells never move
     code.setflags(write=False)
     return code
-
-
-def bilinear_finite(grid: np.ndarray, cr: np.ndarray) -> np.ndarray:
-    """Bilinear interpolation of ``grid`` at (N, 2) grid coords (col, row), renormalised over
-    finite corners; ``inf`` off the map or where all four corners are infinite. (N,) float64."""
-    h, w = grid.shape
-    c, r = cr[:, 0], cr[:, 1]
-    inside, i0, j0, fc, fr = grid_cell(c, r, h, w)
-    vals = np.stack([grid[i0, j0], grid[i0, j0 + 1], grid[i0 + 1, j0], grid[i0 + 1, j0 + 1]], 1).astype(np.float64)
-    wts = np.stack([(1 - fc) * (1 - fr), fc * (1 - fr), (1 - fc) * fr, fc * fr], 1)
-    fin = np.isfinite(vals)
-    wts = np.where(fin, wts, 0.0)
-    tot = wts.sum(1)
-    num = (np.where(fin, vals, 0.0) * wts).sum(1)
-    ok = inside & fin.any(1) & (tot > 1e-9)
-    out = np.full(c.shape, np.inf)
-    out[ok] = num[ok] / tot[ok]
-    # a point exactly on an unreachable corner with zero weight elsewhere: fall back to nearest finite
-    edge = inside & fin.any(1) & (tot <= 1e-9)
-    if edge.any():
-        out[edge] = np.where(fin[edge], vals[edge], np.inf).min(1)
-    return out
 
 
 def _snap_goal(wmap: WalkableMap, goal: np.ndarray, snap: float) -> tuple[np.ndarray, int]:
@@ -219,21 +194,3 @@ def _snap_goal(wmap: WalkableMap, goal: np.ndarray, snap: float) -> tuple[np.nda
     if d[k] > snap:
         return goal, -1
     return pts[k], int(wmap.islands[ii[k] + i0, jj[k] + j0])
-
-
-def geodesic_distance(wmap: WalkableMap, start: np.ndarray, goal: np.ndarray,
-                      cfg: GoalFieldConfig = GoalFieldConfig()) -> float:
-    """Shortest-path length [m] from ``start`` (2,) to ``goal`` (2,) over ``wmap.free``; inf if
-    unreachable. The length of the string-pulled path on the geodesic field (more accurate
-    than the fast-marching value itself, which runs ~1 % long around corners)."""
-    from navol.nav.path import polyline_lengths, raw_paths
-
-    field = GoalField.compute(wmap, goal, "geodesic", cfg)
-    s = np.asarray(start, np.float64).reshape(1, 2)
-    if not np.isfinite(s).all():
-        raise InputError(f"{wmap.name}: start {s[0].tolist()} is not a finite world (x, y) [m]")
-    d = float(field.distance_at(s)[0])
-    if not np.isfinite(d) or not wmap.is_free(s)[0]:
-        return d
-    lines, reached = raw_paths(wmap, field, s, max_length=2.0 * d + 1.0)
-    return float(polyline_lengths(lines)[0]) if reached[0] else d

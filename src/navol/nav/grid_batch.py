@@ -16,13 +16,15 @@ from typing import Sequence
 
 import numpy as np
 
-from navol.nav.walkable import grid_cell
+from navol.nav.grid_lookup import flat_bilinear, flat_bilinear_finite, nearest_cell
 
-__all__ = ["GridBank", "GridBatch", "NEIGHBOURS"]
+__all__ = ["GridBank", "GridBatch", "NEIGHBOURS", "NEIGHBOUR_LEN", "STOP"]
 
 #: 8-neighbour offsets (di, dj) and their step lengths [cells].
 NEIGHBOURS = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)], np.int64)
 NEIGHBOUR_LEN = np.hypot(NEIGHBOURS[:, 0], NEIGHBOURS[:, 1])
+#: Descent code of a cell without a lower neighbour (codes 0-7 index :data:`NEIGHBOURS`).
+STOP = 8
 
 
 class GridBank:
@@ -149,13 +151,8 @@ class GridBatch:
 
     def cell(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Nearest cells of (N, ..., 2) world xy: rows, cols (clipped, int64) and in-map mask."""
-        cr = np.rint(self.to_grid(xy))
         nd = xy.ndim - 1
-        h, w = self._ex(self.height, nd), self._ex(self.width, nd)
-        inside = (cr[..., 0] >= 0) & (cr[..., 0] < w) & (cr[..., 1] >= 0) & (cr[..., 1] < h)
-        j = np.clip(cr[..., 0], 0, w - 1).astype(np.int64)
-        i = np.clip(cr[..., 1], 0, h - 1).astype(np.int64)
-        return i, j, inside
+        return nearest_cell(self.to_grid(xy), self._ex(self.height, nd), self._ex(self.width, nd))
 
     def gather(self, flat: np.ndarray, off: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
         """Values at (N, ...) rows/cols (must be inside the grid) from a flat buffer."""
@@ -173,32 +170,12 @@ class GridBatch:
         cr = self.to_grid(xy)
         nd = xy.ndim - 1
         h, w = self._ex(self.height, nd), self._ex(self.width, nd)
-        c, r = cr[..., 0], cr[..., 1]
-        inside, i0, j0, fc, fr = grid_cell(c, r, h, w)
-        base = self._ex(self.clear_off, nd) + i0 * w + j0
-        f = self.clear_flat
-        v = ((f[base] * (1 - fc) + f[base + 1] * fc) * (1 - fr) + (f[base + w] * (1 - fc) + f[base + w + 1] * fc) * fr)
-        return np.where(inside, v, 0.0)
+        return flat_bilinear(self.clear_flat, self._ex(self.clear_off, nd), h, w, cr[..., 0], cr[..., 1], 0.0)
 
     def field_at(self, xy: np.ndarray) -> np.ndarray:
         """(N, 2) world xy -> (N,) float64 bilinear goal-field value over finite corners (inf if none)."""
         cr = self.to_grid(xy)
-        h, w = self.height, self.width
-        c, r = cr[:, 0], cr[:, 1]
-        inside, i0, j0, fc, fr = grid_cell(c, r, h, w)
-        base = self.field_off + i0 * w + j0
-        idx = np.stack([base, base + 1, base + w, base + w + 1], 1)
-        vals = self.field_flat[idx].astype(np.float64)
-        wts = np.stack([(1 - fc) * (1 - fr), fc * (1 - fr), (1 - fc) * fr, fc * fr], 1)
-        fin = np.isfinite(vals)
-        wts = np.where(fin, wts, 0.0)
-        tot = wts.sum(1)
-        num = (np.where(fin, vals, 0.0) * wts).sum(1)
-        out = np.where(fin, vals, np.inf).min(1)  # nearest finite corner when weights vanish
-        good = tot > 1e-9
-        out[good] = num[good] / tot[good]
-        out[~inside] = np.inf
-        return out
+        return flat_bilinear_finite(self.field_flat, self.field_off, self.height, self.width, cr[:, 0], cr[:, 1])
 
     def clearance_gradient(self, xy: np.ndarray) -> np.ndarray:
         """(N, ..., 2) world xy -> (N, ..., 2) unit direction of increasing clearance (0 where flat)."""

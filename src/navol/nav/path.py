@@ -18,11 +18,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from navol.nav.goal_field import STOP
-from navol.nav.grid_batch import NEIGHBOURS, GridBatch
+from navol.errors import InputError
+from navol.nav.goal_field import GoalField, GoalFieldConfig
+from navol.nav.grid_batch import NEIGHBOURS, STOP, GridBatch
+from navol.nav.walkable import WalkableMap
 
 __all__ = ["Descent", "Polylines", "single_batch", "raw_paths", "snap_to_free", "visible", "tighten", "densify", "descend", "string_pull", "polyline_lengths",
-           "sample_polyline"]
+           "sample_polyline", "geodesic_distance"]
 
 
 @dataclass
@@ -385,3 +387,19 @@ def _segment_headings(d: np.ndarray, seg: np.ndarray) -> np.ndarray:
     first = np.argmax(valid, axis=1)  # leading degenerate segments take the first valid heading
     idx = np.where(idx < 0, first[:, None], idx)
     return ang[np.arange(n)[:, None], idx]
+
+
+def geodesic_distance(wmap: WalkableMap, start: np.ndarray, goal: np.ndarray,
+                      cfg: GoalFieldConfig = GoalFieldConfig()) -> float:
+    """Shortest-path length [m] from ``start`` (2,) to ``goal`` (2,) over ``wmap.free``; inf if
+    unreachable. The length of the string-pulled path on the geodesic field (more accurate
+    than the fast-marching value itself, which runs ~1 % long around corners)."""
+    field = GoalField.compute(wmap, goal, "geodesic", cfg)
+    s = np.asarray(start, np.float64).reshape(1, 2)
+    if not np.isfinite(s).all():
+        raise InputError(f"{wmap.name}: start {s[0].tolist()} is not a finite world (x, y) [m]")
+    d = float(field.distance_at(s)[0])
+    if not np.isfinite(d) or not wmap.is_free(s)[0]:
+        return d
+    lines, reached = raw_paths(wmap, field, s, max_length=2.0 * d + 1.0)
+    return float(polyline_lengths(lines)[0]) if reached[0] else d

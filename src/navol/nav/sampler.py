@@ -71,7 +71,7 @@ class Episode:
 
     start: (3,) float64 world (x [m], y [m], yaw [rad]); goal: (2,) float64 world xy [m];
     geodesic_length: shortest-path length [m] (the exact-pull keypoint path, see
-    :func:`navol.nav.goal_field.geodesic_distance`); num_keypoints: raw path points incl. both
+    :func:`navol.nav.path.geodesic_distance`); num_keypoints: raw path points incl. both
     ends (corners + 2); island: island id of both points.
     """
 

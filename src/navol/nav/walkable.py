@@ -32,8 +32,9 @@ import numpy as np
 
 from navol.config import check_range
 from navol.errors import PlanningError, SceneError
+from navol.nav.grid_lookup import bilinear, nearest_cell
 
-__all__ = ["WalkableMapConfig", "WalkableMap", "SurfaceLayers", "EIGHT_CONNECTED", "scene_label", "bilinear"]
+__all__ = ["WalkableMapConfig", "WalkableMap", "SurfaceLayers", "EIGHT_CONNECTED", "scene_label"]
 
 logger = logging.getLogger(__name__)
 
@@ -236,12 +237,8 @@ class WalkableMap:
 
     def cell_of(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Nearest cell of world points (..., 2): (row i, col j) int64 (clipped) and in-map mask."""
-        cr = np.rint(self.world_to_grid(xy))
         h, w = self.shape
-        inside = (cr[..., 0] >= 0) & (cr[..., 0] < w) & (cr[..., 1] >= 0) & (cr[..., 1] < h)
-        j = np.clip(cr[..., 0], 0, w - 1).astype(np.int64)
-        i = np.clip(cr[..., 1], 0, h - 1).astype(np.int64)
-        return i, j, inside
+        return nearest_cell(self.world_to_grid(xy), h, w)
 
     def clearance_at(self, xy: np.ndarray) -> np.ndarray:
         """(N, 2) world xy [m] -> (N,) float32 bilinear clearance [m] (0 off the map)."""
@@ -278,35 +275,6 @@ def scene_label(scene) -> str:
     if md.get("source"):
         return str(md["source"])
     return scene.content_hash()[:12]
-
-
-def grid_cell(c: np.ndarray, r: np.ndarray, h, w):
-    """Locate grid coords (col ``c``, row ``r``) for bilinear lookups on an (h, w) grid.
-
-    Returns ``inside`` (within the cell-centre hull), the lower-left cell ``i0, j0``
-    (int64, clipped so ``+1`` stays on the grid) and the fractions ``fc, fr``.
-    ``h``/``w`` may be arrays broadcastable to ``c`` (batched grids of different sizes).
-    """
-    inside = (c >= 0) & (c <= w - 1) & (r >= 0) & (r <= h - 1)
-    c = np.clip(c, 0, w - 1.000001)
-    r = np.clip(r, 0, h - 1.000001)
-    j0 = np.floor(c).astype(np.int64)
-    i0 = np.floor(r).astype(np.int64)
-    return inside, i0, j0, c - j0, r - i0
-
-
-def bilinear(grid: np.ndarray, cr: np.ndarray, outside: float = 0.0) -> np.ndarray:
-    """Bilinear interpolation of ``grid`` (H, W) at grid coords ``cr`` (..., 2) (col, row).
-
-    Points outside the cell-centre hull get ``outside``. Returns float64 (...).
-    """
-    h, w = grid.shape
-    c, r = cr[..., 0], cr[..., 1]
-    inside, i0, j0, fc, fr = grid_cell(c, r, h, w)
-    g = grid
-    v = ((g[i0, j0] * (1 - fc) + g[i0, j0 + 1] * fc) * (1 - fr)
-         + (g[i0 + 1, j0] * (1 - fc) + g[i0 + 1, j0 + 1] * fc) * fr)
-    return np.where(inside, v, outside)
 
 
 def _cast_layers(caster, origin: np.ndarray, h: int, w: int, lv, cfg: WalkableMapConfig) -> SurfaceLayers:

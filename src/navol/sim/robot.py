@@ -25,6 +25,8 @@ import numpy as np
 from navol.config import check, check_choice, check_range
 from navol.errors import InputError
 from navol.geometry import wrap_angle
+from navol.nav.grid_batch import GridBank
+from navol.nav.grid_lookup import flat_bilinear
 
 __all__ = ["RobotConfig", "DiffDriveRobot", "Collider", "MapCollider", "StepResult",
            "wheel_speeds", "body_velocity"]
@@ -123,8 +125,6 @@ class MapCollider:
 
     def _pack(self):
         if self._packed is None:
-            from navol.nav.grid_batch import GridBank
-
             if self._bank is None:
                 self._bank = GridBank(0.0, np.float32)
             for e, wm in enumerate(self.wmaps):
@@ -142,21 +142,12 @@ class MapCollider:
         return self._packed
 
     def clearance(self, xy: np.ndarray, env_ids: np.ndarray) -> np.ndarray:
+        """(M, 2) world xy [m] of envs ``env_ids`` (M,) -> (M,) float64 collision margin [m] (see the class doc)."""
         flat, off, h, w, org, res, shift = self._pack()
         e = np.asarray(env_ids, np.int64)
-        he, we = h[e], w[e]
         c = (xy[:, 0] - org[e, 0]) / res[e]
         r = (xy[:, 1] - org[e, 1]) / res[e]
-        inside = (c >= 0) & (c <= we - 1) & (r >= 0) & (r <= he - 1)   # same rule as WalkableMap
-        c = np.clip(c, 0, we - 1.000001)
-        r = np.clip(r, 0, he - 1.000001)
-        c0, r0 = np.floor(c).astype(np.int64), np.floor(r).astype(np.int64)
-        fc, fr = c - c0, r - r0
-        i00 = off[e] + r0 * we + c0
-        total = ((flat[i00] * (1 - fc) + flat[i00 + 1] * fc) * (1 - fr)
-                 + (flat[i00 + we] * (1 - fc) + flat[i00 + we + 1] * fc) * fr)
-        total = np.where(inside, total, 0.0)
-        return total - shift[e]
+        return flat_bilinear(flat, off[e], h[e], w[e], c, r, outside=0.0) - shift[e]
 
 
 @dataclass
