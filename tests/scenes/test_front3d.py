@@ -10,7 +10,7 @@ import pytest
 
 from navol.errors import SceneError
 from navol.scenes.front3d import Front3DConfig, load_front3d, quaternion_matrix
-from navol.scenes.importers import load_scene_any
+from navol.scenes.loader import load_scene_any
 from navol.scenes.repair import repair_scene
 
 S45 = math.sin(math.pi / 4)

@@ -10,7 +10,8 @@ import trimesh
 
 from navol.errors import ConfigError, SceneError
 from navol.scenes import Scene
-from navol.scenes.importers import ImportConfig, guess_kind, load_mesh_file, load_scene_any
+from navol.scenes.importers import ImportConfig, guess_kind, load_mesh_file
+from navol.scenes.loader import load_scene_any
 from navol.scenes.repair import repair_scene
 from tests.conftest import FLOOR, make_room
 

@@ -8,7 +8,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade
 
 from navol.errors import SceneError
 from navol.scenes import usd as usd_mod
-from navol.scenes.importers import load_scene_any
+from navol.scenes.loader import load_scene_any
 from navol.scenes.repair import repair_scene
 from navol.scenes.usd import fan_triangulate, load_usd
 

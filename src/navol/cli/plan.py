@@ -38,7 +38,7 @@ def load_scene_arg(spec: str):
         from navol.scenes.scene import Scene
 
         return Scene.load(spec)
-    from navol.scenes.importers import load_scene_any
+    from navol.scenes.loader import load_scene_any
 
     return load_scene_any(spec)
 

@@ -69,7 +69,8 @@ def cmd_generate(args: argparse.Namespace) -> int:
 def cmd_import(args: argparse.Namespace) -> int:
     """Import any supported file, repair it (unless --no-repair) and save it as .npz."""
     from navol.scenes.front3d import Front3DConfig
-    from navol.scenes.importers import ImportConfig, load_scene_any
+    from navol.scenes.importers import ImportConfig
+    from navol.scenes.loader import load_scene_any
     from navol.scenes.repair import RepairConfig, repair_scene
 
     icfg = apply_overrides(ImportConfig(), _cfg_overrides(args, exclude=("front3d.", "repair.")))
@@ -107,7 +108,7 @@ def _info_text(path: str, s: dict[str, Any]) -> str:
 
 def cmd_info(args: argparse.Namespace) -> int:
     """Print triangles, bounds, levels, materials and the content hash."""
-    from navol.scenes.importers import load_scene_any
+    from navol.scenes.loader import load_scene_any
 
     scene = load_scene_any(args.file)
     s = scene.summary()
@@ -123,7 +124,7 @@ def cmd_stack(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from navol.scenes.compound import stack_scenes
-    from navol.scenes.importers import load_scene_any
+    from navol.scenes.loader import load_scene_any
 
     scenes = [load_scene_any(f) for f in args.files]
     names = args.names.split(",") if args.names else [Path(f).stem for f in args.files]
@@ -135,7 +136,7 @@ def cmd_stack(args: argparse.Namespace) -> int:
 
 def cmd_preview(args: argparse.Namespace) -> int:
     """Write a top-down picture of one level."""
-    from navol.scenes.importers import load_scene_any
+    from navol.scenes.loader import load_scene_any
     from navol.viz.scene_preview import render_preview
 
     scene = load_scene_any(args.file)

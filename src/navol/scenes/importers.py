@@ -1,4 +1,4 @@
-"""Importers: mesh files (GLB/GLTF/OBJ/PLY) into a :class:`Scene`, and a dispatcher for every format.
+"""Importers: mesh files (GLB/GLTF/OBJ/PLY) into a :class:`Scene`, and what every importer shares.
 
 ``load_mesh_file`` reads GLB/GLTF/OBJ/PLY through trimesh and turns every
 source material into one :class:`Material`; face colours come from vertex
@@ -16,11 +16,11 @@ preference. Axes are converted to NavOL's z-up world frame:
 The y-up -> z-up conversion is the proper rotation ``(x, y, z) -> (x, -z, y)``
 (+90 deg about x), so winding and handedness are kept.
 
-``load_scene_any`` dispatches on the extension after checking that the file
-exists, is not empty and that its first bytes match the extension: ``.npz``
-(NavOL native, :meth:`Scene.load`), mesh files, ``.usd/.usda/.usdc``
-(:mod:`navol.scenes.usd`, needs the ``usd`` extra) and 3D-FRONT ``.json``
-(:mod:`navol.scenes.front3d`). Every problem is one :class:`SceneError` naming
+``check_file`` checks that a file exists, is not empty and that its first bytes
+match its extension; :class:`ImportConfig`, :class:`MeshPart`, ``scene_from_parts``,
+``guess_kind`` and ``axis_matrix`` are shared by the USD (:mod:`navol.scenes.usd`)
+and 3D-FRONT (:mod:`navol.scenes.front3d`) importers; the dispatcher over every
+format is :func:`navol.scenes.loader.load_scene_any`. Every problem is one :class:`SceneError` naming
 the file. Imported scenes are raw: run :func:`navol.scenes.repair.repair_scene`
 to clean them and put the floor at z = 0.
 """
@@ -42,7 +42,7 @@ from navol.scenes.scene import Level, Material, Scene
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["ImportConfig", "MeshPart", "load_mesh_file", "load_scene_any", "scene_from_parts",
+__all__ = ["ImportConfig", "MeshPart", "load_mesh_file", "scene_from_parts",
            "guess_kind", "axis_matrix", "MESH_SUFFIXES", "USD_SUFFIXES", "SUPPORTED_SUFFIXES"]
 
 MESH_SUFFIXES = (".glb", ".gltf", ".obj", ".ply")
@@ -341,37 +341,3 @@ def load_mesh_file(path: str | os.PathLike, up: str | None = None, scale: float 
     scene = scene_from_parts(parts, str(p), meta)
     logger.info("%s: %d triangles, %d materials (up=%s)", p, scene.num_triangles, len(scene.materials), axis)
     return scene
-
-
-def load_scene_any(path: str | os.PathLike, cfg: ImportConfig | None = None, front3d_cfg=None,
-                   **kw: Any) -> Scene:
-    """Load any supported scene file by extension (see the module docstring).
-
-    ``kw`` may name fields of :class:`ImportConfig` (``up``, ``scale``, ...) or of
-    :class:`navol.scenes.front3d.Front3DConfig` (``future_dir``, ...). Returns a
-    raw (unrepaired) Scene; ``.npz`` files are returned exactly as saved.
-    """
-    cfg = cfg or ImportConfig()
-    own = {f.name for f in dataclasses.fields(ImportConfig)}
-    mine = {k: v for k, v in kw.items() if k in own}
-    rest = {k: v for k, v in kw.items() if k not in own}
-    cfg = dataclasses.replace(cfg, **mine) if mine else cfg
-    p = check_file(path)
-    suffix = p.suffix.lower()
-    if suffix == ".json":
-        from navol.scenes.front3d import Front3DConfig, load_front3d
-
-        fcfg = front3d_cfg or Front3DConfig()
-        bad = set(rest) - {f.name for f in dataclasses.fields(Front3DConfig)}
-        if bad:
-            raise ConfigError(f"load_scene_any: unknown options {sorted(bad)}")
-        return load_front3d(p, dataclasses.replace(fcfg, **rest) if rest else fcfg, cfg)
-    if rest:
-        raise ConfigError(f"load_scene_any: unknown options {sorted(rest)} for {suffix} files")
-    if suffix == ".npz":
-        return Scene.load(p)
-    if suffix in USD_SUFFIXES:
-        from navol.scenes.usd import load_usd
-
-        return load_usd(p, cfg)
-    return load_mesh_file(p, cfg=cfg)
