@@ -8,7 +8,8 @@ import torch
 from safetensors.torch import save_file
 
 from navol.errors import CheckpointError
-from navol.policy.checkpoint import check_state_dict, load_checkpoint, save_checkpoint
+from navol.policy.checkpoint import load_checkpoint, save_checkpoint
+from navol.policy.weights import check_state_dict
 from navol.policy.navdp_import import IGNORE_REASONS, import_navdp, map_navdp_state_dict
 from navol.policy.policy import NavPolicy
 from navol.policy.presets import policy_config

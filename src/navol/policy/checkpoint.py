@@ -8,8 +8,9 @@ Layout::
                                rng.safetensors (torch), state.json (iteration,
                                numpy RNG state, extra JSON)
 
-The directory is first written next to ``DIR`` under a temporary name and then
-renamed into place, so a crash never leaves a half-written checkpoint. Loading
+The directory is first written next to ``DIR`` under a hidden temporary name,
+flushed to disk and renamed into place (:func:`navol.atomic.replace_dir`), so a
+crash never leaves a half-written checkpoint. Loading
 is strict: a :class:`~navol.errors.CheckpointError` lists missing, unexpected
 and shape-mismatched keys.
 """
@@ -21,20 +22,21 @@ import json
 import logging
 import os
 import shutil
-import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
 import torch
 
-from navol.atomic import normal_permissions
-from navol.config import from_dict, to_dict
+from navol.atomic import normal_permissions, replace_dir, temp_sibling
+from navol.config import dumps, from_dict, to_dict
 from navol.errors import CheckpointError, ConfigError
+from navol.policy.policy import NavPolicy, NavPolicyConfig
 from navol.policy.trajectory import NAVDP_TARGET
+from navol.policy.weights import build_for_loading, check_state_dict
 
-__all__ = ["SCHEMA_VERSION", "TrainingState", "save_checkpoint", "load_checkpoint", "check_state_dict",
-           "read_weights_file", "read_state_dict", "build_for_loading", "flatten_optimizer_state", "unflatten_optimizer_state"]
+__all__ = ["SCHEMA_VERSION", "TrainingState", "save_checkpoint", "load_checkpoint", "flatten_optimizer_state",
+           "unflatten_optimizer_state"]
 
 logger = logging.getLogger(__name__)
 
@@ -133,11 +135,9 @@ def save_checkpoint(directory: str | os.PathLike, policy, training_state: Traini
     """
     from safetensors.torch import save_file
 
-    from navol.config import dumps
-
     target = Path(directory)
     target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.parent / f".{target.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+    tmp = temp_sibling(target)
     tmp.mkdir()
     try:
         cfg_json = json.loads(dumps(policy.cfg))
@@ -148,76 +148,12 @@ def save_checkpoint(directory: str | os.PathLike, policy, training_state: Traini
         if training_state is not None:
             _write_training_state(tmp / "training_state", training_state)
         normal_permissions(tmp)
-        old = None
-        if target.exists():
-            old = target.parent / f".{target.name}.old-{uuid.uuid4().hex[:8]}"
-            os.replace(target, old)
-        os.replace(tmp, target)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        replace_dir(tmp, target)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     logger.info("saved policy checkpoint %s", target)
     return target
-
-
-def check_state_dict(expected: Mapping[str, Any], got: Mapping[str, Any], source: str) -> None:
-    """Raise CheckpointError unless ``got`` has exactly ``expected``'s keys and shapes.
-
-    Values may be tensors or anything with ``.shape``. The message lists missing,
-    unexpected and shape-mismatched keys (up to 20 of each, with counts).
-    """
-    missing = sorted(set(expected) - set(got))
-    unexpected = sorted(set(got) - set(expected))
-    mismatched = [f"{k}: checkpoint {tuple(got[k].shape)} vs model {tuple(expected[k].shape)}"
-                  for k in sorted(set(expected) & set(got)) if tuple(got[k].shape) != tuple(expected[k].shape)]
-    if not (missing or unexpected or mismatched):
-        return
-    parts = []
-    for label, items in (("missing", missing), ("unexpected", unexpected), ("shape mismatch", mismatched)):
-        if items:
-            more = f" ... (+{len(items) - 20} more)" if len(items) > 20 else ""
-            parts.append(f"{label} ({len(items)}): " + ", ".join(items[:20]) + more)
-    raise CheckpointError(f"{source}: state dict does not match the model; " + "; ".join(parts))
-
-
-def read_weights_file(path: str | os.PathLike) -> Any:
-    """The object stored in a ``.safetensors`` file (a dict of tensors) or a torch file
-    (``weights_only=True``: no code runs). CheckpointError names the file on any failure."""
-    path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"{path}: no such file")
-    try:
-        if path.suffix == ".safetensors":
-            from safetensors.torch import load_file
-            return dict(load_file(str(path)))
-        return torch.load(str(path), map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001 - any reader failure is a bad checkpoint
-        raise CheckpointError(f"{path}: cannot read weights: {e}") from None
-
-
-def read_state_dict(path: str | os.PathLike) -> dict[str, torch.Tensor]:
-    """Tensors of a ``.safetensors`` file or a torch file (:func:`read_weights_file`).
-
-    A torch file holding {"state_dict": ...} or {"model": ...} is unwrapped.
-    """
-    path = Path(path)
-    obj = read_weights_file(path)
-    for key in ("state_dict", "model", "model_state_dict"):
-        if isinstance(obj, dict) and isinstance(obj.get(key), dict):
-            obj = obj[key]
-    if not isinstance(obj, dict) or not all(isinstance(v, torch.Tensor) for v in obj.values()):
-        raise CheckpointError(f"{path}: not a state dict of tensors")
-    return dict(obj)
-
-
-def build_for_loading(cls, cfg):
-    """``cls(cfg)`` without random initialisation (built on the meta device, then
-    given empty CPU storage): every tensor is about to be overwritten by a strict load."""
-    with torch.device("meta"):
-        model = cls(cfg)
-    return model.to_empty(device="cpu")
 
 
 def _drop_weight_files(cfg):
@@ -233,8 +169,6 @@ def _drop_weight_files(cfg):
 def load_checkpoint(directory: str | os.PathLike, map_location: str | torch.device = "cpu"):
     """Load a checkpoint directory -> (NavPolicy, TrainingState or None). Strict."""
     from safetensors.torch import load_file
-
-    from navol.policy.policy import NavPolicy, NavPolicyConfig
 
     d = Path(directory)
     cfg_path = d / "config.json"

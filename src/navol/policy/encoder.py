@@ -22,6 +22,7 @@ from torch import nn
 
 from navol.config import check, check_choice, check_range
 from navol.policy.fielddocs import comment_docs
+from navol.policy.weights import check_state_dict, read_state_dict
 
 __all__ = ["EncoderConfig", "ConvEncoder", "ViTEncoder", "build_encoder", "load_vit_weights",
            "convert_dinov2_state_dict"]
@@ -155,8 +156,6 @@ def load_vit_weights(enc: ViTEncoder, path: str | Path) -> None:
     a DepthAnythingV2 full model is reduced to its ``pretrained.`` backbone.
     Raises CheckpointError naming missing/unexpected/mismatched keys.
     """
-    from navol.policy.checkpoint import check_state_dict, read_state_dict
-
     path = Path(path)
     sd = read_state_dict(path)
     if any(k.startswith("pretrained.") for k in sd):  # DepthAnythingV2: keep the ViT only

@@ -77,7 +77,7 @@ import torch
 import torch.nn.functional as F
 
 from navol.errors import CheckpointError
-from navol.policy.checkpoint import build_for_loading, check_state_dict, read_weights_file
+from navol.policy.weights import build_for_loading, check_state_dict, read_weights_file
 from navol.policy.encoder import convert_dinov2_state_dict
 from navol.policy.preprocess import IMAGENET_MEAN, IMAGENET_STD
 from navol.policy.trajectory import NAVDP_TARGET

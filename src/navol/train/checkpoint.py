@@ -6,12 +6,11 @@ checkpoint written by :func:`navol.policy.save_checkpoint` (``config.json``,
 RNG, the iteration and JSON extras), so ``--init`` accepts any of them. The
 training loop's own generators (rollout noise, minibatch order, loss noise,
 expert/policy mixer) are stored per rank in the JSON extras, encoded by the
-helpers here. A checkpoint is written into a hidden temporary directory and
-renamed into place only when complete, so a directory named ``iter-*`` is
-always whole: a run killed at any moment loses at most the iteration in
-progress. Temporaries of killed runs (the manager's ``.tmp-*`` / ``.old-*``
-and the policy writer's own hidden ``.<name>.tmp-*`` inside them) are removed
-at the next save. A checkpoint that is whole but unreadable (a disk error, a
+helpers here. A checkpoint is written into a hidden temporary directory, flushed to
+disk and renamed into place only when complete (:func:`navol.atomic.replace_dir`),
+so a directory named ``iter-*`` is always whole: a run killed at any moment
+loses at most the iteration in progress. Temporaries of killed runs (hidden
+``.<name>.tmp-*`` / ``.<name>.old-*``) are removed at the next save. A checkpoint that is whole but unreadable (a disk error, a
 file truncated by hand) is skipped by :meth:`CheckpointManager.latest_loadable`
 in favour of the one before it.
 """
@@ -29,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from navol.atomic import replace_dir, temp_sibling
 from navol.errors import CheckpointError
 
 logger = logging.getLogger(__name__)
@@ -36,22 +36,9 @@ logger = logging.getLogger(__name__)
 __all__ = ["CheckpointManager", "generator_states", "restore_generators", "numpy_states", "restore_numpy"]
 
 _NAME = re.compile(r"^iter-(\d{6,})$")
-#: Hidden temporaries: the manager's ``.tmp-iter-N-PID`` / ``.old-iter-N-PID`` and the policy
-#: writer's ``.<target>.tmp-PID-HEX`` / ``.<target>.old-HEX`` (see navol.policy.checkpoint.save_checkpoint).
+#: Hidden temporaries of :func:`navol.atomic.temp_sibling`: ``.<target>.tmp-PID-HEX`` / ``.<target>.old-PID-HEX``
+#: (older runs also left ``.tmp-iter-N-PID`` / ``.old-iter-N-PID``).
 _TEMP = re.compile(r"^\.(?:.*\.)?(?:tmp|old)-")
-
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(str(path), os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 class CheckpointManager:
@@ -112,7 +99,7 @@ class CheckpointManager:
         return int(m.group(1))
 
     def save(self, iteration: int, write: Callable[[Path], None]) -> Path:
-        """Call ``write(tmp_dir)`` then rename ``tmp_dir`` to ``iter-NNNNNN`` atomically.
+        """Call ``write(tmp_dir)`` then swap ``tmp_dir`` in as ``iter-NNNNNN`` (:func:`navol.atomic.replace_dir`).
 
         ``write`` must create everything of the checkpoint inside the directory
         it is given (which does not exist yet). Older checkpoints beyond
@@ -120,24 +107,15 @@ class CheckpointManager:
         """
         self.root.mkdir(parents=True, exist_ok=True)
         final = self.path_for(iteration)
-        tmp = self.root / f".tmp-{final.name}-{os.getpid()}"
-        if tmp.exists():
-            shutil.rmtree(tmp)
-        write(tmp)
-        if not tmp.is_dir():
-            raise CheckpointError(f"{tmp}: checkpoint writer created no directory")
-        for f in tmp.rglob("*"):
-            if f.is_file():
-                with open(f, "rb") as fh:
-                    os.fsync(fh.fileno())
-        if final.exists():
-            old = self.root / f".old-{final.name}-{os.getpid()}"
-            os.rename(final, old)
-            os.rename(tmp, final)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.rename(tmp, final)
-        _fsync_dir(self.root)
+        tmp = temp_sibling(final)
+        try:
+            write(tmp)
+            if not tmp.is_dir():
+                raise CheckpointError(f"{tmp}: checkpoint writer created no directory")
+            replace_dir(tmp, final)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
         self._prune()
         logger.info("checkpoint %s", final)
         return final
