@@ -33,7 +33,7 @@ def _trainer(num_envs: int, num_steps: int, num_scenes: int = 4):
     import torch
 
     from navol.train.config import OnlineConfig, SceneSetConfig
-    from navol.train.factory import build_policy, env_factory
+    from navol.train.policy_init import build_policy, env_factory
     from navol.train.online import OnlineTrainer
     cfg = dataclasses.replace(OnlineConfig(), num_envs=num_envs, num_steps=num_steps, epochs=1, batch_size=128,
                               rho=0.8, rollout_samples=1,
@@ -75,10 +75,10 @@ def _cli_run(root: Path, name: str, nproc: int, num_envs: int, iterations: int, 
             "--scenes.scenes-per-build", "2", "--torch-threads", str(threads), "--run-root", str(root),
             "--run-name", name, "--no-progress"]
     if nproc == 1:
-        cmd = [sys.executable, "-m", "navol.train.online", *args]
+        cmd = [sys.executable, "-m", "navol.cli", "train", "online", *args]
     else:
         torchrun = str(Path(sys.executable).with_name("torchrun"))
-        cmd = [torchrun, "--standalone", f"--nproc_per_node={nproc}", "-m", "navol.train.online", *args]
+        cmd = [torchrun, "--standalone", f"--nproc_per_node={nproc}", "-m", "navol.cli", "train", "online", *args]
     env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

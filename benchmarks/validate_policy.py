@@ -36,11 +36,11 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     from navol.policy import load_checkpoint
     from navol.sim.env import NavEnv
-    from navol.train import factory
     from navol.train.config import SceneSetConfig, online_preset
     from navol.train.diagnostics import DiagnosticsConfig, closed_loop_validation
     from navol.train.distributed import DistContext
-    from navol.train.schedule import SceneSchedule
+    from navol.train.env_setup import env_negative_safety
+    from navol.train.scene_rotation import SceneSchedule, generate_scenes
 
     cfg = online_preset("cpu-small")
     scenes_cfg = SceneSetConfig(num_scenes=40, rotate_every=4, scenes_per_build=8)
@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     rand = dataclasses.replace(cfg.env.randomize, yaw_offset_deg=90.0, **({"agent_size": False, "camera_height": False,
                                                                            "camera_pitch": False} if fixed else {}))
     env_cfg = dataclasses.replace(cfg.env, termination=term, randomize=rand)
-    scenes = factory.generate_scenes(SceneSchedule(scenes_cfg, DistContext(), cfg.seed).specs())
+    scenes = generate_scenes(SceneSchedule(scenes_cfg, DistContext(), cfg.seed).specs())
     make_env = lambda n: NavEnv.from_scenes(scenes, dataclasses.replace(env_cfg, num_envs=n))  # noqa: E731
     dcfg = DiagnosticsConfig(val_envs=args.envs, val_seed=args.seed, val_max_time=args.max_time,
                              val_samples=args.samples)
@@ -60,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
         policy, _ = load_checkpoint(path)
         if opts:
             policy.cfg = dataclasses.replace(policy.cfg, inference=inference_overrides(policy.cfg.inference, opts))
-        out[ck] = closed_loop_validation(policy, make_env, dcfg, factory.env_negative_safety)
+        out[ck] = closed_loop_validation(policy, make_env, dcfg, env_negative_safety)
         logging.info("%s: %s", ck, out[ck])
     Path(args.out).write_text(json.dumps({"episodes": args.envs, "seed": args.seed, "max_time": args.max_time,
                                           "embodiment": args.embodiment, "results": out}, indent=2, sort_keys=True))

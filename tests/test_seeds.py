@@ -29,7 +29,7 @@ def test_bench_reexports_the_same_guard():
 def test_training_generation_refuses_reserved_seeds_without_generating(monkeypatch):
     """The second line of defence: a spec built past the config check is refused before generation."""
     import navol.scenes.procedural as procedural
-    from navol.train.schedule import SceneSpec, generate_scenes
+    from navol.train.scene_rotation import SceneSpec, generate_scenes
 
     def boom(*a, **k):  # pragma: no cover - must not be reached
         raise AssertionError("a reserved scene was generated")

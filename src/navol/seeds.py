@@ -5,7 +5,7 @@ from seeds ``>= RESERVED_SEED_MIN``. No training scene may use them, so the
 benchmark stays held out. The guard lives here, below both ``train`` and
 ``bench``, so neither imports the other for it and it cannot be switched off by
 an import failure: :class:`navol.train.config.SceneSetConfig` checks its whole
-seed range when constructed and :func:`navol.train.schedule.generate_scenes`
+seed range when constructed and :func:`navol.train.scene_rotation.generate_scenes`
 checks every seed again before it generates a training scene; ``navol bench
 build`` refuses seeds below the range unless told otherwise. A reserved seed
 raises :class:`~navol.errors.ConfigError` naming the field.

@@ -48,8 +48,8 @@ def test_resume_after_sigkill_loses_at_most_the_iteration_in_progress(tmp_path):
     args = ["--iterations", "40", "--checkpoint-every", "1", "--keep-checkpoints", "2", "--run-root", str(runs),
             "--run-name", "k", *TINY_ONLINE]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    # the torchrun entry point (one process here): python -m navol.train.online
-    proc = subprocess.Popen([sys.executable, "-m", "navol.train.online", *args], env=env,
+    # the torchrun entry point (one process here): python -m navol.cli train online
+    proc = subprocess.Popen([sys.executable, "-m", "navol.cli", "train", "online", *args], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.time() + 240

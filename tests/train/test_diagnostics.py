@@ -92,7 +92,7 @@ def _episode_env(n):
 
 def test_closed_loop_validation_is_repeatable_and_keeps_the_rollout_memory():
     from navol.train.diagnostics import closed_loop_validation
-    from navol.train.factory import build_policy
+    from navol.train.policy_init import build_policy
     torch.manual_seed(0)
     policy = build_policy("cpu-small", image_size=32)
     obs, _ = _episode_env(3).reset(0)

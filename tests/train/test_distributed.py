@@ -45,7 +45,7 @@ def _worker(rank, world, init_file, out_dir):
     policy, m1, _ = _update(ctx, env_ids, seed_model=0)
     red = all_reduce_mean({"rank": float(rank)}, ctx)
     # the real NavPolicy (diffusion noise, frozen encoder, unused goal encoders) with different data per rank
-    from navol.train.factory import build_policy
+    from navol.train.policy_init import build_policy
     from tests.train.test_learner import _filled
     torch.manual_seed(rank)
     nav = build_policy("cpu-small")

@@ -2,7 +2,7 @@
 
 import torch
 
-from navol.train.factory import build_policy, load_policy_weights, save_policy
+from navol.train.policy_init import build_policy, load_policy_weights, save_policy
 from navol.train.learner import Learner, LearnerConfig
 from navol.train.storage import RolloutStorage, StorageSpec
 

@@ -8,9 +8,10 @@ import torch
 from navol.train.collect import collect_fields
 from navol.train.config import OfflineConfig
 from navol.train.dataset import ExpertDataset, ShardWriter
-from navol.train.factory import build_policy
+from navol.train.policy_init import build_policy
 from navol.train.negatives import perturb_trajectories
-from navol.train.offline import DatasetBatcher, OfflineTrainer
+from navol.train.dataset_batcher import DatasetBatcher
+from navol.train.offline import OfflineTrainer
 
 
 def _dataset(path, steps=6, n=4, size=32, k=24):

@@ -9,7 +9,7 @@ import torch
 from navol.sim.camera import CameraConfig
 from navol.sim.env import NavEnvConfig
 from navol.train.config import OnlineConfig, SceneSetConfig
-from navol.train.factory import build_policy
+from navol.train.policy_init import build_policy
 from navol.train.online import OnlineTrainer
 from tests.train.fake_env import PointEnv, straight_label
 
@@ -95,7 +95,7 @@ def test_iteration_clears_buffer_checkpoints_and_resumes(tmp_path):
 
 def _state_after_iter1(tmp_path, ck):
     from navol.policy import load_checkpoint
-    from navol.train.checkpoint import restore_generators
+    from navol.train.run_checkpoints import restore_generators
     _, ts = load_checkpoint(ck)
     g = torch.Generator()
     restore_generators({"order": g}, ts.extra["ranks"]["0"]["torch"])

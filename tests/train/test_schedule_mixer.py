@@ -5,7 +5,7 @@ from navol.errors import CheckpointError, ConfigError
 from navol.train.config import SceneSetConfig
 from navol.train.distributed import DistContext
 from navol.train.mixer import ExecutionMixer
-from navol.train.schedule import SceneSchedule, scene_pool
+from navol.train.scene_rotation import SceneSchedule, scene_pool
 
 
 def test_ranks_get_disjoint_scene_shares_and_rotation_is_resumable():

@@ -22,7 +22,8 @@ def cmd_collect(args: argparse.Namespace) -> int:
     """Collect an expert dataset."""
     from navol.train.collect import collect_dataset
     from navol.train.config import collect_preset
-    from navol.train.factory import env_factory, env_manifest, generate_scenes
+    from navol.train.env_setup import env_factory, env_manifest
+    from navol.train.scene_rotation import generate_scenes
 
     over = {k[4:]: v for k, v in vars(args).items() if k.startswith("cfg:")}
     cfg = apply_overrides(collect_preset(over.pop("preset", "cpu-small")), over)

@@ -8,7 +8,7 @@ Sub-verbs::
                         (+ every OfflineConfig field)
 
 Both run under torchrun unchanged (``torchrun --nproc_per_node=P -m navol.cli
-train online ...`` or ``-m navol.train.online ...``): DDP, rank 0 logs and
+train online ...``): DDP, rank 0 logs and
 checkpoints. A run directory ``<run_root>/<kind>-<preset>-s<seed>-<time>``
 holds config.json, checkpoints/, tb/ (TensorBoard) and metrics.jsonl. A new
 run that fails before its first iteration (bad ``--init``, dataset, config)
@@ -43,8 +43,8 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 def _resolve(args, kind: str, cls, preset_fn):
     """(config, run_dir or None, checkpoint or None) for a new or resumed run."""
     from navol.policy.checkpoint import load_checkpoint
-    from navol.train.checkpoint import CheckpointManager
-    from navol.train.run import read_config
+    from navol.train.run_checkpoints import CheckpointManager
+    from navol.train.run_dir import read_config
     if args.resume:
         run_dir = Path(args.resume)
         cfg = apply_overrides(read_config(run_dir, cls, kind), _overrides(args))
@@ -64,8 +64,8 @@ def _shared_run_dir(ctx, cfg, kind: str, run_dir, name, ckpt=None):
 
     When resuming, rank 0 drops the metrics rows logged after ``ckpt`` (all of them without one).
     """
-    from navol.train.checkpoint import CheckpointManager
-    from navol.train.run import create_run_dir, truncate_metrics, write_config
+    from navol.train.run_checkpoints import CheckpointManager
+    from navol.train.run_dir import create_run_dir, truncate_metrics, write_config
     if ctx.is_main:
         if run_dir is None:
             run_dir = create_run_dir(cfg.run_root, kind, cfg, name=name)
@@ -102,7 +102,8 @@ def cmd_online(args: argparse.Namespace) -> int:
     """Run (or resume) NavOL online imitation."""
     from navol.train.config import OnlineConfig, online_preset
     from navol.train.distributed import init_distributed, shutdown
-    from navol.train.factory import env_factory, init_policy
+    from navol.train.env_setup import env_factory
+    from navol.train.policy_init import init_policy
     from navol.train.online import OnlineTrainer
 
     cfg, run_dir, ckpt = _resolve(args, "online", OnlineConfig, online_preset)
@@ -135,7 +136,7 @@ def cmd_offline(args: argparse.Namespace) -> int:
     from navol.train.config import OfflineConfig, offline_preset
     from navol.train.dataset import ExpertDataset
     from navol.train.distributed import init_distributed, shutdown
-    from navol.train.factory import init_policy
+    from navol.train.policy_init import init_policy
     from navol.train.offline import OfflineTrainer
 
     cfg, run_dir, ckpt = _resolve(args, "offline", OfflineConfig, offline_preset)

@@ -34,7 +34,7 @@ from navol.policy.encoder import EncoderConfig, build_encoder
 from navol.policy.goal import GOAL_TYPES, ImageGoalEncoder, NoGoalEncoder, PointGoalConfig, PointGoalEncoder
 from navol.policy.memory import FrameMemory
 from navol.policy.preprocess import ObsPreprocessor, PreprocessConfig, as_tensor
-from navol.policy.schedule import SAMPLERS, NoiseSchedule, NoiseScheduleConfig
+from navol.policy.noise_schedule import SAMPLERS, NoiseSchedule, NoiseScheduleConfig
 from navol.policy.trajectory import NAVOL_TARGET, TargetConfig, target_to_trajectory, trajectory_to_target
 
 __all__ = ["NavPolicy", "NavPolicyConfig", "InferenceConfig", "LossConfig", "PlanResult"]

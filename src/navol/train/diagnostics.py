@@ -34,6 +34,8 @@ import torch
 from scipy.stats import spearmanr
 
 from navol.config import check_range
+from navol.train.dataset import ExpertDataset
+from navol.train.dataset_batcher import DatasetBatcher
 
 __all__ = ["DiagnosticsConfig", "OpenLoopProbe", "first_metre_heading", "near_mask", "mean_spearman",
            "closed_loop_validation"]
@@ -118,7 +120,6 @@ class OpenLoopProbe:
     """The held-out states of a dataset and the ``diag/*`` metrics of a policy on them."""
 
     def __init__(self, data: Any, cfg: DiagnosticsConfig, memory_size: int):
-        from navol.train.offline import DatasetBatcher
         self.cfg = cfg
         valid = np.nonzero(data.arrays["valid"])[0]
         if len(valid) == 0:
@@ -230,7 +231,6 @@ class TrainingDiagnostics:
         """Open ``cfg.data`` (if set) as the held-out set; validation needs ``make_val_env``."""
         probe = None
         if cfg.data:
-            from navol.train.dataset import ExpertDataset
             probe = OpenLoopProbe(ExpertDataset.open(cfg.data), cfg, memory_size)
         return cls(cfg, probe, make_val_env if cfg.val_every else None, safety_fn)
 

@@ -18,15 +18,14 @@ Each iteration of :class:`OnlineTrainer`:
   the scene schedule. ``resume`` restores them; the episodes that were in
   progress when the run stopped are restarted (env state is not saved).
 
-Run it as ``navol train online ...`` or ``torchrun --nproc_per_node=P -m
-navol.train.online ...`` (same flags).
+Run it as ``navol train online ...`` or, on several processes, ``torchrun
+--nproc_per_node=P -m navol.cli train online ...`` (same flags).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import logging
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -36,17 +35,20 @@ from typing import Any
 import numpy as np
 import torch
 
-from navol.train import factory
-from navol.train.checkpoint import (CheckpointManager, generator_states, numpy_states, restore_generators,
-                                    restore_numpy)
 from navol.train.config import OnlineConfig
+from navol.train.dataset import ExpertDataset
+from navol.train.dataset_batcher import DatasetBatcher
 from navol.train.diagnostics import TrainingDiagnostics
 from navol.train.distributed import DistContext, all_reduce_sum, barrier
+from navol.train.env_setup import env_image_shape, env_negative_safety
 from navol.train.learner import Learner, LearnerConfig
 from navol.train.mixer import ExecutionMixer
+from navol.train.policy_init import load_policy_weights, save_policy
 from navol.train.rollout import RolloutStats, RolloutWorker
-from navol.train.run import MetricsLogger, PhaseTimer
-from navol.train.schedule import SceneSchedule
+from navol.train.run_checkpoints import (CheckpointManager, generator_states, numpy_states, restore_generators,
+                                          restore_numpy)
+from navol.train.run_log import MetricsLogger, PhaseTimer
+from navol.train.scene_rotation import SceneSchedule, generate_scenes
 from navol.train.storage import RolloutStorage, StorageSpec
 
 logger = logging.getLogger(__name__)
@@ -122,8 +124,8 @@ class OnlineTrainer:
                               f"freeze_encoder={policy.cfg.freeze_encoder}; build it with the same setting")
         self.policy = policy.to(self.ctx.device)
         self.make_env = make_env
-        self.safety_fn = safety_fn or factory.env_negative_safety
-        self.make_scenes = make_scenes or (lambda specs: factory.generate_scenes(specs, cfg.scenes.size))
+        self.safety_fn = safety_fn or env_negative_safety
+        self.make_scenes = make_scenes or (lambda specs: generate_scenes(specs, cfg.scenes.size))
         self.rngs = _Rngs.create(cfg.seed, self.ctx.rank)
         self.schedule = SceneSchedule(cfg.scenes, self.ctx, cfg.seed)
         self.learner = Learner(policy, LearnerConfig(cfg.lr, 0.0, cfg.max_grad_norm, cfg.critic_weight), self.ctx)
@@ -146,7 +148,7 @@ class OnlineTrainer:
         cfg, pc = self.cfg, self.policy.cfg
         obs_shape = None
         if cfg.finetune_encoder:
-            obs_shape = (pc.memory_size, *factory.env_image_shape(cfg))
+            obs_shape = (pc.memory_size, *env_image_shape(cfg))
         spec = StorageSpec(cfg.num_steps, cfg.num_envs, (pc.num_tokens, pc.d_model), goal_dim=2,
                            horizon=pc.horizon, keep_rollouts=cfg.keep_rollouts, obs_shape=obs_shape)
         return RolloutStorage(spec, self.ctx.device, memory_limit_gb=cfg.memory_limit_gb)
@@ -174,8 +176,6 @@ class OnlineTrainer:
         cfg = self.cfg
         if not cfg.replay_data:
             return None
-        from navol.train.dataset import ExpertDataset
-        from navol.train.offline import DatasetBatcher
         data = ExpertDataset.open(cfg.replay_data)
         batcher = DatasetBatcher(data, self.policy.cfg.memory_size, self.ctx.device)
         t0 = time.perf_counter()
@@ -294,7 +294,7 @@ class OnlineTrainer:
     def _checkpoint(self) -> None:
         state = self.training_state()  # collective: every rank takes part
         if self.ckpt is not None:
-            self.ckpt.save(self.iteration, lambda path: factory.save_policy(self.policy, path, state))
+            self.ckpt.save(self.iteration, lambda path: save_policy(self.policy, path, state))
         barrier(self.ctx)
 
     def resume(self, checkpoint: Path) -> None:
@@ -304,7 +304,7 @@ class OnlineTrainer:
         directory); the number of processes must be the one it was written with.
         """
         from navol.errors import CheckpointError
-        st = factory.load_policy_weights(self.policy, checkpoint)
+        st = load_policy_weights(self.policy, checkpoint)
         if st is None or st.extra.get("kind") != "online":
             raise CheckpointError(f"{checkpoint}: no online training state to resume from")
         if st.extra.get("world_size") != self.ctx.world_size:
@@ -321,8 +321,3 @@ class OnlineTrainer:
         self.worker = None  # rebuild the env on the restored schedule at the next rollout
         if self.ctx.is_main:
             logger.info("resumed from %s at iteration %d", checkpoint, self.iteration)
-
-
-if __name__ == "__main__":  # torchrun --nproc_per_node=P -m navol.train.online [flags of `navol train online`]
-    from navol.cli import main as _cli_main
-    sys.exit(_cli_main(["train", "online", *sys.argv[1:]]))

@@ -1,30 +1,28 @@
-"""A training run's directory, its metrics logger and its phase timer.
+"""A training run's directory: its name, its ``config.json`` and resuming its metrics file.
 
 A run directory is ``<run_root>/<kind>-<preset>-s<seed>-<YYYYmmdd-HHMMSS>/`` and
 holds ``config.json`` (the resolved config), ``checkpoints/`` (see
-:mod:`navol.train.checkpoint`), ``tb/`` (TensorBoard event files) and
+:mod:`navol.train.run_checkpoints`), ``tb/`` (TensorBoard event files) and
 ``metrics.jsonl`` (one JSON line per logged step, easy to plot without
-TensorBoard). Only rank 0 writes; other ranks get a logger that does nothing.
+TensorBoard; written by :class:`navol.train.run_log.MetricsLogger`). Only rank 0 writes.
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
 import logging
 import os
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from navol.config import dumps
 from navol.atomic import write_atomic
+from navol.config import dumps
 from navol.errors import ConfigError
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["create_run_dir", "run_name", "read_config", "truncate_metrics", "MetricsLogger", "PhaseTimer"]
+__all__ = ["create_run_dir", "run_name", "write_config", "read_config", "truncate_metrics"]
 
 
 def run_name(kind: str, preset: str, seed: int, when: float | None = None) -> str:
@@ -97,62 +95,3 @@ def truncate_metrics(run_dir: str | os.PathLike, last_step: int) -> int:
         write_atomic(f, "".join(k + "\n" for k in kept))
         logger.info("%s: dropped %d rows logged after step %d (they are re-run)", f, dropped, last_step)
     return dropped
-
-
-class MetricsLogger:
-    """Scalars to TensorBoard (``tb/``), ``metrics.jsonl`` and the console; no-op if disabled."""
-
-    def __init__(self, run_dir: Path | None, enabled: bool = True, console_keys: tuple[str, ...] = ()):
-        self.enabled = enabled and run_dir is not None
-        self.console_keys = console_keys
-        self._tb = None
-        self._jsonl = None
-        if self.enabled:
-            from torch.utils.tensorboard import SummaryWriter
-            self._tb = SummaryWriter(log_dir=str(Path(run_dir) / "tb"))
-            self._jsonl = open(Path(run_dir) / "metrics.jsonl", "a", buffering=1)
-
-    def log(self, step: int, scalars: dict[str, float]) -> None:
-        """Write ``scalars`` (names like ``train/loss``) at global ``step``."""
-        if not self.enabled:
-            return
-        for k, v in scalars.items():
-            self._tb.add_scalar(k, float(v), step)
-        self._jsonl.write(json.dumps({"step": step, **{k: float(v) for k, v in scalars.items()}}) + "\n")
-        shown = [f"{k.split('/')[-1]}={scalars[k]:.4g}" for k in self.console_keys if k in scalars]
-        if shown:
-            logger.info("step %d: %s", step, " ".join(shown))
-
-    def flush(self) -> None:
-        """Flush the TensorBoard writer and the JSONL file."""
-        if self.enabled:
-            self._tb.flush()
-            self._jsonl.flush()
-
-    def close(self) -> None:
-        """Close the writers."""
-        if self.enabled:
-            self._tb.close()
-            self._jsonl.close()
-            self.enabled = False
-
-
-class PhaseTimer:
-    """Wall time per named phase; ``with timer("rollout"): ...`` accumulates seconds."""
-
-    def __init__(self) -> None:
-        self.seconds: dict[str, float] = {}
-
-    @contextlib.contextmanager
-    def __call__(self, name: str) -> Iterator[None]:
-        t0 = time.perf_counter()
-        try:
-            yield
-        finally:
-            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t0
-
-    def pop(self) -> dict[str, float]:
-        """The accumulated ``time/<phase>`` scalars, then reset."""
-        out = {f"time/{k}": v for k, v in self.seconds.items()}
-        self.seconds = {}
-        return out

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from navol.errors import CheckpointError
-from navol.train.checkpoint import (CheckpointManager, generator_states, numpy_states, restore_generators,
+from navol.train.run_checkpoints import (CheckpointManager, generator_states, numpy_states, restore_generators,
                                     restore_numpy)
 
 

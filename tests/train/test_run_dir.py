@@ -2,7 +2,7 @@
 
 import json
 
-from navol.train.run import truncate_metrics
+from navol.train.run_dir import truncate_metrics
 
 
 def test_truncate_metrics_drops_rows_after_the_checkpoint_and_cut_lines(tmp_path):

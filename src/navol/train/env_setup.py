@@ -1,0 +1,56 @@
+"""The simulator side of a training run: its NavEnv, and what the dataset and critic read from it.
+
+The training loops take an env factory and these readers as arguments; the CLI
+(and tests) make them here from a training or collection config.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from navol.config import to_dict
+from navol.nav.safety import trajectory_safety
+from navol.sim.env import NavEnv
+
+__all__ = ["env_config", "env_factory", "env_image_shape", "env_state", "env_negative_safety", "env_manifest"]
+
+
+def env_config(cfg: Any):
+    """The NavEnvConfig of a training/collection config with ``num_envs`` applied."""
+    return dataclasses.replace(cfg.env, num_envs=int(cfg.num_envs))
+
+
+def env_factory(cfg: Any):
+    """``make_env(scenes, num_envs)`` building a ``navol.sim.NavEnv`` over ``scenes`` (stacked)."""
+    def make_env(scenes: list, num_envs: int):
+        return NavEnv.from_scenes(scenes, dataclasses.replace(cfg.env, num_envs=int(num_envs)))
+    return make_env
+
+
+def env_image_shape(cfg: Any) -> tuple[int, int]:
+    """(H, W) of the images the config's env renders."""
+    return int(cfg.env.camera.height), int(cfg.env.camera.width)
+
+
+def env_state(env) -> dict:
+    """World poses (N, 3) float32 of a NavEnv's robots, for the dataset."""
+    return {"poses": np.asarray(env.robot.poses, dtype=np.float32)}
+
+
+def env_negative_safety(env, trajs: np.ndarray) -> np.ndarray:
+    """Safety (N, S) float32 of base-frame trajectories (N, S, K, 3) on each env's episode map.
+
+    Same score and parameters as the expert's label safety (``env.expert.cfg.safety``).
+    """
+    return trajectory_safety(list(env.wmaps), env.robot.poses, trajs, env.expert.cfg.safety)
+
+
+def env_manifest(env) -> dict:
+    """Camera, robot and randomisation parameters of a NavEnv, for dataset manifests."""
+    k = env.intrinsics
+    cam = {"width": int(k.width), "height": int(k.height), "fx": float(k.fx), "fy": float(k.fy),
+           "cx": float(k.cx), "cy": float(k.cy), **to_dict(env.cfg.camera)}
+    return {"camera": cam, "robot": to_dict(env.cfg.robot), "env": to_dict(env.cfg)}

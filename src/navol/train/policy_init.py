@@ -1,0 +1,72 @@
+"""The policy of a training run: built fresh from a preset, started from a checkpoint, saved and reloaded.
+
+The training loops take the policy as an argument; the CLI (and tests) make it here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from navol.errors import CheckpointError
+from navol.policy.checkpoint import load_checkpoint, save_checkpoint
+from navol.policy.policy import NavPolicy
+from navol.policy.presets import policy_config
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["build_policy", "init_policy", "save_policy", "load_policy_weights"]
+
+
+def build_policy(preset: str, finetune_encoder: bool = False, image_size: int = 0):
+    """A fresh ``NavPolicy`` of ``preset`` (``freeze_encoder = not finetune_encoder``).
+
+    image_size: override the policy's input size in pixels (0 = the preset's).
+    """
+    cfg = policy_config(preset)
+    repl: dict[str, Any] = {"freeze_encoder": not finetune_encoder}
+    if image_size:
+        repl["preprocess"] = dataclasses.replace(cfg.preprocess, image_size=image_size)
+    return NavPolicy(dataclasses.replace(cfg, **repl))
+
+
+def init_policy(init: str, preset: str, finetune_encoder: bool = False, image_size: int = 0):
+    """``init = "scratch"`` -> :func:`build_policy`; else a checkpoint directory to start from.
+
+    A loaded policy's encoder is frozen or trainable as ``finetune_encoder`` says
+    (its weights are unchanged either way).
+    """
+    if init == "scratch":
+        return build_policy(preset, finetune_encoder, image_size)
+    loaded, _ = load_checkpoint(init)
+    # a fresh module with the checkpoint's weights: the encoder's trainability follows finetune_encoder
+    policy = NavPolicy(dataclasses.replace(loaded.cfg, freeze_encoder=not finetune_encoder))
+    policy.load_state_dict(loaded.state_dict(), strict=True)
+    logger.info("policy initialised from %s (preset %s)", init, policy.cfg.name)
+    return policy
+
+
+def save_policy(policy, path: Path, training_state=None) -> Path:
+    """Write a policy checkpoint (``navol.policy.save_checkpoint``) at ``path``."""
+    module = policy.module if hasattr(policy, "module") else policy
+    return save_checkpoint(path, module, training_state)
+
+
+def load_policy_weights(policy, checkpoint: str | Path):
+    """Load a checkpoint's weights into the existing ``policy`` (same config); return its TrainingState.
+
+    The policy object (and so the optimizer's parameter references) is kept.
+    """
+    loaded, ts = load_checkpoint(checkpoint)
+    a = dataclasses.replace(loaded.cfg, freeze_encoder=True)
+    b = dataclasses.replace(policy.cfg, freeze_encoder=True)
+    if a != b:
+        raise CheckpointError(f"{checkpoint}: policy config differs from the run's "
+                              f"(preset {loaded.cfg.name!r} vs {policy.cfg.name!r})")
+    with torch.no_grad():
+        policy.load_state_dict(loaded.state_dict(), strict=True)
+    return ts
