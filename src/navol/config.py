@@ -4,13 +4,26 @@ Every NavOL config is a frozen dataclass whose defaults run on CPU. This module
 turns any such dataclass into command-line flags (``--field-name VALUE`` for
 every field, nested dataclasses as ``--sub.field VALUE``), converts configs to
 and from JSON-able dicts, and checks values with errors that name the field.
+
+Each field is documented once, by the comment on its line (continued on comment
+lines indented deeper than the field, right below it)::
+
+    rho: float = 0.8  # probability the policy's trajectory is executed
+    lr: float = 1e-4  # learning rate of the
+                      # optimiser
+
+:func:`field_docs` reads them from the class source; they are the flags' help texts.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
+import inspect
 import json
+import re
+import textwrap
 import typing
 from typing import Any, TypeVar
 
@@ -19,6 +32,7 @@ from navol.errors import ConfigError
 T = TypeVar("T")
 
 __all__ = [
+    "field_docs",
     "add_config_args",
     "config_from_args",
     "to_dict",
@@ -54,6 +68,39 @@ def check_choice(obj: Any, field: str, choices: typing.Iterable[Any]) -> None:
     v = getattr(obj, field)
     choices = tuple(choices)
     check(v in choices, type(obj).__name__, field, f"must be one of {choices}, got {v!r}")
+
+
+_FIELD_LINE = re.compile(r"^    (\w+)\s*:[^#]*#\s*(.*?)\s*$")
+_MORE_LINE = re.compile(r"^ {5,}#\s?(.*?)\s*$")
+
+
+@functools.lru_cache(maxsize=None)
+def field_docs(cls: type) -> dict[str, str]:
+    """``{field name: its one-line doc}`` from the comments beside the fields of dataclass ``cls``.
+
+    A field's doc is the ``# comment`` on its line plus the comment-only lines right
+    below it that are indented deeper than the field. Fields without a comment are
+    absent; without source (a frozen app) the result is empty.
+    """
+    try:
+        src = textwrap.dedent(inspect.getsource(cls))
+    except (OSError, TypeError):
+        return {}
+    names = {f.name for f in dataclasses.fields(cls)} if dataclasses.is_dataclass(cls) else None
+    docs: dict[str, str] = {}
+    last = None
+    for line in src.splitlines():
+        m = _FIELD_LINE.match(line)
+        if m and (names is None or m.group(1) in names):
+            last = m.group(1)
+            docs[last] = m.group(2)
+            continue
+        more = _MORE_LINE.match(line) if last else None
+        if more:
+            docs[last] = f"{docs[last]} {more.group(1)}".strip()
+        else:
+            last = None
+    return docs
 
 
 def _hints(cls: type) -> dict[str, Any]:
@@ -116,10 +163,9 @@ def add_config_args(parser: argparse.ArgumentParser, cls: type, prefix: str = ""
     """Add one ``--prefix.field`` flag per field of dataclass ``cls`` (recursively).
 
     Flags default to ``argparse.SUPPRESS`` so only fields the user names are
-    overridden; the help text is the field's one-line doc from the class's
-    ``__field_docs__`` mapping when present.
+    overridden; the help text is the field's doc (:func:`field_docs`).
     """
-    docs = getattr(cls, "__field_docs__", {})
+    docs = field_docs(cls)
     hints = _hints(cls)
     for f in dataclasses.fields(cls):
         tp = hints[f.name]

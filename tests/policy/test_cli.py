@@ -59,12 +59,13 @@ def test_every_policy_config_field_is_documented():
     import dataclasses
     import typing
 
+    from navol.config import field_docs
     from navol.policy.policy import NavPolicyConfig
 
     def walk(cls):
         hints = typing.get_type_hints(cls)
         for f in dataclasses.fields(cls):
-            assert f.name in cls.__field_docs__, f"{cls.__name__}.{f.name} has no doc"
+            assert f.name in field_docs(cls), f"{cls.__name__}.{f.name} has no doc"
             if dataclasses.is_dataclass(hints[f.name]):
                 walk(hints[f.name])
     walk(NavPolicyConfig)

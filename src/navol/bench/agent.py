@@ -91,9 +91,7 @@ class StraightToGoalConfig:
     """Straight-to-goal baseline: waypoints on the line to the goal, obstacles ignored."""
 
     spacing: float = 0.25  # waypoint spacing along the line [m]
-    num_waypoints: int = NUM_WAYPOINTS  # K
-
-    __field_docs__ = {"spacing": "waypoint spacing along the line [m]", "num_waypoints": "waypoints K"}
+    num_waypoints: int = NUM_WAYPOINTS  # waypoints K
 
     def __post_init__(self) -> None:
         check_range(self, "spacing", 0.0, 1.0, lo_open=True)
@@ -124,11 +122,7 @@ class RandomAgentConfig:
     length: float = 2.0  # arc length [m]
     hold_steps: int = 8  # steps a sampled arc is kept before drawing a new one
     seed: int = 0  # seed of the agent's generator
-    num_waypoints: int = NUM_WAYPOINTS  # K
-
-    __field_docs__ = {"max_curvature": "largest |curvature| of random arcs [1/m]", "length": "arc length [m]",
-                      "hold_steps": "steps an arc is kept before resampling", "seed": "random seed",
-                      "num_waypoints": "waypoints K"}
+    num_waypoints: int = NUM_WAYPOINTS  # waypoints K
 
     def __post_init__(self) -> None:
         check_range(self, "max_curvature", 0.0)

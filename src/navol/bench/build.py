@@ -50,7 +50,7 @@ class BenchmarkBuildConfig:
     camera_height_px: int = 96  # evaluation image height [px] (anchors: 360)
     hfov_deg: float = 67.78  # horizontal field of view [deg] (anchors: 67.78)
     min_geodesic: float = 2.0  # shortest accepted geodesic start-goal distance [m]
-    max_geodesic: float = 30.0  # longest accepted geodesic distance [m]
+    max_geodesic: float = 30.0  # longest geodesic start-goal distance [m]
     medium_keypoints: int = 5  # keypoints (incl. both ends) from which a pair is "medium"
     hard_keypoints: int = 8  # keypoints from which a pair is "hard"
     quotas: tuple[float, float, float] = (1 / 3, 1 / 3, 1 / 3)  # share of easy / medium / hard pairs
@@ -60,22 +60,6 @@ class BenchmarkBuildConfig:
     yaw_offset_deg: float = 45.0  # start yaw = first path heading + U(-this, this) [deg]
     clearance_margin: float = 0.1  # start and goal keep agent_radius + this from obstacles [m]
     save_scene_files: bool = True  # also ship procedural scenes as .npz (usable if the generator changes)
-
-    __field_docs__ = {
-        "name": "benchmark name", "version": "benchmark version", "episodes_per_scene": "pairs per scene",
-        "seed": "episode sampling seed", "agent_radius": "agent radius [m]", "agent_height": "agent height [m]",
-        "camera_height": "evaluation camera height above the floor [m]",
-        "camera_pitch_deg": "evaluation camera pitch [deg]", "camera_width": "image width [px]",
-        "camera_height_px": "image height [px]", "hfov_deg": "horizontal field of view [deg]",
-        "min_geodesic": "shortest geodesic start-goal distance [m]",
-        "max_geodesic": "longest geodesic start-goal distance [m]",
-        "medium_keypoints": "keypoints from which a pair is medium", "hard_keypoints": "keypoints from which hard",
-        "quotas": "share of easy, medium, hard pairs", "success_radius": "success radius [m]",
-        "stop_speed": "stopped below this speed [m/s]", "max_episode_seconds": "episode time limit [s]",
-        "yaw_offset_deg": "start yaw offset range [deg]",
-        "clearance_margin": "start and goal keep agent_radius + this from obstacles [m]",
-        "save_scene_files": "also write procedural scenes as .npz files into the benchmark",
-    }
 
     def __post_init__(self) -> None:
         check_range(self, "episodes_per_scene", 1, 100000)

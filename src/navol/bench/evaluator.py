@@ -68,19 +68,8 @@ class EvalConfig:
     episodes_per_scene: int = 0  # evaluate only the first K episodes of each scene (0 = all)
     keep_trajectories: bool = True  # store executed xy paths in the records (JSON)
     max_seconds: float = 0.0  # episode time limit override [s] (0 = the manifest's)
-    always_label: bool = False  # compute expert labels and geodesic distances for every agent (reference path)
-
-    __field_docs__ = {
-        "num_envs": "parallel envs N", "seed": "env reset seed",
-        "width": "image width override [px] (0 = manifest camera)",
-        "height": "image height override [px] (0 = manifest camera)",
-        "backend": "renderer backend: embree or warp", "scenes": "only these scenes (empty = all)",
-        "episodes_per_scene": "only the first K episodes per scene (0 = all)",
-        "keep_trajectories": "keep executed xy paths in the JSON records",
-        "max_seconds": "episode time limit override [s] (0 = manifest)",
-        "always_label": "compute expert labels and per-step geodesic distances for every agent, not only "
-                        "privileged ones (slow reference path; same records)",
-    }
+    always_label: bool = False  # compute expert labels and per-step geodesic distances for every agent,
+                                # not only privileged ones (slow reference path; same records)
 
     def __post_init__(self) -> None:
         check_range(self, "num_envs", 1, 4096)

@@ -41,14 +41,14 @@ class ReactiveDepthConfig:
     """Reactive depth planner (local cost map from depth + arc search)."""
 
     hfov_deg: float = 67.78  # camera horizontal field of view [deg] (square pixels, centred)
-    camera_height: float = 0.3  # mount height above the floor [m] (if obs lacks camera_height)
+    camera_height: float = 0.3  # camera mount height above the floor [m] (when obs has no camera_height)
     camera_pitch_deg: float = 0.0  # mount pitch [deg], negative looks down (if obs lacks camera_pitch)
     agent_radius: float = 0.25  # robot radius [m]
     agent_height: float = 1.0  # points above this height [m] are passable
     obstacle_min_height: float = 0.08  # points below this height [m] are floor
     margin: float = 0.05  # extra clearance required beyond the radius [m]
     max_range: float = 5.0  # depth beyond this [m] is ignored
-    grid_resolution: float = 0.05  # local grid cell [m]
+    grid_resolution: float = 0.05  # local cost map cell [m]
     grid_forward: float = 5.0  # grid extent ahead of the base [m]
     grid_side: float = 3.5  # grid half-width to each side [m]
     pixel_stride: int = 1  # use every n-th pixel row/column
@@ -60,23 +60,7 @@ class ReactiveDepthConfig:
     clearance_cap: float = 0.8  # clearance beyond this [m] earns nothing more
     turn_weight: float = 0.05  # penalty per unit |curvature| [m]
     recovery_curvature: float = 4.0  # curvature of the in-place-ish turn when no arc is safe [1/m]
-    num_waypoints: int = NUM_WAYPOINTS  # K
-
-    __field_docs__ = {
-        "hfov_deg": "camera horizontal field of view [deg]",
-        "camera_height": "camera mount height above the floor [m] (when obs has no camera_height)",
-        "camera_pitch_deg": "camera pitch [deg], negative down (when obs has no camera_pitch)",
-        "agent_radius": "robot radius [m]", "agent_height": "points above this height are passable [m]",
-        "obstacle_min_height": "points below this height are floor [m]",
-        "margin": "clearance required beyond the radius [m]", "max_range": "ignore depth beyond [m]",
-        "grid_resolution": "local cost map cell [m]", "grid_forward": "cost map extent ahead [m]",
-        "grid_side": "cost map half width [m]", "pixel_stride": "use every n-th pixel",
-        "num_curvatures": "candidate curvatures", "max_curvature": "tightest candidate arc [1/m]",
-        "arc_lengths": "candidate arc lengths [m]", "goal_weight": "weight of end-to-goal distance",
-        "clearance_weight": "weight of capped clearance", "clearance_cap": "clearance cap [m]",
-        "turn_weight": "penalty per |curvature|", "recovery_curvature": "turn when nothing is safe [1/m]",
-        "num_waypoints": "waypoints K",
-    }
+    num_waypoints: int = NUM_WAYPOINTS  # waypoints K
 
     def __post_init__(self) -> None:
         check_range(self, "hfov_deg", 1.0, 179.0)

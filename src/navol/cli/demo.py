@@ -40,33 +40,19 @@ log = logging.getLogger("navol.demo")
 class DemoConfig:
     """Budgets of the demo's stages (defaults: ~10 minutes on 2 CPU cores)."""
 
-    seed: int = 0
-    collect_envs: int = 8
-    collect_steps: int = 150
-    offline_steps: int = 150
-    online_iterations: int = 2
-    online_envs: int = 8
-    online_steps: int = 24
-    eval_episodes_per_scene: int = 2
-    eval_envs: int = 16
-    eval_max_seconds: float = 45.0
-    baselines: tuple[str, ...] = ("oracle", "straight", "reactive")
-    torch_threads: int = 1
-
-    __field_docs__ = {
-        "seed": "seed of scenes, data, training and evaluation",
-        "collect_envs": "envs of the expert data collection",
-        "collect_steps": "steps of the expert data collection (samples = steps x envs)",
-        "offline_steps": "optimizer steps of the offline prior",
-        "online_iterations": "rollout + update iterations of online imitation",
-        "online_envs": "envs N of each online rollout",
-        "online_steps": "steps T of each online rollout",
-        "eval_episodes_per_scene": "held-out benchmark episodes per scene (8 scenes)",
-        "eval_envs": "parallel envs of the evaluator",
-        "eval_max_seconds": "episode time limit during evaluation [s] (0 = the benchmark's 120 s)",
-        "baselines": "non-learned agents to evaluate (oracle, straight, reactive, random)",
-        "torch_threads": "torch intra-op threads (1 is fastest on a shared 2-core CPU)",
-    }
+    seed: int = 0  # seed of scenes, data, training and evaluation
+    collect_envs: int = 8  # envs of the expert data collection
+    collect_steps: int = 150  # steps of the expert data collection (samples = steps x envs)
+    offline_steps: int = 150  # optimizer steps of the offline prior
+    online_iterations: int = 2  # rollout + update iterations of online imitation
+    online_envs: int = 8  # envs N of each online rollout
+    online_steps: int = 24  # steps T of each online rollout
+    eval_episodes_per_scene: int = 2  # held-out benchmark episodes per scene (8 scenes)
+    eval_envs: int = 16  # parallel envs of the evaluator
+    eval_max_seconds: float = 45.0  # episode time limit during evaluation [s] (0 = the benchmark's 120 s)
+    baselines: tuple[str, ...] = ("oracle", "straight", "reactive")  # non-learned agents to evaluate
+        # (oracle, straight, reactive, random)
+    torch_threads: int = 1  # torch intra-op threads (1 is fastest on a shared 2-core CPU)
 
     def __post_init__(self) -> None:
         for f in ("collect_envs", "collect_steps", "offline_steps", "online_iterations", "online_envs",

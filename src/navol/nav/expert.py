@@ -47,31 +47,18 @@ class ExpertConfig:
 
     num_waypoints: int = 24  # waypoints per label (K)
     spacing: float = 0.25  # arc length between waypoints [m]
-    cost: str = "clearance"  # goal-field cost: "clearance" (the default) or "geodesic"
-    on_failure: str = "invalid"  # "invalid" marks the label invalid, "raise" raises PlanningError
+    cost: str = "clearance"  # goal-field cost: 'clearance' (travel time, keeps away from walls) or 'geodesic'
+    on_failure: str = "invalid"  # 'invalid' marks failed labels invalid, 'raise' raises PlanningError
     lookahead_margin: float = 1.0  # path planned beyond the last waypoint (spline support) [m]
     start_snap: float = 0.3  # poses off free space are moved onto it within this [m]
     los_step: float = 1.0  # line-of-sight sample spacing [cells] (outputs are re-checked on free space)
     max_keypoints: int = 48  # keypoint budget per path
-    exact_pull: bool = False  # sub-cell line of sight + tightening (slower; labels don't need it)
-    pull_margin: float = -1.0  # string-pulling clearance margin [m]; -1 = auto (0 geodesic, ramp for clearance)
+    exact_pull: bool = False  # sub-cell line of sight and path tightening for the raw path (slower)
+    pull_margin: float = -1.0  # shortcuts keep the descent's clearance up to this beyond the radius
+                               # [m]; -1 = auto: 0 for geodesic, goal_field.ramp for clearance
     postprocess: PostprocessConfig = dc_field(default_factory=PostprocessConfig)
     goal_field: GoalFieldConfig = dc_field(default_factory=GoalFieldConfig)
     safety: SafetyConfig = dc_field(default_factory=SafetyConfig)
-
-    __field_docs__ = {
-        "num_waypoints": "waypoints per label (K)",
-        "spacing": "arc length between waypoints [m]",
-        "cost": "goal-field cost: 'clearance' (travel time, keeps away from walls) or 'geodesic'",
-        "on_failure": "'invalid' marks failed labels invalid, 'raise' raises PlanningError",
-        "lookahead_margin": "path planned beyond the last waypoint [m]",
-        "start_snap": "poses off free space are moved onto it within this [m]",
-        "los_step": "line-of-sight sample spacing [cells]",
-        "max_keypoints": "keypoint budget per path",
-        "exact_pull": "sub-cell line of sight and path tightening for the raw path (slower)",
-        "pull_margin": "shortcuts keep the descent's clearance up to this beyond the radius [m]; "
-                       "-1 = auto: 0 for geodesic, goal_field.ramp for clearance",
-    }
 
     def __post_init__(self) -> None:
         check_range(self, "num_waypoints", 1, 4096)

@@ -40,15 +40,8 @@ class GoalFieldConfig:
 
     goal_snap: float = 0.3  # a goal off free space is moved to the nearest free cell within this [m]
     ramp: float = 0.3  # clearance cost: speed reaches 1 at this distance beyond the radius [m]
-    min_speed: float = 0.1  # clearance cost: speed floor next to obstacles (fraction of 1)
+    min_speed: float = 0.1  # clearance cost: speed floor next to obstacles (fraction of full speed)
     order: int = 2  # fast-marching order (1 or 2)
-
-    __field_docs__ = {
-        "goal_snap": "a goal off free space is moved to the nearest free cell within this [m]",
-        "ramp": "clearance cost: speed reaches 1 this far beyond the agent radius [m]",
-        "min_speed": "clearance cost: speed floor next to obstacles (fraction of full speed)",
-        "order": "fast-marching order (1 or 2)",
-    }
 
     def __post_init__(self) -> None:
         check_range(self, "goal_snap", 0.0)

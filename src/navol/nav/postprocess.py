@@ -33,27 +33,15 @@ __all__ = ["PostprocessConfig", "RAW", "line_search", "resample", "spline_dense"
 class PostprocessConfig:
     """Switches and parameters of path post-processing."""
 
-    line_search: bool = True  # move keypoints away from the nearest obstacle
-    line_search_max: float = 0.1  # largest keypoint move [m]
+    line_search: bool = True  # move interior keypoints away from the nearest obstacle
+    line_search_max: float = 0.1  # largest keypoint move of the line search [m]
     line_search_steps: int = 5  # offsets tried in (0, line_search_max]
-    resample: bool = True  # uniform arc-length resampling
+    resample: bool = True  # uniform arc-length resampling of the path
     resample_spacing: float = 0.25  # resampling spacing [m]
     spline: bool = True  # 2D cubic spline through the resampled points
     spline_density: int = 8  # spline evaluations per resampled interval
     project: bool = True  # project output points back onto free space
     projection_max: float = 0.3  # largest projection move [m]
-
-    __field_docs__ = {
-        "line_search": "move interior keypoints away from the nearest obstacle",
-        "line_search_max": "largest keypoint move of the line search [m]",
-        "line_search_steps": "offsets tried in (0, line_search_max]",
-        "resample": "uniform arc-length resampling of the path",
-        "resample_spacing": "resampling spacing [m]",
-        "spline": "2D cubic spline through the resampled points",
-        "spline_density": "spline evaluations per resampled interval",
-        "project": "project output points back onto free space",
-        "projection_max": "largest projection move [m]",
-    }
 
     def __post_init__(self) -> None:
         check_range(self, "line_search_max", 0.0)

@@ -29,12 +29,6 @@ class SafetyConfig:
     alpha: float = 0.1  # weight of the clearance-progress term
     reduce: str = "sum"  # "sum" (paper) or "mean" (NavOL code) over the unsafe indicators
 
-    __field_docs__ = {
-        "d_safe": "waypoints closer than this to an obstacle count as unsafe [m]",
-        "alpha": "weight of the clearance-progress term",
-        "reduce": "'sum' (paper) or 'mean' (NavOL code) of the unsafe indicators",
-    }
-
     def __post_init__(self) -> None:
         check_range(self, "d_safe", 0.0)
         check_range(self, "alpha", 0.0)

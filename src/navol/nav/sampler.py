@@ -43,17 +43,6 @@ class EpisodeSamplerConfig:
     starts_per_goal: int = 64  # candidate starts tested per goal
     episodes_per_goal: int = 1  # accepted pairs per goal (more = less diverse, faster)
 
-    __field_docs__ = {
-        "min_geodesic": "shortest accepted geodesic start-goal distance [m]",
-        "max_geodesic": "longest accepted geodesic distance [m]",
-        "min_keypoints": "F: raw path points incl. start and goal (paper: >= 5)",
-        "corner_merge": "path vertices closer than this count as one corner [m]",
-        "yaw_offset": "initial yaw = first segment heading + U(-this, this) [rad]",
-        "max_goal_tries": "goals tried before giving up",
-        "starts_per_goal": "candidate starts tested per goal",
-        "episodes_per_goal": "accepted pairs per goal",
-    }
-
     def __post_init__(self) -> None:
         check_range(self, "min_geodesic", 0.0)
         check_range(self, "max_geodesic", self.min_geodesic, lo_open=True)

@@ -49,30 +49,15 @@ class WalkableMapConfig:
     resolution: float = 0.05  # grid cell size [m]
     max_step_height: float = 0.1  # largest floor height change between neighbour cells [m]
     max_slope_deg: float = 30.0  # steepest walkable floor (surface normal vs +z) [deg]
-    max_floor_rise: float = 0.3  # floors higher than level floor_z + this are obstacles [m]
-    max_floor_drop: float = 0.3  # floors lower than level floor_z - this are holes [m]
+    max_floor_rise: float = 0.3  # surfaces higher than the level floor + this are obstacles, not floor [m]
+    max_floor_drop: float = 0.3  # surfaces lower than the level floor - this are holes [m]
     margin: float = 0.1  # grid border added around the level bounds [m]
     max_layers: int = 8  # surfaces collected per column by the multi-hit downward cast
     skip_eps: float = 1e-3  # restart distance below a hit for the next layer [m]
     two_sided: bool = False  # ignore face winding (for meshes with unreliable normals)
     height_bin: float = 0.05  # agent heights are rounded up to this bin for caching [m]
     num_threads: int = 0  # ray-cast threads (0 = all cores)
-    max_cells: int = 4_000_000  # largest grid built (100 m x 100 m at 0.05 m); bigger is an error, not a 300 GB cast
-
-    __field_docs__ = {
-        "resolution": "grid cell size [m]",
-        "max_step_height": "largest floor height change between neighbour cells [m]",
-        "max_slope_deg": "steepest walkable floor, surface normal vs +z [deg]",
-        "max_floor_rise": "surfaces higher than the level floor + this are obstacles, not floor [m]",
-        "max_floor_drop": "surfaces lower than the level floor - this are holes [m]",
-        "margin": "grid border added around the level bounds [m]",
-        "max_layers": "surfaces collected per column by the multi-hit downward cast",
-        "skip_eps": "restart distance below a hit for the next layer [m]",
-        "two_sided": "ignore face winding (meshes with unreliable normals)",
-        "height_bin": "agent heights are rounded up to this bin for caching [m]",
-        "num_threads": "ray-cast threads (0 = all cores)",
-        "max_cells": "largest grid (cells) a level may need; a bigger level is refused with its size named",
-    }
+    max_cells: int = 4_000_000  # largest grid (cells) a level may need; a bigger level is refused with its size named
 
     def __post_init__(self) -> None:
         check_range(self, "resolution", 0.005, 1.0)

@@ -27,13 +27,11 @@ import torch
 from torch import nn
 
 from navol.config import check_choice, check_range
-from navol.policy.fielddocs import comment_docs
 from navol.policy.denoiser import PositionalEmbedding
 
 __all__ = ["CompressorConfig", "Compressor"]
 
 
-@comment_docs
 @dataclass(frozen=True)
 class CompressorConfig:
     """Shape of the compressor (its input width is the encoders' width)."""

@@ -25,13 +25,11 @@ import torch
 from torch import nn
 
 from navol.config import check_range
-from navol.policy.fielddocs import comment_docs
 from navol.policy.attention import KV, DecoderLayer, sinusoidal_embedding
 
 __all__ = ["Denoiser", "DenoiserConfig", "ConditionCache", "PositionalEmbedding"]
 
 
-@comment_docs
 @dataclass(frozen=True)
 class DenoiserConfig:
     """Shape of the denoiser/critic transformer (its width is NavPolicyConfig.d_model)."""

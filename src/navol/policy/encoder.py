@@ -21,7 +21,6 @@ import torch
 from torch import nn
 
 from navol.config import check, check_choice, check_range
-from navol.policy.fielddocs import comment_docs
 from navol.policy.weights import check_state_dict, read_state_dict
 
 __all__ = ["EncoderConfig", "ConvEncoder", "ViTEncoder", "build_encoder", "load_vit_weights",
@@ -30,7 +29,6 @@ __all__ = ["EncoderConfig", "ConvEncoder", "ViTEncoder", "build_encoder", "load_
 logger = logging.getLogger(__name__)
 
 
-@comment_docs
 @dataclass(frozen=True)
 class EncoderConfig:
     """An image encoder: kind, width and patch size."""

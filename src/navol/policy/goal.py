@@ -23,7 +23,6 @@ import torch
 from torch import nn
 
 from navol.config import check_range
-from navol.policy.fielddocs import comment_docs
 from navol.policy.encoder import EncoderConfig, build_encoder
 
 __all__ = ["GOAL_TYPES", "PointGoalConfig", "PointGoalEncoder", "ImageGoalEncoder", "NoGoalEncoder"]
@@ -31,7 +30,6 @@ __all__ = ["GOAL_TYPES", "PointGoalConfig", "PointGoalEncoder", "ImageGoalEncode
 GOAL_TYPES = ("point", "image", "pixel", "none")
 
 
-@comment_docs
 @dataclass(frozen=True)
 class PointGoalConfig:
     """How a point goal enters NavDP's Linear(3 -> d) point encoder."""

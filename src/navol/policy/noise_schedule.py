@@ -14,7 +14,6 @@ from dataclasses import dataclass
 import torch
 
 from navol.config import check_choice, check_range
-from navol.policy.fielddocs import comment_docs
 from navol.errors import ConfigError
 
 __all__ = ["NoiseScheduleConfig", "NoiseSchedule", "SAMPLERS"]
@@ -22,7 +21,6 @@ __all__ = ["NoiseScheduleConfig", "NoiseSchedule", "SAMPLERS"]
 SAMPLERS = ("ddpm", "ddim")
 
 
-@comment_docs
 @dataclass(frozen=True)
 class NoiseScheduleConfig:
     """The training noise schedule (fixed by the checkpoint)."""

@@ -26,7 +26,6 @@ import torch
 from torch import nn
 
 from navol.config import check, check_choice, check_range
-from navol.policy.fielddocs import comment_docs
 from navol.errors import ConfigError, InputError
 from navol.policy.compressor import Compressor, CompressorConfig
 from navol.policy.denoiser import ConditionCache, Denoiser, DenoiserConfig
@@ -42,7 +41,6 @@ __all__ = ["NavPolicy", "NavPolicyConfig", "InferenceConfig", "LossConfig", "Pla
 logger = logging.getLogger(__name__)
 
 
-@comment_docs
 @dataclass(frozen=True)
 class InferenceConfig:
     """Defaults of sample/act; every call may override sampler, steps and samples."""
@@ -68,7 +66,6 @@ class InferenceConfig:
         check_range(self, "turn_yaw_step", 0.0, 0.25)
 
 
-@comment_docs
 @dataclass(frozen=True)
 class LossConfig:
     """Weights of the training loss."""
@@ -89,7 +86,6 @@ class LossConfig:
         return w * (horizon / w.sum())
 
 
-@comment_docs
 @dataclass(frozen=True)
 class NavPolicyConfig:
     """The whole policy; the default is the ``cpu-small`` preset (see navol.policy.presets)."""

@@ -19,7 +19,6 @@ import torch.nn.functional as F
 from torch import nn
 
 from navol.config import check, check_range
-from navol.policy.fielddocs import comment_docs
 from navol.errors import InputError
 
 __all__ = ["PreprocessConfig", "ObsPreprocessor", "as_tensor", "letterbox"]
@@ -28,7 +27,6 @@ IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
-@comment_docs
 @dataclass(frozen=True)
 class PreprocessConfig:
     """How observations become network inputs."""

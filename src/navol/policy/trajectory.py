@@ -25,7 +25,6 @@ from dataclasses import dataclass
 import torch
 
 from navol.config import check_range
-from navol.policy.fielddocs import comment_docs
 
 __all__ = ["TargetConfig", "NAVDP_TARGET", "NAVOL_TARGET", "TARGET_SCALE", "trajectory_to_target",
            "target_to_trajectory"]
@@ -34,7 +33,6 @@ __all__ = ["TargetConfig", "NAVDP_TARGET", "NAVOL_TARGET", "TARGET_SCALE", "traj
 TARGET_SCALE = 4.0
 
 
-@comment_docs
 @dataclass(frozen=True)
 class TargetConfig:
     """How per-step trajectory deltas become the network target (and back)."""

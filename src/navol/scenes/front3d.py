@@ -58,21 +58,14 @@ __all__ = ["Front3DConfig", "load_front3d", "quaternion_matrix"]
 class Front3DConfig:
     """Options of the 3D-FRONT importer."""
 
-    future_dir: str | None = None  # 3D-FUTURE-model folder (<dir>/<jid>/raw_model.obj); None: boxes
+    future_dir: str | None = None  # 3D-FUTURE-model folder holding <jid>/raw_model.obj; none: furniture as boxes
     include_ceiling: bool = True  # keep Ceiling meshes (false drops every mesh whose type names a ceiling)
     missing_model: str = "box"  # a furniture model missing from future_dir: box | skip | raise
-    default_box: tuple[float, float, float] = (0.6, 0.8, 0.6)  # box extents [m] (x, height, z) w/o size info
+    default_box: tuple[float, float, float] = (0.6, 0.8, 0.6)  # extents [m] (x, height, z) of a furniture
+        # box without bbox/size information
     furniture_color: tuple[int, int, int] = (150, 120, 90)  # RGB of furniture boxes and uncoloured models
-    architecture_color: tuple[int, int, int] = (200, 200, 200)  # RGB of meshes whose material has no colour
-
-    __field_docs__ = {
-        "future_dir": "3D-FUTURE-model folder holding <jid>/raw_model.obj; none: furniture as boxes",
-        "include_ceiling": "keep ceiling meshes",
-        "missing_model": "a furniture model missing from future_dir: box | skip | raise",
-        "default_box": "extents [m] (x, height, z) of a furniture box without bbox/size information",
-        "furniture_color": "RGB of furniture boxes and uncoloured models",
-        "architecture_color": "RGB of architecture meshes whose material has no colour",
-    }
+    architecture_color: tuple[int, int, int] = (200, 200, 200)  # RGB of architecture meshes whose
+        # material has no colour
 
     def __post_init__(self) -> None:
         check_choice(self, "missing_model", ("box", "skip", "raise"))

@@ -37,7 +37,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from navol.config import check, check_choice
-from navol.errors import ConfigError, SceneError
+from navol.errors import SceneError
 from navol.scenes.scene import Level, Material, Scene
 
 logger = logging.getLogger(__name__)
@@ -67,17 +67,11 @@ _KIND_WORDS = (
 class ImportConfig:
     """How mesh files are read into a Scene (see the module docstring for axis conventions)."""
 
-    up: str = "auto"  # up axis of the file: auto (by format: GLB/GLTF/OBJ y, PLY z) | y | z
-    scale: float | None = None  # multiply coordinates by this after axis conversion; None = as stored
-    texture_colors: bool = True  # sample textures at vertex UVs for face colours (else material colour)
-    default_color: tuple[int, int, int] = (180, 180, 180)  # RGB of faces without any colour information
-
-    __field_docs__ = {
-        "up": "up axis of the file: auto (by format: GLB/GLTF/OBJ y-up, PLY z-up) | y | z",
-        "scale": "multiply coordinates by this factor after axis conversion (e.g. 0.01 for cm); none = as stored",
-        "texture_colors": "sample textures at vertex UVs for face colours (false: material base colour)",
-        "default_color": "RGB (0-255) of faces that carry no colour information",
-    }
+    up: str = "auto"  # up axis of the file: auto (by format: GLB/GLTF/OBJ y-up, PLY z-up) | y | z
+    scale: float | None = None  # multiply coordinates by this factor after axis
+                                # conversion (e.g. 0.01 for cm); none = as stored
+    texture_colors: bool = True  # sample textures at vertex UVs for face colours (false: material base colour)
+    default_color: tuple[int, int, int] = (180, 180, 180)  # RGB (0-255) of faces that carry no colour information
 
     def __post_init__(self) -> None:
         check_choice(self, "up", ("auto", "y", "z"))

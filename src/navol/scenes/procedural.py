@@ -55,37 +55,20 @@ GENERATOR_VERSION = 4
 class ProceduralConfig:
     """Parameters of one procedural scene (metres). Validated on construction."""
 
-    style: str = "home"
-    seed: int = 0
-    size: float = 1.0
-    clutter: float = 1.0
-    ceiling: bool = False
-    min_rooms: int = 3
-    max_rooms: int = 10
-    wall_height: tuple[float, float] = (2.5, 3.0)
-    wall_thickness: tuple[float, float] = (0.1, 0.2)
-    door_width: tuple[float, float] = (0.62, 1.2)
-    door_height: tuple[float, float] = (2.0, 2.1)
-    narrow_door_prob: float = 0.2
-    floor_thickness: float = 0.05
-    check_radius: float = 0.3
-
-    __field_docs__ = {
-        "style": f"scene style, one of {STYLES}",
-        "seed": "random seed (>= 0); same seed + generator version -> same scene",
-        "size": "footprint scale factor (0.5-3) on the style's sampled side lengths (1.0 -> 8-25 m scenes)",
-        "clutter": "furniture/clutter density: 0 = bare rooms, 1 = default, > 1 denser",
-        "ceiling": "add ceiling slabs over every room",
-        "min_rooms": "fewest rooms in the plan",
-        "max_rooms": "most rooms in the plan",
-        "wall_height": "range [m] the wall height is drawn from",
-        "wall_thickness": "range [m] the wall thickness is drawn from",
-        "door_width": "range [m] of door widths; the lowest 0.1 m counts as narrow",
-        "door_height": "range [m] of door heights (lintel bottom)",
-        "narrow_door_prob": "probability that a door is narrow (one narrow door is always present)",
-        "floor_thickness": "floor slab thickness [m] below z = 0",
-        "check_radius": "disc radius [m] for which every room must stay traversable",
-    }
+    style: str = "home"  # scene style, one of ('home', 'office', 'cluttered')
+    seed: int = 0  # random seed (>= 0); same seed + generator version -> same scene
+    size: float = 1.0  # footprint scale factor (0.5-3) on the style's sampled side lengths (1.0 -> 8-25 m scenes)
+    clutter: float = 1.0  # furniture/clutter density: 0 = bare rooms, 1 = default, > 1 denser
+    ceiling: bool = False  # add ceiling slabs over every room
+    min_rooms: int = 3  # fewest rooms in the plan
+    max_rooms: int = 10  # most rooms in the plan
+    wall_height: tuple[float, float] = (2.5, 3.0)  # range [m] the wall height is drawn from
+    wall_thickness: tuple[float, float] = (0.1, 0.2)  # range [m] the wall thickness is drawn from
+    door_width: tuple[float, float] = (0.62, 1.2)  # range [m] of door widths; the lowest 0.1 m counts as narrow
+    door_height: tuple[float, float] = (2.0, 2.1)  # range [m] of door heights (lintel bottom)
+    narrow_door_prob: float = 0.2  # probability that a door is narrow (one narrow door is always present)
+    floor_thickness: float = 0.05  # floor slab thickness [m] below z = 0
+    check_radius: float = 0.3  # disc radius [m] for which every room must stay traversable
 
     def __post_init__(self) -> None:
         name = type(self).__name__

@@ -54,36 +54,19 @@ class RepairConfig:
     """Thresholds of :func:`repair_scene` (lengths in metres, areas in m^2)."""
 
     merge_tol: float = 1e-5  # vertices closer than this [m] are merged (grid snap); 0 disables
-    min_face_area: float = 1e-10  # faces with a smaller area [m^2] are degenerate
+    min_face_area: float = 1e-10  # faces with a smaller area [m^2] are dropped as degenerate
     fix_normals: bool = True  # make winding consistent per body and closed bodies face outward
     floor_to_zero: bool = True  # shift the scene so level 0's floor is at z = 0
     require_floor: bool = True  # a level without a detectable floor is an error (else a warning)
     floor_normal_min: float = 0.9  # a floor triangle's normal z component is at least this
     floor_search: float = 1.0  # look for the floor this far [m] above a level's lowest point
     floor_bin: float = 0.02  # histogram bin [m] of floor heights
-    min_floor_area: float = 0.5  # least upward-facing area [m^2] in the floor bin
+    min_floor_area: float = 0.5  # least upward-facing area [m^2] that makes a floor
     scale_check: bool = True  # compare the scene's size with an indoor storey and report a factor
     auto_scale: bool = False  # apply the suggested scale factor
-    target_extent: float = 10.0  # typical horizontal extent [m] of an indoor scene
-    target_height: float = 2.7  # typical height [m] of one storey
-    scale_log_threshold: float = 1.2  # report when |mean log10(target / measured)| reaches this
-
-    __field_docs__ = {
-        "merge_tol": "merge vertices closer than this [m] (0 disables)",
-        "min_face_area": "faces with a smaller area [m^2] are dropped as degenerate",
-        "fix_normals": "make winding consistent per body and closed bodies face outward",
-        "floor_to_zero": "shift the scene so level 0's floor is at z = 0",
-        "require_floor": "a level without a detectable floor is an error (false: warning)",
-        "floor_normal_min": "least normal z component of a floor triangle",
-        "floor_search": "search the floor this far [m] above a level's lowest point",
-        "floor_bin": "histogram bin [m] of floor heights",
-        "min_floor_area": "least upward-facing area [m^2] that makes a floor",
-        "scale_check": "report a scale factor when the scene is ~100x too large or small",
-        "auto_scale": "apply the suggested scale factor",
-        "target_extent": "typical horizontal extent [m] of an indoor scene (scale check)",
-        "target_height": "typical storey height [m] (scale check)",
-        "scale_log_threshold": "report a factor when |mean log10(target/measured)| reaches this",
-    }
+    target_extent: float = 10.0  # typical horizontal extent [m] of an indoor scene (scale check)
+    target_height: float = 2.7  # typical storey height [m] (scale check)
+    scale_log_threshold: float = 1.2  # report a factor when |mean log10(target/measured)| reaches this
 
     def __post_init__(self) -> None:
         check_range(self, "merge_tol", 0.0, 1.0)

@@ -45,28 +45,16 @@ class FollowerConfig:
 
     blend_time: float = 0.45  # a new plan takes over linearly within this time [s] (0 = at once)
     max_plan_age: float = 3.0  # plans older than this stop the robot [s]
-    plan_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)  # plan frame (x, y, yaw) in the base frame
+    plan_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)  # pose (x, y, yaw) of the plan's frame (camera
+        # footprint) in the base frame [m, rad]
     spacing: float = 0.1  # arc length between reference points handed to the MPC [m]
     num_points: int = 24  # reference points handed to the MPC
     min_length: float = 0.05  # remaining plans shorter than this [m] are executed as a rotation
     yaw_gain: float = 1.5  # w = yaw_gain x yaw error for rotation-only plans [1/s]
-    yaw_tolerance: float = 0.05  # rotation plans stop within this yaw error [rad]
-    turn_bearing: float = 1.2  # plan bearing beyond this [rad]: turn in place towards it first
-    bearing_lookahead: float = 0.3  # arc length ahead where that bearing is measured [m]
+    yaw_tolerance: float = 0.05  # rotation-only plans stop within this yaw error [rad]
+    turn_bearing: float = 1.2  # plan bearing beyond this [rad]: turn in place towards it before driving
+    bearing_lookahead: float = 0.3  # arc length ahead of the robot where that bearing is measured [m]
     mpc: MPCConfig = field(default_factory=MPCConfig)
-
-    __field_docs__ = {
-        "blend_time": "a new plan takes over linearly within this time [s] (0 = at once)",
-        "max_plan_age": "plans older than this stop the robot [s]",
-        "plan_offset": "pose (x, y, yaw) of the plan's frame (camera footprint) in the base frame [m, rad]",
-        "spacing": "arc length between reference points handed to the MPC [m]",
-        "num_points": "reference points handed to the MPC",
-        "min_length": "remaining plans shorter than this are executed as a rotation [m]",
-        "yaw_gain": "rotation-only plans: w = gain x yaw error [1/s]",
-        "yaw_tolerance": "rotation-only plans stop within this yaw error [rad]",
-        "turn_bearing": "plan bearing beyond this [rad]: turn in place towards it before driving",
-        "bearing_lookahead": "arc length ahead of the robot where that bearing is measured [m]",
-    }
 
     def __post_init__(self) -> None:
         check_range(self, "blend_time", 0.0)

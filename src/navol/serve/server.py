@@ -67,21 +67,11 @@ class ServerConfig:
     max_body_mb: float = 64.0  # larger request bodies get 413
     max_pixels: int = 1 << 24  # largest decoded image (all envs stacked) [px]
     navdp_bgr: bool = True  # NavDP image channel convention (cv2.imencode of RGB arrays): reverse channels
-    navdp_compat: bool = False  # NavDP endpoints plan on frames NavDP accepts but the strict checks refuse (warns)
+    navdp_compat: bool = False  # NavDP endpoints: plan (with a logged warning) on frames NavDP
+                                # plans on that the strict checks refuse: all depth < 0.1 m, > 90
+                                # percent saturated depth, principal point outside the image
     log_level: str = "warning"  # uvicorn log level
     service: ServiceConfig = field(default_factory=ServiceConfig)
-
-    __field_docs__ = {
-        "host": "bind address (loopback by default)",
-        "port": "TCP port (NavDP: 8888)",
-        "depth_limit": "native depth above this [m] is rejected as wrong units",
-        "max_body_mb": "largest request body [MiB]",
-        "max_pixels": "largest decoded image, all envs stacked [px]",
-        "navdp_bgr": "NavDP channel convention: reverse the JPEG's channels (as NavDP's server)",
-        "navdp_compat": "NavDP endpoints: plan (with a logged warning) on frames NavDP plans on that the strict "
-                        "checks refuse: all depth < 0.1 m, > 90 percent saturated depth, principal point outside the image",
-        "log_level": "uvicorn log level",
-    }
 
     def __post_init__(self) -> None:
         check_range(self, "port", 0, 65535)

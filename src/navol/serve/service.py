@@ -51,28 +51,16 @@ class ServiceConfig:
     sampler: str = "ddpm"  # default sampler: "ddpm" (as trained) or "ddim"
     steps: int = 0  # default denoising steps (0 = the checkpoint's inference.steps)
     stop_threshold: float = -3.0  # best critic value below this -> turn in place (NavDP: -3; reset may set it)
-    stop_rule: str = "checkpoint"  # below the threshold: "checkpoint" (the policy's own), "turn" (NavDP), "stay", "none"
+    stop_rule: str = "checkpoint"  # native endpoint, below the threshold: checkpoint (the
+                                   # policy's inference.stop_rule: cpu-small 'none' — its
+                                   # critic is not calibrated to NavDP's -3; paper/imported
+                                   # NavDP 'turn'), turn (NavDP's server), stay, or none
     max_sessions: int = 32  # native sessions kept (least recently used dropped beyond this)
     max_batch: int = 64  # largest batch of envs in one request
     seed: int = 0  # seed of the server's sampling generator (requests may pass their own)
-    torch_threads: int = 1  # torch intra-op threads (1: far faster on a shared CPU, see docs; 0 = leave)
-    navdp_stop_scope: str = "batch"  # NavDP endpoints' stop test: "batch" (NavDP: the batch's best value) or "env"
-
-    __field_docs__ = {
-        "num_samples": "trajectories sampled per env (NavDP: 16)",
-        "sampler": "default sampler: ddpm or ddim",
-        "steps": "default denoising steps (0 = the checkpoint's)",
-        "stop_threshold": "best critic value below this -> turn in place (NavDP: -3)",
-        "stop_rule": "native endpoint, below the threshold: checkpoint (the policy's inference.stop_rule: cpu-small "
-                     "'none' — its critic is not calibrated to NavDP's -3; paper/imported NavDP 'turn'), turn (NavDP's "
-                     "server), stay, or none",
-        "max_sessions": "native sessions kept in memory (LRU)",
-        "max_batch": "largest batch of envs per request",
-        "seed": "seed of the server's sampling generator",
-        "torch_threads": "torch intra-op threads, process-wide (1: far faster on a shared CPU; 0 = leave)",
-        "navdp_stop_scope": "NavDP endpoints: stop when the best value of the batch (batch, NavDP) or of each env "
-                            "(env) is below the threshold",
-    }
+    torch_threads: int = 1  # torch intra-op threads, process-wide (1: far faster on a shared CPU; 0 = leave)
+    navdp_stop_scope: str = "batch"  # NavDP endpoints: stop when the best value of the batch
+                                     # (batch, NavDP) or of each env (env) is below the threshold
 
     def __post_init__(self) -> None:
         check_range(self, "num_samples", 1, 256)

@@ -35,16 +35,12 @@ class Intrinsics:
     image ``width`` x ``height`` [px]. Pixel centres are at integer + 0.5 coordinates,
     so the ray of pixel (row v, col u) passes through image point (u + 0.5, v + 0.5)."""
 
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-
-    __field_docs__ = {"width": "image width [px]", "height": "image height [px]",
-                      "fx": "focal length x [px]", "fy": "focal length y [px]",
-                      "cx": "principal point x [px]", "cy": "principal point y [px]"}
+    width: int  # image width [px]
+    height: int  # image height [px]
+    fx: float  # focal length x [px]
+    fy: float  # focal length y [px]
+    cx: float  # principal point x [px]
+    cy: float  # principal point y [px]
 
     def __post_init__(self) -> None:
         check_range(self, "width", 1)
@@ -104,19 +100,11 @@ class CameraConfig:
     ``mount_height`` and ``pitch_deg`` are the nominal mount; NavEnv may randomise them
     per episode (``NavEnvConfig``)."""
 
-    width: int = 96
-    height: int = 96
-    hfov_deg: float = ANCHOR_HFOV_DEG
-    mount_height: float = 0.3
-    pitch_deg: float = 0.0
-
-    __field_docs__ = {
-        "width": "image width [px]",
-        "height": "image height [px]",
-        "hfov_deg": "horizontal field of view [deg] (anchors: 67.76)",
-        "mount_height": "mount height of the optical centre above the floor [m]",
-        "pitch_deg": "mount pitch [deg], negative looks down",
-    }
+    width: int = 96  # image width [px]
+    height: int = 96  # image height [px]
+    hfov_deg: float = ANCHOR_HFOV_DEG  # horizontal field of view [deg] (anchors: 67.76)
+    mount_height: float = 0.3  # mount height of the optical centre above the floor [m]
+    pitch_deg: float = 0.0  # mount pitch [deg], negative looks down
 
     def __post_init__(self) -> None:
         check_range(self, "width", 1, 4096)

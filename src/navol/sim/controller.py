@@ -43,41 +43,22 @@ __all__ = ["MPCConfig", "MPCTracker", "reference_points", "rollout", "mpc_cost"]
 class MPCConfig:
     """Horizon, weights, limits and solver settings of the tracker."""
 
-    horizon: int = 15
-    dt: float = 0.1
-    q_xy: float = 10.0
-    q_yaw: float = 0.0
-    r_v: float = 0.02
-    r_w: float = 0.15
-    v_min: float = 0.0
-    v_max: float = 0.5
-    w_max: float = 0.5
-    num_ref: int = 6
-    ref_spacing: float = 0.15
-    apply_index: int = 1
-    iterations: int = 10
-    probe_iterations: int = 2
-    warm_start: bool = True
-    tolerance: float = 1e-4
-
-    __field_docs__ = {
-        "horizon": "MPC steps T",
-        "dt": "MPC step [s]",
-        "q_xy": "position weight (Q = diag(q_xy, q_xy, q_yaw))",
-        "q_yaw": "yaw weight (anchors: 0; the reference yaw is the plan tangent)",
-        "r_v": "forward-speed weight (R = diag(r_v, r_w))",
-        "r_w": "yaw-rate weight",
-        "v_min": "lowest forward speed [m/s]",
-        "v_max": "highest forward speed [m/s]",
-        "w_max": "highest |yaw rate| [rad/s]",
-        "num_ref": "reference points along the plan",
-        "ref_spacing": "arc length between reference points [m]",
-        "apply_index": "which control of the solution is applied (anchors: 1 = the second)",
-        "iterations": "Gauss-Newton iterations per solve",
-        "probe_iterations": "iterations run from every start before the best start is refined",
-        "warm_start": "start from the previous solution shifted by one step",
-        "tolerance": "an env stops iterating when none of its controls changes by this much [m/s, rad/s]",
-    }
+    horizon: int = 15  # MPC steps T
+    dt: float = 0.1  # MPC step [s]
+    q_xy: float = 10.0  # position weight (Q = diag(q_xy, q_xy, q_yaw))
+    q_yaw: float = 0.0  # yaw weight (anchors: 0; the reference yaw is the plan tangent)
+    r_v: float = 0.02  # forward-speed weight (R = diag(r_v, r_w))
+    r_w: float = 0.15  # yaw-rate weight
+    v_min: float = 0.0  # lowest forward speed [m/s]
+    v_max: float = 0.5  # highest forward speed [m/s]
+    w_max: float = 0.5  # highest |yaw rate| [rad/s]
+    num_ref: int = 6  # reference points along the plan
+    ref_spacing: float = 0.15  # arc length between reference points [m]
+    apply_index: int = 1  # which control of the solution is applied (anchors: 1 = the second)
+    iterations: int = 10  # Gauss-Newton iterations per solve
+    probe_iterations: int = 2  # iterations run from every start before the best start is refined
+    warm_start: bool = True  # start from the previous solution shifted by one step
+    tolerance: float = 1e-4  # an env stops iterating when none of its controls changes by this much [m/s, rad/s]
 
     def __post_init__(self) -> None:
         check_range(self, "horizon", 2, 200)

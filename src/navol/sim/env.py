@@ -64,8 +64,8 @@ logger = logging.getLogger(__name__)
 class NavEnvConfig:
     """Everything a NavEnv is made of; CPU-small defaults (64 x 64 images, 4 envs)."""
 
-    num_envs: int = 4
-    levels: tuple[int, ...] = ()
+    num_envs: int = 4  # number of parallel envs N
+    levels: tuple[int, ...] = ()  # scene levels the envs use, assigned round-robin (empty = all)
     camera: CameraConfig = CameraConfig(width=64, height=64)
     renderer: RendererConfig = RendererConfig()
     robot: RobotConfig = RobotConfig()
@@ -76,26 +76,15 @@ class NavEnvConfig:
     randomize: RandomizationConfig = RandomizationConfig()
     termination: TerminationConfig = TerminationConfig()
     reward: RewardConfig = RewardConfig()
-    expert_labels: bool = True
-    track_geodesic: bool = True
-    render: bool = True
-    image_goal: bool = False
-    pixel_goal: bool = False
-    stack_spacing: float = 10.0
-
-    __field_docs__ = {
-        "num_envs": "number of parallel envs N",
-        "levels": "scene levels the envs use, assigned round-robin (empty = all)",
-        "expert_labels": "compute the expert's labels for every returned observation (info['expert']); "
-                         "off: the expert's goal fields are only built when something asks for them",
-        "track_geodesic": "look the geodesic distance to the goal up every step (info['geodesic_distance'], "
-                          "the reward's progress term); off: NaN and no progress reward, and fixed episodes "
-                          "that carry their geodesic length need no goal field at all (fast evaluation)",
-        "render": "render rgb/depth (off: obs has only the goals; for expert-only evaluations)",
-        "image_goal": "add obs['image_goal']: the view rendered at the goal",
-        "pixel_goal": "add obs['pixel_goal']: the goal's floor point projected into the image",
-        "stack_spacing": "floor-to-floor spacing [m] when several scenes are stacked (from_scenes)",
-    }
+    expert_labels: bool = True  # compute the expert's labels for every returned observation (info['expert']);
+                                # off: the expert's goal fields are only built when something asks for them
+    track_geodesic: bool = True  # look the geodesic distance to the goal up every step (info['geodesic_distance'], the
+                                 # reward's progress term); off: NaN and no progress reward, and fixed episodes that
+                                 # carry their geodesic length need no goal field at all (fast evaluation)
+    render: bool = True  # render rgb/depth (off: obs has only the goals; for expert-only evaluations)
+    image_goal: bool = False  # add obs['image_goal']: the view rendered at the goal
+    pixel_goal: bool = False  # add obs['pixel_goal']: the goal's floor point projected into the image
+    stack_spacing: float = 10.0  # floor-to-floor spacing [m] when several scenes are stacked (from_scenes)
 
     def __post_init__(self) -> None:
         check_range(self, "num_envs", 1, 100000)

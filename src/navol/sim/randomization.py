@@ -30,40 +30,23 @@ def _check_pair(obj, field: str, lo: float, hi: float) -> None:
 class RandomizationConfig:
     """Switches and ranges of the per-episode randomisation (uniform draws)."""
 
-    start_goal: bool = True
-    yaw_offset: bool = True
-    yaw_offset_deg: float = 45.0
-    camera_height: bool = True
-    camera_height_range: tuple[float, float] = (0.25, 1.25)
-    camera_pitch: bool = True
-    camera_pitch_range_deg: tuple[float, float] = (-30.0, 0.0)
-    agent_size: bool = True
-    agent_radius_range: tuple[float, float] = (0.15, 0.3)
-    agent_height_range: tuple[float, float] = (0.4, 1.4)
-    agent_radius: float = 0.25
-    agent_height: float = 0.8
-    lighting: bool = True
+    start_goal: bool = True  # sample start-goal pairs (off: episodes come from the env's fixed list)
+    yaw_offset: bool = True  # initial yaw = path heading + U(-yaw_offset_deg, +yaw_offset_deg) (off: path heading)
+    yaw_offset_deg: float = 45.0  # largest initial yaw offset [deg]
+    camera_height: bool = True  # randomise the camera mount height (off: the camera config's)
+    camera_height_range: tuple[float, float] = (0.25, 1.25)  # mount height range [m] above the floor
+    camera_pitch: bool = True  # randomise the camera pitch (off: the camera config's)
+    camera_pitch_range_deg: tuple[float, float] = (-30.0, 0.0)  # pitch range [deg], negative looks down
+    agent_size: bool = True  # randomise agent radius and height; the walkable map follows
+    agent_radius_range: tuple[float, float] = (0.15, 0.3)  # agent radius range [m]
+    agent_height_range: tuple[float, float] = (0.4, 1.4)  # agent height range [m] (raised to
+                                                          # the camera height + 0.05 m)
+    agent_radius: float = 0.25  # nominal agent radius [m] (used when agent_size is off)
+    agent_height: float = 0.8  # nominal agent height [m] (used when agent_size is off)
+    lighting: bool = True  # randomise the light (direction, intensity, ambient)
     light: LightingConfig = LightingConfig()
-    palette: bool = True
-    palette_strength: float = 0.3
-
-    __field_docs__ = {
-        "start_goal": "sample start-goal pairs (off: episodes come from the env's fixed list)",
-        "yaw_offset": "initial yaw = path heading + U(-yaw_offset_deg, +yaw_offset_deg) (off: path heading)",
-        "yaw_offset_deg": "largest initial yaw offset [deg]",
-        "camera_height": "randomise the camera mount height (off: the camera config's)",
-        "camera_height_range": "mount height range [m] above the floor",
-        "camera_pitch": "randomise the camera pitch (off: the camera config's)",
-        "camera_pitch_range_deg": "pitch range [deg], negative looks down",
-        "agent_size": "randomise agent radius and height; the walkable map follows",
-        "agent_radius_range": "agent radius range [m]",
-        "agent_height_range": "agent height range [m] (raised to the camera height + 0.05 m)",
-        "agent_radius": "nominal agent radius [m] (used when agent_size is off)",
-        "agent_height": "nominal agent height [m] (used when agent_size is off)",
-        "lighting": "randomise the light (direction, intensity, ambient)",
-        "palette": "randomise the appearance palette (per-material RGB gain)",
-        "palette_strength": "gain drawn from U(1 - s, 1 + s) per material and channel",
-    }
+    palette: bool = True  # randomise the appearance palette (per-material RGB gain)
+    palette_strength: float = 0.3  # gain drawn from U(1 - s, 1 + s) per material and channel
 
     def __post_init__(self) -> None:
         check(0.0 <= self.yaw_offset_deg <= 180.0, "RandomizationConfig", "yaw_offset_deg",

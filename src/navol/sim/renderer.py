@@ -43,28 +43,16 @@ logger = logging.getLogger(__name__)
 class RendererConfig:
     """How images are rendered."""
 
-    backend: str = "embree"
-    device: str = "cpu"
-    num_threads: int = 0
-    chunk_rays: int = 65536
-    pipeline: bool = True
-    min_depth: float = 0.0
-    max_depth: float = 10.0
-    max_range: float = 50.0
-    background: tuple[int, int, int] = (0, 0, 0)
-
-    __field_docs__ = {
-        "backend": "ray caster: 'embree' (CPU, default) or 'warp' (CPU or CUDA)",
-        "device": "warp device: 'cpu', 'cuda' or 'cuda:N' (ignored by embree)",
-        "num_threads": "worker threads for casting and shading (0 = all cores)",
-        "chunk_rays": "rays per work item (small chunks stay in cache)",
-        "pipeline": "embree: each worker casts and shades its own camera chunk (one batched cast per "
-                    "chunk, cache-friendly); off: one cast call for all rays, then chunked shading",
-        "min_depth": "z-depth below this [m] is reported as 0 (invalid)",
-        "max_depth": "z-depth above this [m] is reported as 0 (invalid)",
-        "max_range": "rays stop at this z-depth [m] (RGB sees up to here; >= max_depth)",
-        "background": "RGB of pixels whose ray hits nothing",
-    }
+    backend: str = "embree"  # ray caster: 'embree' (CPU, default) or 'warp' (CPU or CUDA)
+    device: str = "cpu"  # warp device: 'cpu', 'cuda' or 'cuda:N' (ignored by embree)
+    num_threads: int = 0  # worker threads for casting and shading (0 = all cores)
+    chunk_rays: int = 65536  # rays per work item (small chunks stay in cache)
+    pipeline: bool = True  # embree: each worker casts and shades its own camera chunk (one batched cast per
+                           # chunk, cache-friendly); off: one cast call for all rays, then chunked shading
+    min_depth: float = 0.0  # z-depth below this [m] is reported as 0 (invalid)
+    max_depth: float = 10.0  # z-depth above this [m] is reported as 0 (invalid)
+    max_range: float = 50.0  # rays stop at this z-depth [m] (RGB sees up to here; >= max_depth)
+    background: tuple[int, int, int] = (0, 0, 0)  # RGB of pixels whose ray hits nothing
 
     def __post_init__(self) -> None:
         check_choice(self, "backend", ("embree", "warp"))

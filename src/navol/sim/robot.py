@@ -36,35 +36,19 @@ __all__ = ["RobotConfig", "DiffDriveRobot", "Collider", "MapCollider", "StepResu
 class RobotConfig:
     """Limits, timing, collision handling and camera shake of the base."""
 
-    v_min: float = 0.0
-    v_max: float = 0.5
-    w_max: float = 0.5
-    accel_max: float = 0.0
-    ang_accel_max: float = 0.0
-    control_dt: float = 0.15
-    physics_dt: float = 0.01
-    collision: str = "slide"
-    wheel_radius: float = 0.0591
-    wheel_base: float = 0.22616
-    shake_height_std: float = 0.0
-    shake_pitch_std_deg: float = 0.0
-    shake_yaw_std_deg: float = 0.0
-
-    __field_docs__ = {
-        "v_min": "lowest forward speed [m/s] (0: no reversing, as the anchors)",
-        "v_max": "highest forward speed [m/s]",
-        "w_max": "highest |yaw rate| [rad/s]",
-        "accel_max": "forward acceleration limit [m/s^2] (0 = none)",
-        "ang_accel_max": "yaw acceleration limit [rad/s^2] (0 = none)",
-        "control_dt": "one env step / control period [s]",
-        "physics_dt": "integration sub-step [s]",
-        "collision": "blocked moves: 'stop' (stay) or 'slide' (remove the part into the obstacle)",
-        "wheel_radius": "wheel radius [m] (Dingo 0.0591)",
-        "wheel_base": "distance between the wheels [m] (Dingo 0.22616)",
-        "shake_height_std": "camera shake: height noise std at full speed [m] (0 = off)",
-        "shake_pitch_std_deg": "camera shake: pitch noise std at full speed [deg]",
-        "shake_yaw_std_deg": "camera shake: yaw noise std at full speed [deg]",
-    }
+    v_min: float = 0.0  # lowest forward speed [m/s] (0: no reversing, as the anchors)
+    v_max: float = 0.5  # highest forward speed [m/s]
+    w_max: float = 0.5  # highest |yaw rate| [rad/s]
+    accel_max: float = 0.0  # forward acceleration limit [m/s^2] (0 = none)
+    ang_accel_max: float = 0.0  # yaw acceleration limit [rad/s^2] (0 = none)
+    control_dt: float = 0.15  # one env step / control period [s]
+    physics_dt: float = 0.01  # integration sub-step [s]
+    collision: str = "slide"  # blocked moves: 'stop' (stay) or 'slide' (remove the part into the obstacle)
+    wheel_radius: float = 0.0591  # wheel radius [m] (Dingo 0.0591)
+    wheel_base: float = 0.22616  # distance between the wheels [m] (Dingo 0.22616)
+    shake_height_std: float = 0.0  # camera shake: height noise std at full speed [m] (0 = off)
+    shake_pitch_std_deg: float = 0.0  # camera shake: pitch noise std at full speed [deg]
+    shake_yaw_std_deg: float = 0.0  # camera shake: yaw noise std at full speed [deg]
 
     def __post_init__(self) -> None:
         check_range(self, "v_max", 0.0, lo_open=True)

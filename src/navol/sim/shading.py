@@ -26,15 +26,9 @@ __all__ = ["Lighting", "LightingConfig", "Shader", "pattern_mix"]
 class LightingConfig:
     """Ranges of the per-episode light randomisation (uniform draws)."""
 
-    elevation_deg: tuple[float, float] = (25.0, 85.0)
-    intensity: tuple[float, float] = (0.55, 1.0)
-    ambient: tuple[float, float] = (0.2, 0.5)
-
-    __field_docs__ = {
-        "elevation_deg": "light elevation above the horizon [deg] (azimuth is uniform)",
-        "intensity": "directional light intensity range",
-        "ambient": "ambient term range",
-    }
+    elevation_deg: tuple[float, float] = (25.0, 85.0)  # light elevation above the horizon [deg] (azimuth is uniform)
+    intensity: tuple[float, float] = (0.55, 1.0)  # directional light intensity range
+    ambient: tuple[float, float] = (0.2, 0.5)  # ambient term range
 
     def __post_init__(self) -> None:
         for f in ("elevation_deg", "intensity", "ambient"):

@@ -27,19 +27,11 @@ REASONS = ("", "arrive", "stuck", "timeout")
 class TerminationConfig:
     """Thresholds of the episode ends."""
 
-    arrive_distance: float = 1.0
-    arrive_speed: float = 0.5
-    stuck_steps: int = 30
-    stuck_distance: float = 0.1
-    max_time: float = 120.0
-
-    __field_docs__ = {
-        "arrive_distance": "arrive: planar distance to the goal below this [m]",
-        "arrive_speed": "arrive: forward speed below this [m/s]",
-        "stuck_steps": "stuck window [steps] (30 x 0.15 s = 4.5 s)",
-        "stuck_distance": "stuck: largest displacement within the window below this [m]",
-        "max_time": "timeout (truncation) after this much simulated time [s]",
-    }
+    arrive_distance: float = 1.0  # arrive: planar distance to the goal below this [m]
+    arrive_speed: float = 0.5  # arrive: forward speed below this [m/s]
+    stuck_steps: int = 30  # stuck window [steps] (30 x 0.15 s = 4.5 s)
+    stuck_distance: float = 0.1  # stuck: largest displacement within the window below this [m]
+    max_time: float = 120.0  # timeout (truncation) after this much simulated time [s]
 
     def __post_init__(self) -> None:
         check_range(self, "arrive_distance", 0.0, lo_open=True)
@@ -53,12 +45,9 @@ class TerminationConfig:
 class RewardConfig:
     """reward = progress * (geodesic distance decrease [m]) + success * arrived - collision * collided."""
 
-    progress: float = 1.0
-    success: float = 10.0
-    collision: float = 0.1
-
-    __field_docs__ = {"progress": "weight of the geodesic progress [1/m]",
-                      "success": "bonus on arrival", "collision": "penalty per colliding step"}
+    progress: float = 1.0  # weight of the geodesic progress [1/m]
+    success: float = 10.0  # bonus on arrival
+    collision: float = 0.1  # penalty per colliding step
 
 
 def arrived(dist_to_goal: np.ndarray, speed: np.ndarray, cfg: TerminationConfig) -> np.ndarray:

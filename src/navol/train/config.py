@@ -18,6 +18,7 @@ from navol.seeds import check_training_seeds
 from navol.sim.env import NavEnvConfig
 from navol.train.diagnostics import DiagnosticsConfig
 from navol.train.execution_noise import ExecutionNoiseConfig
+from navol.train.learner import OFFLINE_OPTIMIZER, ONLINE_OPTIMIZER, LearnerConfig
 
 __all__ = [
     "SceneSetConfig",
@@ -46,21 +47,12 @@ class SceneSetConfig:
     draws a new subset from its share every ``rotate_every`` iterations.
     """
 
-    num_scenes: int = 10
-    style: str = "mixed"
-    seed: int = 0
-    scenes_per_build: int = 4
-    rotate_every: int = 0
-    size: float = 1.0
-
-    __field_docs__ = {
-        "num_scenes": "size of the training scene pool (the paper's 1 / 10 / many ablation)",
-        "style": f"procedural style of the pool, one of {SCENE_STYLES}",
-        "seed": "seed of pool scene 0 (scene i uses seed + i); must stay below the benchmark's reserved range",
-        "scenes_per_build": "scenes loaded into one rank's env at a time (one compound asset)",
-        "rotate_every": "draw a new subset of the rank's share every this many iterations (0 = never)",
-        "size": "procedural size knob passed to the generator (1.0 = default)",
-    }
+    num_scenes: int = 10  # size of the training scene pool (the paper's 1 / 10 / many ablation)
+    style: str = "mixed"  # procedural style of the pool, one of ('mixed', 'home', 'office', 'cluttered')
+    seed: int = 0  # seed of pool scene 0 (scene i uses seed + i); must stay below the benchmark's reserved range
+    scenes_per_build: int = 4  # scenes loaded into one rank's env at a time (one compound asset)
+    rotate_every: int = 0  # draw a new subset of the rank's share every this many iterations (0 = never)
+    size: float = 1.0  # procedural size knob passed to the generator (1.0 = default)
 
     def __post_init__(self) -> None:
         check_range(self, "num_scenes", 1)
@@ -83,81 +75,47 @@ class OnlineConfig:
     batch 2048, lr 1e-5, max grad norm 0.01, lambda 0.1.
     """
 
-    preset: str = "cpu-small"
-    init: str = "scratch"
-    seed: int = 0
-    iterations: int = 20
-    time_limit_min: float = 0.0
-    num_envs: int = 16
-    num_steps: int = 32
-    rho: float = 0.8
-    rho_mode: str = "episode"
-    rollout_samples: int = 1
-    rollout_sampler: str = "ddpm"
-    rollout_steps: int = 0
-    epochs: int = 2
-    batch_size: int = 128
-    lr: float = 1e-4
-    max_grad_norm: float = 1.0
-    critic_weight: float = 0.01
-    critic_on_policy: float = 0.5
-    keep_rollouts: int = 0
-    replay_data: str = ""
-    replay_fraction: float = 0.5
-    finetune_encoder: bool = False
-    memory_limit_gb: float = 2.0
-    checkpoint_every: int = 5
-    keep_checkpoints: int = 2
-    policy_preset: str = "cpu-small"
-    image_size: int = 0
-    device: str = "cpu"
-    torch_threads: int = 1
-    run_root: str = "runs"
-    scenes: SceneSetConfig = field(default_factory=SceneSetConfig)
+    preset: str = "cpu-small"  # preset the other flags modify: 'cpu-small' or 'paper' (recorded in the run name)
+    init: str = "scratch"  # 'scratch' or a policy checkpoint directory to start from (e.g. an offline run's)
+    seed: int = 0  # master seed: scenes schedule, episodes, rho draws, minibatch order, diffusion noise
+    iterations: int = 20  # number of rollout + update iterations
+    time_limit_min: float = 0.0  # also stop (with a checkpoint) after the iteration
+                                 # that passes this many minutes (0 = none)
+    num_envs: int = 16  # parallel envs N per process (rank)
+    num_steps: int = 32  # rollout steps T per iteration
+    rho: float = 0.8  # probability the policy's trajectory is executed (else the expert's)
+    rho_mode: str = "episode"  # draw the policy/expert choice per 'episode' (NavOL code) or per 'step' (paper text)
+    rollout_samples: int = 1  # trajectories sampled per env-step in rollout (1 = one sample; >1 = ranked by the critic)
+    rollout_sampler: str = "ddpm"  # sampler of rollout actions: 'ddpm' (as trained, NavOL) or 'ddim'
+    rollout_steps: int = 0  # denoising steps of rollout actions (0 = the policy's inference default)
+    epochs: int = 2  # epochs E over the rollout buffer per update
+    batch_size: int = 128  # global minibatch size (split evenly over ranks)
+    lr: float = ONLINE_OPTIMIZER.lr  # Adam learning rate
+    max_grad_norm: float = ONLINE_OPTIMIZER.max_grad_norm  # gradient-norm clip (0 = no clipping)
+    critic_weight: float = ONLINE_OPTIMIZER.critic_weight  # lambda: total loss = actor + lambda * critic
+                                                           # (cpu-small 0.01, see navol.train.learner; paper 0.1)
+    critic_on_policy: float = 0.5  # fraction of entries whose critic target is the policy's own sampled
+                                   # trajectory (safety from the map) instead of the expert's (NavOL: 0)
+    keep_rollouts: int = 0  # also train on this many past rollouts (0 = latest rollout only, as NavOL)
+    replay_data: str = ""  # offline dataset(s) (`navol data collect`, comma-separated) mixed into every
+                           # update, as DAgger aggregates data ('' = off, NavOL: off); frozen encoder only
+    replay_fraction: float = 0.5  # fraction of every update minibatch drawn from replay_data
+    finetune_encoder: bool = False  # train the visual encoder too (stores observations, re-encodes in the update)
+    memory_limit_gb: float = 2.0  # refuse to start if the rollout buffer would exceed this many GB
+    checkpoint_every: int = 5  # write a checkpoint every this many iterations (and at the end)
+    keep_checkpoints: int = 2  # number of most recent checkpoints kept in the run directory
+    policy_preset: str = "cpu-small"  # navol.policy preset of a policy built from scratch
+    image_size: int = 0  # override the input size of a policy built from scratch in pixels (0 = preset's)
+    device: str = "cpu"  # 'cpu', 'cuda' or 'auto' (cuda when available; under torchrun: cuda:LOCAL_RANK)
+    torch_threads: int = 1  # torch intra-op threads per process (0 = torch's default; with the env's
+                            # renderer threads on 2 cores, 1 was 5-10x faster than 2 in benchmarks/train.py)
+    run_root: str = "runs"  # directory under which run directories are created
+    scenes: SceneSetConfig = field(default_factory=SceneSetConfig)  # training scene pool
+    # the NavEnv of each rank (camera, robot, MPC, expert, randomisation, terminations); num_envs replaces its num_envs
     env: NavEnvConfig = field(default_factory=NavEnvConfig)
-    diag: DiagnosticsConfig = DiagnosticsConfig()
-
-    __field_docs__ = {
-        "preset": "preset the other flags modify: 'cpu-small' or 'paper' (recorded in the run name)",
-        "diag": "held-out diagnostics diag/* (open-loop error, goal sensitivity, critic Spearman) and "
-                "closed-loop validation val/* (SR, SPL, collisions, stuck, critic Spearman on own samples)",
-        "init": "'scratch' or a policy checkpoint directory to start from (e.g. an offline run's)",
-        "seed": "master seed: scenes schedule, episodes, rho draws, minibatch order, diffusion noise",
-        "iterations": "number of rollout + update iterations",
-        "time_limit_min": "also stop (with a checkpoint) after the iteration that passes this many minutes (0 = none)",
-        "num_envs": "parallel envs N per process (rank)",
-        "num_steps": "rollout steps T per iteration",
-        "rho": "probability the policy's trajectory is executed (else the expert's)",
-        "rho_mode": "draw the policy/expert choice per 'episode' (NavOL code) or per 'step' (paper text)",
-        "rollout_samples": "trajectories sampled per env-step in rollout (1 = one sample; >1 = ranked by the critic)",
-        "rollout_sampler": "sampler of rollout actions: 'ddpm' (as trained, NavOL) or 'ddim'",
-        "rollout_steps": "denoising steps of rollout actions (0 = the policy's inference default)",
-        "epochs": "epochs E over the rollout buffer per update",
-        "batch_size": "global minibatch size (split evenly over ranks)",
-        "lr": "Adam learning rate",
-        "max_grad_norm": "gradient-norm clip (0 = no clipping)",
-        "critic_weight": ("lambda: total loss = actor + lambda * critic (cpu-small 0.01: the sum-reduced safety "
-                          "targets span ~-24..1, so the critic MSE is ~100x the actor's; paper 0.1)"),
-        "critic_on_policy": "fraction of entries whose critic target is the policy's own sampled trajectory "
-                            "(safety from the map) instead of the expert's (NavOL: 0)",
-        "keep_rollouts": "also train on this many past rollouts (0 = latest rollout only, as NavOL)",
-        "replay_data": "offline dataset(s) (`navol data collect`, comma-separated) mixed into every update, as "
-                       "DAgger aggregates data ('' = off, NavOL: off); frozen encoder only",
-        "replay_fraction": "fraction of every update minibatch drawn from replay_data",
-        "finetune_encoder": "train the visual encoder too (stores observations, re-encodes in the update)",
-        "memory_limit_gb": "refuse to start if the rollout buffer would exceed this many GB",
-        "checkpoint_every": "write a checkpoint every this many iterations (and at the end)",
-        "keep_checkpoints": "number of most recent checkpoints kept in the run directory",
-        "policy_preset": "navol.policy preset of a policy built from scratch",
-        "image_size": "override the input size of a policy built from scratch in pixels (0 = preset's)",
-        "device": "'cpu', 'cuda' or 'auto' (cuda when available; under torchrun: cuda:LOCAL_RANK)",
-        "run_root": "directory under which run directories are created",
-        "torch_threads": "torch intra-op threads per process (0 = torch's default; with the env's renderer "
-                         "threads on 2 cores, 1 was 5-10x faster than 2 in benchmarks/train.py)",
-        "scenes": "training scene pool",
-        "env": "the NavEnv of each rank (camera, robot, MPC, expert, randomisation, terminations); "
-               "env.num_envs is replaced by num_envs",
-    }
+    diag: DiagnosticsConfig = DiagnosticsConfig()  # held-out diagnostics diag/* (open-loop error, goal
+                                                   # sensitivity, critic Spearman) and closed-loop validation val/*
+                                                   # (SR, SPL, collisions, stuck, critic Spearman on own samples)
 
     def __post_init__(self) -> None:
         check_range(self, "seed", 0)
@@ -187,6 +145,11 @@ class OnlineConfig:
         check_range(self, "torch_threads", 0)
         check_choice(self, "device", ("cpu", "cuda", "auto"))
 
+    def learner_config(self) -> LearnerConfig:
+        """The online learner's optimiser settings: Adam with this config's lr, clip and lambda."""
+        return dataclasses.replace(ONLINE_OPTIMIZER, lr=self.lr, max_grad_norm=self.max_grad_norm,
+                                   critic_weight=self.critic_weight)
+
     @property
     def buffer_entries(self) -> int:
         """Entries the rollout buffer holds per rank: (keep_rollouts + 1) x T x N."""
@@ -197,34 +160,21 @@ class OnlineConfig:
 class CollectConfig:
     """Expert data collection for offline pretraining (``navol data collect``)."""
 
-    preset: str = "cpu-small"
-    seed: int = 0
-    num_envs: int = 16
-    num_steps: int = 500
-    shard_size: int = 2048
-    segment_steps: int = 32
-    num_negatives: int = 4
-    perturb_scale: float = 0.6
-    torch_threads: int = 1
-    noise: ExecutionNoiseConfig = ExecutionNoiseConfig()
-    scenes: SceneSetConfig = field(default_factory=SceneSetConfig)
+    preset: str = "cpu-small"  # preset the other flags modify: 'cpu-small' or 'paper'
+    seed: int = 0  # seed of the episodes and randomisation
+    num_envs: int = 16  # parallel envs N
+    num_steps: int = 500  # env steps; total samples = num_steps x num_envs
+    shard_size: int = 2048  # samples per shard file
+    segment_steps: int = 32  # steps per segment; scenes.rotate_every counts segments (like online iterations)
+    num_negatives: int = 4  # perturbed trajectories per sample, with map-computed safety, for the critic
+    perturb_scale: float = 0.6  # strength of the perturbation (1: heading offsets to +-60 deg, drift to +-180 deg)
+    torch_threads: int = 1  # torch intra-op threads per process (0 = torch's default; with the env's
+                            # renderer threads on 2 cores, 1 was 5-10x faster than 2 in benchmarks/train.py)
+    noise: ExecutionNoiseConfig = ExecutionNoiseConfig()  # DART-style heading noise on the executed expert
+                                                          # trajectory; labels stay the clean expert's
+    scenes: SceneSetConfig = field(default_factory=SceneSetConfig)  # training scene pool
+    # the NavEnv (same fields as online training: keep them equal); num_envs replaces its num_envs
     env: NavEnvConfig = field(default_factory=NavEnvConfig)
-
-    __field_docs__ = {
-        "preset": "preset the other flags modify: 'cpu-small' or 'paper'",
-        "seed": "seed of the episodes and randomisation",
-        "noise": "DART-style heading noise on the executed expert trajectory; labels stay the clean expert's",
-        "num_envs": "parallel envs N",
-        "num_steps": "env steps; total samples = num_steps x num_envs",
-        "shard_size": "samples per shard file",
-        "segment_steps": "steps per segment; scenes.rotate_every counts segments (like online iterations)",
-        "num_negatives": "perturbed trajectories per sample, with map-computed safety, for the critic",
-        "perturb_scale": "strength of the perturbation (1: heading offsets to +-60 deg, drift to +-180 deg)",
-        "torch_threads": "torch intra-op threads per process (0 = torch's default; with the env's renderer "
-                         "threads on 2 cores, 1 was 5-10x faster than 2 in benchmarks/train.py)",
-        "scenes": "training scene pool",
-        "env": "the NavEnv (same fields as online training: keep them equal); env.num_envs is replaced by num_envs",
-    }
 
     def __post_init__(self) -> None:
         check_range(self, "seed", 0)
@@ -247,54 +197,31 @@ class OfflineConfig:
     learns to tell safe from unsafe trajectories.
     """
 
-    preset: str = "cpu-small"
-    data: str = ""
-    init: str = "scratch"
-    seed: int = 0
-    steps: int = 2000
-    time_limit_min: float = 0.0
-    batch_size: int = 64
-    lr: float = 3e-4
-    weight_decay: float = 1e-4
-    max_grad_norm: float = 1.0
-    critic_weight: float = 0.01
-    checkpoint_every: int = 500
-    keep_checkpoints: int = 2
-    log_every: int = 50
-    policy_preset: str = "cpu-small"
-    image_size: int = 0
-    finetune_encoder: bool = True
-    device: str = "cpu"
-    torch_threads: int = 0
-    run_root: str = "runs"
-    diag: DiagnosticsConfig = DiagnosticsConfig()
-
-    __field_docs__ = {
-        "preset": "preset the other flags modify: 'cpu-small' or 'paper'",
-        "data": "dataset directory written by `navol data collect` (several: comma-separated)",
-        "diag": "held-out diagnostics diag/* (open-loop error, goal sensitivity, critic Spearman); "
-                "the val_* fields are used by `navol train online` only",
-        "init": "'scratch' or a policy checkpoint directory to start from",
-        "seed": "seed of initialisation, sampling order and diffusion noise",
-        "steps": "optimizer steps",
-        "time_limit_min": "also stop (with a checkpoint) after the step that passes this many minutes (0 = none)",
-        "batch_size": "global minibatch size (split evenly over ranks)",
-        "lr": "AdamW learning rate",
-        "weight_decay": "AdamW weight decay",
-        "max_grad_norm": "gradient-norm clip (0 = no clipping)",
-        "critic_weight": ("lambda: total loss = actor + lambda * critic (cpu-small 0.01: the sum-reduced safety "
-                          "targets span ~-24..1, so the critic MSE is ~100x the actor's; paper 0.1)"),
-        "checkpoint_every": "write a checkpoint every this many steps (and at the end)",
-        "keep_checkpoints": "number of most recent checkpoints kept",
-        "log_every": "log metrics every this many steps",
-        "policy_preset": "navol.policy preset of a policy built from scratch",
-        "image_size": "override the input size of a policy built from scratch in pixels (0 = preset's)",
-        "finetune_encoder": "train the visual encoder (True for pretraining from scratch)",
-        "device": "'cpu', 'cuda' or 'auto'",
-        "torch_threads": "torch intra-op threads per process (0 = torch's default; with the env's renderer "
-                         "threads on 2 cores, 1 was 5-10x faster than 2 in benchmarks/train.py)",
-        "run_root": "directory under which run directories are created",
-    }
+    preset: str = "cpu-small"  # preset the other flags modify: 'cpu-small' or 'paper'
+    data: str = ""  # dataset directory written by `navol data collect` (several: comma-separated)
+    init: str = "scratch"  # 'scratch' or a policy checkpoint directory to start from
+    seed: int = 0  # seed of initialisation, sampling order and diffusion noise
+    steps: int = 2000  # optimizer steps
+    time_limit_min: float = 0.0  # also stop (with a checkpoint) after the step that passes this many minutes (0 = none)
+    batch_size: int = 64  # global minibatch size (split evenly over ranks)
+    lr: float = OFFLINE_OPTIMIZER.lr  # AdamW learning rate
+    weight_decay: float = OFFLINE_OPTIMIZER.weight_decay  # AdamW weight decay
+    max_grad_norm: float = OFFLINE_OPTIMIZER.max_grad_norm  # gradient-norm clip (0 = no clipping)
+    critic_weight: float = OFFLINE_OPTIMIZER.critic_weight  # lambda: total loss = actor + lambda * critic
+                                                           # (cpu-small 0.01, see navol.train.learner; paper 0.1)
+    checkpoint_every: int = 500  # write a checkpoint every this many steps (and at the end)
+    keep_checkpoints: int = 2  # number of most recent checkpoints kept
+    log_every: int = 50  # log metrics every this many steps
+    policy_preset: str = "cpu-small"  # navol.policy preset of a policy built from scratch
+    image_size: int = 0  # override the input size of a policy built from scratch in pixels (0 = preset's)
+    finetune_encoder: bool = True  # train the visual encoder (True for pretraining from scratch)
+    device: str = "cpu"  # 'cpu', 'cuda' or 'auto'
+    torch_threads: int = 0  # torch intra-op threads per process (0 = torch's default; with the env's
+                            # renderer threads on 2 cores, 1 was 5-10x faster than 2 in benchmarks/train.py)
+    run_root: str = "runs"  # directory under which run directories are created
+    diag: DiagnosticsConfig = DiagnosticsConfig()  # held-out diagnostics diag/* (open-loop error, goal
+                                                   # sensitivity, critic Spearman); the val_* fields
+                                                   # are used by `navol train online` only
 
     def __post_init__(self) -> None:
         check_range(self, "seed", 0)
@@ -311,6 +238,11 @@ class OfflineConfig:
         check_range(self, "image_size", 0)
         check_range(self, "torch_threads", 0)
         check_choice(self, "device", ("cpu", "cuda", "auto"))
+
+    def learner_config(self) -> LearnerConfig:
+        """The offline learner's optimiser settings: AdamW with this config's lr, decay, clip and lambda."""
+        return dataclasses.replace(OFFLINE_OPTIMIZER, lr=self.lr, weight_decay=self.weight_decay,
+                                   max_grad_norm=self.max_grad_norm, critic_weight=self.critic_weight)
 
 
 _PAPER_SCENES = SceneSetConfig(num_scenes=50, scenes_per_build=50)

@@ -47,27 +47,15 @@ logger = logging.getLogger(__name__)
 class DiagnosticsConfig:
     """Held-out diagnostics and closed-loop validation during training."""
 
-    data: str = ""
-    every: int = 0
-    num_states: int = 256
-    near_distance: float = 1.0
-    val_every: int = 0
-    val_envs: int = 16
-    val_seed: int = 424242
-    val_max_time: float = 60.0
-    val_samples: int = 8
-
-    __field_docs__ = {
-        "data": "held-out dataset (`navol data collect` on training seeds, another --seed) for diag/* ('' = off)",
-        "every": "compute diag/* every this many steps (offline) or iterations (online) (0 = only at the end)",
-        "num_states": "held-out states used (evenly spaced over the dataset's valid samples)",
-        "near_distance": "arc length of the executed window for diag/ade_near and the first-metre heading [m]",
-        "val_every": "closed-loop validation val/* every this many steps/iterations (0 = off)",
-        "val_envs": "validation episodes (one per env, fixed: same seed every time)",
-        "val_seed": "seed of the validation episodes (training scene pool)",
-        "val_max_time": "time cap of a validation episode [s]",
-        "val_samples": "candidates sampled per step in validation (critic ranks them; val/critic_spearman)",
-    }
+    data: str = ""  # held-out dataset (`navol data collect` on training seeds, another --seed) for diag/* ('' = off)
+    every: int = 0  # compute diag/* every this many steps (offline) or iterations (online) (0 = only at the end)
+    num_states: int = 256  # held-out states used (evenly spaced over the dataset's valid samples)
+    near_distance: float = 1.0  # arc length of the executed window for diag/ade_near and the first-metre heading [m]
+    val_every: int = 0  # closed-loop validation val/* every this many steps/iterations (0 = off)
+    val_envs: int = 16  # validation episodes (one per env, fixed: same seed every time)
+    val_seed: int = 424242  # seed of the validation episodes (training scene pool)
+    val_max_time: float = 60.0  # time cap of a validation episode [s]
+    val_samples: int = 8  # candidates sampled per step in validation (critic ranks them; val/critic_spearman)
 
     def __post_init__(self) -> None:
         check_range(self, "every", 0)

@@ -30,17 +30,10 @@ __all__ = ["ExecutionNoiseConfig", "ExecutionNoise", "rotate_trajectories"]
 class ExecutionNoiseConfig:
     """Heading noise on the executed expert trajectory (0 = pure expert execution)."""
 
-    max_deg: float = 0.0
-    clean_prob: float = 0.3
-    hold_min: int = 3
-    hold_max: int = 20
-
-    __field_docs__ = {
-        "max_deg": "largest heading offset of the executed trajectory [deg] (0 = off; labels stay clean)",
-        "clean_prob": "probability that a newly drawn offset is 0 (clean expert execution)",
-        "hold_min": "fewest steps an offset is held before it is redrawn",
-        "hold_max": "most steps an offset is held before it is redrawn",
-    }
+    max_deg: float = 0.0  # largest heading offset of the executed trajectory [deg] (0 = off; labels stay clean)
+    clean_prob: float = 0.3  # probability that a newly drawn offset is 0 (clean expert execution)
+    hold_min: int = 3  # fewest steps an offset is held before it is redrawn
+    hold_max: int = 20  # most steps an offset is held before it is redrawn
 
     def __post_init__(self) -> None:
         check_range(self, "max_deg", 0.0, 180.0)

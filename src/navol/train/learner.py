@@ -20,31 +20,42 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from navol.config import check_choice, check_range
 from navol.train.distributed import DistContext, all_reduce_mean, wrap_ddp
 from navol.train.storage import Minibatch, RolloutStorage
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["LearnerConfig", "Learner", "PolicyLoss"]
+__all__ = ["LearnerConfig", "Learner", "PolicyLoss", "ONLINE_OPTIMIZER", "OFFLINE_OPTIMIZER"]
 
 
 @dataclass(frozen=True)
 class LearnerConfig:
-    """Optimisation settings: lr, weight decay, grad-norm clip (0 = off), lambda of the critic."""
+    """Optimisation settings; the defaults are the online loop's (:data:`ONLINE_OPTIMIZER`)."""
 
-    lr: float = 1e-4
-    weight_decay: float = 0.0
-    max_grad_norm: float = 1.0
-    critic_weight: float = 0.1
-    optimizer: str = "adam"
+    lr: float = 1e-4  # learning rate
+    weight_decay: float = 0.0  # weight decay (decoupled with adamw)
+    max_grad_norm: float = 1.0  # gradient-norm clip (0 = no clipping)
+    critic_weight: float = 0.01  # lambda: total loss = actor + lambda * critic
+    optimizer: str = "adam"  # 'adam' or 'adamw'
 
     def __post_init__(self) -> None:
-        from navol.config import check_choice, check_range
         check_range(self, "lr", 0.0, lo_open=True)
         check_range(self, "weight_decay", 0.0)
         check_range(self, "max_grad_norm", 0.0)
         check_range(self, "critic_weight", 0.0)
         check_choice(self, "optimizer", ("adam", "adamw"))
+
+
+#: The optimiser defaults of the two trainers (their ``cpu-small`` presets), set only here:
+#: :class:`~navol.train.config.OnlineConfig` and :class:`~navol.train.config.OfflineConfig`
+#: take their ``lr`` / ``weight_decay`` / ``max_grad_norm`` / ``critic_weight`` defaults from
+#: these. The online loop steps Adam on each fresh rollout; offline pretraining runs AdamW at
+#: a higher rate over a fixed dataset. lambda = 0.01 for both: the sum-reduced safety
+#: targets span ~-24..1, so the critic MSE is ~100x the actor's (the paper preset uses 0.1).
+ONLINE_OPTIMIZER = LearnerConfig(lr=1e-4, weight_decay=0.0, max_grad_norm=1.0, critic_weight=0.01, optimizer="adam")
+OFFLINE_OPTIMIZER = LearnerConfig(lr=3e-4, weight_decay=1e-4, max_grad_norm=1.0, critic_weight=0.01,
+                                  optimizer="adamw")
 
 
 class PolicyLoss(nn.Module):

@@ -26,7 +26,7 @@ from navol.train.dataset import ExpertDataset
 from navol.train.dataset_batcher import DatasetBatcher
 from navol.train.diagnostics import TrainingDiagnostics
 from navol.train.distributed import DistContext, all_reduce_mean, barrier
-from navol.train.learner import Learner, LearnerConfig
+from navol.train.learner import Learner
 from navol.train.policy_init import load_policy_weights, save_policy
 from navol.train.run_checkpoints import CheckpointManager, generator_states, restore_generators
 from navol.train.run_log import MetricsLogger
@@ -50,8 +50,7 @@ class OfflineTrainer:
             self.batcher.cache_tokens(self.policy)
             logger.info("encoder frozen: cached the tokens of %d samples in %.1f s",
                         len(self.batcher.tokens), time.perf_counter() - t0)
-        self.learner = Learner(policy, LearnerConfig(cfg.lr, cfg.weight_decay, cfg.max_grad_norm,
-                                                     cfg.critic_weight, optimizer="adamw"), self.ctx)
+        self.learner = Learner(policy, cfg.learner_config(), self.ctx)
         self.rng = np.random.default_rng([cfg.seed, self.ctx.rank, 11])
         self.noise = torch.Generator().manual_seed(cfg.seed * 1000 + self.ctx.rank)
         self.step_count = 0

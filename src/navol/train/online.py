@@ -41,7 +41,7 @@ from navol.train.dataset_batcher import DatasetBatcher
 from navol.train.diagnostics import TrainingDiagnostics
 from navol.train.distributed import DistContext, all_reduce_sum, barrier
 from navol.train.env_setup import env_image_shape, env_negative_safety
-from navol.train.learner import Learner, LearnerConfig
+from navol.train.learner import Learner
 from navol.train.mixer import ExecutionMixer
 from navol.train.policy_init import load_policy_weights, save_policy
 from navol.train.rollout import RolloutStats, RolloutWorker
@@ -128,7 +128,7 @@ class OnlineTrainer:
         self.make_scenes = make_scenes or (lambda specs: generate_scenes(specs, cfg.scenes.size))
         self.rngs = _Rngs.create(cfg.seed, self.ctx.rank)
         self.schedule = SceneSchedule(cfg.scenes, self.ctx, cfg.seed)
-        self.learner = Learner(policy, LearnerConfig(cfg.lr, 0.0, cfg.max_grad_norm, cfg.critic_weight), self.ctx)
+        self.learner = Learner(policy, cfg.learner_config(), self.ctx)
         self.storage = self._make_storage()
         self.mixer = ExecutionMixer(cfg.rho, cfg.rho_mode, cfg.num_envs, self.rngs.mixer)
         self.iteration = 0
