@@ -4,6 +4,10 @@ World frame: z up. Base frame: x forward, y left, z up (REP-103). Yaw is
 counter-clockwise from world +x, wrapped to (-pi, pi]. Camera optical frame
 (for rendering): x right, y down, z forward (pixel u right, v down).
 Poses are ``(x, y, yaw)`` arrays; batched arrays lead with ``num_envs``.
+
+Trajectories (expert labels, policy actions, every Agent's output) are
+:data:`NUM_WAYPOINTS` (K) cumulative ``(x, y, yaw)`` waypoints in the current
+base frame, the first one a step ahead, nominally :data:`WAYPOINT_SPACING` apart.
 """
 
 from __future__ import annotations
@@ -11,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
+    "NUM_WAYPOINTS",
+    "WAYPOINT_SPACING",
     "wrap_angle",
     "world_to_base",
     "base_to_world",
@@ -18,6 +24,11 @@ __all__ = [
     "camera_pose",
     "OPTICAL_FROM_CAMERA_BODY",
 ]
+
+#: K, the waypoints of a trajectory (NavDP's and NavOL's 24-waypoint action).
+NUM_WAYPOINTS = 24
+#: Nominal arc length between consecutive waypoints [m] (NavDP's per-step clip: 0.25 m).
+WAYPOINT_SPACING = 0.25
 
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:

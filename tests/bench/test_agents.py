@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from navol.bench.agent import Agent, RandomAgent, RandomAgentConfig, StraightToGoalAgent, arc_waypoints
+from navol.bench.agent import RandomAgent, RandomAgentConfig, StraightToGoalAgent, arc_waypoints
+from navol.sim.agent import Agent
 from navol.bench.reactive import ReactiveDepthAgent, ReactiveDepthConfig, depth_to_base_points, local_clearance
 from navol.errors import InputError
 from navol.geometry import camera_pose

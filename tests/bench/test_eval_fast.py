@@ -102,11 +102,11 @@ class _FakePolicy:
         self.calls: list = []
 
     def plan(self, obs, num_samples=None, generator=None, **overrides):
-        from navol.bench.agent import straight_waypoints
+        from navol.sim.agent import straight_line
 
         self.calls.append({"num_samples": num_samples, **overrides})
         g = np.asarray(obs["goal"], np.float64)
-        return SimpleNamespace(trajectory=torch.from_numpy(straight_waypoints(g, 0.25)))
+        return SimpleNamespace(trajectory=torch.from_numpy(straight_line(g)))
 
 
 def test_policy_agent_applies_and_records_sampler_settings(bench, tmp_path):

@@ -1,17 +1,7 @@
-"""The ``Agent`` protocol the benchmark evaluates, and the two simplest baselines.
+"""The benchmark's simplest baselines and its oracle, as Agents (:class:`navol.sim.agent.Agent`).
 
-An Agent drives N envs at once (the protocol of :mod:`navol.sim.agent`):
-
-* ``reset(env_ids)``: envs ``env_ids`` ((M,) int) start a new episode; the
-  agent clears any per-env memory for them.
-* ``act(obs) -> (N, K, 3) float32``: K cumulative waypoints ``(x, y, yaw)``
-  [m, rad] in each env's current **base frame** (x forward, y left), first
-  waypoint one step ahead; the env's tracker follows them.
-
-``obs`` is the env's observation dict: ``rgb`` (N, H, W, 3) uint8, ``depth``
-(N, H, W) float32 z-depth [m] (0 = invalid), ``goal`` (N, 2) float32 point
-goal [m] in the base frame. Agents that need privileged state (the oracle)
-declare ``privileged = True`` and receive the env's info too.
+Agents that need privileged state (the oracle) declare ``privileged = True``;
+the evaluator adds the env's expert labels to their observation.
 
 Baselines here: :class:`StraightToGoalAgent` (drives along the straight line
 to the goal, blind to obstacles) and :class:`RandomAgent` (seeded random
@@ -21,30 +11,17 @@ arcs). The reactive depth planner and the oracle live in their own modules.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping, Protocol, runtime_checkable
+from typing import Any, Mapping
 
 import numpy as np
 
 from navol.config import check_range
 from navol.errors import InputError
-from navol.geometry import wrap_angle
+from navol.geometry import NUM_WAYPOINTS, WAYPOINT_SPACING, wrap_angle
+from navol.sim.agent import straight_line
 
-__all__ = ["Agent", "OracleAgent", "StraightToGoalConfig", "StraightToGoalAgent", "RandomAgentConfig", "RandomAgent",
-           "point_goal", "arc_waypoints", "NUM_WAYPOINTS"]
-
-#: Waypoints per trajectory (NavDP's and NavOL's 24-waypoint action).
-NUM_WAYPOINTS = 24
-
-
-@runtime_checkable
-class Agent(Protocol):
-    """Anything the benchmark can evaluate (see the module docstring)."""
-
-    def reset(self, env_ids: np.ndarray) -> None:
-        """Forget per-env state of envs ``env_ids`` ((M,) int): they start new episodes."""
-
-    def act(self, obs: Mapping[str, Any]) -> np.ndarray:
-        """(N, K, 3) float32 base-frame waypoints (x, y, yaw) [m, rad] for the N envs."""
+__all__ = ["OracleAgent", "StraightToGoalConfig", "StraightToGoalAgent", "RandomAgentConfig", "RandomAgent",
+           "point_goal", "arc_waypoints"]
 
 
 def point_goal(obs: Mapping[str, Any]) -> np.ndarray:
@@ -75,22 +52,11 @@ def arc_waypoints(curvature: np.ndarray, lengths: np.ndarray, num: int = NUM_WAY
     return np.stack([x, y, wrap_angle(yaw)], axis=-1)
 
 
-def straight_waypoints(goal: np.ndarray, spacing: float, num: int = NUM_WAYPOINTS) -> np.ndarray:
-    """(N, num, 3) waypoints on the straight line to base-frame goals (N, 2), ``spacing`` [m]
-    apart, ending at (and padded with) the goal; yaw = bearing of the goal."""
-    d = np.linalg.norm(goal, axis=1, keepdims=True)
-    unit = np.divide(goal, d, out=np.zeros_like(goal), where=d > 1e-9)
-    s = np.minimum(spacing * np.arange(1, num + 1)[None, :], d)  # (N, num)
-    xy = unit[:, None, :] * s[..., None]
-    yaw = np.broadcast_to(np.arctan2(goal[:, 1], goal[:, 0])[:, None], s.shape)
-    return np.concatenate([xy, yaw[..., None]], axis=-1)
-
-
 @dataclass(frozen=True)
 class StraightToGoalConfig:
     """Straight-to-goal baseline: waypoints on the line to the goal, obstacles ignored."""
 
-    spacing: float = 0.25  # waypoint spacing along the line [m]
+    spacing: float = WAYPOINT_SPACING  # waypoint spacing along the line [m]
     num_waypoints: int = NUM_WAYPOINTS  # waypoints K
 
     def __post_init__(self) -> None:
@@ -111,7 +77,7 @@ class StraightToGoalAgent:
 
     def act(self, obs: Mapping[str, Any]) -> np.ndarray:
         """(N, K, 3) float32 waypoints along the line to obs["goal"]."""
-        return straight_waypoints(point_goal(obs), self.cfg.spacing, self.cfg.num_waypoints).astype(np.float32)
+        return straight_line(point_goal(obs), num=self.cfg.num_waypoints, spacing=self.cfg.spacing)
 
 
 @dataclass(frozen=True)

@@ -44,11 +44,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from navol.bench.agent import Agent
 from navol.bench.benchmark import Benchmark
 from navol.bench.records import ResultSet, score_episode
 from navol.config import check, check_range, to_dict
 from navol.errors import InputError
+from navol.sim.agent import Agent
 
 __all__ = ["EvalConfig", "Evaluator", "evaluate", "env_config_for"]
 

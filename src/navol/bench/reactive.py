@@ -28,10 +28,10 @@ from typing import Any, Mapping
 import numpy as np
 from scipy import ndimage
 
-from navol.bench.agent import NUM_WAYPOINTS, arc_waypoints, point_goal
+from navol.bench.agent import arc_waypoints, point_goal
 from navol.config import check, check_range
 from navol.errors import InputError
-from navol.geometry import camera_pose
+from navol.geometry import NUM_WAYPOINTS, camera_pose
 
 __all__ = ["ReactiveDepthConfig", "ReactiveDepthAgent", "depth_to_base_points", "local_clearance"]
 

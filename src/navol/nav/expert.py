@@ -28,7 +28,7 @@ import numpy as np
 
 from navol.config import check_choice, check_range
 from navol.errors import InputError, PlanningError
-from navol.geometry import world_to_base, wrap_angle
+from navol.geometry import NUM_WAYPOINTS, WAYPOINT_SPACING, world_to_base, wrap_angle
 from navol.nav.goal_field import COSTS, GoalField, GoalFieldConfig
 from navol.nav.grid_batch import STOP, GridBank, GridBatch
 from navol.nav.path import Polylines, descend, polyline_lengths, snap_to_free, string_pull, tighten
@@ -45,8 +45,8 @@ logger = logging.getLogger(__name__)
 class ExpertConfig:
     """How the expert plans and labels."""
 
-    num_waypoints: int = 24  # waypoints per label (K)
-    spacing: float = 0.25  # arc length between waypoints [m]
+    num_waypoints: int = NUM_WAYPOINTS  # waypoints per label (K)
+    spacing: float = WAYPOINT_SPACING  # arc length between waypoints [m]
     cost: str = "clearance"  # goal-field cost: 'clearance' (travel time, keeps away from walls) or 'geodesic'
     on_failure: str = "invalid"  # 'invalid' marks failed labels invalid, 'raise' raises PlanningError
     lookahead_margin: float = 1.0  # path planned beyond the last waypoint (spline support) [m]

@@ -27,13 +27,14 @@ from torch import nn
 
 from navol.config import check, check_choice, check_range
 from navol.errors import ConfigError, InputError
+from navol.geometry import NUM_WAYPOINTS
 from navol.policy.compressor import Compressor, CompressorConfig
 from navol.policy.denoiser import ConditionCache, Denoiser, DenoiserConfig
 from navol.policy.encoder import EncoderConfig, build_encoder
 from navol.policy.goal import GOAL_TYPES, ImageGoalEncoder, NoGoalEncoder, PointGoalConfig, PointGoalEncoder
 from navol.policy.memory import FrameMemory
-from navol.policy.preprocess import ObsPreprocessor, PreprocessConfig, as_tensor
 from navol.policy.noise_schedule import SAMPLERS, NoiseSchedule, NoiseScheduleConfig
+from navol.policy.preprocess import ObsPreprocessor, PreprocessConfig, as_tensor
 from navol.policy.trajectory import NAVOL_TARGET, TargetConfig, target_to_trajectory, trajectory_to_target
 
 __all__ = ["NavPolicy", "NavPolicyConfig", "InferenceConfig", "LossConfig", "PlanResult"]
@@ -92,7 +93,7 @@ class NavPolicyConfig:
 
     name: str = "cpu-small"  # name of the preset this config came from (informational)
     d_model: int = 128  # width of goal/visual tokens and of the denoiser (NavDP: 384)
-    horizon: int = 24  # waypoints K per trajectory
+    horizon: int = NUM_WAYPOINTS  # waypoints K per trajectory
     memory_size: int = 1  # RGB frames in the memory, current included (NavDP: 8; 4 frames span only 0.45 s here)
     goal_types: tuple[str, ...] = ("point", "none")  # goal encoders built; the first is the default
     freeze_encoder: bool = True  # RGB/depth backbones and compressor get no gradients

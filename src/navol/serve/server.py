@@ -285,31 +285,22 @@ class BodyLimit:
 
 def _install_guards(app, max_body: int) -> None:
     """Body-size limit (413) and the error handlers (422 invalid input, 409 session state, 413 too large)."""
-    from fastapi import Request
     from fastapi.exceptions import RequestValidationError
     from pydantic import ValidationError
 
     app.add_middleware(BodyLimit, max_body=max_body)
 
-    @app.exception_handler(RequestValidationError)
-    async def on_validation(request: Request, exc: RequestValidationError):
-        return _error(422, _validation_message(exc))
+    replies = ((RequestValidationError, 422, _validation_message), (ValidationError, 422, _validation_message),
+               (SessionError, 409, str), (PayloadTooLarge, 413, str), (NavolError, 422, str))
+    for exc_type, status, message in replies:
+        app.add_exception_handler(exc_type, _error_handler(status, message))
 
-    @app.exception_handler(ValidationError)
-    async def on_pydantic(request: Request, exc: ValidationError):
-        return _error(422, _validation_message(exc))
 
-    @app.exception_handler(SessionError)
-    async def on_session(request: Request, exc: SessionError):
-        return _error(409, str(exc))
-
-    @app.exception_handler(PayloadTooLarge)
-    async def on_too_large(request: Request, exc: PayloadTooLarge):
-        return _error(413, str(exc))
-
-    @app.exception_handler(NavolError)
-    async def on_input(request: Request, exc: NavolError):
-        return _error(422, str(exc))
+def _error_handler(status: int, message):
+    """An exception handler replying ``status`` with ``message(exc)`` as the error text."""
+    async def handle(request, exc):
+        return _error(status, message(exc))
+    return handle
 
 
 async def _json_body(request) -> dict[str, Any]:

@@ -1,10 +1,15 @@
-"""The ``Agent`` protocol and the simulator's two reference agents.
+"""The ``Agent`` protocol (the one of NavOL: the simulator drives it, the benchmark evaluates it) and
+the simulator's two reference agents.
 
 An Agent drives N envs (docs/sim.md): ``reset(env_ids)`` forgets per-env state
 of envs starting new episodes; ``act(obs) -> (N, K, 3) float32`` cumulative
 waypoints (x, y, yaw) [m, rad] in each env's current base frame, first waypoint
-one step ahead. Privileged agents (``privileged = True``) also read the env's
-``info`` (passed as ``act(obs, info)``, or from the ``source`` they were given).
+one step ahead (K = :data:`navol.geometry.NUM_WAYPOINTS`). ``obs`` is the env's
+observation dict: ``rgb`` (N, H, W, 3) uint8, ``depth`` (N, H, W) float32 z-depth
+[m] (0 = invalid), ``goal`` (N, 2) float32 point goal [m] in the base frame.
+Privileged agents (``privileged = True``) also read the env's ``info`` (passed
+as ``act(obs, info)``, or from the ``source`` they were given); the benchmark
+passes them the expert labels in ``obs`` (:class:`navol.bench.agent.OracleAgent`).
 
 * :class:`ExpertAgent` follows the expert labels the env attached to the
   observation (``info["expert"]``); where a label is invalid it falls back to
@@ -20,33 +25,34 @@ from typing import Any, Mapping, Protocol, runtime_checkable
 import numpy as np
 
 from navol.errors import InputError
+from navol.geometry import NUM_WAYPOINTS, WAYPOINT_SPACING
 
 __all__ = ["Agent", "ExpertAgent", "StraightLineAgent", "straight_line"]
 
 
 @runtime_checkable
 class Agent(Protocol):
-    """Anything that can drive NavEnv (see the module doc)."""
+    """Anything that can drive NavEnv and that the benchmark can evaluate (see the module doc)."""
 
     def reset(self, env_ids: np.ndarray) -> None:
-        """Forget per-env state of envs ``env_ids`` ((M,) int)."""
+        """Forget per-env state of envs ``env_ids`` ((M,) int): they start new episodes."""
 
     def act(self, obs: Mapping[str, Any]) -> np.ndarray:
-        """(N, K, 3) float32 base-frame waypoints (x, y, yaw) [m, rad]."""
+        """(N, K, 3) float32 base-frame waypoints (x, y, yaw) [m, rad] for the N envs."""
 
 
-def straight_line(goal: np.ndarray, num: int = 24, spacing: float = 0.25) -> np.ndarray:
-    """(N, num, 3) float32 waypoints every ``spacing`` [m] towards base-frame goals (N, 2) [m],
-    stopping at the goal; yaw = the goal bearing."""
+def straight_line(goal: np.ndarray, num: int = NUM_WAYPOINTS, spacing: float = WAYPOINT_SPACING) -> np.ndarray:
+    """(N, num, 3) float32 waypoints every ``spacing`` [m] on the straight line to base-frame goals
+    (N, 2) [m], ending at (and padded with) the goal; yaw = the goal bearing."""
     goal = np.asarray(goal, np.float64)
     if goal.ndim != 2 or goal.shape[1] != 2 or not np.isfinite(goal).all():
         raise InputError(f"straight_line: goal must be finite (N, 2) base-frame xy [m], got {goal.shape}")
-    dist = np.hypot(goal[:, 0], goal[:, 1])
-    s = np.minimum(np.arange(1, num + 1) * spacing, dist[:, None])
-    bearing = np.arctan2(goal[:, 1], goal[:, 0])
-    out = np.stack([s * np.cos(bearing)[:, None], s * np.sin(bearing)[:, None],
-                    np.broadcast_to(bearing[:, None], s.shape)], -1)
-    return out.astype(np.float32)
+    d = np.linalg.norm(goal, axis=1, keepdims=True)
+    unit = np.divide(goal, d, out=np.zeros_like(goal), where=d > 1e-9)
+    s = np.minimum(spacing * np.arange(1, num + 1)[None, :], d)  # (N, num)
+    xy = unit[:, None, :] * s[..., None]
+    yaw = np.broadcast_to(np.arctan2(goal[:, 1], goal[:, 0])[:, None], s.shape)
+    return np.concatenate([xy, yaw[..., None]], axis=-1).astype(np.float32)
 
 
 class StraightLineAgent:
@@ -54,7 +60,7 @@ class StraightLineAgent:
 
     privileged = False
 
-    def __init__(self, num_waypoints: int = 24, spacing: float = 0.25):
+    def __init__(self, num_waypoints: int = NUM_WAYPOINTS, spacing: float = WAYPOINT_SPACING):
         self.num_waypoints, self.spacing = int(num_waypoints), float(spacing)
 
     def reset(self, env_ids: np.ndarray) -> None:

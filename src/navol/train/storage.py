@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import torch
 
 from navol.errors import ConfigError
+from navol.geometry import NUM_WAYPOINTS
 
 __all__ = ["StorageSpec", "RolloutStorage", "Minibatch"]
 
@@ -39,7 +40,7 @@ class StorageSpec:
     num_envs: int
     token_shape: tuple[int, ...]
     goal_dim: int = 3
-    horizon: int = 24
+    horizon: int = NUM_WAYPOINTS
     keep_rollouts: int = 0
     token_dtype: torch.dtype = torch.float32
     obs_shape: tuple[int, int, int] | None = None
