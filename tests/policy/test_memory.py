@@ -1,0 +1,58 @@
+"""FrameMemory: the per-env ring of the last M frames' patch tokens (oldest first, blanks before the episode)."""
+
+import pytest
+import torch
+
+from navol.errors import InputError
+from navol.policy.memory import FrameMemory
+
+N, P, C, M = 3, 2, 4, 3
+BLANK = torch.full((P, C), -1.0)
+
+
+def _frame(v: float) -> torch.Tensor:
+    return torch.full((N, P, C), v)
+
+
+def test_first_push_starts_with_blank_frames_and_the_current_frame_last():
+    mem = FrameMemory(M)
+    out = mem.push(_frame(1.0), BLANK)
+    assert out.shape == (N, M, P, C) and mem.num_envs == N
+    assert out[:, :-1].eq(-1).all() and out[:, -1].eq(1).all()
+    out = mem.push(_frame(2.0))
+    out = mem.push(_frame(3.0))
+    assert out[0, :, 0, 0].tolist() == [1.0, 2.0, 3.0]  # oldest first
+    out = mem.push(_frame(4.0))
+    assert out[0, :, 0, 0].tolist() == [2.0, 3.0, 4.0]  # the oldest falls out
+
+
+def test_reset_blanks_only_the_listed_envs_by_index_or_mask():
+    mem = FrameMemory(M)
+    mem.push(_frame(1.0), BLANK)
+    mem.reset([1], BLANK)
+    out = mem.push(_frame(2.0))
+    assert out[1, :, 0, 0].tolist() == [-1.0, -1.0, 2.0] and out[0, :, 0, 0].tolist() == [-1.0, 1.0, 2.0]
+    mem.reset(torch.tensor([True, False, False]), BLANK)
+    assert mem.buffer[0].eq(-1).all() and not mem.buffer[2].eq(-1).all()
+    mem.reset(None, BLANK)
+    assert mem.buffer is None and mem.num_envs is None
+
+
+def test_stored_frames_carry_no_graph_but_the_current_frame_does():
+    mem = FrameMemory(2)
+    first = _frame(1.0).requires_grad_()
+    mem.push(first, BLANK)
+    cur = _frame(2.0).requires_grad_()
+    out = mem.push(cur)
+    out.sum().backward()
+    assert cur.grad is not None and cur.grad.eq(1).all() and first.grad is None
+    assert not mem.buffer.requires_grad
+
+
+def test_misuse_raises():
+    with pytest.raises(ValueError, match="blank"):
+        FrameMemory(M).push(_frame(0.0))
+    mem = FrameMemory(M)
+    mem.push(_frame(0.0), BLANK)
+    with pytest.raises(InputError, match="reset"):
+        mem.push(torch.zeros(N + 1, P, C))
