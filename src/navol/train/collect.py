@@ -23,11 +23,12 @@ import numpy as np
 from navol.config import to_dict
 from navol.train.config import CollectConfig
 from navol.train.dataset import FieldSpec, ShardWriter
+from navol.train.distributed import DistContext
+from navol.train.env_setup import env_negative_safety, env_state
 from navol.train.execution_noise import ExecutionNoise
 from navol.train.negatives import perturb_trajectories
 from navol.train.rollout import labels_from_info
 from navol.train.scene_rotation import SceneSchedule, SceneSpec
-from navol.train.distributed import DistContext
 
 logger = logging.getLogger(__name__)
 
@@ -95,7 +96,6 @@ def collect_dataset(cfg: CollectConfig, make_env: Callable[[list, int], Any], ou
         obs, info = out_reset if isinstance(out_reset, tuple) else (out_reset, env.last_info)
         return env, obs, labels_from_info(info)
 
-    from navol.train.env_setup import env_negative_safety, env_state
     env, obs, lab = build(0)
     h, w = np.asarray(obs["depth"]).shape[1:3]
     k = lab.waypoints.shape[1]

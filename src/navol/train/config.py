@@ -14,6 +14,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from navol.config import check, check_choice, check_range
+from navol.errors import ConfigError
 from navol.seeds import check_training_seeds
 from navol.sim.env import NavEnvConfig
 from navol.train.diagnostics import DiagnosticsConfig
@@ -272,7 +273,6 @@ OFFLINE_PRESETS: dict[str, OfflineConfig] = {
 
 def _get(presets: dict, name: str, kind: str):
     if name not in presets:
-        from navol.errors import ConfigError
         raise ConfigError(f"{kind}.preset: unknown preset {name!r}, choose one of {sorted(presets)}")
     return presets[name]
 

@@ -34,6 +34,7 @@ import torch
 from scipy.stats import spearmanr
 
 from navol.config import check_range
+from navol.errors import InputError
 from navol.train.dataset import ExpertDataset
 from navol.train.dataset_batcher import DatasetBatcher
 
@@ -111,7 +112,6 @@ class OpenLoopProbe:
         self.cfg = cfg
         valid = np.nonzero(data.arrays["valid"])[0]
         if len(valid) == 0:
-            from navol.errors import InputError
             raise InputError(f"{data.path}: no valid labels for diagnostics")
         idx = valid[np.linspace(0, len(valid) - 1, min(cfg.num_states, len(valid))).round().astype(int)]
         b = DatasetBatcher(data, memory_size)

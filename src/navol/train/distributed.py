@@ -18,6 +18,8 @@ from typing import TypeVar
 import torch
 import torch.distributed as dist
 
+from navol.errors import ConfigError
+
 logger = logging.getLogger(__name__)
 
 __all__ = ["DistContext", "init_distributed", "shutdown", "wrap_ddp", "all_reduce_mean",
@@ -53,7 +55,6 @@ def resolve_device(pref: str, local_rank: int = 0) -> torch.device:
         pref = "cuda" if torch.cuda.is_available() else "cpu"
     if pref == "cuda":
         if not torch.cuda.is_available():
-            from navol.errors import ConfigError
             raise ConfigError("device: 'cuda' requested but torch.cuda.is_available() is False")
         torch.cuda.set_device(local_rank)
         return torch.device("cuda", local_rank)

@@ -21,6 +21,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from navol.errors import CheckpointError, InputError
+from navol.policy import TrainingState
 from navol.train.config import OfflineConfig
 from navol.train.dataset import ExpertDataset
 from navol.train.dataset_batcher import DatasetBatcher
@@ -62,7 +64,6 @@ class OfflineTrainer:
         self.diag = TrainingDiagnostics.from_config(cfg.diag, policy.cfg.memory_size) if main else None
         valid = np.nonzero(data.arrays["valid"])[0]
         if len(valid) == 0:
-            from navol.errors import InputError
             raise InputError(f"{data.path}: no valid expert labels to train on")
         self.indices = valid
 
@@ -128,7 +129,6 @@ class OfflineTrainer:
 
     def training_state(self):
         """``navol.policy.TrainingState`` with the optimizer, step count and this run's RNGs."""
-        from navol.policy import TrainingState
         return TrainingState(iteration=self.step_count, optimizer=self.learner.state_dict(),
                              torch_rng=torch.get_rng_state(), numpy_rng=self.rng.bit_generator.state,
                              extra={"kind": "offline", "world_size": self.ctx.world_size,
@@ -143,7 +143,6 @@ class OfflineTrainer:
 
     def resume(self, checkpoint: Path) -> None:
         """Continue from an offline checkpoint of this run (single-process RNG streams)."""
-        from navol.errors import CheckpointError
         st = load_policy_weights(self.policy, checkpoint)
         if st is None or st.extra.get("kind") != "offline":
             raise CheckpointError(f"{checkpoint}: no offline training state to resume from")

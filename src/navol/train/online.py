@@ -35,6 +35,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from navol.errors import CheckpointError, ConfigError
+from navol.policy import TrainingState
 from navol.train.config import OnlineConfig
 from navol.train.dataset import ExpertDataset
 from navol.train.dataset_batcher import DatasetBatcher
@@ -119,7 +121,6 @@ class OnlineTrainer:
         self.cfg, self.ctx, self.run_dir = cfg, ctx or DistContext(), run_dir
         self.progress = progress and self.ctx.is_main
         if cfg.finetune_encoder == policy.cfg.freeze_encoder:
-            from navol.errors import ConfigError
             raise ConfigError(f"OnlineConfig.finetune_encoder={cfg.finetune_encoder} but the policy's "
                               f"freeze_encoder={policy.cfg.freeze_encoder}; build it with the same setting")
         self.policy = policy.to(self.ctx.device)
@@ -284,7 +285,6 @@ class OnlineTrainer:
     def training_state(self, states: list[dict[str, Any]] | None = None):
         """A ``navol.policy.TrainingState``: optimizer (identical on all ranks), iteration, the
         global torch RNG, and in ``extra`` each rank's generators and scene schedule."""
-        from navol.policy import TrainingState
         states = states if states is not None else self._gather_states()
         return TrainingState(iteration=self.iteration, optimizer=self.learner.state_dict(),
                              torch_rng=torch.get_rng_state(), numpy_rng=None,
@@ -303,7 +303,6 @@ class OnlineTrainer:
         Every rank reads the checkpoint (multi-node runs need a shared run
         directory); the number of processes must be the one it was written with.
         """
-        from navol.errors import CheckpointError
         st = load_policy_weights(self.policy, checkpoint)
         if st is None or st.extra.get("kind") != "online":
             raise CheckpointError(f"{checkpoint}: no online training state to resume from")

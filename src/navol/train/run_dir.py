@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from navol.atomic import write_atomic
-from navol.config import dumps
+from navol.config import dumps, from_dict
 from navol.errors import ConfigError
 
 logger = logging.getLogger(__name__)
@@ -51,7 +51,6 @@ def write_config(path: Path, kind: str, cfg: Any) -> None:
 
 def read_config(path: str | os.PathLike, cls: type, kind: str) -> Any:
     """Load the config a run directory was started with (kind must match)."""
-    from navol.config import from_dict
     f = Path(path) / "config.json"
     if not f.is_file():
         raise ConfigError(f"{path}: not a run directory (config.json missing)")

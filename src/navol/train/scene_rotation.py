@@ -15,6 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from navol.errors import CheckpointError
+from navol.scenes.procedural import ProceduralConfig, generate_scene
+from navol.seeds import check_training_seeds
 from navol.train.config import SceneSetConfig
 from navol.train.distributed import DistContext, shard
 
@@ -82,7 +85,6 @@ class SceneSchedule:
 
     def load_state(self, state: dict) -> None:
         """Restore :meth:`state`; the share must match this config and rank."""
-        from navol.errors import CheckpointError
         if state["share"] != [s.to_json() for s in self.share]:
             raise CheckpointError("scene schedule in the checkpoint was made for another scene pool "
                                   "or rank layout (scenes.* or the number of processes changed)")
@@ -93,8 +95,6 @@ class SceneSchedule:
 
 def generate_scenes(specs: list[SceneSpec], size: float = 1.0) -> list:
     """Generate the procedural scenes of ``specs`` (navol.scenes.procedural), in order."""
-    from navol.scenes.procedural import ProceduralConfig, generate_scene
-    from navol.seeds import check_training_seeds
     check_training_seeds([s.seed for s in specs], "training scene seed")
     out = []
     for s in specs:
