@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-K = 24
+from navol.geometry import NUM_WAYPOINTS as K
 
 
 def straight_label(poses: np.ndarray, goals: np.ndarray) -> np.ndarray:
