@@ -6,13 +6,14 @@ checkpoint written by :func:`navol.policy.save_checkpoint` (``config.json``,
 RNG, the iteration and JSON extras), so ``--init`` accepts any of them. The
 training loop's own generators (rollout noise, minibatch order, loss noise,
 expert/policy mixer) are stored per rank in the JSON extras, encoded by the
-helpers here. A checkpoint is written into a hidden temporary directory, flushed to
-disk and renamed into place only when complete (:func:`navol.atomic.replace_dir`),
-so a directory named ``iter-*`` is always whole: a run killed at any moment
-loses at most the iteration in progress. Temporaries of killed runs (hidden
-``.<name>.tmp-*`` / ``.<name>.old-*``) are removed at the next save. A checkpoint that is whole but unreadable (a disk error, a
-file truncated by hand) is skipped by :meth:`CheckpointManager.latest_loadable`
-in favour of the one before it.
+helpers here. A checkpoint is written into a hidden temporary directory,
+flushed to disk and renamed into place only when complete
+(:func:`navol.atomic.replace_dir`), so a directory named ``iter-*`` is always
+whole: a run killed at any moment loses at most the iteration in progress.
+Temporaries of killed runs (hidden ``.<name>.tmp-*`` / ``.<name>.old-*``) are
+removed at the next save. A checkpoint that is whole but unreadable (a disk
+error, a file truncated by hand) is skipped by
+:meth:`CheckpointManager.latest_loadable` in favour of the one before it.
 """
 
 from __future__ import annotations
