@@ -36,7 +36,7 @@ from torch import nn
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from navol.policy.latency import measure_latency, measure_train_step, synthetic_obs  # noqa: E402
+from navol.policy.latency import measure_latency, measure_train_step, median_time, synthetic_obs  # noqa: E402
 from navol.policy.policy import NavPolicy  # noqa: E402
 from navol.policy.presets import policy_config  # noqa: E402
 
@@ -134,13 +134,8 @@ class NavDPReference(nn.Module):
 
 
 def med(fn, repeats):
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts)
+    """Median wall time [s] of ``fn()`` over ``repeats`` runs after one warm-up run."""
+    return median_time(fn, repeats, warmup=1)
 
 
 def print_counts(pol):

@@ -48,13 +48,8 @@ BEGIN, END = "<!-- profile_step: begin -->", "<!-- profile_step: end -->"
 
 def _ms(fn, repeats: int) -> float:
     """Median wall time of ``fn()`` [ms] over ``repeats`` calls (after one warm-up call)."""
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts) * 1e3)
+    from navol.policy.latency import median_time
+    return median_time(fn, repeats, warmup=1) * 1e3
 
 
 def subdivided(scene, times: int):

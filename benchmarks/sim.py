@@ -16,12 +16,9 @@ import numpy as np
 
 
 def _median_ms(fn, repeats: int) -> float:
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts) * 1e3)
+    """Median wall time of ``fn()`` [ms] over ``repeats`` calls (no warm-up)."""
+    from navol.policy.latency import median_time
+    return median_time(fn, repeats, warmup=0) * 1e3
 
 
 def bench_scene(style: str = "home", seed: int = 0):
