@@ -29,22 +29,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from navol.policy import navdp_import  # noqa: E402
 from navol.policy.trajectory import target_to_trajectory  # noqa: E402
 from tests.policy import navdp_reference as ref  # noqa: E402
-from tests.policy.test_navdp_import import navdp_state_dict  # noqa: E402
+from tests.policy.test_navdp_import import navdp_state_dict, realistic_scale  # noqa: E402
 
 
 def weights(size: str, seed: int):
     g = torch.Generator().manual_seed(seed)
     kw = ({} if size == "paper" else
           dict(width=64, vit_depth=2, d=64, layers=2, memory=2, queries=8, comp_ff=96, pos=1370))
-    sd = navdp_state_dict(lambda s: torch.randn(s, generator=g), **kw)
-    for k, v in sd.items():  # norms ~1, layer scales ~0.5, fan-in-scaled matrices, N(0, 1) tables
-        if ".norm" in k and k.endswith("weight") or k.endswith("norm.weight") or k.startswith("layernorm.w"):
-            sd[k] = 1.0 + 0.1 * v
-        elif k.endswith("gamma"):
-            sd[k] = 0.5 + 0.1 * v
-        elif not (k.endswith("pos_embed") or "position_embedding" in k or k.endswith("cls_token")):
-            sd[k] = v * (0.5 / v.shape[-1] ** 0.5 if v.ndim > 1 else 0.05)
-    return sd
+    return realistic_scale(navdp_state_dict(lambda s: torch.randn(s, generator=g), **kw))
 
 
 def compare(sd, pol, n=1, s=4, seed=1) -> dict[str, float]:

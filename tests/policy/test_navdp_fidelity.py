@@ -15,7 +15,7 @@ from navol.policy.navdp_import import import_navdp, navdp_pos_embed
 from navol.policy.trajectory import NAVDP_TARGET, target_to_trajectory
 
 from . import navdp_reference as ref
-from .test_navdp_import import navdp_state_dict
+from .test_navdp_import import navdp_state_dict, realistic_scale
 
 TOL = 1e-4
 N, M, S, SIZE = 2, 2, 3, 224
@@ -29,14 +29,7 @@ def _weights(seed: int = 0):
         return torch.randn(shape, generator=g)
 
     sd = navdp_state_dict(make, width=64, vit_depth=2, d=64, layers=2, memory=M, queries=8, comp_ff=96, pos=1370)
-    for k, v in sd.items():
-        if k.endswith("norm.weight") or ".norm" in k and k.endswith("weight") or k.startswith("layernorm.w"):
-            sd[k] = 1.0 + 0.1 * v
-        elif k.endswith("gamma"):
-            sd[k] = 0.5 + 0.1 * v
-        elif not (k.endswith("pos_embed") or "position_embedding" in k or k.endswith("cls_token")):
-            sd[k] = v * (0.5 / v.shape[-1] ** 0.5 if v.ndim > 1 else 0.05)
-    return sd
+    return realistic_scale(sd)
 
 
 @pytest.fixture(scope="module")

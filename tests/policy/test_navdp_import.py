@@ -41,6 +41,19 @@ def _decoder_layer(prefix, d, ff, make):
     return {prefix + k: make(s) for k, s in shapes.items()}
 
 
+def realistic_scale(sd: dict) -> dict:
+    """Rescale N(0, 1) draws in place to a trained model's scale: norms ~1, layer scales ~0.5,
+    fan-in-scaled matrices, N(0, 1) position / class tables. Returns ``sd``."""
+    for k, v in sd.items():
+        if k.endswith("norm.weight") or ".norm" in k and k.endswith("weight") or k.startswith("layernorm.w"):
+            sd[k] = 1.0 + 0.1 * v
+        elif k.endswith("gamma"):
+            sd[k] = 0.5 + 0.1 * v
+        elif not (k.endswith("pos_embed") or "position_embedding" in k or k.endswith("cls_token")):
+            sd[k] = v * (0.5 / v.shape[-1] ** 0.5 if v.ndim > 1 else 0.05)
+    return sd
+
+
 def navdp_state_dict(make, width=384, vit_depth=12, d=384, layers=16, memory=8, queries=128,
                      patches=256, comp_ff=2048, pos=1370):
     """NavDP_Policy's state dict layout (names/shapes learned from InternRobotics/NavDP)."""
