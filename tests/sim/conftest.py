@@ -36,6 +36,13 @@ def furnished_room(seed: int = 0, size: float = 8.0, n_items: int = 8, z0: float
     return b
 
 
+def small_room_scene(seed: int, name: str):
+    """A built one-level 6 x 6 m :func:`furnished_room` with 3 pieces of furniture."""
+    from navol.scenes import Level
+    return furnished_room(seed, size=6.0, n_items=3).build([Level("0", 0.0, -0.05, 2.5, (0.0, 0.0, 6.0, 6.0))],
+                                                          {"name": name})
+
+
 @pytest.fixture(scope="session")
 def furnished() -> Scene:
     return furnished_room().build([Level("0", 0.0, -0.05, 2.5, (0.0, 0.0, 8.0, 8.0))], {"name": "furnished"})

@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 from navol.errors import InputError
-from navol.scenes import Level
 from navol.sim.agent import ExpertAgent, StraightLineAgent, straight_line
 from navol.sim.camera import CameraConfig
 from navol.sim.env import FixedEpisode, NavEnv, NavEnvConfig
@@ -13,7 +12,7 @@ from navol.sim.randomization import RandomizationConfig
 from navol.sim.termination import TerminationConfig, spl
 from navol.nav.sampler import EpisodeSamplerConfig
 
-from tests.sim.conftest import furnished_room
+from tests.sim.conftest import small_room_scene
 
 SMALL = NavEnvConfig(num_envs=3, camera=CameraConfig(width=16, height=16),
                      sampler=EpisodeSamplerConfig(min_geodesic=2.0, max_geodesic=6.0, min_keypoints=2))
@@ -21,8 +20,7 @@ SMALL = NavEnvConfig(num_envs=3, camera=CameraConfig(width=16, height=16),
 
 @pytest.fixture(scope="module")
 def scene():
-    b = furnished_room(0, size=6.0, n_items=3)
-    return b.build([Level("0", 0.0, -0.05, 2.5, (0.0, 0.0, 6.0, 6.0))], {"name": "env-room"})
+    return small_room_scene(0, "env-room")
 
 
 @pytest.fixture(scope="module")

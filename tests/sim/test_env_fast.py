@@ -8,12 +8,11 @@ import numpy as np
 import pytest
 
 from navol.nav.sampler import EpisodeSamplerConfig
-from navol.scenes import Level
 from navol.sim.agent import straight_line
 from navol.sim.camera import CameraConfig
 from navol.sim.env import FixedEpisode, NavEnv, NavEnvConfig
 from navol.sim.randomization import RandomizationConfig
-from tests.sim.conftest import furnished_room
+from tests.sim.conftest import small_room_scene
 
 CFG = NavEnvConfig(num_envs=4, camera=CameraConfig(width=12, height=12),
                    sampler=EpisodeSamplerConfig(min_geodesic=2.0, max_geodesic=6.0, min_keypoints=2))
@@ -21,8 +20,7 @@ CFG = NavEnvConfig(num_envs=4, camera=CameraConfig(width=12, height=12),
 
 @pytest.fixture(scope="module")
 def scene():
-    b = furnished_room(1, size=6.0, n_items=3)
-    return b.build([Level("0", 0.0, -0.05, 2.5, (0.0, 0.0, 6.0, 6.0))], {"name": "fast-room"})
+    return small_room_scene(1, "fast-room")
 
 
 def _drive(env, steps: int, seed: int = 5):
