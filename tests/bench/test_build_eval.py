@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from navol.bench.agent import OracleAgent, StraightToGoalAgent
+from navol.bench.baselines import OracleAgent, StraightToGoalAgent
 from navol.bench.benchmark import Benchmark
 from navol.bench.build import BenchmarkBuildConfig, SceneSource, build_benchmark, difficulty_of, parse_scene_arg
 from navol.bench.evaluator import EvalConfig, evaluate

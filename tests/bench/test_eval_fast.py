@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import torch
 
-from navol.bench.agent import OracleAgent, RandomAgent, RandomAgentConfig, StraightToGoalAgent
+from navol.bench.baselines import OracleAgent, RandomAgent, RandomAgentConfig, StraightToGoalAgent
 from navol.bench.benchmark import Benchmark
 from navol.bench.build import SceneSource, build_benchmark
 from navol.bench.evaluator import EvalConfig, Evaluator, evaluate

@@ -28,7 +28,7 @@ from typing import Any, Mapping
 import numpy as np
 from scipy import ndimage
 
-from navol.bench.agent import arc_waypoints, point_goal
+from navol.bench.baselines import arc_waypoints, point_goal
 from navol.config import check, check_range
 from navol.errors import InputError
 from navol.geometry import NUM_WAYPOINTS, camera_pose

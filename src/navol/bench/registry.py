@@ -17,7 +17,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from navol.bench.agent import OracleAgent, RandomAgent, RandomAgentConfig, StraightToGoalAgent
+from navol.bench.baselines import OracleAgent, RandomAgent, RandomAgentConfig, StraightToGoalAgent
 from navol.bench.manifest import BenchmarkManifest
 from navol.bench.reactive import ReactiveDepthAgent, ReactiveDepthConfig
 from navol.errors import InputError

@@ -9,7 +9,7 @@ observation dict: ``rgb`` (N, H, W, 3) uint8, ``depth`` (N, H, W) float32 z-dept
 [m] (0 = invalid), ``goal`` (N, 2) float32 point goal [m] in the base frame.
 Privileged agents (``privileged = True``) also read the env's ``info`` (passed
 as ``act(obs, info)``, or from the ``source`` they were given); the benchmark
-passes them the expert labels in ``obs`` (:class:`navol.bench.agent.OracleAgent`).
+passes them the expert labels in ``obs`` (:class:`navol.bench.baselines.OracleAgent`).
 
 * :class:`ExpertAgent` follows the expert labels the env attached to the
   observation (``info["expert"]``); where a label is invalid it falls back to

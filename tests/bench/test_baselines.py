@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from navol.bench.agent import RandomAgent, RandomAgentConfig, StraightToGoalAgent, arc_waypoints
-from navol.sim.agent import Agent
+from navol.bench.baselines import RandomAgent, RandomAgentConfig, StraightToGoalAgent, arc_waypoints
 from navol.bench.reactive import ReactiveDepthAgent, ReactiveDepthConfig, depth_to_base_points, local_clearance
+from navol.sim.agent import Agent
 from navol.errors import InputError
 from navol.geometry import camera_pose
 from navol.scenes.raycaster import RayCaster

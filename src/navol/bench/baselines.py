@@ -1,4 +1,4 @@
-"""The benchmark's simplest baselines and its oracle, as Agents (:class:`navol.sim.agent.Agent`).
+"""The benchmark's baselines and its oracle, as Agents (the protocol is :class:`navol.sim.agent.Agent`).
 
 Agents that need privileged state (the oracle) declare ``privileged = True``;
 the evaluator adds the env's expert labels to their observation.
