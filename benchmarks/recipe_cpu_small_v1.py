@@ -126,7 +126,7 @@ def _finish(stage: str, cmds: list[list[str]], seconds: float) -> None:
                                           "wall_seconds": round(seconds, 1)}, indent=2) + "\n")
 
 
-def run_stage(stage: str, minutes: dict[str, float], dry: bool, ship: str = "replay", ship_inference: str = "") -> None:
+def run_stage(stage: str, minutes: dict[str, float], dry: bool, ship: str = "replay-2-fixed", ship_inference: str = "") -> None:
     if (RESULTS / stage / "DONE").exists():
         print(f"[{stage}] done already ({RESULTS / stage / 'DONE'})")
         return
@@ -172,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--prior-minutes", type=float, default=25.0, help="wall-time budget of the prior stage")
     ap.add_argument("--online-minutes", type=float, default=45.0, help="wall-time budget of each online stage from the prior")
     ap.add_argument("--online2-minutes", type=float, default=50.0, help="wall-time budget of each online-replay-2 arm")
-    ap.add_argument("--ship", default="replay", choices=list(SHIP_PATHS),
+    ap.add_argument("--ship", default="replay-2-fixed", choices=list(SHIP_PATHS),
                     help="online arm exported to checkpoints/cpu-small-v1 (chosen on the training-seed val/* metrics)")
     ap.add_argument("--ship-inference", default="rank=false,num_samples=1", help="inference defaults written into the exported config, "
                     "KEY=JSON,... (e.g. rank=false,num_samples=1), chosen on the training-pool validation")
