@@ -7,6 +7,9 @@ Reads, under ``--results``:
 * ``eval/*.csv`` — ``navol bench eval`` records on all 800 episodes of
   ``benchmarks/navol-procedural-v1`` at the manifest's 120 s cap (the shipped policy,
   straight-to-goal, reactive; optional extra policy variants such as ``@rank=false``);
+* ``eval-previous/*.csv``, ``eval-stages/*.csv`` — the same records for the previous release and for
+  the recipe's other arms, compared paired with the shipped policy;
+* ``validation*.json`` — ``benchmarks/validate_policy.py`` outputs (model selection);
 * ``diag.json`` — ``benchmarks/diagnose_policy.py`` output for the checkpoints named in
   ``diag_labels.json`` (label -> checkpoint key);
 * ``curve.csv`` — ``minutes,stage,checkpoint,episodes,success,spl`` rows: SR of
@@ -67,14 +70,15 @@ def _validation(root: Path) -> list[str]:
 
 
 def _previous(root: Path, pol) -> list[str]:
-    """Paired comparisons on all 800 episodes against earlier releases' records (eval-previous/*.csv)."""
+    """Paired comparisons on all 800 episodes against earlier releases (eval-previous/*.csv) and the
+    recipe's other arms (eval-stages/*.csv)."""
     lines = []
-    for p in sorted((root / "eval-previous").glob("*.csv")):
+    for p in sorted((root / "eval-previous").glob("*.csv")) + sorted((root / "eval-stages").glob("*.csv")):
         old = read_records(p)
         lines.append(f"- {old.agent}: SR {100 * np.mean([x.success for x in old.records]):.1f} % on "
                      f"{len(old.records)} episodes; SR: {_diff(pol, old, 'success')}; SPL: {_diff(pol, old, 'spl')}; "
                      f"collisions / episode: {_diff(pol, old, 'collisions')}")
-    return lines or ["(no earlier release evaluated)"]
+    return lines or ["(no earlier release or other arm evaluated)"]
 
 
 def _subset(root: Path, pol) -> list[str]:
@@ -141,22 +145,52 @@ def _val_rows(root: Path, arms: list[str]) -> list[dict]:
     rows = []
     for arm in arms:
         path = root / arm / "metrics.jsonl"
+        cfg = json.loads((root / arm / "run_config.json").read_text())["config"]
+        body = "randomised robot and camera" if cfg["env"]["randomize"]["camera_height"] else "benchmark embodiment"
+        series, n_val = f"{arm} (val: training-pool episodes, {body})", str(cfg["diag"]["val_envs"])
         if path.exists():
             elapsed = 0.0
             for line in path.read_text().splitlines():
                 r = json.loads(line)
                 elapsed = r.get("time/elapsed_s", elapsed)
                 if "val/success" in r:
-                    rows.append({"minutes": start + elapsed / 60, "stage": f"{arm} (val: training-pool episodes)",
-                                 "checkpoint": f"iter-{int(r['step']):06d}", "episodes": "16",
+                    rows.append({"minutes": start + elapsed / 60, "stage": series,
+                                 "checkpoint": f"iter-{int(r['step']):06d}", "episodes": n_val,
                                  "success": r["val/success"], "spl": r["val/spl"]})
         done = root / arm / "DONE"
         start += json.loads(done.read_text())["wall_seconds"] / 60 if done.exists() else 0.0
     return rows
 
 
-def _curve(root: Path, out_png: Path, arms: list[str]) -> list[str]:
-    rows = _val_rows(root, arms)
+def _stage_minutes(root: Path, stages: list[str]) -> float | None:
+    """Training wall minutes at the end of ``stages`` (run one after the other), None if one is missing."""
+    done = [root / st / "DONE" for st in stages]
+    return sum(json.loads(d.read_text())["wall_seconds"] for d in done) / 60 if all(d.exists() for d in done) else None
+
+
+def _bench_rows(root: Path, pol, arms: list[str]) -> list[dict]:
+    """SR on all 800 benchmark episodes of the checkpoints along the shipped path (eval-stages/prior.csv,
+    eval-previous/*.csv of the release before, the shipped policy) and of the other arm."""
+    found = [("prior", root / "eval-stages" / "prior.csv", ["prior"]),
+             ("r1", next(iter(sorted((root / "eval-previous").glob("*.csv"))), None), ["prior", arms[0]]),
+             (pol.agent, None, ["prior", *arms])]
+    found += [(p.stem, p, ["prior", arms[0], p.stem]) for p in sorted((root / "eval-stages").glob("online-*.csv"))]
+    rows = []
+    for label, path, stages in found:
+        r = pol if path is None else (read_records(path) if path.exists() else None)
+        minutes = _stage_minutes(root, stages)
+        if r is None or minutes is None:
+            continue
+        series = "benchmark, 800 episodes (shipped path)" if label in ("prior", "r1", pol.agent) else \
+            "benchmark, 800 episodes (other arm)"
+        rows.append({"minutes": minutes, "stage": series, "checkpoint": f"{r.agent} (end of {stages[-1]})",
+                     "episodes": str(len(r.records)), "success": np.mean([x.success for x in r.records]),
+                     "spl": np.mean([x.spl for x in r.records])})
+    return rows
+
+
+def _curve(root: Path, out_png: Path, arms: list[str], pol=None) -> list[str]:
+    rows = (_bench_rows(root, pol, arms) if pol is not None else []) + _val_rows(root, arms)
     if (root / "curve.csv").exists():
         rows += [dict(r, stage=f"{r['stage']} (benchmark subset)") for r in csv.DictReader((root / "curve.csv").open())]
     if not rows:
@@ -219,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     for other in order[1:]:
         for f, label in (("success", "SR"), ("spl", "SPL"), ("collisions", "collisions / episode")):
             text.append(f"- {label}: {_diff(pol, other, f)}")
-    text += ["", "## Against earlier releases (same 800 episodes, paired)", "", *_previous(root, pol),
+    text += ["", "## Against the earlier release and the other arm (same 800 episodes, paired)", "", *_previous(root, pol),
              "", "## By difficulty (shortest-path corners: easy / medium / hard)", "", *_difficulty_table(order),
              "", "## Variants on a subset (same episodes, paired)", "", *_subset(root, pol),
              "", "## Ablations on a subset (same episodes, paired)", "", *_ablation(root),
@@ -229,7 +263,7 @@ def main(argv: list[str] | None = None) -> int:
              "tracker executes); heading_err_near [rad]; goal_sensitivity = change of the first-metre heading "
              "[rad] when only the goal is mirrored (0 = ignores the goal); critic_spearman = per-state rank "
              "correlation of critic value and true safety of the label and 4 perturbed candidates.", "",
-             *_diag_section(root), "", "## SR vs training time", "", *_curve(root, out.with_name(out.stem + "_curve.png"), arms),
+             *_diag_section(root), "", "## SR vs training time", "", *_curve(root, out.with_name(out.stem + "_curve.png"), arms, pol),
              "", "## Training cost and commands", "", *_cost(root, arms), ""]
     out.write_text("\n".join(text))
     print(f"wrote {out}")
