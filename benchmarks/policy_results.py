@@ -202,16 +202,16 @@ def _curve(root: Path, out_png: Path, arms: list[str], pol=None) -> list[str]:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6.5, 3.5))
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
     for stage in dict.fromkeys(r["stage"] for r in rows):
         pts = sorted((float(r["minutes"]), 100 * float(r["success"])) for r in rows if r["stage"] == stage)
         ax.plot(*zip(*pts), marker="o", label=stage)
     ax.set_xlabel("training wall time [min] (one core; prior, then online)")
     ax.set_ylabel("SR [%]")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=1)
     fig.tight_layout()
-    fig.savefig(out_png, dpi=120)
+    fig.savefig(out_png, dpi=120, bbox_inches="tight")
     plt.close(fig)
     return lines + ["", f"![SR vs training minutes]({out_png.name})"]
 
@@ -253,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     for other in order[1:]:
         for f, label in (("success", "SR"), ("spl", "SPL"), ("collisions", "collisions / episode")):
             text.append(f"- {label}: {_diff(pol, other, f)}")
-    text += ["", "## Against the earlier release and the other arm (same 800 episodes, paired)", "", *_previous(root, pol),
+    text += ["", "## Against the prior, the earlier release and the other arm (same 800 episodes, paired)", "", *_previous(root, pol),
              "", "## By difficulty (shortest-path corners: easy / medium / hard)", "", *_difficulty_table(order),
              "", "## Variants on a subset (same episodes, paired)", "", *_subset(root, pol),
              "", "## Ablations on a subset (same episodes, paired)", "", *_ablation(root),
