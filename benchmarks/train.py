@@ -33,7 +33,8 @@ def _trainer(num_envs: int, num_steps: int, num_scenes: int = 4):
     import torch
 
     from navol.train.config import OnlineConfig, SceneSetConfig
-    from navol.train.policy_init import build_policy, env_factory
+    from navol.train.env_setup import env_factory
+    from navol.train.policy_init import build_policy
     from navol.train.online import OnlineTrainer
     cfg = dataclasses.replace(OnlineConfig(), num_envs=num_envs, num_steps=num_steps, epochs=1, batch_size=128,
                               rho=0.8, rollout_samples=1,
