@@ -53,11 +53,11 @@ def _diff(a, b, field: str) -> str:
 
 
 def _validation(root: Path) -> list[str]:
+    body = {"randomized": "randomised robot size and camera height / pitch, as in the training data",
+            "fixed": "the benchmark's robot and camera (radius 0.25 m, height 0.8 m, camera 0.3 m, pitch 0)"}
     lines = []
     for path in sorted(root.glob("validation*.json")):
         v = json.loads(path.read_text())
-        body = {"randomized": "randomised robot size and camera height / pitch, as in the training data",
-                "fixed": "the benchmark's robot and camera (radius 0.25 m, height 0.8 m, camera 0.3 m, pitch 0)"}
         lines += [f"`{path.name}`: {v['episodes']} fixed episodes in the training scene pool (env seed {v['seed']}, "
                   f"{v['max_time']:.0f} s cap, one sample per step, {body[v.get('embodiment', 'randomized')]}), "
                   "written by `benchmarks/validate_policy.py`:", "",
@@ -138,10 +138,16 @@ def _diag_section(root: Path) -> list[str]:
     return lines
 
 
+def _done_seconds(root: Path, stage: str) -> float | None:
+    """Wall seconds of a finished recipe stage (its ``DONE`` file), None if it has not finished."""
+    f = root / stage / "DONE"
+    return json.loads(f.read_text())["wall_seconds"] if f.exists() else None
+
+
 def _val_rows(root: Path, arms: list[str]) -> list[dict]:
     """Closed-loop validation (training-pool episodes) logged in the online stages of the shipped path,
     at cumulative training minutes (prior, then each stage in turn)."""
-    start = json.loads((root / "prior" / "DONE").read_text())["wall_seconds"] / 60
+    start = _done_seconds(root, "prior") / 60
     rows = []
     for arm in arms:
         path = root / arm / "metrics.jsonl"
@@ -157,40 +163,38 @@ def _val_rows(root: Path, arms: list[str]) -> list[dict]:
                     rows.append({"minutes": start + elapsed / 60, "stage": series,
                                  "checkpoint": f"iter-{int(r['step']):06d}", "episodes": n_val,
                                  "success": r["val/success"], "spl": r["val/spl"]})
-        done = root / arm / "DONE"
-        start += json.loads(done.read_text())["wall_seconds"] / 60 if done.exists() else 0.0
+        start += (_done_seconds(root, arm) or 0.0) / 60
     return rows
 
 
 def _stage_minutes(root: Path, stages: list[str]) -> float | None:
     """Training wall minutes at the end of ``stages`` (run one after the other), None if one is missing."""
-    done = [root / st / "DONE" for st in stages]
-    return sum(json.loads(d.read_text())["wall_seconds"] for d in done) / 60 if all(d.exists() for d in done) else None
+    seconds = [_done_seconds(root, st) for st in stages]
+    return None if None in seconds else sum(seconds) / 60
 
 
 def _bench_rows(root: Path, pol, arms: list[str]) -> list[dict]:
     """SR on all 800 benchmark episodes of the checkpoints along the shipped path (eval-stages/prior.csv,
     eval-previous/*.csv of the release before, the shipped policy) and of the other arm."""
-    found = [("prior", root / "eval-stages" / "prior.csv", ["prior"]),
-             ("r1", next(iter(sorted((root / "eval-previous").glob("*.csv"))), None), ["prior", arms[0]]),
-             (pol.agent, None, ["prior", *arms])]
-    found += [(p.stem, p, ["prior", arms[0], p.stem]) for p in sorted((root / "eval-stages").glob("online-*.csv"))]
+    shipped, other = "benchmark, 800 episodes (shipped path)", "benchmark, 800 episodes (other arm)"
+    found = [(shipped, root / "eval-stages" / "prior.csv", ["prior"]),
+             (shipped, next(iter(sorted((root / "eval-previous").glob("*.csv"))), None), ["prior", arms[0]]),
+             (shipped, None, ["prior", *arms])]
+    found += [(other, p, ["prior", arms[0], p.stem]) for p in sorted((root / "eval-stages").glob("online-*.csv"))]
     rows = []
-    for label, path, stages in found:
+    for series, path, stages in found:
         r = pol if path is None else (read_records(path) if path.exists() else None)
         minutes = _stage_minutes(root, stages)
         if r is None or minutes is None:
             continue
-        series = "benchmark, 800 episodes (shipped path)" if label in ("prior", "r1", pol.agent) else \
-            "benchmark, 800 episodes (other arm)"
         rows.append({"minutes": minutes, "stage": series, "checkpoint": f"{r.agent} (end of {stages[-1]})",
                      "episodes": str(len(r.records)), "success": np.mean([x.success for x in r.records]),
                      "spl": np.mean([x.spl for x in r.records])})
     return rows
 
 
-def _curve(root: Path, out_png: Path, arms: list[str], pol=None) -> list[str]:
-    rows = (_bench_rows(root, pol, arms) if pol is not None else []) + _val_rows(root, arms)
+def _curve(root: Path, out_png: Path, arms: list[str], pol) -> list[str]:
+    rows = _bench_rows(root, pol, arms) + _val_rows(root, arms)
     if (root / "curve.csv").exists():
         rows += [dict(r, stage=f"{r['stage']} (benchmark subset)") for r in csv.DictReader((root / "curve.csv").open())]
     if not rows:

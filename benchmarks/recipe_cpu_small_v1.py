@@ -173,7 +173,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--online-minutes", type=float, default=45.0, help="wall-time budget of each online stage from the prior")
     ap.add_argument("--online2-minutes", type=float, default=50.0, help="wall-time budget of each online-replay-2 arm")
     ap.add_argument("--ship", default="replay-2-fixed", choices=list(SHIP_PATHS),
-                    help="online arm exported to checkpoints/cpu-small-v1 (chosen on the training-seed val/* metrics)")
+                    help="online path exported to checkpoints/cpu-small-v1 (chosen with "
+                    "benchmarks/validate_policy.py on training-pool episodes)")
     ap.add_argument("--ship-inference", default="rank=false,num_samples=1", help="inference defaults written into the exported config, "
                     "KEY=JSON,... (e.g. rank=false,num_samples=1), chosen on the training-pool validation")
     ap.add_argument("--print", action="store_true", help="print the commands only")
