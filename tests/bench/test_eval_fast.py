@@ -100,11 +100,13 @@ class _FakePolicy:
     def __init__(self):
         self.cfg = SimpleNamespace(inference=InferenceConfig())
         self.calls: list = []
+        self.rows: list = []  # env_ids of each call (None: all envs)
 
-    def plan(self, obs, num_samples=None, generator=None, **overrides):
+    def plan(self, obs, num_samples=None, generator=None, env_ids=None, **overrides):
         from navol.sim.agent import straight_line
 
         self.calls.append({"num_samples": num_samples, **overrides})
+        self.rows.append(None if env_ids is None else np.asarray(env_ids).tolist())
         g = np.asarray(obs["goal"], np.float64)
         return SimpleNamespace(trajectory=torch.from_numpy(straight_line(g)))
 
@@ -130,6 +132,18 @@ def test_policy_agent_applies_and_records_sampler_settings(bench, tmp_path):
         PolicyAgent(_FakePolicy(), temperature=2.0)
     with pytest.raises(ConfigError, match="sampler"):
         PolicyAgent(_FakePolicy(), sampler="euler")
+
+
+def test_planning_only_the_active_envs_in_the_tail_keeps_the_records(bench):
+    """Once envs have no episode left, a policy plans for the active ones only (idle envs
+    stand still): a batch-independent policy gets the records of a full-batch agent."""
+    pol = _FakePolicy()
+    res = evaluate(PolicyAgent(pol, rank=False), bench, CFG)
+    ref = evaluate(StraightToGoalAgent(), bench, CFG)
+    assert res.records == ref.records
+    subsets = [r for r in pol.rows if r is not None]
+    assert subsets and all(0 < len(r) < CFG.num_envs for r in subsets)  # the tail ran on subsets
+    assert pol.rows[0] is None  # every env is active at the start
 
 
 def test_cli_eval_several_agents(bench, tmp_path, capsys):

@@ -56,3 +56,18 @@ def test_misuse_raises():
     mem.push(_frame(0.0), BLANK)
     with pytest.raises(InputError, match="reset"):
         mem.push(torch.zeros(N + 1, P, C))
+
+
+def test_push_of_some_envs_updates_only_their_rows():
+    mem = FrameMemory(M)
+    mem.push(_frame(1.0), BLANK)
+    out = mem.push(torch.full((2, P, C), 2.0), env_ids=[2, 0])
+    assert out.shape == (2, M, P, C) and out[:, :, 0, 0].tolist() == [[-1.0, 1.0, 2.0]] * 2
+    assert mem.buffer[1, :, 0, 0].tolist() == [-1.0, -1.0, 1.0]  # env 1 was not pushed
+    assert mem.buffer[0, :, 0, 0].tolist() == [-1.0, 1.0, 2.0] == mem.buffer[2, :, 0, 0].tolist()
+    with pytest.raises(InputError, match="env_ids"):
+        mem.push(torch.zeros(2, P, C), env_ids=[0])
+    with pytest.raises(InputError, match="env_ids"):
+        mem.push(torch.zeros(1, P, C), env_ids=[N])
+    with pytest.raises(InputError, match="first step"):
+        FrameMemory(M).push(torch.zeros(1, P, C), env_ids=[0])

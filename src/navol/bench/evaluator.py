@@ -40,7 +40,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -64,6 +64,7 @@ class EvalConfig:
     width: int = 0  # image width override [px] (0 = the manifest camera's)
     height: int = 0  # image height override [px] (0 = the manifest camera's)
     backend: str = "embree"  # renderer backend: embree (CPU) or warp (CPU/CUDA)
+    render_threads: int = 0  # renderer threads for casting and shading (0 = all cores)
     scenes: tuple[str, ...] = ()  # evaluate only these scenes (empty = all)
     episodes_per_scene: int = 0  # evaluate only the first K episodes of each scene (0 = all)
     keep_trajectories: bool = True  # store executed xy paths in the records (JSON)
@@ -77,6 +78,7 @@ class EvalConfig:
         check_range(self, "height", 0, 4096)
         check(self.backend in ("embree", "warp"), type(self).__name__, "backend",
               f"must be 'embree' or 'warp', got {self.backend!r}")
+        check_range(self, "render_threads", 0, 256)
         check_range(self, "episodes_per_scene", 0)
         check_range(self, "max_seconds", 0.0)
 
@@ -103,7 +105,8 @@ def env_config_for(bench: Benchmark, cfg: EvalConfig, num_envs: int, expert_labe
     term = TerminationConfig(arrive_distance=m.success_radius, arrive_speed=m.stop_speed,
                              max_time=cfg.max_seconds or m.max_episode_seconds)
     walk = from_dict(WalkableMapConfig, m.planner["walkable"]) if "walkable" in m.planner else WalkableMapConfig()
-    return NavEnvConfig(num_envs=num_envs, camera=camera, renderer=RendererConfig(backend=cfg.backend),
+    renderer = RendererConfig(backend=cfg.backend, num_threads=cfg.render_threads)
+    return NavEnvConfig(num_envs=num_envs, camera=camera, renderer=renderer,
                         randomize=rand, termination=term, walkable=walk, expert_labels=expert_labels,
                         track_geodesic=track_geodesic)
 
@@ -131,18 +134,23 @@ class _Slots:
 class Evaluator:
     """Runs agents on a benchmark. ``Evaluator(benchmark, cfg)``; :meth:`run` one agent,
     :meth:`run_many` several over the same episodes; :meth:`close` (or ``with``) releases the
-    env it keeps between runs."""
+    env it keeps between runs. ``shard=(k, W)`` runs every W-th episode of the evaluation
+    order from the k-th (the part of worker k of W, see :mod:`navol.bench.workers`)."""
 
-    def __init__(self, benchmark: Benchmark, cfg: EvalConfig = EvalConfig()):
+    def __init__(self, benchmark: Benchmark, cfg: EvalConfig = EvalConfig(), shard: tuple[int, int] = (0, 1)):
         self.bench = benchmark
         self.cfg = cfg
+        k, w = (int(v) for v in shard)
+        if w < 1 or not 0 <= k < w:
+            raise InputError(f"eval: shard {shard!r} must be (k, W) with 0 <= k < W")
+        self.shard = (k, w)
         names = list(cfg.scenes) or benchmark.scene_names
         unknown = sorted(set(names) - set(benchmark.scene_names))
         if unknown:
             raise InputError(f"eval: benchmark {benchmark.name!r} has no scenes {unknown}; "
                              f"scenes: {benchmark.scene_names}")
         self.scene_names = [s for s in benchmark.scene_names if s in names]
-        self.queue = self._queue()
+        self.queue = self._queue()[k::w]
         self._env = None
 
     def __enter__(self) -> "Evaluator":
@@ -223,8 +231,10 @@ class Evaluator:
                            info.episode_id, bool(ep["success"][e]), rec.success, rec.final_distance)
         return rec
 
-    def run(self, agent: Agent, name: str | None = None, progress: bool = True) -> ResultSet:
-        """Evaluate ``agent`` on every queued episode; returns its :class:`ResultSet`."""
+    def run(self, agent: Agent, name: str | None = None, progress: bool = True,
+            on_episode: Callable[[], None] | None = None) -> ResultSet:
+        """Evaluate ``agent`` on every queued episode; returns its :class:`ResultSet`.
+        ``on_episode`` is called once per finished episode (progress reporting)."""
         from tqdm import tqdm
 
         total = len(self.queue)
@@ -236,14 +246,14 @@ class Evaluator:
         t_start = time.perf_counter()
         env = self.env_for(n, privileged)
         t_loop = time.perf_counter()
-        records, steps, split = self._loop(env, agent, n, total, privileged,
-                                           tqdm(total=total, disable=not progress, desc=f"eval {label}"))
+        bar = tqdm(total=total, disable=not progress, desc=f"eval {label}")
+        records, steps, split = self._loop(env, agent, n, total, privileged, bar, on_episode)
         wall = time.perf_counter() - t_start
         records.sort(key=lambda r: (self.scene_names.index(r.scene), r.episode_id))
         meta = {"eval": to_dict(self.cfg), "num_envs": n, "episodes": total, "env_steps": steps,
                 "wall_seconds": wall, "episodes_per_minute": 60.0 * total / wall, "env_steps_per_second": steps / wall,
                 "setup_seconds": t_loop - t_start, "agent_seconds": split[0], "env_seconds": split[1],
-                "idle_env_fraction": 1.0 - steps / max(1, split[2] * n),
+                "batches": split[2], "idle_env_fraction": 1.0 - steps / max(1, split[2] * n),
                 "privileged": privileged, "expert_labels": bool(env.cfg.expert_labels),
                 "success_radius": self.bench.manifest.success_radius, "stop_speed": self.bench.manifest.stop_speed,
                 "benchmark_version": self.bench.manifest.version}
@@ -256,9 +266,10 @@ class Evaluator:
         return ResultSet(label, self.bench.name, records, meta)
 
     def run_many(self, agents: Sequence[Agent], names: Sequence[str | None] | None = None,
-                 progress: bool = True) -> list[ResultSet]:
+                 progress: bool = True, on_episode: Callable[[int], None] | None = None) -> list[ResultSet]:
         """Evaluate several agents over the same episodes, one after the other on the kept env;
-        each result equals a separate :meth:`run` (``names``: labels, None = the agent's)."""
+        each result equals a separate :meth:`run` (``names``: labels, None = the agent's;
+        ``on_episode(i)``: called per finished episode of agent i)."""
         names = list(names) if names is not None else [None] * len(agents)
         if len(names) != len(agents):
             raise InputError(f"eval: {len(names)} names for {len(agents)} agents")
@@ -266,9 +277,26 @@ class Evaluator:
         dup = sorted({x for x in labels if labels.count(x) > 1})
         if dup:
             raise InputError(f"eval: agent labels must be unique, got {dup} more than once (give names)")
-        return [self.run(a, nm, progress) for a, nm in zip(agents, labels)]
+        return [self.run(a, nm, progress, None if on_episode is None else (lambda i=i: on_episode(i)))
+                for i, (a, nm) in enumerate(zip(agents, labels))]
 
-    def _loop(self, env, agent: Agent, n: int, total: int, privileged: bool, bar) -> tuple[list, int, tuple]:
+    @staticmethod
+    def _act(agent: Agent, obs: dict, active: np.ndarray) -> np.ndarray:
+        """The agent's trajectories; once envs idle (no episode left), an agent with ``act_envs``
+        plans for the active envs only and the idle ones stand still."""
+        act_envs = getattr(agent, "act_envs", None)
+        if act_envs is None or active.all():
+            return agent.act(obs)
+        ids = np.flatnonzero(active)
+        n = active.shape[0]
+        rows = {k: v[ids] if isinstance(v, np.ndarray) and v.shape[:1] == (n,) else v for k, v in obs.items()}
+        sub = np.asarray(act_envs(rows, ids), np.float32)
+        actions = np.zeros((n, *sub.shape[1:]), np.float32)
+        actions[ids] = sub
+        return actions
+
+    def _loop(self, env, agent: Agent, n: int, total: int, privileged: bool, bar,
+              on_episode: Callable[[], None] | None) -> tuple[list, int, tuple]:
         dt = env.cfg.robot.control_dt
         obs = env.reset(self.cfg.seed)
         info = env.last_info
@@ -282,7 +310,7 @@ class Evaluator:
         while slots.active().any():
             batches += 1
             t0 = time.perf_counter()
-            actions = agent.act(self._agent_obs(obs, info, privileged))
+            actions = self._act(agent, self._agent_obs(obs, info, privileged), slots.active())
             t1 = time.perf_counter()
             obs, _, term, trunc, info = env.step(actions)
             t_agent, t_env = t_agent + t1 - t0, t_env + time.perf_counter() - t1
@@ -299,6 +327,8 @@ class Evaluator:
                     q = self.queue[slots.episode[e]]
                     records.append(self._record(q, ep, e, slots.paths[e], float(slots.wall[e]), dt))
                     bar.update(1)
+                    if on_episode is not None:
+                        on_episode()
                 k = slots.advance(e)
                 if k < total:
                     self._check_env_episode(env, e, self.queue[k])

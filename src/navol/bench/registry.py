@@ -84,6 +84,16 @@ class PolicyAgent:
             out = self.policy.plan(obs, generator=self.generator, **self._overrides)
         return out.trajectory.cpu().numpy().astype(np.float32)
 
+    def act_envs(self, obs: Mapping[str, Any], env_ids: np.ndarray) -> np.ndarray:
+        """(M, K, 3) trajectories for the M envs ``env_ids`` only (``obs`` holds their rows);
+        the evaluator calls this once some envs have no episode left to run."""
+        import torch
+
+        with torch.no_grad():
+            out = self.policy.plan(obs, generator=self.generator, env_ids=np.asarray(env_ids, np.int64),
+                                   **self._overrides)
+        return out.trajectory.cpu().numpy().astype(np.float32)
+
 
 def inference_overrides(inf, opts: str):
     """``InferenceConfig`` ``inf`` with ``key=value,...`` from a ``policy:DIR@...`` spec applied."""

@@ -52,6 +52,9 @@ def register(subparsers) -> None:
                    help="agent label in records and reports (one per --agent, in order)")
     e.add_argument("--scene-source", choices=("spec", "file"), default="spec",
                    help="regenerate procedural scenes from their specs (default) or read shipped files")
+    e.add_argument("--workers", type=positive_int, default=1,
+                   help="evaluation processes; the episodes and --num-envs are split between them, each gets "
+                        "cores/W torch and renderer threads [default: 1]")
     add_config_args(e, EvalConfig)
     e.set_defaults(func=cmd_eval)
 
@@ -159,11 +162,17 @@ def cmd_eval(args: argparse.Namespace) -> int:
     names = list(args.name or [None] * len(specs))
     if len(names) != len(specs):
         raise InputError(f"bench eval: {len(names)} --name for {len(specs)} --agent (give one per agent or none)")
-    bench = _load_benchmark(args.benchmark, args.scene_source)
-    agents = [make_agent(s, bench.manifest, cfg.seed) for s in specs]
     out = Path(args.out)
-    with Evaluator(bench, cfg) as ev:
-        results = ev.run_many(agents, names, progress=not args.quiet)
+    bench = _load_benchmark(args.benchmark, args.scene_source)
+    if args.workers > 1:
+        from navol.bench.workers import evaluate_in_workers
+
+        results = evaluate_in_workers(args.benchmark, specs, names, cfg, args.workers, args.scene_source,
+                                      progress=not args.quiet)
+    else:
+        agents = [make_agent(s, bench.manifest, cfg.seed) for s in specs]
+        with Evaluator(bench, cfg) as ev:
+            results = ev.run_many(agents, names, progress=not args.quiet)
     stems = [_stem(r.agent) for r in results]
     if len(set(stems)) != len(stems):
         raise InputError(f"bench eval: agent labels {[r.agent for r in results]} give clashing file names {stems}")
@@ -221,7 +230,12 @@ def _summary_line(res) -> str:
             f"{100 * o['success'].hi:.1f}], mSPL {100 * o['spl'].mean:.1f} % [{100 * o['spl'].lo:.1f}, "
             f"{100 * o['spl'].hi:.1f}], Euclidean mSPL {100 * o['spl_euclidean'].mean:.1f} %; "
             f"{res.meta['episodes_per_minute']:.1f} episodes/min, {res.meta['env_steps_per_second']:.0f} "
-            f"env-steps/s at N = {res.meta['num_envs']}{_split(res.meta)}")
+            f"env-steps/s at N = {res.meta['num_envs']}{_workers(res.meta)}{_split(res.meta)}")
+
+
+def _workers(meta: dict) -> str:
+    w = int(meta.get("workers", 1))
+    return f" in {w} workers" if w > 1 else ""
 
 
 def _split(meta: dict) -> str:

@@ -26,14 +26,17 @@ class FrameMemory:
     def num_envs(self) -> int | None:
         return None if self.buffer is None else self.buffer.shape[0]
 
-    def push(self, tokens: torch.Tensor, blank: torch.Tensor | None = None) -> torch.Tensor:
+    def push(self, tokens: torch.Tensor, blank: torch.Tensor | None = None, env_ids=None) -> torch.Tensor:
         """Append the current frame's tokens (N, P, C); returns the memory (N, M, P, C)
         (gradients, if any, flow to the current frame only).
 
         The first push (or one after :meth:`clear`) starts every env with
         ``M - 1`` blank frames. A push with another N raises InputError (call
-        ``reset()`` first when the number of environments changes).
+        ``reset()`` first when the number of environments changes). ``env_ids`` (N,) int:
+        the tokens are those of these envs of a larger memory (the others are left as they are).
         """
+        if env_ids is not None:
+            return self._push_rows(tokens, torch.as_tensor(env_ids, dtype=torch.long).reshape(-1))
         n, p, c = tokens.shape
         if self.buffer is None:
             if blank is None:
@@ -44,6 +47,17 @@ class FrameMemory:
                              "call reset() before changing the number of environments")
         mem = torch.cat([self.buffer[:, 1:], tokens[:, None].to(self.buffer)], dim=1)
         self.buffer = mem.detach()  # stored frames never carry an autograd graph into later steps
+        return mem
+
+    def _push_rows(self, tokens: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        if self.buffer is None:
+            raise InputError("rgb: the policy memory holds no envs yet; the first step must cover every env")
+        if idx.numel() != tokens.shape[0] or (idx.numel() and not 0 <= int(idx.min()) <= int(idx.max())
+                                              < self.buffer.shape[0]):
+            raise InputError(f"env_ids: {idx.numel()} ids in [0, {self.buffer.shape[0]}) expected for "
+                             f"{tokens.shape[0]} observations, got {idx.tolist()}")
+        mem = torch.cat([self.buffer[idx, 1:], tokens[:, None].to(self.buffer)], dim=1)
+        self.buffer[idx] = mem.detach()
         return mem
 
     def reset(self, env_ids, blank: torch.Tensor) -> None:

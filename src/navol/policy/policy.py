@@ -226,17 +226,20 @@ class NavPolicy(nn.Module):
     def _grad_ctx(self):
         return torch.no_grad() if self.cfg.freeze_encoder or not torch.is_grad_enabled() else torch.enable_grad()
 
-    def encode(self, obs: Mapping[str, Any]) -> torch.Tensor:
+    def encode(self, obs: Mapping[str, Any], env_ids: Any = None) -> torch.Tensor:
         """Visual tokens of the current observation; updates the per-env RGB memory.
 
-        obs: rgb (N, H, W, 3) uint8, depth (N, H, W) float32 z-depth [m] (0 = invalid).
-        Returns tokens (N, T, d) float32. Call :meth:`reset` for finished envs.
+        obs: rgb (N, H, W, 3) uint8, depth (N, H, W) float32 z-depth [m] (0 = invalid);
+        env_ids: (N,) int, the observations are those of these envs of the memory (the
+        others keep theirs; None: all envs). Returns tokens (N, T, d) float32. Call
+        :meth:`reset` for finished envs.
         """
         rgb = self.preprocess.rgb(obs)
         depth = self.preprocess.depth(obs, rgb.shape[0])
         with self._grad_ctx():
             frame = self.rgbd_encoder.rgb_model(rgb)
-            mem = self.memory.push(frame, self._blank_tokens() if self.memory.buffer is None else None)
+            blank = self._blank_tokens() if self.memory.buffer is None and env_ids is None else None
+            mem = self.memory.push(frame, blank, env_ids)
             return self.rgbd_encoder.compressor(mem, self.rgbd_encoder.depth_model(self._depth_input(depth)))
 
     def encode_sequence(self, rgb_frames: Any, depth: Any) -> torch.Tensor:
@@ -402,16 +405,17 @@ class NavPolicy(nn.Module):
 
     @torch.no_grad()
     def plan(self, obs: Mapping[str, Any], num_samples: int | None = None, goal_type: str | None = None,
-             generator: torch.Generator | None = None, **overrides: Any) -> PlanResult:
+             generator: torch.Generator | None = None, env_ids: Any = None, **overrides: Any) -> PlanResult:
         """Encode ``obs``, sample, rank and apply NavDP's stay and stop rules.
 
+        env_ids: the envs of the memory the observation rows belong to (see :meth:`encode`);
         overrides: any InferenceConfig field (sampler, steps, rank, stop_threshold, ...).
         """
         inf = replace(self.cfg.inference, **overrides) if overrides else self.cfg.inference
         if inf.steps > self.schedule.num_train_timesteps:
             raise ConfigError(f"steps: {inf.steps} exceed the {self.schedule.num_train_timesteps} training steps")
         s = int(num_samples or (inf.num_samples if inf.rank else 1))
-        tokens = self.encode(obs)
+        tokens = self.encode(obs, env_ids)
         n = tokens.shape[0]
         goal = self.goal_features(obs, goal_type)
         cache = self.denoiser.condition(tokens, self.goal_token(goal, n, goal_type))

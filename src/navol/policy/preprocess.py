@@ -10,6 +10,8 @@ depth outside ``[depth_min, depth_max]`` to 0 (invalid) before scaling it.
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 from typing import Any, Mapping
 
@@ -115,14 +117,18 @@ class ObsPreprocessor(nn.Module):
         t = t.to(self.rgb_mean.device)
         if torch.isnan(t).any():
             raise InputError("depth: contains NaN (use 0 for invalid pixels)")
-        finite = t[torch.isfinite(t)]
-        if finite.numel() and float(finite.min()) < 0:
-            raise InputError(f"depth: negative values (min {float(finite.min()):.3g}); expected z-depth in metres")
-        if finite.numel() and float(finite.max()) > self.cfg.depth_input_limit:
-            raise InputError(f"depth: values up to {float(finite.max()):.4g} exceed "
+        # min/max over the finite values without gathering them (a boolean index costs more than the checks)
+        finite = torch.isfinite(t)
+        lo = float(torch.where(finite, t, math.inf).min()) if t.numel() else math.inf
+        valid = torch.where(finite, t, 0.0)
+        hi = float(valid.max()) if t.numel() else 0.0
+        if lo < 0:
+            raise InputError(f"depth: negative values (min {lo:.3g}); expected z-depth in metres")
+        if hi > self.cfg.depth_input_limit:
+            raise InputError(f"depth: values up to {hi:.4g} exceed "
                              f"{self.cfg.depth_input_limit} m; expected metres (millimetres given?)")
         c = self.cfg
-        d = letterbox(torch.where(torch.isfinite(t), t, torch.zeros_like(t))[:, None], c.image_size)
+        d = letterbox(valid[:, None], c.image_size)
         d = torch.where((d < c.depth_min) | (d > c.depth_max), torch.zeros_like(d), d)
         return d * c.depth_scale
 
