@@ -84,3 +84,14 @@ def test_shard_is_disjoint_and_complete():
     assert all(set(a).isdisjoint(b) for i, a in enumerate(shares) for b in shares[i + 1:])
     with pytest.raises(ValueError, match="num_scenes"):
         shard([1], DistContext(rank=0, world_size=2))
+
+
+def test_render_threads_share_the_cores_between_local_ranks():
+    from navol.train.env_setup import render_threads
+
+    assert render_threads(3, {"LOCAL_WORLD_SIZE": "4"}, cores=16) == 3  # an explicit count is kept
+    assert render_threads(0, {}, cores=16) == 0  # one process: all cores (the renderer's own default)
+    assert render_threads(0, {"LOCAL_WORLD_SIZE": "1"}, cores=16) == 0
+    assert render_threads(0, {"LOCAL_WORLD_SIZE": "2"}, cores=2) == 1
+    assert render_threads(0, {"LOCAL_WORLD_SIZE": "4"}, cores=16) == 4
+    assert render_threads(0, {"LOCAL_WORLD_SIZE": "8"}, cores=2) == 1

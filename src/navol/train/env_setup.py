@@ -7,7 +7,8 @@ The training loops take an env factory and these readers as arguments; the CLI
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+import os
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -15,7 +16,7 @@ from navol.config import to_dict
 from navol.nav.safety import trajectory_safety
 from navol.sim.env import NavEnv
 
-__all__ = ["env_config", "env_factory", "env_image_shape", "env_state", "env_negative_safety", "env_manifest"]
+__all__ = ["env_config", "env_factory", "render_threads", "env_image_shape", "env_state", "env_negative_safety", "env_manifest"]
 
 
 def env_config(cfg: Any):
@@ -23,10 +24,24 @@ def env_config(cfg: Any):
     return dataclasses.replace(cfg.env, num_envs=int(cfg.num_envs))
 
 
+def render_threads(requested: int, environ: Mapping[str, str] | None = None, cores: int | None = None) -> int:
+    """Renderer threads of this process: ``requested``, or for 0 (all cores) under torchrun
+    the rank's share of the machine, ``cores // LOCAL_WORLD_SIZE`` (ranks on one machine
+    would otherwise each start a thread per core)."""
+    if requested > 0:
+        return int(requested)
+    env = os.environ if environ is None else environ
+    local = int(env.get("LOCAL_WORLD_SIZE", "1") or 1)
+    return 0 if local <= 1 else max(1, (cores or os.cpu_count() or 1) // local)
+
+
 def env_factory(cfg: Any):
-    """``make_env(scenes, num_envs)`` building a ``navol.sim.NavEnv`` over ``scenes`` (stacked)."""
+    """``make_env(scenes, num_envs)`` building a ``navol.sim.NavEnv`` over ``scenes`` (stacked);
+    the renderer's threads follow :func:`render_threads`."""
     def make_env(scenes: list, num_envs: int):
-        return NavEnv.from_scenes(scenes, dataclasses.replace(cfg.env, num_envs=int(num_envs)))
+        rc = cfg.env.renderer
+        renderer = dataclasses.replace(rc, num_threads=render_threads(rc.num_threads))
+        return NavEnv.from_scenes(scenes, dataclasses.replace(cfg.env, num_envs=int(num_envs), renderer=renderer))
     return make_env
 
 
