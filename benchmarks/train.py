@@ -1,6 +1,7 @@
 """Training benchmarks: rollout env-steps/s, update samples/s, peak memory, time per phase, torchrun.
 
-Run: ``.venv/bin/python benchmarks/train.py [rollout|torchrun|all] [--quick] [--torch-threads 1]``.
+Run: ``.venv/bin/python benchmarks/train.py [rollout|torchrun|all] [--quick] [--torch-threads 1]
+[--rollout-sampler ddim --rollout-steps 5]``.
 
 * ``rollout``: the cpu-small online loop (real NavEnv on generated scenes, cpu-small
   NavPolicy, one sample per env-step as NavOL's rollouts) at N = 16 and 64: env-steps/s
@@ -29,7 +30,7 @@ import time
 from pathlib import Path
 
 
-def _trainer(num_envs: int, num_steps: int, num_scenes: int = 4):
+def _trainer(num_envs: int, num_steps: int, num_scenes: int = 4, sampler: str = "ddpm", steps: int = 0):
     import torch
 
     from navol.train.config import OnlineConfig, SceneSetConfig
@@ -37,7 +38,7 @@ def _trainer(num_envs: int, num_steps: int, num_scenes: int = 4):
     from navol.train.policy_init import build_policy
     from navol.train.online import OnlineTrainer
     cfg = dataclasses.replace(OnlineConfig(), num_envs=num_envs, num_steps=num_steps, epochs=1, batch_size=128,
-                              rho=0.8, rollout_samples=1,
+                              rho=0.8, rollout_samples=1, rollout_sampler=sampler, rollout_steps=steps,
                               scenes=SceneSetConfig(num_scenes=num_scenes, scenes_per_build=num_scenes))
     torch.manual_seed(0)
     tr = OnlineTrainer(cfg, build_policy(cfg.policy_preset), env_factory(cfg), progress=False)
@@ -45,12 +46,13 @@ def _trainer(num_envs: int, num_steps: int, num_scenes: int = 4):
     return tr
 
 
-def bench_rollout(sizes: list[int], steps: int, repeats: int) -> None:
-    print(f"## rollout + update, cpu-small, one sample per env-step, T = {steps} (median of {repeats})")
+def bench_rollout(sizes: list[int], steps: int, repeats: int, sampler: str = "ddpm", denoise: int = 0) -> None:
+    print(f"## rollout + update, cpu-small, one sample per env-step ({sampler}, "
+          f"{denoise or 'default'} denoising steps), T = {steps} (median of {repeats})")
     print("| N | env-steps/s | act ms/step | env ms/step | store+episode ms/step | update samples/s | buffer MB |")
     print("|---|---|---|---|---|---|---|")
     for n in sizes:
-        tr = _trainer(n, steps)
+        tr = _trainer(n, steps, sampler=sampler, steps=denoise)
         tr.worker.collect(2)  # warm-up (first calls build kernels and caches)
         tr.storage.clear()
         sps, phases, ups = [], [], []
@@ -113,6 +115,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("what", nargs="?", default="all", choices=("rollout", "torchrun", "all"))
     ap.add_argument("--quick", action="store_true", help="fewer steps and repeats")
+    ap.add_argument("--rollout-sampler", default="ddpm", choices=("ddpm", "ddim"), help="rollout: action sampler")
+    ap.add_argument("--rollout-steps", type=int, default=0, help="rollout: denoising steps (0 = the policy's default)")
     ap.add_argument("--torch-threads", type=int, default=1,
                     help="torch threads in this process (1: the shared 2-core machine is much faster so)")
     a = ap.parse_args()
@@ -123,7 +127,8 @@ def main() -> int:
     torch.set_num_threads(a.torch_threads)
     print(f"torch threads {torch.get_num_threads()}, {os.cpu_count()} CPUs (shared: figures are medians)\n")
     if a.what in ("rollout", "all"):
-        bench_rollout([16, 64], steps=8 if a.quick else 16, repeats=2 if a.quick else 3)
+        bench_rollout([16, 64], steps=8 if a.quick else 16, repeats=2 if a.quick else 3, sampler=a.rollout_sampler,
+                      denoise=a.rollout_steps)
     if a.what in ("torchrun", "all"):
         bench_torchrun(32 if a.quick else 64, iterations=2 if a.quick else 4, two_threads=not a.quick)
     return 0

@@ -4,9 +4,10 @@ The benchmark's scenes are stacked into one compound asset and driven by one
 :class:`navol.sim.env.NavEnv` with N envs and every randomisation off (fixed
 start-goal pairs, the manifest's camera and agent size, default light and
 palette); its termination rule is the manifest's (success radius, stop speed,
-time limit). Episodes are handed to envs as envs finish, longest shortest path first
-(``EvalConfig.order``): the last episodes to finish are then short ones, so fewer envs
-stand idle at the end (the records are sorted into benchmark order either way).
+time limit). Episodes are handed to envs in benchmark order as envs finish. (Handing out
+the longest shortest paths first does not shorten the idle tail: measured on the shipped
+policy, 13.1 % idle env-steps against 8.5 % in benchmark order, 2 workers, 800 episodes;
+an episode's length is decided by whether it fails, not by its L.)
 The same benchmark, agent, N and seed give identical records (wall time
 apart); another N runs the same episodes with the same outcomes: every env's
 MPC solve, expert label and render is independent of the other envs of the
@@ -70,8 +71,6 @@ class EvalConfig:
     scenes: tuple[str, ...] = ()  # evaluate only these scenes (empty = all)
     episodes_per_scene: int = 0  # evaluate only the first K episodes of each scene (0 = all)
     keep_trajectories: bool = True  # store executed xy paths in the records (JSON)
-    order: str = "longest"  # hand-out order of episodes to envs: 'longest' (longest geodesic L first, fewer
-                            # idle envs at the end) or 'benchmark' (scene, then episode id)
     max_seconds: float = 0.0  # episode time limit override [s] (0 = the manifest's)
     always_label: bool = False  # compute expert labels and per-step geodesic distances for every agent,
                                 # not only privileged ones (slow reference path; same records)
@@ -84,8 +83,6 @@ class EvalConfig:
               f"must be 'embree' or 'warp', got {self.backend!r}")
         check_range(self, "render_threads", 0, 256)
         check_range(self, "episodes_per_scene", 0)
-        check(self.order in ("longest", "benchmark"), type(self).__name__, "order",
-              f"must be 'longest' or 'benchmark', got {self.order!r}")
         check_range(self, "max_seconds", 0.0)
 
 
@@ -172,8 +169,7 @@ class Evaluator:
             self._env = None
 
     def _queue(self) -> list[dict[str, Any]]:
-        """Episodes in hand-out order: scene order, then episode id, then (order 'longest')
-        stably sorted by the manifest's geodesic length L, longest first."""
+        """Episodes in evaluation order: scene order, then episode id."""
         q = []
         infos = {(e.scene, e.episode_id): e for e in self.bench.manifest.episodes}
         for level, name in enumerate(self.scene_names):
@@ -183,8 +179,6 @@ class Evaluator:
                 q.append({"scene": name, "level": level, "info": infos[(name, i)],
                           "start": (float(eps.start[i, 0]), float(eps.start[i, 1]), float(eps.yaw[i])),
                           "goal": (float(eps.goal[i, 0]), float(eps.goal[i, 1]))})
-        if self.cfg.order == "longest":
-            q.sort(key=lambda e: -float(e["info"].geodesic_length))
         return q
 
     def _make_env(self, num_envs: int, expert_labels: bool):
