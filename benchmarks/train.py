@@ -72,8 +72,9 @@ def bench_rollout(sizes: list[int], steps: int, repeats: int, sampler: str = "dd
     print(f"\npeak RSS of this process: {rss:.0f} MB")
 
 
-def _cli_run(root: Path, name: str, nproc: int, num_envs: int, iterations: int, threads: int) -> dict:
-    args = ["--iterations", str(iterations), "--num-envs", str(num_envs), "--num-steps", "16", "--epochs", "1",
+def _cli_run(root: Path, name: str, nproc: int, num_envs: int, iterations: int, threads: int,
+             extra: list[str]) -> dict:
+    args = [*extra, "--iterations", str(iterations), "--num-envs", str(num_envs), "--num-steps", "16", "--epochs", "1",
             "--batch-size", "128", "--checkpoint-every", "1000", "--scenes.num-scenes", "4",
             "--scenes.scenes-per-build", "2", "--torch-threads", str(threads), "--run-root", str(root),
             "--run-name", name, "--no-progress"]
@@ -94,15 +95,16 @@ def _cli_run(root: Path, name: str, nproc: int, num_envs: int, iterations: int, 
             "ups": statistics.median(r["train/samples_per_s"] for r in later)}
 
 
-def bench_torchrun(total_envs: int, iterations: int, two_threads: bool) -> None:
-    print(f"\n## torchrun: {total_envs} envs in total, T = 16, {iterations} iterations (medians after the first)")
+def bench_torchrun(total_envs: int, iterations: int, two_threads: bool, extra: list[str]) -> None:
+    print(f"\n## torchrun: {total_envs} envs in total, T = 16, {iterations} iterations (medians after the first)"
+          + (f", {' '.join(extra)}" if extra else ""))
     print("| processes x torch threads | envs per rank | s / iteration | env-steps/s | update samples/s | wall s |")
     print("|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as d:
         base = None
         layouts = ((1, 1), (1, 2), (2, 1)) if two_threads else ((1, 1), (2, 1))
         for nproc, threads in layouts:
-            r = _cli_run(Path(d), f"p{nproc}t{threads}", nproc, total_envs // nproc, iterations, threads)
+            r = _cli_run(Path(d), f"p{nproc}t{threads}", nproc, total_envs // nproc, iterations, threads, extra)
             base = base or r
             print(f"| {nproc} x {threads} | {total_envs // nproc} | {r['iter_s']:.2f} | {r['sps']:.1f} | "
                   f"{r['ups']:.0f} | {r['wall']:.0f} |")
@@ -115,8 +117,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("what", nargs="?", default="all", choices=("rollout", "torchrun", "all"))
     ap.add_argument("--quick", action="store_true", help="fewer steps and repeats")
-    ap.add_argument("--rollout-sampler", default="ddpm", choices=("ddpm", "ddim"), help="rollout: action sampler")
-    ap.add_argument("--rollout-steps", type=int, default=0, help="rollout: denoising steps (0 = the policy's default)")
+    ap.add_argument("--rollout-sampler", default="ddpm", choices=("ddpm", "ddim"), help="action sampler of rollouts")
+    ap.add_argument("--rollout-steps", type=int, default=0, help="denoising steps of rollouts (0 = the policy's default)")
     ap.add_argument("--torch-threads", type=int, default=1,
                     help="torch threads in this process (1: the shared 2-core machine is much faster so)")
     a = ap.parse_args()
@@ -130,7 +132,9 @@ def main() -> int:
         bench_rollout([16, 64], steps=8 if a.quick else 16, repeats=2 if a.quick else 3, sampler=a.rollout_sampler,
                       denoise=a.rollout_steps)
     if a.what in ("torchrun", "all"):
-        bench_torchrun(32 if a.quick else 64, iterations=2 if a.quick else 4, two_threads=not a.quick)
+        extra = [] if a.rollout_sampler == "ddpm" and not a.rollout_steps else \
+            ["--rollout-sampler", a.rollout_sampler, "--rollout-steps", str(a.rollout_steps)]
+        bench_torchrun(32 if a.quick else 64, iterations=2 if a.quick else 4, two_threads=not a.quick, extra=extra)
     return 0
 
 
