@@ -5,24 +5,13 @@ from __future__ import annotations
 
 import pytest
 
-from navol.bench.benchmark import Benchmark
-from navol.bench.build import SceneSource, build_benchmark
 from navol.bench.evaluator import EvalConfig, Evaluator, evaluate
 from navol.bench.registry import make_agent
 from navol.bench.workers import _envs_per_worker, evaluate_in_workers, merge_shards, worker_threads
 from navol.errors import InputError
-from tests.bench.test_build_eval import TINY, _two_rooms
+from tests.bench.test_eval_fast import bench  # noqa: F401 - the tiny two-room benchmark fixture
 
 CFG = EvalConfig(num_envs=3, keep_trajectories=True, max_seconds=12.0)
-
-
-@pytest.fixture(scope="module")
-def bench(tmp_path_factory):
-    root = tmp_path_factory.mktemp("workers")
-    scene_file = root / "two-rooms.npz"
-    _two_rooms().save(scene_file)
-    build_benchmark([SceneSource("two-rooms", path=str(scene_file))], root / "b", TINY)
-    return Benchmark(root / "b")
 
 
 def _key(r):

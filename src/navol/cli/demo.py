@@ -48,7 +48,8 @@ class DemoConfig:
     online_envs: int = 8  # envs N of each online rollout
     online_steps: int = 24  # steps T of each online rollout
     eval_episodes_per_scene: int = 2  # held-out benchmark episodes per scene (8 scenes)
-    eval_envs: int = 16  # parallel envs of the evaluator
+    eval_envs: int = 16  # parallel envs of the evaluator (in all, split between its workers)
+    eval_workers: int = 2  # evaluation processes (navol bench eval --workers; 1 = one process)
     eval_max_seconds: float = 45.0  # episode time limit during evaluation [s] (0 = the benchmark's 120 s)
     baselines: tuple[str, ...] = ("oracle", "straight", "reactive")  # non-learned agents to evaluate
         # (oracle, straight, reactive, random)
@@ -56,7 +57,7 @@ class DemoConfig:
 
     def __post_init__(self) -> None:
         for f in ("collect_envs", "collect_steps", "offline_steps", "online_iterations", "online_envs",
-                  "online_steps", "eval_episodes_per_scene", "eval_envs", "torch_threads"):
+                  "online_steps", "eval_episodes_per_scene", "eval_envs", "eval_workers", "torch_threads"):
             check_range(self, f, 1)
         check_range(self, "eval_max_seconds", 0.0)
 
@@ -140,7 +141,7 @@ def _evaluate(cfg: DemoConfig, out: Path, agents: dict[str, str], bench: Path, t
     pairs = [a for name, agent in agents.items() for a in ("--agent", agent, "--name", name)]
     _navol(["bench", "eval", *pairs, "--benchmark", str(bench),
             "--out", str(out / "eval"), "--episodes-per-scene", str(cfg.eval_episodes_per_scene),
-            "--num-envs", str(cfg.eval_envs), "--seed", str(cfg.seed),
+            "--num-envs", str(cfg.eval_envs), "--workers", str(cfg.eval_workers), "--seed", str(cfg.seed),
             "--max-seconds", str(cfg.eval_max_seconds)], "evaluate", t)
     return [out / "eval" / f"{name}.csv" for name in agents]
 

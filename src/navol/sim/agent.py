@@ -7,6 +7,9 @@ waypoints (x, y, yaw) [m, rad] in each env's current base frame, first waypoint
 one step ahead (K = :data:`navol.geometry.NUM_WAYPOINTS`). ``obs`` is the env's
 observation dict: ``rgb`` (N, H, W, 3) uint8, ``depth`` (N, H, W) float32 z-depth
 [m] (0 = invalid), ``goal`` (N, 2) float32 point goal [m] in the base frame.
+An agent may also offer ``act_envs(obs, env_ids) -> (M, K, 3)`` for a subset of its
+envs (``obs`` holds their M rows); the evaluator calls it once some envs have no episode
+left, so they cost nothing (:class:`navol.bench.registry.PolicyAgent` has it).
 Privileged agents (``privileged = True``) also read the env's ``info`` (passed
 as ``act(obs, info)``, or from the ``source`` they were given); the benchmark
 passes them the expert labels in ``obs`` (:class:`navol.bench.baselines.OracleAgent`).
