@@ -13,7 +13,7 @@ and logs each command line so the run doubles as a recipe:
                the shipped held-out benchmark ``navol-procedural-v1``;
 7. report    — ``navol bench report``: the paper-style table, CSV and plots.
 
-The budgets are small so the whole job fits in ~10 minutes: the policies it trains
+The budgets are small so the whole job fits in ~5 minutes: the policies it trains
 are far from converged and their numbers say nothing about NavOL's merit; the
 shipped checkpoint (trained by ``benchmarks/recipe_cpu_small_v1.py``, results in
 docs/policy_results.md) is the trained one. Everything goes under ``--out``.
@@ -38,7 +38,7 @@ log = logging.getLogger("navol.demo")
 
 @dataclass(frozen=True)
 class DemoConfig:
-    """Budgets of the demo's stages (defaults: ~10 minutes on 2 CPU cores)."""
+    """Budgets of the demo's stages (defaults: ~3 minutes on 2 CPU cores, set-up aside)."""
 
     seed: int = 0  # seed of scenes, data, training and evaluation
     collect_envs: int = 8  # envs of the expert data collection
@@ -64,7 +64,7 @@ class DemoConfig:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="the main job: scenes -> expert -> offline + online training -> "
-                                    "benchmark -> report (CPU, ~10 min)",
+                                    "benchmark -> report (CPU, ~3 min)",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="runs/demo", help="output directory [default: runs/demo]")
     p.add_argument("--benchmark", default=None,
