@@ -135,6 +135,7 @@ class MPCTracker:
         self._lo = np.array([self.cfg.v_min, -self.cfg.w_max])
         self._hi = np.array([self.cfg.v_max, self.cfg.w_max])
         self.last_solution: np.ndarray | None = None
+        self._consts: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
 
     def reset(self, env_ids: np.ndarray) -> None:
         """Forget the warm start of envs ``env_ids``."""
@@ -142,22 +143,24 @@ class MPCTracker:
 
     def _jacobian(self, xs: np.ndarray) -> np.ndarray:
         """(N, T, R, T, 2) derivative of x_1..x_T (R = 2 position rows, 3 with yaw weight)
-        w.r.t. the controls, analytic: stage k depends on controls j <= k."""
+        w.r.t. the controls, analytic: stage k depends on controls j <= k. Each block is
+        written into one preallocated array (no stacking copies)."""
         n, t1, _ = xs.shape
         t = t1 - 1
         dt = self.cfg.dt
         low = np.tril(np.ones((t, t)))  # [k, j]
         th = xs[:, :-1, 2]
         x1, y1 = xs[:, 1:, 0], xs[:, 1:, 1]
-        jxv = dt * np.cos(th)[:, None, :] * low
-        jyv = dt * np.sin(th)[:, None, :] * low
+        jac = np.empty((n, t, 3 if self.cfg.q_yaw > 0 else 2, t, 2))
+        np.multiply(dt * np.cos(th)[:, None, :], low, out=jac[:, :, 0, :, 0])
+        np.multiply(dt * np.sin(th)[:, None, :], low, out=jac[:, :, 1, :, 0])
         # d x_{k+1} / d w_j = -dt (y_{k+1} - y_{j+1}); d y_{k+1} / d w_j = dt (x_{k+1} - x_{j+1})
-        jxw = -dt * (y1[:, :, None] - y1[:, None, :]) * low
-        jyw = dt * (x1[:, :, None] - x1[:, None, :]) * low
-        rows = [np.stack([jxv, jxw], -1), np.stack([jyv, jyw], -1)]
+        np.multiply(-dt * (y1[:, :, None] - y1[:, None, :]), low, out=jac[:, :, 0, :, 1])
+        np.multiply(dt * (x1[:, :, None] - x1[:, None, :]), low, out=jac[:, :, 1, :, 1])
         if self.cfg.q_yaw > 0:
-            rows.append(np.stack([np.zeros_like(jxv), dt * np.broadcast_to(low, jxv.shape)], -1))
-        return np.stack(rows, 2)
+            jac[:, :, 2, :, 0] = 0.0
+            jac[:, :, 2, :, 1] = dt * low
+        return jac
 
     def solve(self, ref: np.ndarray, u0: np.ndarray | None = None) -> np.ndarray:
         """Controls (N, T, 2) minimising the objective for references (N, T, 3) from ``u0``.
@@ -199,10 +202,7 @@ class MPCTracker:
         cfg = self.cfg
         n, t = ref.shape[:2]
         nr = 3 if cfg.q_yaw > 0 else 2
-        wq = np.tile(np.array([cfg.q_xy, cfg.q_xy, cfg.q_yaw])[:nr], t)
-        rw = np.tile([cfg.r_v, cfg.r_w], t)
-        lo, hi = np.tile(self._lo, t), np.tile(self._hi, t)
-        eye = np.eye(2 * t)
+        wq, rw, lo, hi, eye, reg = self._step_constants(t, nr)
         xs = rollout(u, cfg.dt)
         err = xs[:, 1:, :nr] - ref[..., :nr]
         if nr == 3:
@@ -211,11 +211,25 @@ class MPCTracker:
         wjt = (jac * wq[None, :, None]).transpose(0, 2, 1)
         flat = u.reshape(n, -1)
         grad = (wjt @ err.reshape(n, -1, 1))[..., 0] + rw * flat
-        hess = wjt @ jac + np.diag(rw) + 1e-6 * eye
+        h = wjt @ jac  # the Hessian, then masked, in place (the same operations in the same order)
+        h += reg
+        h += 1e-6 * eye
         active = ((flat <= lo + 1e-9) & (grad > 0)) | ((flat >= hi - 1e-9) & (grad < 0))
         free = ~active
-        h = hess * (free[:, :, None] & free[:, None, :]) + eye * active[:, :, None]
+        h *= free[:, :, None] & free[:, None, :]
+        h += eye * active[:, :, None]
         return -np.linalg.solve(h, (grad * free)[..., None])[..., 0]
+
+    def _step_constants(self, t: int, nr: int) -> tuple[np.ndarray, ...]:
+        """Per-horizon constants of the Gauss-Newton step (built once): residual weights (nr·T,),
+        control weights, lower and upper bounds (2T,), the identity and diag(control weights)."""
+        key = (t, nr)
+        if key not in self._consts:
+            cfg = self.cfg
+            rw = np.tile([cfg.r_v, cfg.r_w], t)
+            self._consts[key] = (np.tile(np.array([cfg.q_xy, cfg.q_xy, cfg.q_yaw])[:nr], t), rw,
+                                 np.tile(self._lo, t), np.tile(self._hi, t), np.eye(2 * t), np.diag(rw))
+        return self._consts[key]
 
     def starts(self, ref: np.ndarray, u0: np.ndarray | None) -> np.ndarray:
         """(S, N, T, 2) solver starts: ``u0`` (warm start; zeros if None), a pursuit guess
