@@ -146,6 +146,27 @@ def test_planning_only_the_active_envs_in_the_tail_keeps_the_records(bench):
     assert pol.rows[0] is None  # every env is active at the start
 
 
+def test_skipping_the_render_of_idle_envs_keeps_the_records(bench, monkeypatch):
+    """The evaluator renders only envs that still run an episode; an agent that reads the
+    depth images (reactive) gets the records of a full render."""
+    from navol.bench.registry import make_agent
+    from navol.sim.env import NavEnv
+
+    calls: list = []
+    real = NavEnv.render_only
+
+    def spy(self, env_ids):
+        calls.append(None if env_ids is None else len(env_ids))
+        real(self, env_ids)
+
+    monkeypatch.setattr(NavEnv, "render_only", spy)
+    fast = evaluate(make_agent("reactive", bench.manifest), bench, CFG)
+    assert any(c is not None and c < CFG.num_envs for c in calls)  # the tail rendered subsets
+    monkeypatch.setattr(NavEnv, "render_only", lambda self, env_ids: real(self, None))
+    full = evaluate(make_agent("reactive", bench.manifest), bench, CFG)
+    assert fast.records == full.records
+
+
 def test_cli_eval_several_agents(bench, tmp_path, capsys):
     from navol.cli import main
 

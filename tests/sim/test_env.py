@@ -158,3 +158,23 @@ def test_agents_and_spl():
     with pytest.raises(InputError):
         ExpertAgent().act({"goal": np.zeros((1, 2))})
     np.testing.assert_allclose(spl([True, True, False], [4.0, 4.0, 4.0], [5.0, 3.0, 4.0]), [0.8, 1.0, 0.0])
+
+
+def test_render_only_some_envs_gives_their_full_render_and_blanks_the_others(scene):
+    cfg = dataclasses.replace(SMALL, randomize=RandomizationConfig(lighting=True, palette=True))
+    e = NavEnv(scene, cfg)
+    e.reset(3)
+    acts = np.zeros((3, 24, 3), np.float32)
+    full, *_ = e.step(acts)
+    e.reset(3)
+    e.render_only(np.array([2, 0]))
+    part, *_ = e.step(acts)
+    for k in (0, 2):  # lights and palettes differ per env: each rendered env keeps its own
+        assert np.array_equal(part["rgb"][k], full["rgb"][k]) and np.array_equal(part["depth"][k], full["depth"][k])
+    assert not part["rgb"][1].any() and not part["depth"][1].any() and full["depth"][1].any()
+    e.render_only(np.array([], np.int64))
+    none, *_ = e.step(acts)
+    assert not none["rgb"].any() and not none["depth"].any()
+    e.render_only(None)
+    again, *_ = e.step(acts)
+    assert again["depth"].any(axis=(1, 2)).all()

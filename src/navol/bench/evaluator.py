@@ -301,6 +301,7 @@ class Evaluator:
     def _loop(self, env, agent: Agent, n: int, total: int, privileged: bool, bar,
               on_episode: Callable[[], None] | None) -> tuple[list, int, tuple]:
         dt = env.cfg.robot.control_dt
+        env.render_only(None)
         obs = env.reset(self.cfg.seed)
         info = env.last_info
         slots = _Slots(n, total)
@@ -313,7 +314,9 @@ class Evaluator:
         while slots.active().any():
             batches += 1
             t0 = time.perf_counter()
-            actions = self._act(agent, self._agent_obs(obs, info, privileged), slots.active())
+            active = slots.active()
+            actions = self._act(agent, self._agent_obs(obs, info, privileged), active)
+            env.render_only(None if active.all() else np.flatnonzero(active))  # idle envs are not rendered
             t1 = time.perf_counter()
             obs, _, term, trunc, info = env.step(actions)
             t_agent, t_env = t_agent + t1 - t0, t_env + time.perf_counter() - t1
@@ -339,6 +342,7 @@ class Evaluator:
             if done.any():
                 agent.reset(np.flatnonzero(done))
         bar.close()
+        env.render_only(None)
         return records, steps, (t_agent, t_env, batches)
 
 

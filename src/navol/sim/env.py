@@ -143,6 +143,7 @@ class NavEnv:
         self.robot = DiffDriveRobot(n, cfg.robot, MapCollider([None] * n))
         self.tracker = MPCTracker(n, cfg.mpc)
         self._ready = False
+        self._render_ids: np.ndarray | None = None  # envs rendered (None: all), see render_only
         self.last_info: dict = {}
         self.last_obs: dict = {}
         self._alloc()
@@ -318,6 +319,24 @@ class NavEnv:
                                                                          self.expert.cfg.goal_field)
         return [self._geo[e] for e in ids]
 
+    def render_only(self, env_ids: np.ndarray | None) -> None:
+        """Render only envs ``env_ids`` ((M,) int) from the next observation on; the others
+        get black images and zero depth (an evaluator's envs with no episode left). None:
+        every env (the default). Each rendered env's images are those of a full render."""
+        self._render_ids = None if env_ids is None else np.asarray(env_ids, np.int64).reshape(-1)
+
+    def _render(self, cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        ids = self._render_ids
+        if ids is None:
+            return self.renderer.render(cam, self.intrinsics, self.level, self.light, self.tint)
+        h, w = self.intrinsics.height, self.intrinsics.width
+        rgb = np.zeros((self.num_envs, h, w, 3), np.uint8)
+        depth = np.zeros((self.num_envs, h, w), np.float32)
+        if ids.size:
+            rgb[ids], depth[ids] = self.renderer.render(cam[ids], self.intrinsics, self.level[ids],
+                                                        self.light.take(ids), self.tint[ids])
+        return rgb, depth
+
     def set_expert_labels(self, on: bool) -> None:
         """Switch ``cfg.expert_labels`` (e.g. between evaluated agents); applies from the next
         observation. Nothing else changes: episodes and outcomes are the same either way."""
@@ -428,7 +447,7 @@ class NavEnv:
         poses = self.robot.poses
         obs = {"goal": world_to_base(self.goal[:, None, :], poses)[:, 0].astype(np.float32)}
         if cfg.render:
-            obs["rgb"], obs["depth"] = self.renderer.render(cam, self.intrinsics, self.level, self.light, self.tint)
+            obs["rgb"], obs["depth"] = self._render(cam)
         info: dict = {}
         if cfg.image_goal:
             obs["image_goal"] = self.image_goal.copy()

@@ -12,6 +12,8 @@ ranges it is randomised over (the paper's lighting randomisation).
 
 from __future__ import annotations
 
+import copy
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,8 +82,12 @@ class Lighting:
         return cls(d, rng.uniform(*cfg.intensity, n), rng.uniform(*cfg.ambient, n))
 
     def take(self, idx: np.ndarray) -> "Lighting":
-        """The lights of cameras ``idx``."""
-        return Lighting(self.direction[idx], self.intensity[idx], self.ambient[idx])
+        """The lights of cameras ``idx``, bit for bit (not normalised again: a second
+        normalisation may move a direction by an ulp, and a camera rendered in a subset must
+        see what it sees in the whole batch)."""
+        out = copy.copy(self)
+        out.direction, out.intensity, out.ambient = self.direction[idx], self.intensity[idx], self.ambient[idx]
+        return out
 
 
 def _hash01(ix: np.ndarray, iy: np.ndarray, iz: np.ndarray) -> np.ndarray:
