@@ -19,7 +19,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 
 #: Layer of each top-level part (the first name after ``navol.``); higher imports lower.
 LAYERS: dict[str, int] = {
-    "": 0, "config": 0, "errors": 0, "seeds": 0, "atomic": 0,  # foundations (``navol`` itself = "")
+    "": 0, "config": 0, "errors": 0, "seeds": 0, "atomic": 0, "jsonfile": 0,  # foundations (``navol`` itself = "")
     "geometry": 1, "scenes": 2, "nav": 3, "sim": 4, "policy": 5,
     "train": 6, "bench": 6, "serve": 7, "viz": 7, "cli": 8,
 }

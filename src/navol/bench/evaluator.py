@@ -320,7 +320,6 @@ class Evaluator:
             t1 = time.perf_counter()
             obs, _, term, trunc, info = env.step(actions)
             t_agent, t_env = t_agent + t1 - t0, t_env + time.perf_counter() - t1
-            active = slots.active()
             steps += int(active.sum())
             slots.wall[active] += (time.perf_counter() - t0) / max(1, int(active.sum()))
             done = term | trunc

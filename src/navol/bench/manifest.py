@@ -19,6 +19,7 @@ from typing import Any
 
 from navol.atomic import write_atomic
 from navol.errors import InputError, NotFoundError
+from navol.jsonfile import read_json
 
 __all__ = ["MANIFEST_FORMAT_VERSION", "MANIFEST_FILE", "SceneEntry", "EpisodeInfo", "BenchmarkManifest",
            "DIFFICULTIES"]
@@ -190,8 +191,5 @@ class BenchmarkManifest:
             path = path / MANIFEST_FILE
         if not path.exists():
             raise InputError(f"{path}: no benchmark manifest here")
-        try:
-            data = json.loads(path.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise InputError(f"{path}: manifest is not valid JSON ({e})") from None
+        data = read_json(path, InputError, "manifest")
         return cls.from_dict(data, source=str(path))

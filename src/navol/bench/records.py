@@ -27,6 +27,7 @@ from navol.bench import metrics
 from navol.bench.manifest import DIFFICULTIES
 from navol.atomic import write_atomic
 from navol.errors import InputError
+from navol.jsonfile import read_json
 
 __all__ = ["RECORDS_FORMAT_VERSION", "TERMINATIONS", "EpisodeRecord", "ResultSet", "score_episode",
            "write_records", "read_records", "CSV_COLUMNS"]
@@ -266,10 +267,7 @@ def _read_csv(path: Path) -> ResultSet:
 
 
 def _read_json(path: Path) -> ResultSet:
-    try:
-        data = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise InputError(f"{path}: not valid JSON ({e})") from None
+    data = read_json(path, InputError)
     if not isinstance(data, dict) or data.get("format_version") != RECORDS_FORMAT_VERSION:
         raise InputError(f"{path}: not a NavOL results file (format_version {RECORDS_FORMAT_VERSION})")
     recs = []

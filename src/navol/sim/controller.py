@@ -135,7 +135,6 @@ class MPCTracker:
         self._lo = np.array([self.cfg.v_min, -self.cfg.w_max])
         self._hi = np.array([self.cfg.v_max, self.cfg.w_max])
         self.last_solution: np.ndarray | None = None
-        self._consts: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
 
     def reset(self, env_ids: np.ndarray) -> None:
         """Forget the warm start of envs ``env_ids``."""
@@ -202,7 +201,10 @@ class MPCTracker:
         cfg = self.cfg
         n, t = ref.shape[:2]
         nr = 3 if cfg.q_yaw > 0 else 2
-        wq, rw, lo, hi, eye, reg = self._step_constants(t, nr)
+        wq = np.tile(np.array([cfg.q_xy, cfg.q_xy, cfg.q_yaw])[:nr], t)
+        rw = np.tile([cfg.r_v, cfg.r_w], t)
+        lo, hi = np.tile(self._lo, t), np.tile(self._hi, t)
+        eye = np.eye(2 * t)
         xs = rollout(u, cfg.dt)
         err = xs[:, 1:, :nr] - ref[..., :nr]
         if nr == 3:
@@ -212,24 +214,13 @@ class MPCTracker:
         flat = u.reshape(n, -1)
         grad = (wjt @ err.reshape(n, -1, 1))[..., 0] + rw * flat
         h = wjt @ jac  # the Hessian, then masked, in place (the same operations in the same order)
-        h += reg
+        h += np.diag(rw)
         h += 1e-6 * eye
         active = ((flat <= lo + 1e-9) & (grad > 0)) | ((flat >= hi - 1e-9) & (grad < 0))
         free = ~active
         h *= free[:, :, None] & free[:, None, :]
         h += eye * active[:, :, None]
         return -np.linalg.solve(h, (grad * free)[..., None])[..., 0]
-
-    def _step_constants(self, t: int, nr: int) -> tuple[np.ndarray, ...]:
-        """Per-horizon constants of the Gauss-Newton step (built once): residual weights (nr·T,),
-        control weights, lower and upper bounds (2T,), the identity and diag(control weights)."""
-        key = (t, nr)
-        if key not in self._consts:
-            cfg = self.cfg
-            rw = np.tile([cfg.r_v, cfg.r_w], t)
-            self._consts[key] = (np.tile(np.array([cfg.q_xy, cfg.q_xy, cfg.q_yaw])[:nr], t), rw,
-                                 np.tile(self._lo, t), np.tile(self._hi, t), np.eye(2 * t), np.diag(rw))
-        return self._consts[key]
 
     def starts(self, ref: np.ndarray, u0: np.ndarray | None) -> np.ndarray:
         """(S, N, T, 2) solver starts: ``u0`` (warm start; zeros if None), a pursuit guess

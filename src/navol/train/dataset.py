@@ -28,6 +28,7 @@ import numpy as np
 
 from navol.atomic import write_atomic
 from navol.errors import InputError
+from navol.jsonfile import read_json
 
 logger = logging.getLogger(__name__)
 
@@ -113,10 +114,7 @@ def _read_manifest(path: Path, mf: Path) -> dict[str, Any]:
     """The parsed ``manifest.json`` of a dataset directory (InputError naming the file otherwise)."""
     if not mf.is_file():
         raise InputError(f"{path}: not a NavOL dataset (manifest.json missing)")
-    try:
-        manifest = json.loads(mf.read_text())
-    except (ValueError, UnicodeDecodeError) as e:
-        raise InputError(f"{mf}: dataset manifest is not valid JSON ({e}); re-collect the dataset") from None
+    manifest = read_json(mf, InputError, "dataset manifest", "; re-collect the dataset")
     if not isinstance(manifest, dict):
         raise InputError(f"{mf}: dataset manifest must be a JSON object")
     if manifest.get("kind") != DATASET_KIND or manifest.get("schema_version") != DATASET_SCHEMA:

@@ -16,7 +16,8 @@ from navol.config import to_dict
 from navol.nav.safety import trajectory_safety
 from navol.sim.env import NavEnv
 
-__all__ = ["env_config", "env_factory", "render_threads", "env_image_shape", "env_state", "env_negative_safety", "env_manifest"]
+__all__ = ["env_config", "env_factory", "render_threads", "env_image_shape", "env_state", "env_negative_safety",
+           "env_manifest"]
 
 
 def env_config(cfg: Any):

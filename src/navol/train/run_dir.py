@@ -19,6 +19,7 @@ from typing import Any
 from navol.atomic import write_atomic
 from navol.config import dumps, from_dict
 from navol.errors import ConfigError
+from navol.jsonfile import read_json
 
 logger = logging.getLogger(__name__)
 
@@ -54,10 +55,7 @@ def read_config(path: str | os.PathLike, cls: type, kind: str) -> Any:
     f = Path(path) / "config.json"
     if not f.is_file():
         raise ConfigError(f"{path}: not a run directory (config.json missing)")
-    try:
-        data = json.loads(f.read_text())
-    except (ValueError, UnicodeDecodeError) as e:
-        raise ConfigError(f"{f}: not valid JSON ({e})") from None
+    data = read_json(f, ConfigError)
     if not isinstance(data, dict) or not isinstance(data.get("config"), dict):
         raise ConfigError(f"{f}: not a run config (expected {{\"kind\": ..., \"config\": {{...}}}})")
     if data.get("kind") != kind:
