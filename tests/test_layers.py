@@ -3,7 +3,7 @@
 Every ``import navol...`` / ``from navol... import`` in every module under
 ``src/navol`` -- at module level and inside functions -- must point to the same
 or a lower layer; parts of one layer do not import each other (``train`` and
-``bench``, ``serve`` and ``viz``); and no set of modules imports itself round,
+``bench``, ``serve``, ``viz`` and ``experiment``); and no set of modules imports itself round,
 not even through function-level imports.
 """
 
@@ -21,7 +21,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 LAYERS: dict[str, int] = {
     "": 0, "config": 0, "errors": 0, "seeds": 0, "atomic": 0, "jsonfile": 0,  # foundations (``navol`` itself = "")
     "geometry": 1, "scenes": 2, "nav": 3, "sim": 4, "policy": 5,
-    "train": 6, "bench": 6, "serve": 7, "viz": 7, "cli": 8,
+    "train": 6, "bench": 6, "serve": 7, "viz": 7, "experiment": 7, "cli": 8,
 }
 #: Top-level modules that belong to a part of another name (``python -m navol`` is the CLI).
 PART_OF = {"__main__": "cli"}

@@ -28,6 +28,7 @@ COMMAND_MODULES = (
     "navol.cli.bench",
     "navol.cli.serve",
     "navol.cli.viz",
+    "navol.cli.reproduce",
 )
 
 log = logging.getLogger("navol")

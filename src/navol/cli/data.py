@@ -31,7 +31,7 @@ def cmd_collect(args: argparse.Namespace) -> int:
         import torch
         torch.set_num_threads(cfg.torch_threads)
     path = collect_dataset(cfg, env_factory(cfg), args.out, env_manifest,
-                           lambda specs: generate_scenes(specs, cfg.scenes.size), progress=not args.no_progress)
+                           lambda specs: generate_scenes(specs, cfg.scenes.size, cfg.scenes.clutter), progress=not args.no_progress)
     m = json.loads(path.read_text())
     c = m["counts"]
     print(f"{args.out}: {c['samples']} samples in {c['shards']} shards, {c['episodes_finished']} finished "

@@ -3,6 +3,7 @@
   navol policy info [--preset NAME]                     parameter counts per part
   navol policy bench [--preset NAME] [--num-envs 64]    latency per stage (encode/sample/rank)
   navol policy import-navdp --navdp CKPT [--navol PT] --out DIR
+  navol policy validate CKPT [CKPT ...] --out FILE       closed-loop SR on training-pool episodes
 """
 
 from __future__ import annotations
@@ -48,6 +49,15 @@ def register(subparsers) -> None:
     imp.add_argument("--point-third-input", type=float, default=1.0,
                      help="constant third input of the point encoder (NavDP's server: 1; NavOL's env: 0)")
     imp.set_defaults(func=cmd_import)
+
+    from navol.experiment.selection import SelectionConfig
+    val = sub.add_parser("validate", help="closed-loop validation on training-pool episodes (model selection; "
+                         "the benchmark's scenes are never touched)")
+    val.add_argument("checkpoints", nargs="+", help="checkpoint directories (each gets the same episodes)")
+    val.add_argument("--names", nargs="+", default=None, help="a label per checkpoint (default: the paths)")
+    val.add_argument("--out", required=True, help="JSON file of val/* per checkpoint")
+    add_config_args(val, SelectionConfig)
+    val.set_defaults(func=cmd_validate)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
 
@@ -114,4 +124,26 @@ def cmd_import(args) -> int:
             print(f"ignored {len(ignored)} keys of {label} file {path}:")
             for key, reason in ignored.items():
                 print(f"  {key}: {reason}")
+    return 0
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    """Closed-loop validation of checkpoints on the same training-pool episodes; writes JSON."""
+    import torch
+
+    from navol.atomic import write_atomic
+    from navol.config import config_from_args
+    from navol.errors import ConfigError
+    from navol.experiment.selection import SelectionConfig, validate_checkpoint
+
+    names = args.names or args.checkpoints
+    if len(names) != len(args.checkpoints):
+        raise ConfigError(f"--names: {len(names)} names for {len(args.checkpoints)} checkpoints")
+    torch.set_num_threads(1)
+    cfg = config_from_args(SelectionConfig, args)
+    results = {n: validate_checkpoint(ck, cfg) for n, ck in zip(names, args.checkpoints)}
+    write_atomic(args.out, json.dumps({"config": cfg.__dict__, "checkpoints": dict(zip(names, args.checkpoints)),
+                                       "results": results}, indent=2, sort_keys=True) + "\n")
+    for n, r in results.items():
+        print(f"{n}: SR {100 * r['val/success']:.1f} %, SPL {r['val/spl']:.3f}, collisions {r['val/collisions']:.2f}")
     return 0

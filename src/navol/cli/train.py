@@ -103,7 +103,7 @@ def cmd_online(args: argparse.Namespace) -> int:
     from navol.train.config import OnlineConfig, online_preset
     from navol.train.distributed import init_distributed, shutdown
     from navol.train.env_setup import env_factory
-    from navol.train.policy_init import init_policy
+    from navol.train.policy_init import init_policy, seed_torch
     from navol.train.online import OnlineTrainer
 
     cfg, run_dir, ckpt = _resolve(args, "online", OnlineConfig, online_preset)
@@ -111,7 +111,8 @@ def cmd_online(args: argparse.Namespace) -> int:
     ctx = init_distributed(cfg.device)
     try:
         init = str(ckpt) if ckpt is not None else cfg.init
-        policy = init_policy(init, cfg.policy_preset, cfg.finetune_encoder, cfg.image_size)
+        policy = init_policy(init, cfg.policy_preset, cfg.finetune_encoder, cfg.image_size, cfg.seed)
+        seed_torch(cfg.seed)  # a resumed run restores the state saved with its checkpoint
         fresh = run_dir is None
         run_dir = _shared_run_dir(ctx, cfg, "online", run_dir, args.run_name, ckpt)
         with _removed_on_failure(run_dir, fresh, ctx.is_main):
@@ -136,7 +137,7 @@ def cmd_offline(args: argparse.Namespace) -> int:
     from navol.train.config import OfflineConfig, offline_preset
     from navol.train.dataset import ExpertDataset
     from navol.train.distributed import init_distributed, shutdown
-    from navol.train.policy_init import init_policy
+    from navol.train.policy_init import init_policy, seed_torch
     from navol.train.offline import OfflineTrainer
 
     cfg, run_dir, ckpt = _resolve(args, "offline", OfflineConfig, offline_preset)
@@ -147,7 +148,8 @@ def cmd_offline(args: argparse.Namespace) -> int:
     try:
         data = ExpertDataset.open(cfg.data)
         init = str(ckpt) if ckpt is not None else cfg.init
-        policy = init_policy(init, cfg.policy_preset, cfg.finetune_encoder, cfg.image_size)
+        policy = init_policy(init, cfg.policy_preset, cfg.finetune_encoder, cfg.image_size, cfg.seed)
+        seed_torch(cfg.seed)  # a resumed run restores the state saved with its checkpoint
         fresh = run_dir is None
         run_dir = _shared_run_dir(ctx, cfg, "offline", run_dir, args.run_name, ckpt)
         with _removed_on_failure(run_dir, fresh, ctx.is_main):

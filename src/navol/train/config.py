@@ -54,6 +54,7 @@ class SceneSetConfig:
     scenes_per_build: int = 4  # scenes loaded into one rank's env at a time (one compound asset)
     rotate_every: int = 0  # draw a new subset of the rank's share every this many iterations (0 = never)
     size: float = 1.0  # procedural size knob passed to the generator (1.0 = default)
+    clutter: float = 1.0  # procedural furniture/clutter density passed to the generator (0 = bare rooms, 1 = default)
 
     def __post_init__(self) -> None:
         check_range(self, "num_scenes", 1)
@@ -62,6 +63,7 @@ class SceneSetConfig:
         check_range(self, "scenes_per_build", 1)
         check_range(self, "rotate_every", 0)
         check_range(self, "size", 0.0, lo_open=True)
+        check_range(self, "clutter", 0.0, 5.0)
         # fail closed: the guard is a plain import below train and bench (navol.seeds)
         check_training_seeds(range(self.seed, self.seed + self.num_scenes),
                              f"{type(self).__name__}.seed (scenes {self.seed}..{self.seed + self.num_scenes - 1})")
@@ -80,8 +82,8 @@ class OnlineConfig:
     init: str = "scratch"  # 'scratch' or a policy checkpoint directory to start from (e.g. an offline run's)
     seed: int = 0  # master seed: scenes schedule, episodes, rho draws, minibatch order, diffusion noise
     iterations: int = 20  # number of rollout + update iterations
-    time_limit_min: float = 0.0  # also stop (with a checkpoint) after the iteration
-                                 # that passes this many minutes (0 = none)
+    time_limit_min: float = 0.0  # also stop (with a checkpoint) after the iteration that passes this many
+                                 # minutes of the run's training time, resumes included (0 = none)
     num_envs: int = 16  # parallel envs N per process (rank)
     num_steps: int = 32  # rollout steps T per iteration
     rho: float = 0.8  # probability the policy's trajectory is executed (else the expert's)
@@ -203,7 +205,8 @@ class OfflineConfig:
     init: str = "scratch"  # 'scratch' or a policy checkpoint directory to start from
     seed: int = 0  # seed of initialisation, sampling order and diffusion noise
     steps: int = 2000  # optimizer steps
-    time_limit_min: float = 0.0  # also stop (with a checkpoint) after the step that passes this many minutes (0 = none)
+    time_limit_min: float = 0.0  # also stop (with a checkpoint) after the step that passes this many minutes
+                                 # of the run's training time, resumes included (0 = none)
     batch_size: int = 64  # global minibatch size (split evenly over ranks)
     lr: float = OFFLINE_OPTIMIZER.lr  # AdamW learning rate
     weight_decay: float = OFFLINE_OPTIMIZER.weight_decay  # AdamW weight decay

@@ -57,6 +57,7 @@ class OfflineTrainer:
         self.noise = torch.Generator().manual_seed(cfg.seed * 1000 + self.ctx.rank)
         self.step_count = 0
         self._started = time.perf_counter()
+        self._seconds_before = 0.0  # training seconds of earlier processes of this run (restored on resume)
         main = self.ctx.is_main and run_dir is not None
         self.ckpt = CheckpointManager(Path(run_dir) / "checkpoints", cfg.keep_checkpoints) if main else None
         self.metrics = MetricsLogger(run_dir if main else None,
@@ -79,7 +80,6 @@ class OfflineTrainer:
         """Train until ``cfg.steps``; logs every ``log_every`` steps; returns the last metrics."""
         sums: dict[str, float] = {}
         n, t0, last = 0, time.perf_counter(), {}
-        start = t0
         limit = self.cfg.time_limit_min * 60
         progress = None
         if self.progress:
@@ -95,8 +95,8 @@ class OfflineTrainer:
             if self.step_count % self.cfg.log_every == 0 or self.step_count == self.cfg.steps:
                 last = self._log(sums, n, time.perf_counter() - t0)
                 sums, n, t0 = {}, 0, time.perf_counter()
-            over = limit > 0 and all_reduce_mean(
-                {"o": float(time.perf_counter() - start > limit)}, self.ctx)["o"] > 0
+            over = limit > 0 and all_reduce_mean(  # the run's total: time before a resume counts
+                {"o": float(self.train_seconds > limit)}, self.ctx)["o"] > 0
             self._diagnose(final=over or self.step_count == self.cfg.steps)
             if self.step_count % self.cfg.checkpoint_every == 0 or self.step_count == self.cfg.steps or over:
                 if over and n:
@@ -123,9 +123,14 @@ class OfflineTrainer:
         means = all_reduce_mean({k: v / max(n, 1) for k, v in sums.items()}, self.ctx)
         scalars = {f"train/{k}": v for k, v in means.items()}
         scalars["train/samples_per_s"] = n * self.cfg.batch_size / max(dt, 1e-9)
-        scalars["time/elapsed_s"] = time.perf_counter() - self._started
+        scalars["time/elapsed_s"] = self.train_seconds
         self.metrics.log(self.step_count, scalars)
         return scalars
+
+    @property
+    def train_seconds(self) -> float:
+        """Wall seconds this run has trained, over all its processes (a resume continues the count)."""
+        return self._seconds_before + time.perf_counter() - self._started
 
     def training_state(self):
         """``navol.policy.TrainingState`` with the optimizer, step count and this run's RNGs."""
@@ -133,6 +138,7 @@ class OfflineTrainer:
                              torch_rng=torch.get_rng_state(), numpy_rng=self.rng.bit_generator.state,
                              extra={"kind": "offline", "world_size": self.ctx.world_size,
                                     "torch": generator_states({"noise": self.noise}),
+                                    "train_seconds": self.train_seconds,
                                     "dataset": str(self.data.path)})
 
     def _checkpoint(self) -> None:
@@ -151,3 +157,4 @@ class OfflineTrainer:
             self.rng.bit_generator.state = st.numpy_rng
             restore_generators({"noise": self.noise}, st.extra["torch"])
         self.step_count = st.iteration
+        self._seconds_before, self._started = float(st.extra.get("train_seconds", 0.0)), time.perf_counter()

@@ -126,7 +126,7 @@ class OnlineTrainer:
         self.policy = policy.to(self.ctx.device)
         self.make_env = make_env
         self.safety_fn = safety_fn or env_negative_safety
-        self.make_scenes = make_scenes or (lambda specs: generate_scenes(specs, cfg.scenes.size))
+        self.make_scenes = make_scenes or (lambda specs: generate_scenes(specs, cfg.scenes.size, cfg.scenes.clutter))
         self.rngs = _Rngs.create(cfg.seed, self.ctx.rank)
         self.schedule = SceneSchedule(cfg.scenes, self.ctx, cfg.seed)
         self.learner = Learner(policy, cfg.learner_config(), self.ctx)
@@ -135,6 +135,7 @@ class OnlineTrainer:
         self.iteration = 0
         self.timer = PhaseTimer()
         self._started = time.perf_counter()
+        self._seconds_before = 0.0  # training seconds of earlier processes of this run (restored on resume)
         main = self.ctx.is_main and run_dir is not None
         self.ckpt = CheckpointManager(Path(run_dir) / "checkpoints", cfg.keep_checkpoints) if main else None
         self.metrics = MetricsLogger(run_dir if main else None, console_keys=CONSOLE_KEYS)
@@ -218,7 +219,7 @@ class OnlineTrainer:
         scalars = rollout_metrics(sums, self.ctx.world_size)
         scalars.update({f"train/{k}": v for k, v in train.items()})
         scalars.update(self.timer.pop())
-        scalars["time/elapsed_s"] = time.perf_counter() - self._started
+        scalars["time/elapsed_s"] = self.train_seconds
         if self.diag is not None:
             scalars.update(self.diag(self.policy, self.iteration, final=self.iteration == self.cfg.iterations))
         self.metrics.log(self.iteration, scalars)
@@ -237,11 +238,17 @@ class OnlineTrainer:
         with self.timer("log"):
             return self._log(stats, train)
 
+    @property
+    def train_seconds(self) -> float:
+        """Wall seconds this run has trained, over all its processes (a resume continues the count)."""
+        return self._seconds_before + time.perf_counter() - self._started
+
     def _out_of_time(self, t0: float) -> bool:
-        """True (same on every rank) once ``time_limit_min`` has passed."""
+        """True (same on every rank) once ``time_limit_min`` of the run's total training time has passed
+        (time before a resume included, so a killed and resumed run gets the budget of one)."""
         if self.cfg.time_limit_min <= 0:
             return False
-        over = float(time.perf_counter() - t0 > self.cfg.time_limit_min * 60)
+        over = float(self.train_seconds > self.cfg.time_limit_min * 60)
         return all_reduce_sum({"over": over}, self.ctx)["over"] > 0
 
     def run(self) -> dict[str, float]:
@@ -289,6 +296,7 @@ class OnlineTrainer:
         return TrainingState(iteration=self.iteration, optimizer=self.learner.state_dict(),
                              torch_rng=torch.get_rng_state(), numpy_rng=None,
                              extra={"kind": "online", "world_size": self.ctx.world_size,
+                                    "train_seconds": self.train_seconds,
                                     "ranks": {str(r): st for r, st in enumerate(states)}})
 
     def _checkpoint(self) -> None:
@@ -317,6 +325,7 @@ class OnlineTrainer:
         if st.torch_rng is not None and self.ctx.is_main:
             torch.set_rng_state(st.torch_rng)
         self.iteration = st.iteration
+        self._seconds_before, self._started = float(st.extra.get("train_seconds", 0.0)), time.perf_counter()
         self.worker = None  # rebuild the env on the restored schedule at the next rollout
         if self.ctx.is_main:
             logger.info("resumed from %s at iteration %d", checkpoint, self.iteration)

@@ -19,29 +19,56 @@ from navol.policy.presets import policy_config
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["build_policy", "init_policy", "save_policy", "load_policy_weights"]
+__all__ = ["build_policy", "init_policy", "save_policy", "load_policy_weights", "init_seed", "seed_torch"]
+
+#: stream tags of :func:`init_seed`: the initial weights, and torch's global RNG during training
+_INIT_STREAM, _GLOBAL_STREAM = 0x1417, 0x6107
 
 
-def build_policy(preset: str, finetune_encoder: bool = False, image_size: int = 0):
+def init_seed(seed: int, stream: int = _INIT_STREAM) -> int:
+    """A 63-bit torch seed derived from a run's master ``seed`` and a stream tag (stable across machines)."""
+    import numpy as np
+    return int(np.random.SeedSequence([int(seed), int(stream)]).generate_state(2, np.uint64)[0] >> np.uint64(1))
+
+
+def seed_torch(seed: int) -> None:
+    """Seed torch's global RNG (dropout and any unseeded draw) from a run's master ``seed``.
+
+    Every rank gets the same stream; the run's own generators (episodes, minibatch order,
+    diffusion noise) are seeded separately per rank by the trainers.
+    """
+    torch.manual_seed(init_seed(seed, _GLOBAL_STREAM))
+
+
+def build_policy(preset: str, finetune_encoder: bool = False, image_size: int = 0, seed: int | None = None):
     """A fresh ``NavPolicy`` of ``preset`` (``freeze_encoder = not finetune_encoder``).
 
     image_size: override the policy's input size in pixels (0 = the preset's).
+    seed: the initial weights are drawn from ``init_seed(seed)`` (bit-identical for the same seed
+    on the same machine and thread count; torch's global RNG is left as it was); ``None`` draws
+    them from torch's global RNG.
     """
     cfg = policy_config(preset)
     repl: dict[str, Any] = {"freeze_encoder": not finetune_encoder}
     if image_size:
         repl["preprocess"] = dataclasses.replace(cfg.preprocess, image_size=image_size)
-    return NavPolicy(dataclasses.replace(cfg, **repl))
+    if seed is None:
+        return NavPolicy(dataclasses.replace(cfg, **repl))
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(init_seed(seed))
+        return NavPolicy(dataclasses.replace(cfg, **repl))
 
 
-def init_policy(init: str, preset: str, finetune_encoder: bool = False, image_size: int = 0):
-    """``init = "scratch"`` -> :func:`build_policy`; else a checkpoint directory to start from.
+def init_policy(init: str, preset: str, finetune_encoder: bool = False, image_size: int = 0,
+                seed: int | None = None):
+    """``init = "scratch"`` -> :func:`build_policy` (initial weights from ``seed``); else a checkpoint
+    directory to start from.
 
     A loaded policy's encoder is frozen or trainable as ``finetune_encoder`` says
     (its weights are unchanged either way).
     """
     if init == "scratch":
-        return build_policy(preset, finetune_encoder, image_size)
+        return build_policy(preset, finetune_encoder, image_size, seed)
     loaded, _ = load_checkpoint(init)
     # a fresh module with the checkpoint's weights: the encoder's trainability follows finetune_encoder
     policy = NavPolicy(dataclasses.replace(loaded.cfg, freeze_encoder=not finetune_encoder))

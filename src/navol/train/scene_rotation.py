@@ -93,10 +93,11 @@ class SceneSchedule:
         self.built_at = int(state["built_at"])
 
 
-def generate_scenes(specs: list[SceneSpec], size: float = 1.0) -> list:
-    """Generate the procedural scenes of ``specs`` (navol.scenes.procedural), in order."""
+def generate_scenes(specs: list[SceneSpec], size: float = 1.0, clutter: float = 1.0) -> list:
+    """Generate the procedural scenes of ``specs`` (navol.scenes.procedural), in order, at the
+    generator's ``size`` and ``clutter`` knobs."""
     check_training_seeds([s.seed for s in specs], "training scene seed")
     out = []
     for s in specs:
-        out.append(generate_scene(ProceduralConfig(style=s.style, seed=s.seed, size=size)))
+        out.append(generate_scene(ProceduralConfig(style=s.style, seed=s.seed, size=size, clutter=clutter)))
     return out

@@ -1,0 +1,111 @@
+"""Compute accounting of an experiment: what every step of a stage cost, in core-minutes.
+
+Each step of a stage leaves ``steps/<step>.json`` in the stage's results directory once it is
+finished: its command, its wall seconds summed over the processes that ran it (a killed and
+resumed run is charged for the killed process up to its last heartbeat), its CPU seconds, and
+the cores it ran on. A step's charge is ``wall x cores`` (one-core steps: their wall time), so an
+arm that uses a dataset pays for collecting it. Attempts are logged in
+``steps/<step>.attempts.jsonl``: a start line, a heartbeat line every ``HEARTBEAT_S`` seconds,
+then an end line.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from navol.atomic import write_atomic
+from navol.errors import InputError
+from navol.jsonfile import read_json
+
+__all__ = ["StepRecord", "step_record", "write_step_record", "log_attempt", "unfinished_seconds",
+           "finished_seconds", "has_attempts", "charged_minutes", "stage_charged_minutes", "HEARTBEAT_S"]
+
+#: seconds between the heartbeat lines of a running attempt (a killed attempt is charged up to its last)
+HEARTBEAT_S = 30.0
+
+StepRecord = dict
+
+
+def _steps(stage_dir: Path) -> Path:
+    return Path(stage_dir) / "steps"
+
+
+def step_record(stage_dir: Path, step: str) -> StepRecord | None:
+    """The finished step's record, or None while it is not finished."""
+    p = _steps(stage_dir) / f"{step}.json"
+    return read_json(p, InputError, "step record") if p.is_file() else None
+
+
+def log_attempt(stage_dir: Path, step: str, event: str, **fields) -> None:
+    """Append an attempt event ('start', 'beat' or 'end', with wall/cpu seconds at 'end')."""
+    p = _steps(stage_dir) / f"{step}.attempts.jsonl"
+    p.parent.mkdir(parents=True, exist_ok=True)
+    with open(p, "a") as fh:
+        fh.write(json.dumps({"event": event, "time": time.time(), **fields}) + "\n")
+
+
+def _attempts(stage_dir: Path, step: str) -> list[dict]:
+    p = _steps(stage_dir) / f"{step}.attempts.jsonl"
+    if not p.is_file():
+        return []
+    return [json.loads(x) for x in p.read_text().splitlines() if x.strip()]
+
+
+def unfinished_seconds(stage_dir: Path, step: str) -> tuple[float, float]:
+    """(kept, lost) wall seconds of attempts that never ended (killed with the runner), each from its
+    start to its last heartbeat: kept when a later attempt continued its work (a resumed run), lost
+    when an 'abandon' event says its output was gone and the step started over."""
+    kept = lost = 0.0
+    start = last = None
+    for ev in _attempts(stage_dir, step):
+        if ev["event"] in ("start", "abandon") and start is not None:
+            kept += last - start
+            start = None
+        if ev["event"] == "abandon":
+            lost, kept = lost + kept, 0.0
+        elif ev["event"] == "start":
+            start = last = ev["time"]
+        elif ev["event"] == "beat" and start is not None:
+            last = ev["time"]
+        elif ev["event"] == "end":
+            start = None
+    return kept + (last - start if start is not None else 0.0), lost
+
+
+def finished_seconds(stage_dir: Path, step: str) -> tuple[float, float]:
+    """(wall, cpu) seconds of the attempts that ended (successfully or not) since the last 'abandon'."""
+    wall = cpu = 0.0
+    for ev in _attempts(stage_dir, step):
+        if ev["event"] == "abandon":
+            wall = cpu = 0.0
+        elif ev["event"] == "end":
+            wall += float(ev.get("wall_s", 0.0))
+            cpu += float(ev.get("cpu_s", 0.0))
+    return wall, cpu
+
+
+def has_attempts(stage_dir: Path, step: str) -> bool:
+    return bool(_attempts(stage_dir, step))
+
+
+def write_step_record(stage_dir: Path, step: str, argv: list[str], cores: int, wall_s: float, cpu_s: float,
+                      extra: dict | None = None) -> StepRecord:
+    rec = {"step": step, "command": "navol " + " ".join(argv), "cores": int(cores), "wall_s": round(wall_s, 1),
+           "cpu_s": round(cpu_s, 1), "core_minutes": round(wall_s * cores / 60.0, 2), **(extra or {})}
+    write_atomic(_steps(stage_dir) / f"{step}.json", json.dumps(rec, indent=2) + "\n")
+    return rec
+
+
+def charged_minutes(records: list[StepRecord]) -> float:
+    """Core-minutes charged for ``records`` (their sum)."""
+    return float(sum(r["core_minutes"] for r in records))
+
+
+def stage_charged_minutes(stage_dir: Path) -> float:
+    """Core-minutes charged to a stage so far (its finished steps)."""
+    d = _steps(stage_dir)
+    if not d.is_dir():
+        return 0.0
+    return charged_minutes([read_json(p, InputError, "step record") for p in sorted(d.glob("*.json"))])

@@ -1,0 +1,285 @@
+"""Running an experiment's stages: resumable, accounted, one or two at a time.
+
+A stage is finished when ``<results>/<stage>/DONE`` exists; a finished stage is skipped. Inside a
+stage, a step is finished when its record ``steps/<step>.json`` exists (:mod:`.ledger`). A killed
+stage starts again at its first unfinished step: a partial dataset is collected again (collection
+is deterministic from its seed), a training run continues from its newest checkpoint with the
+time it already trained counted against its limit. Datasets and run directories live under the
+work directory and are not committed; a dataset that a later stage reads and that a fresh clone
+lacks is regenerated, bit-identically, from its producing step (without charging it again).
+
+Commands run as ``python -m navol.cli ...`` subprocesses, their output in ``<work>/logs/<stage>/<step>.log``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+from pathlib import Path
+from typing import Callable
+
+from navol.atomic import write_atomic
+from navol.errors import ConfigError, NavolError
+from navol.experiment.ledger import (HEARTBEAT_S, finished_seconds, has_attempts, log_attempt,
+                                     stage_charged_minutes, step_record, unfinished_seconds, write_step_record)
+from navol.experiment.plan import Stage, Step
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["StageRunner", "DRIVER", "StageFailed"]
+
+#: how a step's command is started: this interpreter running the navol CLI
+DRIVER = (sys.executable, "-m", "navol.cli")
+
+
+class StageFailed(NavolError):
+    """A step's command exited with an error (its log names the cause)."""
+
+
+class StageRunner:
+    """Runs stages of one experiment.
+
+    stages: every stage by name (``plan.build_stages``); results / work: the committed and the
+    scratch roots; dry: print the commands only; execute(argv, log) -> (rc, wall_s, cpu_s) runs a
+    command (tests pass a fake).
+    """
+
+    def __init__(self, stages: dict[str, Stage], results: str | Path, work: str | Path, dry: bool = False,
+                 execute: Callable[[list[str], Path], tuple[int, float, float]] | None = None,
+                 echo: Callable[[str], None] = print):
+        self.stages, self.results, self.work = stages, Path(results), Path(work)
+        self.dry, self.execute, self.echo = dry, execute or run_command, echo
+        self._lock = threading.Lock()
+        self.producers = {st.out: (s, st) for s in stages.values() for st in s.steps if st.kind == "collect"}
+
+    # -- state ---------------------------------------------------------------------------------
+    def stage_dir(self, name: str) -> Path:
+        """``<results>/<arm>/seed-<k>``; an evaluation ``eval:<stage>`` lives in ``<stage>/eval``."""
+        if name.startswith("eval:"):
+            return self.results / name[len("eval:"):] / "eval"
+        return self.results / name
+
+    def done(self, name: str) -> bool:
+        return (self.stage_dir(name) / "DONE").is_file()
+
+    def charged(self, name: str) -> float:
+        """Core-minutes charged to stage ``name`` so far."""
+        return stage_charged_minutes(self.stage_dir(name))
+
+    def budget(self, stage: Stage) -> float:
+        """The stage's budget in core-minutes: its own plus what its ``charged_from`` stages cost."""
+        return stage.budget_min + sum(self.charged(c) for c in stage.charged_from)
+
+    # -- running -------------------------------------------------------------------------------
+    def run(self, names: list[str], jobs: int = 1) -> None:
+        """Run ``names`` (and nothing else): up to ``jobs`` at once, each after the stages it needs."""
+        pending = [n for n in names if not self.done(n)]
+        for n in names:
+            if self.done(n):
+                self.echo(f"[{n}] done already ({self.stage_dir(n) / 'DONE'})")
+        if self.dry:
+            for n in self._dry_order(pending):
+                self.run_stage(self.stages[n])
+            return
+        running: dict = {}
+        with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+            while pending or running:
+                ready = [n for n in pending if all(self.done(d) for d in self.stages[n].needs)]
+                while ready and len(running) < jobs:
+                    wide = max(st.cores for st in self.stages[ready[0]].steps) > 1  # uses every core
+                    if running and (wide or any(self._wide(r) for r in running.values())):
+                        break
+                    n = ready.pop(0)
+                    pending.remove(n)
+                    running[pool.submit(self.run_stage, self.stages[n])] = n
+                if not running:
+                    missing = {n: [d for d in self.stages[n].needs if not self.done(d)] for n in pending}
+                    raise ConfigError(f"stages cannot start, what they need is not done: {missing}")
+                finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
+                for f in finished:
+                    running.pop(f)
+                    f.result()  # a failure stops the run (other running stages finish first)
+
+    def _wide(self, name: str) -> bool:
+        return max(st.cores for st in self.stages[name].steps) > 1
+
+    def _dry_order(self, pending: list[str]) -> list[str]:
+        order, seen = [], set()
+
+        def visit(n):
+            if n in seen:
+                return
+            seen.add(n)
+            for d in self.stages[n].needs:
+                if d in pending:
+                    visit(d)
+            order.append(n)
+        for n in pending:
+            visit(n)
+        return order
+
+    def run_stage(self, stage: Stage) -> None:
+        """Run the unfinished steps of ``stage``, then write its artifacts and DONE."""
+        sdir = self.stage_dir(stage.name)
+        for step in stage.steps:
+            self._run_step(stage, step)
+        if self.dry:
+            return
+        self._finish(stage)
+        self.echo(f"[{stage.name}] done: {self.charged(stage.name):.1f} core-minutes")
+
+    def _command(self, stage: Stage, step: Step) -> list[str]:
+        argv = list(step.argv)
+        out = Path(step.out)
+        if step.kind in ("offline", "online") and any((out / "checkpoints").glob("iter-*")):
+            return ["train", step.kind, "--resume", str(out), "--no-progress"]  # limits are in its config
+        if step.budget_rest:
+            rest = self.budget(stage) - self.charged(stage.name)
+            if rest <= 0:
+                raise ConfigError(f"{stage.name}: its budget of {self.budget(stage):.1f} core-minutes is spent "
+                                  f"before step {step.name!r}")
+            argv += ["--time-limit-min", f"{rest:.2f}"]
+        return argv
+
+    def _run_step(self, stage: Stage, step: Step) -> None:
+        sdir = self.stage_dir(stage.name)
+        if step_record(sdir, step.name) is not None:
+            return
+        if not self.dry:
+            self._ensure_inputs(step)
+        out = Path(step.out)
+        if not self.dry and self._clear_partial(step, out) and has_attempts(sdir, step.name):
+            log_attempt(sdir, step.name, "abandon")  # earlier attempts' work is gone: lost, not charged
+        argv = self._command(stage, step)
+        self.echo(f"[{stage.name}] navol {' '.join(argv)}")
+        if self.dry:
+            return
+        log = self.work / "logs" / stage.name / f"{step.name}.log"
+        log.parent.mkdir(parents=True, exist_ok=True)
+        log_attempt(sdir, step.name, "start")
+        stop = threading.Event()
+        beat = threading.Thread(target=_heartbeat, args=(sdir, step.name, stop), daemon=True)
+        beat.start()
+        try:
+            rc, wall, cpu = self.execute(argv, log)
+        finally:
+            stop.set()
+            beat.join()
+        log_attempt(sdir, step.name, "end", rc=rc, wall_s=wall, cpu_s=cpu)
+        if rc != 0:
+            raise StageFailed(f"{stage.name}: step {step.name!r} failed (exit {rc}); see {log}")
+        fw, fc = finished_seconds(sdir, step.name)
+        kept, lost = unfinished_seconds(sdir, step.name)
+        extra = {k: round(v, 1) for k, v in (("killed_attempt_s", kept), ("lost_s", lost)) if v}
+        write_step_record(sdir, step.name, list(step.argv), step.cores, fw + kept, fc, extra or None)
+
+    def _clear_partial(self, step: Step, out: Path) -> bool:
+        """Remove what a killed step left that cannot be continued; True when the step starts over."""
+        if step.kind in ("offline", "online") and any((out / "checkpoints").glob("iter-*")):
+            return False  # resumed
+        if step.kind == "eval":
+            return True  # `navol bench eval` rewrites its records; the step's own DONE/steps stay
+        if out.is_file():
+            out.unlink()
+        elif out.exists():  # a dataset without a record (finished or not: collection is deterministic),
+            shutil.rmtree(out)  # or a run without a checkpoint
+        return True
+
+    def _ensure_inputs(self, step: Step) -> None:
+        """Regenerate datasets ``step`` reads that are missing here (a fresh clone), uncharged."""
+        for arg in step.argv:
+            if arg in self.producers and arg != step.out and not (Path(arg) / "manifest.json").is_file():
+                src_stage, src = self.producers[arg]
+                if not self.done(src_stage.name) and step_record(self.stage_dir(src_stage.name), src.name) is None:
+                    raise ConfigError(f"{arg}: needed by step {step.name!r} but its stage {src_stage.name} "
+                                      "has not collected it yet")
+                self.echo(f"[{src_stage.name}] regenerating {arg} (not committed; deterministic from its seed)")
+                if self.dry:
+                    continue
+                if Path(arg).exists():
+                    shutil.rmtree(arg)
+                log = self.work / "logs" / src_stage.name / f"{src.name}.regen.log"
+                log.parent.mkdir(parents=True, exist_ok=True)
+                rc, _, _ = self.execute(list(src.argv), log)
+                if rc != 0:
+                    raise StageFailed(f"regenerating {arg} failed (exit {rc}); see {log}")
+
+    def _finish(self, stage: Stage) -> None:
+        sdir = self.stage_dir(stage.name)
+        commands = [step_record(sdir, st.name)["command"] for st in stage.steps]
+        done = {"stage": stage.name, "arm": stage.arm, "seed": stage.seed, "commands": commands,
+                "core_minutes": round(self.charged(stage.name), 2), "budget_core_minutes": round(self.budget(stage), 2),
+                "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}
+        if stage.checkpoint_from:
+            step = next(st for st in stage.steps if st.name == stage.checkpoint_from)
+            done.update(self._keep_checkpoints(stage, Path(step.out), sdir))
+        if stage.name.startswith("eval:") and not stage.commit_checkpoint:
+            trained = sdir.parent  # evaluated: its checkpoints are not needed any more
+            for p in (trained / "checkpoint", trained / "curve"):
+                if p.exists():
+                    shutil.rmtree(p)
+        (sdir / "command.txt").write_text("\n".join(commands) + "\n")
+        write_atomic(sdir / "DONE", json.dumps(done, indent=2) + "\n")
+
+    def _keep_checkpoints(self, stage: Stage, run: Path, sdir: Path) -> dict:
+        """Copy the run's final checkpoint (and the learning-curve ones) into the stage's results,
+        without optimizer state, with its metrics and config; returns facts for DONE."""
+        cks = sorted((run / "checkpoints").glob("iter-*"))
+        if not cks:
+            raise StageFailed(f"{stage.name}: {run} wrote no checkpoint")
+        _copy_checkpoint(cks[-1], sdir / "checkpoint")
+        for name, target in (("metrics.jsonl", "metrics.jsonl"), ("config.json", "run_config.json")):
+            if (run / name).is_file():
+                shutil.copy(run / name, sdir / target)
+        secs = [_train_seconds(c) for c in cks]
+        facts = {"checkpoint": cks[-1].name, "train_seconds": round(secs[-1], 1), "curve": []}
+        for i, frac in enumerate(stage.curve):
+            j = min(range(len(cks)), key=lambda j: abs(secs[j] - frac * secs[-1]))
+            _copy_checkpoint(cks[j], sdir / "curve" / f"c{i + 1}")
+            facts["curve"].append({"name": f"c{i + 1}", "checkpoint": cks[j].name, "fraction": round(frac, 3),
+                                   "train_seconds": round(secs[j], 1)})
+        return facts
+
+
+def _copy_checkpoint(src: Path, dst: Path) -> None:
+    if dst.exists():
+        shutil.rmtree(dst)
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("training_state"))
+
+
+def _train_seconds(ck: Path) -> float:
+    """Training seconds of the run when ``ck`` was written (its training state's count)."""
+    state = ck / "training_state" / "state.json"
+    if not state.is_file():
+        return 0.0
+    return float(json.loads(state.read_text()).get("extra", {}).get("train_seconds", 0.0))
+
+
+def _heartbeat(stage_dir: Path, step: str, stop: threading.Event) -> None:
+    while not stop.wait(HEARTBEAT_S):
+        log_attempt(stage_dir, step, "beat")
+
+
+def run_command(argv: list[str], log: Path) -> tuple[int, float, float]:
+    """Run ``navol ARGV`` as a subprocess, output appended to ``log``; (exit code, wall s, CPU s)."""
+    t0 = time.time()
+    with open(log, "a") as fh:
+        fh.write(f"$ navol {' '.join(argv)}\n")
+        fh.flush()
+        env = {**os.environ, "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
+        proc = subprocess.Popen([*DRIVER, *argv], stdout=fh, stderr=subprocess.STDOUT, env=env)
+        try:
+            _, status, usage = os.wait4(proc.pid, 0)
+        except BaseException:
+            proc.kill()
+            proc.wait()
+            raise
+        proc.returncode = os.waitstatus_to_exitcode(status)
+    return proc.returncode, time.time() - t0, usage.ru_utime + usage.ru_stime

@@ -1,0 +1,130 @@
+"""Statistics of a multi-seed experiment: intervals at the level of episodes and of training seeds.
+
+An arm evaluated at several training seeds has one result set per seed, all on the same benchmark
+episodes. Two kinds of uncertainty are reported (both 95 %):
+
+- **episodes**: the benchmark's episodes are a sample; per seed, the scene-stratified bootstrap of
+  :func:`navol.bench.metrics.bootstrap_mean`; across seeds, the same bootstrap over the per-episode
+  mean of the seeds (the seeds held fixed);
+- **seeds**: the training seeds are a sample; a Student-t interval over the per-seed means
+  (undefined with one seed).
+
+Paired differences ``B − A`` match seed k of B with seed k of A, episode by episode.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from navol.bench import metrics
+from navol.bench.records import ResultSet, check_same_benchmark
+from navol.errors import InputError
+
+__all__ = ["SeedEstimate", "t_interval", "arm_estimate", "paired_estimate", "words", "mean_column"]
+
+#: two-sided 97.5 % quantiles of Student's t for 1..30 degrees of freedom
+_T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145,
+         2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048,
+         2.045, 2.042)
+
+
+@dataclass(frozen=True)
+class SeedEstimate:
+    """A metric of an arm over its seeds.
+
+    mean: mean of the per-seed values; seeds: (lo, hi) Student-t 95 % interval over seeds (NaN with
+    one seed); episodes: (lo, hi) bootstrap interval over episodes of the seed-averaged values;
+    per_seed: each seed's :class:`~navol.bench.metrics.Estimate` (episode-level CI), in seed order.
+    """
+
+    mean: float
+    seeds: tuple[float, float]
+    episodes: tuple[float, float]
+    per_seed: tuple[metrics.Estimate, ...]
+
+    @property
+    def n_seeds(self) -> int:
+        return len(self.per_seed)
+
+
+def t_interval(values: Sequence[float]) -> tuple[float, float]:
+    """Student-t 95 % interval of the mean of ``values`` ((NaN, NaN) for fewer than 2 values)."""
+    v = np.asarray(values, np.float64)
+    if v.size < 2:
+        return (math.nan, math.nan)
+    half = _T975[min(v.size - 1, len(_T975)) - 1] * v.std(ddof=1) / math.sqrt(v.size)
+    return (float(v.mean() - half), float(v.mean() + half))
+
+
+def _aligned(sets: Sequence[ResultSet], column: str) -> tuple[list[tuple[str, int]], np.ndarray]:
+    """Keys (sorted) and a (seeds, episodes) array of ``column``; every set must hold the same episodes."""
+    check_same_benchmark(list(sets))
+    keys = sorted(sets[0].keys)
+    rows = []
+    for s in sets:
+        idx = {k: i for i, k in enumerate(s.keys)}
+        if set(idx) != set(keys):
+            raise InputError(f"agent {s.agent!r} ({s.source}) holds other episodes than {sets[0].agent!r}")
+        col = np.asarray(s.column(column), np.float64)
+        rows.append(col[[idx[k] for k in keys]])
+    return keys, np.stack(rows)
+
+
+def mean_column(rs: ResultSet, column: str) -> float:
+    """The mean over scenes of the per-scene mean of ``column`` (the paper's mSR / mSPL convention)."""
+    return metrics.bootstrap_mean(rs.column(column), rs.scenes, num_resamples=1, label=column).mean
+
+
+def arm_estimate(sets: Sequence[ResultSet], column: str = "success", seed: int = 0) -> SeedEstimate:
+    """An arm's ``column`` (mean over scenes of per-scene means) over its seeds' result sets."""
+    if not sets:
+        raise InputError("arm_estimate: no result sets")
+    per = tuple(metrics.bootstrap_mean(s.column(column), s.scenes, seed=seed, label=f"{column} of {s.agent}")
+                for s in sets)
+    keys, arr = _aligned(sets, column)
+    pooled = metrics.bootstrap_mean(arr.mean(axis=0), [k[0] for k in keys], seed=seed, label=column)
+    means = [e.mean for e in per]
+    return SeedEstimate(float(np.mean(means)), t_interval(means), (pooled.lo, pooled.hi), per)
+
+
+def paired_estimate(a: Sequence[ResultSet], b: Sequence[ResultSet], column: str = "success",
+                    seed: int = 0) -> SeedEstimate:
+    """``B − A`` over seeds: seed k of ``b`` against seed k of ``a`` on the same episodes."""
+    if len(a) != len(b) or not a:
+        raise InputError(f"paired_estimate: {len(a)} seeds of A against {len(b)} of B; pair seed by seed")
+    per = tuple(metrics.paired_difference(x.keys, x.column(column), y.keys, y.column(column), seed=seed)
+                for x, y in zip(a, b))
+    keys, xa = _aligned(a, column)
+    keys_b, xb = _aligned(b, column)
+    if keys_b != keys:
+        raise InputError("paired_estimate: A and B hold different episodes")
+    diff = (xb - xa).mean(axis=0)
+    pooled = metrics.bootstrap_mean(diff, [k[0] for k in keys], seed=seed, label=f"paired {column}")
+    means = [e.mean for e in per]
+    return SeedEstimate(float(np.mean(means)), t_interval(means), (pooled.lo, pooled.hi), per)
+
+
+def _pts(x: float) -> str:
+    return "n/a" if math.isnan(x) else f"{100 * x:+.1f}"
+
+
+def words(name_b: str, name_a: str, est: SeedEstimate | metrics.Estimate, unit: str = "SR points") -> str:
+    """``"N − O = +7.0 [+3.0, +11.0] SR points: N higher (the CI excludes 0)"`` — the sign in words.
+
+    For a :class:`SeedEstimate` the bracket is the episode-level interval and the seed-level one
+    follows; values are fractions, written in points.
+    """
+    if isinstance(est, SeedEstimate):
+        lo, hi = est.episodes
+        extra = (f"; over {est.n_seeds} seeds [{_pts(est.seeds[0])}, {_pts(est.seeds[1])}]"
+                 if est.n_seeds > 1 else "")
+    else:
+        lo, hi, extra = est.lo, est.hi, ""
+    mean = est.mean
+    side = f"{name_b} higher" if mean > 0 else (f"{name_b} lower" if mean < 0 else "no difference")
+    sure = "the CI excludes 0" if lo > 0 or hi < 0 else "the CI includes 0: not significant"
+    return f"{name_b} − {name_a} = {_pts(mean)} [{_pts(lo)}, {_pts(hi)}] {unit}{extra}: {side} ({sure})"

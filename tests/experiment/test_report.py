@@ -1,0 +1,61 @@
+"""The report turns a tiny fixture of record CSVs into its tables, with the right signs."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from navol.bench.records import EpisodeRecord, ResultSet, write_records
+from navol.experiment.plan import ExperimentConfig, build_stages
+from navol.experiment.report import write_report
+from navol.experiment.statistics import arm_estimate, paired_estimate, t_interval, words
+
+
+def _set(agent, success):
+    recs = []
+    for i, s in enumerate(int(x) for x in success):
+        scene = f"home-{1000001 + i % 2}"
+        recs.append(EpisodeRecord(scene, i, "easy", 3, 0.0, 0.0, 3.0, 0.0, bool(s), 0.9 * s, 0.8 * s, 3.0, 3.0,
+                                  3.3, 0.2 if s else 2.0, 1, "arrive" if s else "stuck", 10, 1.5, 0.1))
+    return ResultSet(agent, "tiny-bench", recs)
+
+
+def test_paired_estimate_signs_and_seed_interval():
+    a = [_set("O", [0, 0, 1, 0, 0, 1, 0, 0]), _set("O", [0, 1, 0, 0, 0, 0, 1, 0])]
+    b = [_set("N", [1, 1, 1, 0, 1, 1, 0, 1]), _set("N", [1, 1, 1, 1, 0, 1, 1, 0])]
+    d = paired_estimate(a, b)
+    assert d.mean == pytest.approx(np.mean([e.mean for e in d.per_seed]))
+    assert d.mean > 0 and d.n_seeds == 2
+    assert words("N", "O", d).startswith("N − O = +")
+    assert "N higher" in words("N", "O", d)
+    assert "N lower" in words("N", "O", paired_estimate(b, a)) or "O" in words("N", "O", paired_estimate(b, a))
+    assert paired_estimate(b, a).mean == pytest.approx(-d.mean)
+    lo, hi = t_interval([0.2, 0.4])
+    assert lo < 0.3 < hi and hi - lo == pytest.approx(2 * 12.706 * np.std([0.2, 0.4], ddof=1) / np.sqrt(2))
+    assert np.isnan(t_interval([0.5])[0])
+    est = arm_estimate(b)
+    assert est.episodes[0] <= est.mean <= est.episodes[1]
+
+
+def test_report_tables_from_fixture_csvs(tmp_path):
+    cfg = ExperimentConfig(results=str(tmp_path / "res"), work=str(tmp_path / "work"), seeds=(0, 1))
+    stages = build_stages(cfg, "latest")
+    rng = np.random.default_rng(0)
+    rates = {"O": 0.2, "N-latest": 0.7, "B": 0.4, "S": 0.3}
+    res = Path(cfg.results)
+    for arm, p in rates.items():
+        for k in (0, 1):
+            d = res / f"{arm}/seed-{k}"
+            (d / "eval").mkdir(parents=True)
+            (d / "DONE").write_text(json.dumps({"commands": [f"navol train {arm}"], "core_minutes": 40.0}))
+            write_records(d / "eval" / f"{arm}-seed{k}.csv", _set(f"{arm}-seed{k}", rng.random(40) < p))
+    out = write_report(cfg, stages, "latest", tmp_path / "docs" / "results.md")
+    text = out.read_text()
+    assert "| O: offline prior" in text and "| N: NavOL online from O (latest rule)" in text
+    line = next(x for x in text.splitlines() if x.startswith("- N − O = "))
+    assert "+" in line.split("=")[1][:3] and "N higher" in line
+    line = next(x for x in text.splitlines() if x.startswith("- S − O = "))
+    assert any(w in line for w in ("S higher", "S lower", "no difference"))
+    assert "navol train O" in text  # the commands, from DONE
+    assert "N − B > 0" in text and "not evaluated yet" not in text.split("## What reproduced")[1].split("\n")[1]

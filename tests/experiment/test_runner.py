@@ -1,0 +1,137 @@
+"""Resumable stages: a kill at a stage boundary or mid-stage redoes no finished work; compute is charged."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from navol.experiment.ledger import log_attempt, step_record
+from navol.experiment.orchestra import Experiment
+from navol.experiment.plan import ExperimentConfig
+
+
+class Killed(BaseException):
+    """Stands for the runner being killed (SIGKILL) in the middle of a command."""
+
+
+class FakeNavol:
+    """Pretends to be `navol`: writes what each command would write, charges fixed wall times."""
+
+    WALL = {"collect": 120.0, "offline": 600.0, "online": 900.0, "validate": 30.0, "eval": 60.0}
+
+    def __init__(self, kill_on=None):
+        self.calls: list[list[str]] = []
+        self.kill_on = kill_on  # (substring of the command, what to leave behind)
+
+    def __call__(self, argv, log):
+        self.calls.append(list(argv))
+        text = " ".join(argv)
+        kind = {"collect": "collect", "offline": "offline", "online": "online", "validate": "validate",
+                "eval": "eval"}[argv[1]]
+        out = Path(argv[argv.index("--out") + 1]) if "--out" in argv else None
+        if kind in ("offline", "online"):
+            if "--resume" in argv:
+                run = Path(argv[argv.index("--resume") + 1])
+            else:
+                run = Path(argv[argv.index("--run-root") + 1]) / argv[argv.index("--run-name") + 1]
+            ck = run / "checkpoints" / f"iter-{len(list((run / 'checkpoints').glob('iter-*'))) + 1:06d}"
+            (ck / "training_state").mkdir(parents=True)
+            (ck / "model.safetensors").write_text("w")
+            (ck / "training_state" / "state.json").write_text(json.dumps({"extra": {"train_seconds": 500.0}}))
+            (run / "metrics.jsonl").write_text('{"step": 1}\n')
+            (run / "config.json").write_text("{}")
+        if self.kill_on and self.kill_on in text:
+            self.kill_on = None
+            raise Killed()
+        if kind == "collect":
+            out.mkdir(parents=True)
+            (out / "manifest.json").write_text("{}")
+        elif kind == "validate":
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(json.dumps({"results": {"latest": {"val/success": 0.5}, "replay": {"val/success": 0.4}}}))
+        elif kind == "eval":
+            out.mkdir(parents=True, exist_ok=True)
+        return 0, self.WALL[kind], self.WALL[kind] * 0.9
+
+
+def _exp(tmp_path, fake, seeds=(0,)):
+    cfg = ExperimentConfig(results=str(tmp_path / "results"), work=str(tmp_path / "work"), seeds=seeds,
+                           ablation_seeds=seeds[:1], prior_min=25.0, online_min=40.0)
+    return Experiment(cfg, execute=fake, echo=lambda s: None)
+
+
+def _kinds(calls):
+    return [c[1] + (":resume" if "--resume" in c else "") for c in calls]
+
+
+def test_a_stage_killed_mid_stage_resumes_without_redoing_its_collection(tmp_path):
+    fake = FakeNavol(kill_on="train offline --data")  # the runner dies during O's training
+    exp = _exp(tmp_path, fake)
+    with pytest.raises(Killed):
+        exp.run("O")
+    assert _kinds(fake.calls) == ["collect", "collect", "offline"]  # heldout, O's data, O's training
+    res = Path(exp.cfg.results)
+    assert step_record(res / "O/seed-0", "data") is not None and not (res / "O/seed-0/DONE").exists()
+    fake.calls.clear()
+    exp.run("O")
+    assert _kinds(fake.calls) == ["offline:resume"]  # neither heldout nor the data again
+    done = json.loads((res / "O/seed-0/DONE").read_text())
+    assert done["core_minutes"] == pytest.approx((120 + 600) / 60)
+    assert (res / "O/seed-0/checkpoint/model.safetensors").is_file()
+    assert not (res / "O/seed-0/checkpoint/training_state").exists()
+
+
+def test_finished_stages_are_skipped_at_a_stage_boundary(tmp_path):
+    fake = FakeNavol(kill_on="train online --init")  # dies in N-latest, after O finished
+    exp = _exp(tmp_path, fake)
+    with pytest.raises(Killed):
+        exp.run("N-latest")
+    fake.calls.clear()
+    exp.run("N-latest")
+    assert _kinds(fake.calls) == ["online:resume"]
+    fake.calls.clear()
+    exp.run("N-latest")
+    assert fake.calls == []
+
+
+def test_budgets_charge_collection_to_the_arm_that_uses_the_data(tmp_path):
+    fake = FakeNavol()
+    exp = _exp(tmp_path, fake)
+    exp.run("B")
+    b_train = [c for c in fake.calls if c[:2] == ["train", "offline"] and "--init" in c and "scratch" not in c][0]
+    # B's budget is N's 40 minutes, minus its own 2 minutes of collection
+    assert b_train[b_train.index("--time-limit-min") + 1] == "38.00"
+    done = json.loads((Path(exp.cfg.results) / "B/seed-0/DONE").read_text())
+    assert done["core_minutes"] == pytest.approx((120 + 600) / 60)
+    exp.run("N-replay")
+    exp.run("N-latest")
+    exp.run("select")
+    exp.run("S")
+    s_train = [c for c in fake.calls if "--init" in c and c[c.index("--init") + 1] == "scratch" and c[1] == "online"][0]
+    o_min = (120 + 600) / 60
+    assert float(s_train[s_train.index("--time-limit-min") + 1]) == pytest.approx(o_min + 40.0, abs=0.01)
+
+
+def test_a_killed_attempt_is_charged_up_to_its_last_heartbeat(tmp_path):
+    from navol.experiment.ledger import unfinished_seconds
+    d = tmp_path / "stage"
+    log_attempt(d, "train", "start")
+    lines = (d / "steps/train.attempts.jsonl").read_text().splitlines()
+    t0 = json.loads(lines[0])["time"]
+    with open(d / "steps/train.attempts.jsonl", "a") as fh:
+        fh.write(json.dumps({"event": "beat", "time": t0 + 90}) + "\n")
+        fh.write(json.dumps({"event": "start", "time": t0 + 5000}) + "\n")
+        fh.write(json.dumps({"event": "end", "time": t0 + 5100, "wall_s": 100.0}) + "\n")
+    assert unfinished_seconds(d, "train") == (pytest.approx(90.0), 0.0)
+    with open(d / "steps/train.attempts.jsonl", "a") as fh:  # a later abandon: that time was lost
+        fh.write(json.dumps({"event": "abandon", "time": t0 + 6000}) + "\n")
+    assert unfinished_seconds(d, "train") == (0.0, pytest.approx(90.0))
+
+
+def test_print_runs_nothing(tmp_path, capsys):
+    fake = FakeNavol()
+    cfg = ExperimentConfig(results=str(tmp_path / "r"), work=str(tmp_path / "w"), seeds=(0,))
+    lines = []
+    Experiment(cfg, dry=True, execute=fake, echo=lines.append).run("all")
+    assert fake.calls == [] and not (tmp_path / "r").exists()
+    assert any("navol train offline" in x for x in lines) and any("navol bench eval" in x for x in lines)
