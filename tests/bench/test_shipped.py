@@ -59,3 +59,33 @@ def test_shipped_benchmark_is_found_explicitly_not_by_install_path(tmp_path, mon
     monkeypatch.chdir(tmp_path)
     with pytest.raises(InputError, match="NAVOL_BENCHMARKS"):
         find_shipped_benchmark("no-such-benchmark")
+
+
+def test_verify_checks_shipped_scene_files_beside_their_specs(tmp_path, capsys):
+    """With the default --scene-source spec, a corrupt shipped scene file still fails verify."""
+    import json
+    import shutil
+
+    from navol.cli import main
+
+    keep = "home-1000001"
+    copy = tmp_path / "bench"
+    shutil.copytree(ROOT / "episodes", copy / "episodes")
+    (copy / "scenes").mkdir()
+    shutil.copy(ROOT / "scenes" / f"{keep}.npz", copy / "scenes" / f"{keep}.npz")
+    m = json.loads((ROOT / "manifest.json").read_text())
+    m["scenes"] = [s for s in m["scenes"] if s["name"] == keep]
+    m["episodes"] = [e for e in m["episodes"] if e["scene"] == keep]
+    (copy / "manifest.json").write_text(json.dumps(m))
+    assert main(["-q", "bench", "verify", str(copy)]) == 0
+    out = capsys.readouterr().out
+    assert "1 regenerated from their specs and 1 scene files" in out
+    data = bytearray((copy / "scenes" / f"{keep}.npz").read_bytes())
+    data[len(data) // 2] ^= 0xFF  # one flipped byte: the zip CRC fails
+    (copy / "scenes" / f"{keep}.npz").write_bytes(bytes(data))
+    assert main(["-q", "bench", "verify", str(copy)]) == 1
+    err = capsys.readouterr().err
+    assert keep in err and "Traceback" not in err
+    (copy / "scenes" / f"{keep}.npz").unlink()  # no file: the spec alone is checked, and said so
+    assert main(["-q", "bench", "verify", str(copy)]) == 0
+    assert "1 regenerated from their specs)" in capsys.readouterr().out

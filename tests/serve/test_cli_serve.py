@@ -62,3 +62,34 @@ def test_serve_process_answers_and_stops(checkpoint_dir):
     finally:
         proc.terminate()
         assert proc.wait(timeout=30) in (0, -15), proc.stdout.read().decode()[-2000:]  # our SIGTERM, no crash
+
+
+def test_serve_on_a_port_in_use_fails_before_saying_serving(checkpoint_dir):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen(1)
+        port = s.getsockname()[1]
+        proc = subprocess.run([sys.executable, "-m", "navol.cli", "serve", "--checkpoint", checkpoint_dir, "--port",
+                               str(port)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=120)
+    out = proc.stdout.decode()
+    assert proc.returncode == 1, out[-2000:]
+    assert "serving on" not in out and f"127.0.0.1:{port}" in out and "Traceback" not in out
+
+
+def test_every_4xx_has_the_projects_error_format(checkpoint_dir):
+    from fastapi.testclient import TestClient
+
+    from navol.policy import load_checkpoint
+    from navol.serve.server import ServerConfig, create_app
+    from navol.serve.service import PolicyService
+
+    client = TestClient(create_app(PolicyService(load_checkpoint(checkpoint_dir)[0]), ServerConfig()))
+    for method, path, kw in (("post", "/v1/plan", {"content": b"not json", "headers": {"content-type": "application/json"}}),
+                             ("post", "/v1/plan", {"content": b"[1, 2]", "headers": {"content-type": "application/json"}}),
+                             ("get", "/no/such/path", {}), ("get", "/v1/plan", {}),
+                             ("post", "/navigator_reset", {"content": b"{{"})):
+        r = getattr(client, method)(path, **kw)
+        assert 400 <= r.status_code < 500, (path, r.status_code)
+        body = r.json()
+        assert set(body) == {"error", "field"}, (path, body)
+        assert body["field"] in ("body", "path"), (path, body)

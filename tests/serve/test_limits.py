@@ -154,13 +154,15 @@ def compat_server(service):
 
 WALL = np.full((B, H, W), 0.05, np.float32)  # a robot against a wall: every depth below 0.1 m
 FAR = np.full((B, H, W), 9.0, np.float32)  # open space: every pixel beyond the PNG's 6.55 m
+BLIND = np.zeros((B, H, W), np.float32)  # a covered sensor: no valid pixel at all
 
 
 @pytest.mark.parametrize("name,depth,intrinsic", [
     ("all depth below 0.1 m", WALL, None),
     ("> 90 % of depth saturated", FAR, None),
     ("principal point outside the image", depth0, [[20.0, 0, 1e4], [0, 20.0, 12.0], [0, 0, 1]]),
-], ids=["wall", "saturated", "principal point"])
+    ("no valid depth pixel", BLIND, None),
+], ids=["wall", "saturated", "principal point", "no valid pixel"])
 def test_compat_mode_plans_on_frames_navdp_accepts(server, compat_server, caplog, name, depth, intrinsic):
     strict = (_reset(server.url, intrinsic=intrinsic), _step(server.url, GOOD_IMAGE, encode_depth_png(depth)))[1]
     assert strict.status_code == 422, strict.text
@@ -179,6 +181,16 @@ def test_compat_mode_keeps_native_endpoint_strict(compat_server):
                                 steps=2, session="strict", reset=[True] * B)
     r = httpx.post(f"{compat_server.url}/v1/plan", json=body, timeout=60)
     assert r.status_code == 422 and r.json()["field"] == "depth"
+
+
+def test_native_depth_without_a_valid_pixel_is_422(server):
+    rgb, depth = frames()
+    depth[1] = 0.0  # env 1's frame holds no valid pixel
+    body = NativeClient.request(rgb, depth, INTR, "point", np.ones((B, 2)), num_samples=2, steps=2,
+                                session="blind", reset=[True] * B)
+    r = httpx.post(f"{server.url}/v1/plan", json=body, timeout=60)
+    assert r.status_code == 422 and r.json()["field"] == "depth", r.text
+    assert "no valid pixel" in r.json()["error"] and "[1]" in r.json()["error"]
 
 
 def test_native_pixel_goal_outside_the_image_is_422(server):

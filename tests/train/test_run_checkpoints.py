@@ -100,3 +100,40 @@ def test_resume_cli_falls_back_to_the_previous_readable_checkpoint(tmp_path):
     args = argparse.Namespace(resume=str(run))
     cfg, run_dir, ckpt = _resolve(args, "offline", OfflineConfig, offline_preset)
     assert run_dir == run and ckpt == run / "checkpoints" / "iter-000003" and cfg.data == "d"
+
+
+_KILL_AT_FIRST_PRUNE_DELETE = """
+import os, shutil, signal, sys
+from pathlib import Path
+from navol.train import run_checkpoints as rc
+
+def write(path):
+    path.mkdir()
+    (path / "model.safetensors").write_bytes(b"x" * 1000)
+    (path / "config.json").write_text("{}")
+
+m = rc.CheckpointManager(Path(sys.argv[1]), keep=1)
+m.save(1, write)
+real = shutil.rmtree
+def killed(p, *a, **k):  # SIGKILL lands in the first delete of the pruning, one file gone
+    os.remove(sorted(Path(p).glob("*"))[-1])
+    os.kill(os.getpid(), signal.SIGKILL)
+rc.shutil.rmtree = killed
+m.save(2, write)
+"""
+
+
+def test_a_kill_at_the_first_prune_delete_leaves_only_whole_checkpoints(tmp_path):
+    import subprocess
+    import sys
+    root = tmp_path / "checkpoints"
+    proc = subprocess.run([sys.executable, "-c", _KILL_AT_FIRST_PRUNE_DELETE, str(root)])
+    assert proc.returncode == -9  # it was killed, in the pruning
+    names = sorted(p.name for p in root.iterdir())
+    whole = [n for n in names if n.startswith("iter-")]
+    assert whole == ["iter-000002"]  # the pruned one was moved aside before any file went
+    for n in whole:
+        assert (root / n / "model.safetensors").stat().st_size == 1000 and (root / n / "config.json").is_file()
+    assert any(n.startswith(".") for n in names)  # the hidden leftover...
+    CheckpointManager(root, keep=1)
+    assert sorted(p.name for p in root.iterdir()) == ["iter-000002"]  # ...is cleaned when a run starts

@@ -180,18 +180,29 @@ class Benchmark:
                                                   self._verify, self._source)
         return self._scenes[name]
 
-    def verify_all(self) -> None:
-        """Load every scene, checking its hash (raises :class:`SceneError` on the first mismatch).
+    def verify_all(self) -> dict[str, int]:
+        """Check every scene against its manifest hash: the scene evaluation would use (regenerated
+        from its spec or read from its file, per ``scene_source``) and, besides, every shipped scene
+        file that exists. Raises :class:`SceneError` on the first mismatch or unreadable file.
 
         The episodes were checked against their hashes on load; a manifest that
         lacks an episode hash fails here (:class:`InputError`): unverifiable is
-        not verified.
+        not verified. Returns the counts checked: ``{"regenerated": n, "files": m}``.
         """
         if self.unhashed:
             raise InputError(f"{self.root}: the manifest has no episodes_hash for scenes {self.unhashed}, so "
                              "their episodes cannot be verified; rebuild the benchmark with navol bench build")
-        for name in self.scene_names:
-            self.scene(name)
+        counts = {"regenerated": 0, "files": 0}
+        for entry in self.manifest.scenes:
+            self.scene(entry.name)
+            from_spec = entry.spec is not None and (self._source == "spec" or entry.path is None)
+            counts["regenerated" if from_spec else "files"] += 1
+            if from_spec and entry.path is not None:
+                p = Path(entry.path) if Path(entry.path).is_absolute() else self.root / entry.path
+                if p.exists():  # a shipped file beside the spec is checked too
+                    load_scene_entry(entry, self.root, self._regenerate, True, "file")
+                    counts["files"] += 1
+        return counts
 
     def __len__(self) -> int:
         return sum(len(e) for e in self.episodes.values())

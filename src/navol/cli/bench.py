@@ -251,9 +251,11 @@ def _split(meta: dict) -> str:
 def cmd_verify(args: argparse.Namespace) -> int:
     """Check every scene hash and every scene's episode hash of a benchmark."""
     bench = _load_benchmark(args.benchmark, args.scene_source)
-    bench.verify_all()
-    print(f"benchmark {bench.name!r}: {len(bench.scene_names)} scenes and {len(bench)} episodes verified "
-          "against the manifest hashes")
+    counts = bench.verify_all()
+    sources = " and ".join(t for t in (f"{counts['regenerated']} regenerated from their specs" if counts["regenerated"] else "",
+                                       f"{counts['files']} scene files" if counts["files"] else "") if t)
+    print(f"benchmark {bench.name!r}: {len(bench.scene_names)} scenes ({sources}) and {len(bench)} episodes "
+          "verified against the manifest hashes")
     return 0
 
 

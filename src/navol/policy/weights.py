@@ -47,9 +47,22 @@ def read_weights_file(path: str | os.PathLike) -> Any:
         if path.suffix == ".safetensors":
             from safetensors.torch import load_file
             return dict(load_file(str(path)))
+    except Exception as e:  # noqa: BLE001 - any reader failure is a bad checkpoint
+        raise CheckpointError(f"{path}: not a readable .safetensors file ({type(e).__name__}: {e})") from None
+    with open(path, "rb") as fh:
+        head = fh.read(2)
+    if head != b"PK" and head[:1] != b"\x80":  # torch.save writes a zip archive; old files are a pickle
+        raise CheckpointError(f"{path}: not a PyTorch checkpoint (neither torch.save's zip archive nor a "
+                              "pickle) nor a .safetensors file")
+    try:
         return torch.load(str(path), map_location="cpu", weights_only=True)
     except Exception as e:  # noqa: BLE001 - any reader failure is a bad checkpoint
-        raise CheckpointError(f"{path}: cannot read weights: {e}") from None
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        if "weights_only" in str(e) or "Unsupported global" in str(e):
+            raise CheckpointError(f"{path}: the PyTorch file holds Python objects besides tensors and "
+                                  "containers; NavOL reads weights only and runs no code from a file (save "
+                                  "the state dict alone: torch.save(model.state_dict(), path))") from None
+        raise CheckpointError(f"{path}: cannot read the PyTorch checkpoint ({type(e).__name__}: {first})") from None
 
 
 def read_state_dict(path: str | os.PathLike) -> dict[str, torch.Tensor]:

@@ -22,7 +22,7 @@ from navol.serve.codec import decode_array
 from navol.serve.service import PlanInput, PlanOutput
 
 __all__ = ["ArrayPayload", "IntrinsicsPayload", "GoalPayload", "PlanRequest", "ResetRequest",
-           "NavDPReset", "NavDPResetEnv", "native_plan_input", "check_intrinsics", "check_depth_range",
+           "NavDPReset", "NavDPResetEnv", "native_plan_input", "check_intrinsics", "check_depth_range", "check_valid_pixels",
            "check_navdp_depth", "navdp_response", "native_response", "GOAL_TYPES", "SESSION_PATTERN"]
 
 GOAL_TYPES = ("point", "none", "image", "pixel")
@@ -131,6 +131,20 @@ def check_depth_range(depth: np.ndarray, limit: float, field: str = "depth") -> 
                          "(millimetres given? set depth_unit='mm')")
 
 
+def check_valid_pixels(depth: np.ndarray, field: str = "depth") -> None:
+    """Every env's frame needs at least one valid depth pixel (finite and > 0; 0 = invalid).
+
+    depth: (B, H, W) float [m]. A frame with none (a covered or unplugged sensor) would be planned
+    on as if the robot saw nothing ahead.
+    """
+    d = np.asarray(depth)
+    ok = (np.isfinite(d) & (d > 0)).reshape(d.shape[0], -1).any(axis=1) if d.ndim == 3 else np.ones(0, bool)
+    bad = np.flatnonzero(~ok)
+    if bad.size:
+        raise InputError(f"{field}: no valid pixel (every value 0 = invalid) in the frame of env(s) "
+                         f"{bad[:8].tolist()}{' ...' if bad.size > 8 else ''}")
+
+
 def check_navdp_depth(depth: np.ndarray, depth_min: float, field: str = "depth",
                       max_saturated: float = 0.9) -> None:
     """Catch NavDP depth PNGs in the wrong units: every non-zero value below ``depth_min``
@@ -193,6 +207,7 @@ def native_plan_input(req: PlanRequest, depth_limit: float, max_elements: int) -
     if req.depth_unit == "mm":
         depth = depth / np.float32(1000.0)
     check_depth_range(depth, depth_limit)
+    check_valid_pixels(depth)
     k = req.intrinsics
     check_intrinsics(np.array([[k.fx, 0, k.cx], [0, k.fy, k.cy], [0, 0, 1]]), w, h)
     goal, image_goal = _goal(req, b, h, w, max_elements)

@@ -90,9 +90,17 @@ def _error(status: int, message: str):
 def _validation_message(exc) -> str:
     parts = []
     for e in exc.errors()[:5]:
+        if e.get("type") == "json_invalid":  # not JSON at all: the body is at fault, not a position in it
+            parts.append(f"body: invalid JSON ({e.get('ctx', {}).get('error', e.get('msg', 'decode error'))})")
+            continue
         loc = ".".join(str(x) for x in e.get("loc", ()) if x != "body") or "body"
         parts.append(f"{loc}: {e.get('msg', 'invalid')}")
     return "; ".join(parts) or "body: invalid request"
+
+
+def _http_message(exc) -> str:
+    """Starlette's own 4xx (unknown path, wrong method, ...) in the project's ``field: problem`` form."""
+    return f"path: {exc.detail}" if exc.status_code in (404, 405) else f"request: {exc.detail}"
 
 
 async def _form_bytes(form, name: str) -> bytes:
@@ -147,8 +155,8 @@ class _App:
         except InputError as e:
             if not self.cfg.navdp_compat:
                 raise
-            field = str(e).split(":", 1)[0]
-            n = self.compat_counts[field] = self.compat_counts.get(field, 0) + 1
+            key = f"{str(e).split(':', 1)[0]}:{getattr(check, '__name__', check)}"  # counted per field and check
+            n = self.compat_counts[key] = self.compat_counts.get(key, 0) + 1
             if n & (n - 1) == 0:  # 1st, 2nd, 4th, 8th ... occurrence: the log stays readable at 10 Hz
                 logger.warning("NavDP compatibility mode: planning on a frame the strict check refuses "
                                "(%d times so far): %s", n, e)
@@ -178,7 +186,7 @@ class _App:
 
     def navdp_step(self, goal_type: str, files: dict[str, bytes], goal: np.ndarray | None, t_start: float):
         from navol.serve.codec import decode_depth_png, decode_jpeg_stack
-        from navol.serve.protocol import check_intrinsics, check_navdp_depth, navdp_response
+        from navol.serve.protocol import check_intrinsics, check_navdp_depth, check_valid_pixels, navdp_response
 
         sess = self.service.session(NAVDP_SESSION)
         if sess is None:
@@ -189,6 +197,7 @@ class _App:
         if depth.shape != rgb.shape[:3]:
             raise InputError(f"depth: stacked shape {list(depth.shape)} does not match image's {list(rgb.shape[:3])}")
         self._navdp_check(check_navdp_depth, depth, self.depth_min)
+        self._navdp_check(check_valid_pixels, depth)
         if "intrinsic" in sess.extra:
             self._navdp_check(check_intrinsics, np.asarray(sess.extra["intrinsic"]), rgb.shape[2], rgb.shape[1],
                               "intrinsic")
@@ -290,10 +299,19 @@ def _install_guards(app, max_body: int) -> None:
 
     app.add_middleware(BodyLimit, max_body=max_body)
 
+    from starlette.exceptions import HTTPException
+
     replies = ((RequestValidationError, 422, _validation_message), (ValidationError, 422, _validation_message),
                (SessionError, 409, str), (PayloadTooLarge, 413, str), (NavolError, 422, str))
     for exc_type, status, message in replies:
         app.add_exception_handler(exc_type, _error_handler(status, message))
+
+    async def http_error(request, exc):  # every other 4xx too: {error, field}, never {"detail": ...}
+        resp = _error(exc.status_code, _http_message(exc))
+        for k, v in (getattr(exc, "headers", None) or {}).items():
+            resp.headers[k] = v
+        return resp
+    app.add_exception_handler(HTTPException, http_error)
 
 
 def _error_handler(status: int, message):
@@ -386,9 +404,7 @@ class ServerThread:
     def __init__(self, app, host: str = "127.0.0.1", port: int = 0, log_level: str = "warning"):
         import uvicorn
 
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.sock.bind((host, port))
+        self.sock = bind_socket(host, port)
         self.host, self.port = host, self.sock.getsockname()[1]
         self.server = uvicorn.Server(uvicorn.Config(app, log_level=log_level, workers=1, lifespan="off"))
         self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.sock]}, daemon=True)
@@ -423,5 +439,24 @@ def serve(service: PolicyService, cfg: ServerConfig) -> None:
     import uvicorn
 
     app = create_app(service, cfg)
-    logger.info("serving on http://%s:%d (NavDP endpoints + /v1/plan)", cfg.host, cfg.port)
-    uvicorn.run(app, host=cfg.host, port=cfg.port, log_level=cfg.log_level, workers=1)
+    sock = bind_socket(cfg.host, cfg.port)  # fails here, before anything says "serving"
+    logger.info("serving on http://%s:%d (NavDP endpoints + /v1/plan)", cfg.host, sock.getsockname()[1])
+    server = uvicorn.Server(uvicorn.Config(app, log_level=cfg.log_level, workers=1))
+    server.run(sockets=[sock])
+
+
+def bind_socket(host: str, port: int) -> socket.socket:
+    """A listening TCP socket on ``host``:``port``; a port in use (or any bind failure) is a
+    :class:`~navol.errors.InputError` naming the address."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, port))
+        sock.listen(128)
+    except OSError as e:
+        sock.close()
+        raise InputError(f"port: cannot listen on {host}:{port} ({e.strerror or e}); "
+                         "is another server running there? choose another --port") from None
+    sock.set_inheritable(True)
+    return sock

@@ -48,6 +48,7 @@ class CheckpointManager:
     def __init__(self, root: str | os.PathLike, keep: int = 2):
         self.root = Path(root)
         self.keep = keep
+        self._clean_temporaries()  # leftovers of a run killed while saving or pruning
 
     def path_for(self, iteration: int) -> Path:
         """Final directory of the checkpoint after ``iteration`` completed iterations."""
@@ -122,9 +123,19 @@ class CheckpointManager:
         return final
 
     def _prune(self) -> None:
+        """Remove checkpoints beyond ``keep``: each is first renamed to a hidden name (one atomic
+        rename), then deleted, so a kill mid-delete never leaves a broken ``iter-*`` directory."""
         items = self.list()
         for _, p in items[:-self.keep]:
-            shutil.rmtree(p, ignore_errors=True)
+            hidden = temp_sibling(p, "old")
+            os.replace(p, hidden)
+            shutil.rmtree(hidden, ignore_errors=True)
+        self._clean_temporaries()
+
+    def _clean_temporaries(self) -> None:
+        """Delete hidden temporaries that other (killed) processes left."""
+        if not self.root.is_dir():
+            return
         mine = re.compile(rf"-{os.getpid()}(?:-|$)")
         for p in self.root.iterdir():
             if _TEMP.match(p.name) and not mine.search(p.name):
