@@ -71,3 +71,64 @@ def test_default_stop_rule_is_the_checkpoints(service):
         svc.reset_session("s", 1)
         outs[rule] = svc.plan("s", PlanInput(rgb, depth, "point", goal, seed=1, stop_threshold=1e6))
     assert not outs["checkpoint"].stopped.any() and outs["turn"].stopped.all()
+
+
+def test_batched_plans_equal_single_request_plans(service):
+    """Sessions planned together in one batched call get the plans they get alone (same noise per session)."""
+    import threading
+
+    pol = service.policy
+    cfg = dict(num_samples=4, sampler="ddpm", steps=3, torch_threads=0, max_sessions=8)
+    together = PolicyService(pol, ServiceConfig(batch_window_ms=300.0, **cfg))
+    alone = PolicyService(pol, ServiceConfig(batch_window_ms=0.0, **cfg))
+    names = ["r0", "r1", "r2"]
+    inputs = {n: [PlanInput(*frames(1 + k % 2, seed=10 * k + t), "point",
+                            np.full((1 + k % 2, 2), 1.0 + k, np.float32)) for t in range(2)]
+              for k, n in enumerate(names)}
+    for svc in (together, alone):
+        for n in names:
+            svc.reset_session(n, 1 + names.index(n) % 2)
+    got: dict[str, list] = {n: [] for n in names}
+    for t in range(2):  # two rounds: the second plans with each session's own memory and advanced noise
+        barrier = threading.Barrier(len(names))
+
+        def client(n):
+            barrier.wait()
+            got[n].append(together.plan(n, inputs[n][t]))
+        threads = [threading.Thread(target=client, args=(n,)) for n in names]
+        [th.start() for th in threads]
+        [th.join() for th in threads]
+    assert max(o.batch_envs for outs in got.values() for o in outs) == 4  # all three (1 + 2 + 1 envs) in one call
+    for n in names:
+        for t in range(2):
+            ref = alone.plan(n, inputs[n][t])
+            out = got[n][t]
+            assert ref.batch_envs == len(inputs[n][t].rgb)
+            np.testing.assert_allclose(out.candidates, ref.candidates, atol=1e-5)
+            np.testing.assert_allclose(out.values, ref.values, atol=1e-4)
+            np.testing.assert_allclose(out.trajectory, ref.trajectory, atol=1e-5)
+
+
+def test_a_bad_request_in_a_batch_fails_alone(service):
+    import threading
+
+    svc = PolicyService(service.policy, ServiceConfig(num_samples=2, steps=2, torch_threads=0, batch_window_ms=300.0))
+    svc.reset_session("ok", 1)
+    rgb, depth = frames(1)
+    errors, outs = [], []
+    barrier = threading.Barrier(2)
+
+    def good():
+        barrier.wait()
+        outs.append(svc.plan("ok", PlanInput(rgb, depth, "none")))
+
+    def bad():
+        barrier.wait()
+        try:
+            svc.plan("never-reset", PlanInput(rgb, depth, "none"))
+        except SessionError as e:
+            errors.append(e)
+    threads = [threading.Thread(target=f) for f in (good, bad)]
+    [th.start() for th in threads]
+    [th.join() for th in threads]
+    assert len(outs) == 1 and outs[0].trajectory.shape == (1, 24, 3) and len(errors) == 1

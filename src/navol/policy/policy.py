@@ -343,7 +343,12 @@ class NavPolicy(nn.Module):
                         generator: torch.Generator | None) -> torch.Tensor:
         n = cache.num_envs
         sched = self.schedule.sampler(sampler, steps)
-        x = torch.randn((n * num_samples, self.cfg.horizon, 3), generator=generator).to(self.device)
+        if isinstance(generator, (list, tuple)):  # one generator per (env, sample) row, env-major
+            if len(generator) != n * num_samples:
+                raise InputError(f"generator: {len(generator)} row generators for {n} envs x {num_samples} samples")
+            x = torch.cat([torch.randn((1, self.cfg.horizon, 3), generator=g) for g in generator]).to(self.device)
+        else:
+            x = torch.randn((n * num_samples, self.cfg.horizon, 3), generator=generator).to(self.device)
         for t in sched.timesteps:
             self.denoiser.set_time(cache, int(t))
             eps = self.denoiser.predict_noise(x, cache)

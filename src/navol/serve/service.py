@@ -23,6 +23,7 @@ import logging
 import math
 import threading
 import time
+import zlib
 from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -32,6 +33,7 @@ import torch
 
 from navol.config import check_choice, check_range
 from navol.errors import InputError
+from navol.serve.batcher import Pending, PlanBatcher
 from navol.serve.navdp_rules import STOP_SCOPES, navdp_select
 
 __all__ = ["ServiceConfig", "PlanInput", "PlanOutput", "PolicyService", "SessionError"]
@@ -61,6 +63,9 @@ class ServiceConfig:
     torch_threads: int = 1  # torch intra-op threads, process-wide (1: far faster on a shared CPU; 0 = leave)
     navdp_stop_scope: str = "batch"  # NavDP endpoints: stop when the best value of the batch
                                      # (batch, NavDP) or of each env (env) is below the threshold
+    batch_window_ms: float = 5.0  # requests of other sessions arriving within this many ms of the first are
+                                  # planned in one batched call (0 = one request at a time, as NavDP's server)
+    max_batch_envs: int = 256  # most envs (all requests of a batch together) in one batched call
 
     def __post_init__(self) -> None:
         check_range(self, "num_samples", 1, 256)
@@ -71,6 +76,8 @@ class ServiceConfig:
         check_range(self, "max_sessions", 1, 10000)
         check_range(self, "max_batch", 1, 4096)
         check_range(self, "torch_threads", 0, 1024)
+        check_range(self, "batch_window_ms", 0.0, 1000.0)
+        check_range(self, "max_batch_envs", 1, 65536)
         if not math.isfinite(self.stop_threshold):
             raise InputError("ServiceConfig.stop_threshold: must be finite")
 
@@ -107,7 +114,7 @@ class PlanInput:
 class PlanOutput:
     """Result of one plan: trajectory (B, K, 3), candidates (B, S, K, 3), values (B, S),
     best (B,) int, stopped (B,) bool — float32/int64/bool numpy, base frame (x [m], y [m],
-    yaw [rad]) — the settings used and timings_ms {encode, sample, rank, queue}."""
+    yaw [rad]) — the settings used, timings_ms {encode, sample, rank, queue} and batch_envs."""
 
     trajectory: np.ndarray
     candidates: np.ndarray
@@ -118,6 +125,7 @@ class PlanOutput:
     steps: int
     num_samples: int
     timings_ms: dict[str, float] = field(default_factory=dict)
+    batch_envs: int = 0  # envs planned in the same batched call (all sessions of the batch together)
 
 
 @dataclass
@@ -125,6 +133,7 @@ class _Session:
     batch_size: int
     memory: torch.Tensor | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    generators: dict[int, list[torch.Generator]] = field(default_factory=dict)  # per (env, sample) row, by S
 
 
 class PolicyService:
@@ -135,7 +144,8 @@ class PolicyService:
         self.policy = policy.eval()
         self.lock = threading.Lock()
         self._sessions: OrderedDict[str, _Session] = OrderedDict()
-        self._generator = torch.Generator().manual_seed(self.cfg.seed)
+        self._batcher = (PlanBatcher(self.plan_many, self.cfg.batch_window_ms / 1e3, self.cfg.max_batch_envs)
+                         if self.cfg.batch_window_ms > 0 else None)
         if self.cfg.torch_threads:
             torch.set_num_threads(self.cfg.torch_threads)
 
@@ -250,67 +260,127 @@ class PolicyService:
         return torch.stack([image, point, image], dim=1)
 
     def plan(self, session_name: str, inp: PlanInput, create: bool = False) -> PlanOutput:
-        """Plan for every env of ``inp`` in session ``session_name`` (created if ``create``)."""
-        b = int(np.shape(inp.rgb)[0]) if np.ndim(inp.rgb) >= 1 else 0
-        t_wait = time.perf_counter()
+        """Plan for every env of ``inp`` in session ``session_name`` (created if ``create``).
+
+        With ``batch_window_ms > 0``, requests of other sessions that arrive within the window are
+        planned in the same batched call (:mod:`navol.serve.batcher`); the result is the one a
+        request alone would get (same noise per session, float tolerance).
+        """
+        b = int(np.shape(inp.rgb)[0]) if np.ndim(inp.rgb) >= 1 else 1
+        if self._batcher is not None:
+            return self._batcher.submit(session_name, inp, create, b)
+        out = self.plan_many([Pending(session_name, inp, create, b)])[0]
+        if isinstance(out, BaseException):
+            raise out
+        return out
+
+    def plan_many(self, requests: list[Pending]) -> list[PlanOutput | BaseException]:
+        """Plan several sessions' requests (one per session) in as few batched calls as their
+        settings allow; each entry is the request's :class:`PlanOutput` or the error it raised."""
+        results: list[Any] = [None] * len(requests)
         with self.lock:
             t0 = time.perf_counter()
-            sess = self._sessions.get(session_name)
-            fresh = inp.reset is not None and bool(np.all(inp.reset))
-            if create and (sess is None or (sess.batch_size != b and fresh)):
-                if not 1 <= b <= self.cfg.max_batch:
-                    raise InputError(f"rgb.shape: batch of {b} envs outside [1, {self.cfg.max_batch}]")
-                extra = sess.extra if sess is not None else {}
-                sess = self._sessions[session_name] = _Session(b, None, dict(extra))
-                self._evict()
-            if sess is None:
-                raise SessionError(f"session: {session_name!r} is not initialised; reset it first")
-            self._sessions.move_to_end(session_name)
-            if sess.batch_size != b:
-                raise SessionError(f"rgb: batch of {b} envs but session {session_name!r} has batch_size "
-                                   f"{sess.batch_size}; reset the session (or set reset for every env) "
-                                   "to change it")
-            settings = self._settings(inp, sess)
-            obs = self._obs(inp)
-            out = self._run(sess, inp, obs, settings)
-            out.timings_ms["queue"] = (t0 - t_wait) * 1e3
-            return out
+            groups: dict[tuple, list] = {}
+            for i, r in enumerate(requests):
+                try:
+                    sess, settings, obs = self._begin(r.session, r.inp, r.create)
+                except Exception as e:  # noqa: BLE001 - the request's own error, the others go on
+                    results[i] = e
+                    continue
+                own_seed = i if r.inp.seed is not None else -1  # an explicit seed: planned on its own
+                key = (*settings[:3], r.inp.goal_type, own_seed)
+                groups.setdefault(key, []).append((i, r, sess, settings, obs))
+            for items in groups.values():
+                try:
+                    outs = self._run_group(items)
+                except Exception as e:  # noqa: BLE001
+                    outs = [e] * len(items)
+                for (i, r, *_), out in zip(items, outs):
+                    if isinstance(out, PlanOutput):
+                        out.timings_ms["queue"] = (t0 - r.arrived) * 1e3
+                        out.batch_envs = int(sum(len(it[4]["rgb"]) for it in items))
+                    results[i] = out
+        return results
 
-    def _run(self, sess: _Session, inp: PlanInput, obs: dict[str, Any], settings) -> PlanOutput:
-        sampler, steps, s, thr = settings
-        pol = self.policy
-        gen = torch.Generator().manual_seed(int(inp.seed)) if inp.seed is not None else self._generator
-        pol.memory.buffer = sess.memory
-        if sess.memory is not None and inp.reset is not None and np.any(inp.reset):
-            pol.reset(np.flatnonzero(inp.reset))
-        try:
-            t0 = time.perf_counter()
-            tokens = pol.encode(obs)
-            goal = self._goal_tokens(obs, inp, tokens.shape[0])
-            t1 = time.perf_counter()
-            cand = pol.sample_goal_tokens(tokens, goal, s, generator=gen, sampler=sampler, steps=steps)
-            t2 = time.perf_counter()
-            if inp.rules == "navdp":
-                out = navdp_select(cand, pol.critic(tokens, cand), inp.goal_type, thr, self.cfg.navdp_stop_scope)
-            else:
-                out = self._rank(tokens, cand, thr)
-            t3 = time.perf_counter()
-            sess.memory = pol.memory.buffer
-        finally:
-            pol.memory.buffer = None
-        traj, cand, values, best, stopped = (x.cpu().numpy() for x in out)
-        return PlanOutput(traj.astype(np.float32), cand.astype(np.float32), values.astype(np.float32),
-                          best.astype(np.int64), stopped.astype(bool), sampler, steps, s,
-                          {"encode": (t1 - t0) * 1e3, "sample": (t2 - t1) * 1e3, "rank": (t3 - t2) * 1e3})
+    def _begin(self, session_name: str, inp: PlanInput, create: bool) -> tuple[_Session, tuple, dict[str, Any]]:
+        """The request's session (created if ``create``), its settings and its observation dict."""
+        b = int(np.shape(inp.rgb)[0]) if np.ndim(inp.rgb) >= 1 else 0
+        sess = self._sessions.get(session_name)
+        fresh = inp.reset is not None and bool(np.all(inp.reset))
+        if create and (sess is None or (sess.batch_size != b and fresh)):
+            if not 1 <= b <= self.cfg.max_batch:
+                raise InputError(f"rgb.shape: batch of {b} envs outside [1, {self.cfg.max_batch}]")
+            extra = sess.extra if sess is not None else {}
+            sess = self._sessions[session_name] = _Session(b, None, dict(extra))
+            self._evict()
+        if sess is None:
+            raise SessionError(f"session: {session_name!r} is not initialised; reset it first")
+        self._sessions.move_to_end(session_name)
+        if sess.batch_size != b:
+            raise SessionError(f"rgb: batch of {b} envs but session {session_name!r} has batch_size "
+                               f"{sess.batch_size}; reset the session (or set reset for every env) "
+                               "to change it")
+        return sess, self._settings(inp, sess), self._obs(inp)
+
+    def _row_generators(self, name: str, sess: _Session, b: int, s: int) -> list[torch.Generator]:
+        """The session's sampling generators, one per (env, sample) row: its noise does not depend
+        on which other sessions share the batched call."""
+        gens = sess.generators.get(s)
+        if gens is None or len(gens) != b * s:
+            base = np.random.SeedSequence([self.cfg.seed, zlib.crc32(name.encode()), s])
+            seeds = base.generate_state(b * s, np.uint64) >> np.uint64(1)
+            gens = sess.generators[s] = [torch.Generator().manual_seed(int(x)) for x in seeds]
+        return gens
 
     @torch.no_grad()
-    def _rank(self, tokens: torch.Tensor, cand: torch.Tensor, stop_threshold: float):
-        """NavPolicy.plan's selection: critic values, stay rule, argmax, stop rule (turn in place)."""
+    def _run_group(self, items: list) -> list[PlanOutput]:
+        """Encode each request with its session's memory, sample and rank all of them in one call,
+        select per request."""
+        sampler, steps, s, _ = items[0][3]
+        pol = self.policy
+        tokens, goals, gens, enc_ms = [], [], [], []
+        for _i, r, sess, _settings, obs in items:
+            t0 = time.perf_counter()
+            pol.memory.buffer = sess.memory
+            try:
+                if sess.memory is not None and r.inp.reset is not None and np.any(r.inp.reset):
+                    pol.reset(np.flatnonzero(r.inp.reset))
+                tok = pol.encode(obs)
+                goals.append(self._goal_tokens(obs, r.inp, tok.shape[0]))
+                sess.memory = pol.memory.buffer
+            finally:
+                pol.memory.buffer = None
+            tokens.append(tok)
+            gens += self._row_generators(r.session, sess, tok.shape[0], s) if r.inp.seed is None else []
+            enc_ms.append((time.perf_counter() - t0) * 1e3)
+        seed = items[0][1].inp.seed
+        gen = torch.Generator().manual_seed(int(seed)) if seed is not None else gens
+        t1 = time.perf_counter()
+        tok_all = torch.cat(tokens)
+        cand = pol.sample_goal_tokens(tok_all, torch.cat(goals), s, generator=gen, sampler=sampler, steps=steps)
+        t2 = time.perf_counter()
+        values = pol.critic(tok_all, cand)
+        outs, start = [], 0
+        for (_i, r, _sess, settings, _obs), tok, ms in zip(items, tokens, enc_ms):
+            rows = slice(start, start + tok.shape[0])
+            start += tok.shape[0]
+            if r.inp.rules == "navdp":
+                sel = navdp_select(cand[rows], values[rows], r.inp.goal_type, settings[3], self.cfg.navdp_stop_scope)
+            else:
+                sel = self._select(cand[rows], values[rows], settings[3])
+            traj, c, v, best, stopped = (x.cpu().numpy() for x in sel)
+            outs.append(PlanOutput(traj.astype(np.float32), c.astype(np.float32), v.astype(np.float32),
+                                   best.astype(np.int64), stopped.astype(bool), sampler, steps, s,
+                                   {"encode": ms, "sample": (t2 - t1) * 1e3,
+                                    "rank": (time.perf_counter() - t2) * 1e3}))
+        return outs
+
+    def _select(self, cand: torch.Tensor, values: torch.Tensor, stop_threshold: float):
+        """NavPolicy.plan's selection from critic values: stay rule, argmax, stop rule (turn in place)."""
         pol = self.policy
         rule = pol.cfg.inference.stop_rule if self.cfg.stop_rule == "checkpoint" else self.cfg.stop_rule
         inf = replace(pol.cfg.inference, stop_threshold=stop_threshold, stop_rule=rule)
         n = cand.shape[0]
-        values = pol.critic(tokens, cand)
         best = values.argmax(dim=1)
         if inf.stay_radius > 0:
             near = cand[:, :, -1, :2].norm(dim=-1) < inf.stay_radius
