@@ -1,13 +1,15 @@
 """Policy-server latency and throughput on loopback with a freshly initialised cpu-small checkpoint.
 
 Measures, over a bounded time per case: latency p50/p95 per request and requests/s
-for 1 and 8 concurrent native clients (each its own session) and 1 NavDP-protocol
-client (JPEG + 16-bit PNG), the error count, the per-stage split the native endpoint
-reports (decode / queue / encode / sample / rank), and the in-process baseline (the
-same plan without HTTP) for the HTTP overhead ratio.
+for 1, 8 and 32 concurrent native clients (each its own session), with requests of
+different clients planned in one batched call (the default, ``batch_window_ms`` 5) and
+one at a time (``batch_window_ms`` 0, as NavDP's server), in the same run; 1 NavDP-protocol
+client (JPEG + 16-bit PNG); the error count, the per-stage split the native endpoint
+reports (decode / queue / encode / sample / rank), the mean batch, and the in-process
+baseline (the same plan without HTTP) for the HTTP overhead ratio.
 
 Run: ``.venv/bin/python benchmarks/serve.py [--duration 12] [--size 96] [--samples 16]
-[--clients 1 8] [--navdp-clients 1 8]``.
+[--clients 1 8 32] [--navdp-clients 1 8]``.
 The CPU may be shared with other work: absolute numbers are noisy; compare figures
 from one run.
 """
@@ -73,7 +75,9 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=12.0, help="seconds per case [12]")
     ap.add_argument("--size", type=int, default=96, help="square image side [px] (cpu-96 camera) [96]")
     ap.add_argument("--samples", type=int, default=16, help="trajectories sampled per request [16]")
-    ap.add_argument("--clients", type=int, nargs="+", default=[1, 8], help="concurrent native clients [1 8]")
+    ap.add_argument("--clients", type=int, nargs="+", default=[1, 8, 32],
+                    help="concurrent native clients [1 8 32]")
+    ap.add_argument("--window-ms", type=float, default=5.0, help="batching window of the batched server [5]")
     ap.add_argument("--navdp-clients", type=int, nargs="+", default=[1],
                     help="concurrent NavDP-protocol clients (sharing NavDP's one navigator) [1]")
     ap.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads (0 = torch's default) [1]")
@@ -83,7 +87,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         save_checkpoint(f"{tmp}/ckpt", NavPolicy(replace(policy_config("cpu-small"), goal_types=("point", "none"))))
         policy, _ = load_checkpoint(f"{tmp}/ckpt")
-    service = PolicyService(policy, ServiceConfig(num_samples=args.samples, torch_threads=args.torch_threads))
+    service = PolicyService(policy, ServiceConfig(num_samples=args.samples, torch_threads=args.torch_threads,
+                                                  batch_window_ms=0.0))
     intr = Intrinsics.from_hfov(args.size, args.size)
     rng = np.random.default_rng(0)
     rgb = rng.integers(0, 256, (1, args.size, args.size, 3), dtype=np.uint8)
@@ -105,24 +110,24 @@ def main() -> None:
         base.append((time.perf_counter() - t0) * 1e3)
     print(f"in-process plan: p50 {pct(base, 50):.1f} ms, p95 {pct(base, 95):.1f} ms ({len(base)} calls)")
 
+    rps: dict[tuple[str, int], float] = {}
+    for mode, window in (("one-at-a-time", 0.0), ("batched", args.window_ms)):
+        svc = PolicyService(policy, ServiceConfig(num_samples=args.samples, torch_threads=args.torch_threads,
+                                                  batch_window_ms=window, max_sessions=max(args.clients) + 4))
+        with ServerThread(create_app(svc, ServerConfig())) as st:
+            for n in args.clients:
+                r = run_clients(n, args.duration, _native_client(st.url, f"{mode}-{n}", rgb, depth, intr, goal))
+                s = r["stages"]
+                rps[mode, n] = r["rps"]
+                ratio = f", {r['rps'] / rps['one-at-a-time', n]:.2f}x one-at-a-time" if mode == "batched" else ""
+                print(f"native {mode:<13} {n:>2} client(s): {r['n']} requests, {r['rps']:.2f} req/s{ratio}, "
+                      f"p50 {r['p50']:.1f} ms, p95 {r['p95']:.1f} ms, errors {len(r['errors'])}, "
+                      f"mean batch {s.get('batch_envs', 1.0):.1f} envs")
+                print("        stage medians [ms]: " + ", ".join(f"{k} {s[k]:.1f}" for k in
+                                                                  ("decode", "queue", "encode", "sample", "rank",
+                                                                   "total")))
+
     with ServerThread(create_app(service, ServerConfig())) as st:
-        for n in args.clients:
-            def make_native(i):
-                client = NativeClient(st.url, session=f"bench-{n}-{i}")
-                body = dict(reset=[True])
-
-                def call():
-                    reply = client.plan(rgb, depth, intr, "point", goal, **body)
-                    body.pop("reset", None)
-                    return reply.extra["timings_ms"]
-                return call
-            r = run_clients(n, args.duration, make_native)
-            s = r["stages"]
-            print(f"native  {n} client(s): {r['n']} requests, {r['rps']:.2f} req/s, p50 {r['p50']:.1f} ms, "
-                  f"p95 {r['p95']:.1f} ms, errors {len(r['errors'])}, p50/in-process {r['p50'] / pct(base, 50):.2f}")
-            print("        stage medians [ms]: " + ", ".join(f"{k} {s[k]:.1f}" for k in
-                                                              ("decode", "queue", "encode", "sample", "rank", "total")))
-
         NavDPClient(st.url).reset(intr.matrix(), 1)
         for n in args.navdp_clients:  # NavDP has one navigator: concurrent clients share it, as on NavDP's server
             def make_navdp(i):
@@ -131,6 +136,20 @@ def main() -> None:
             r = run_clients(n, args.duration, make_navdp)
             print(f"navdp   {n} client(s): {r['n']} requests, {r['rps']:.2f} req/s, p50 {r['p50']:.1f} ms, "
                   f"p95 {r['p95']:.1f} ms, errors {len(r['errors'])}")
+
+
+def _native_client(url: str, tag: str, rgb, depth, intr, goal):
+    """make_call(i) for run_clients: client i has its own session, reset on its first request."""
+    def make(i):
+        client = NativeClient(url, session=f"bench-{tag}-{i}")
+        body = dict(reset=[True])
+
+        def call():
+            reply = client.plan(rgb, depth, intr, "point", goal, **body)
+            body.pop("reset", None)
+            return {**reply.extra["timings_ms"], "batch_envs": float(reply.extra.get("batch_envs", 1))}
+        return call
+    return make
 
 
 if __name__ == "__main__":

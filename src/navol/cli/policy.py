@@ -4,6 +4,7 @@
   navol policy bench [--preset NAME] [--num-envs 64]    latency per stage (encode/sample/rank)
   navol policy import-navdp --navdp CKPT [--navol PT] --out DIR
   navol policy validate CKPT [CKPT ...] --out FILE       closed-loop SR on training-pool episodes
+  navol policy calibrate CKPT [--write]                  NavDP stop-value offset (navol.serve.calibration)
 """
 
 from __future__ import annotations
@@ -58,6 +59,14 @@ def register(subparsers) -> None:
     val.add_argument("--out", required=True, help="JSON file of val/* per checkpoint")
     add_config_args(val, SelectionConfig)
     val.set_defaults(func=cmd_validate)
+
+    from navol.serve.calibration import CalibrationConfig
+    cal = sub.add_parser("calibrate", help="measure the critic-value offset that gives NavDP's stop threshold its "
+                         "meaning (closed loop in training-pool scenes); --write stores it in the checkpoint")
+    cal.add_argument("checkpoint", help="checkpoint directory")
+    cal.add_argument("--write", action="store_true", help="store the offset as inference.navdp_value_offset")
+    add_config_args(cal, CalibrationConfig)
+    cal.set_defaults(func=cmd_calibrate)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
 
@@ -146,4 +155,42 @@ def cmd_validate(args: argparse.Namespace) -> int:
                                        "results": results}, indent=2, sort_keys=True) + "\n")
     for n, r in results.items():
         print(f"{n}: SR {100 * r['val/success']:.1f} %, SPL {r['val/spl']:.3f}, collisions {r['val/collisions']:.2f}")
+    return 0
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Measure (and with --write store) the NavDP stop-value offset of a checkpoint."""
+    import dataclasses
+    from pathlib import Path
+
+    import numpy as np
+    import torch
+
+    from navol.atomic import write_atomic
+    from navol.config import config_from_args
+    from navol.policy import load_checkpoint
+    from navol.serve.calibration import CalibrationConfig, closed_loop_values, navdp_offset
+
+    torch.set_num_threads(1)
+    cfg = config_from_args(CalibrationConfig, args)
+    policy, _ = load_checkpoint(args.checkpoint)
+    values = closed_loop_values(policy, cfg)
+    offset = navdp_offset(values, cfg)
+    q = np.quantile(values, [0.01, 0.05, 0.25, 0.5, 0.75, 0.99])
+    print(f"critic values of {values.size} executed plans (training-pool closed loop): "
+          + ", ".join(f"q{int(100 * p)} {v:.2f}" for p, v in zip((0.01, 0.05, 0.25, 0.5, 0.75, 0.99), q)))
+    before = float(policy.cfg.inference.navdp_value_offset)
+    print(f"navdp_value_offset = {offset:.3f} (maps q{100 * cfg.quantile:g} to {cfg.target:g}; "
+          f"NavDP's threshold then stops {100 * np.mean(values + offset < cfg.target):.1f} % of these plans; "
+          f"the checkpoint holds {before:.3f})")
+    if args.write:
+        path = Path(args.checkpoint) / "config.json"
+        meta = json.loads(path.read_text())
+        meta["config"]["inference"]["navdp_value_offset"] = round(offset, 4)
+        meta.setdefault("calibration", {})["navdp_value_offset"] = {
+            "command": f"navol policy calibrate {args.checkpoint} --write", **dataclasses.asdict(cfg),
+            "plans": int(values.size)}
+        write_atomic(path, json.dumps(meta, indent=2) + "\n")
+        load_checkpoint(args.checkpoint)  # still a valid, strict checkpoint
+        print(f"written to {path}")
     return 0

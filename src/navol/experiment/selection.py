@@ -14,7 +14,6 @@ import logging
 from pathlib import Path
 
 from navol.config import check_range
-from navol.seeds import check_training_seeds
 
 logger = logging.getLogger(__name__)
 
@@ -41,24 +40,13 @@ class SelectionConfig:
 def validate_checkpoint(checkpoint: str | Path, cfg: SelectionConfig) -> dict[str, float]:
     """``val/*`` of one checkpoint (1 sample, no ranking) on the selection episodes."""
     from navol.policy import load_checkpoint
-    from navol.sim.env import NavEnv
-    from navol.train.config import SceneSetConfig, online_preset
     from navol.train.diagnostics import DiagnosticsConfig, closed_loop_validation
-    from navol.train.distributed import DistContext
-    from navol.train.env_setup import env_negative_safety
-    from navol.train.scene_rotation import SceneSchedule, generate_scenes
+    from navol.train.env_setup import env_negative_safety, training_pool_env
 
-    base = online_preset("cpu-small")
-    pool = SceneSetConfig(num_scenes=cfg.num_scenes, scenes_per_build=cfg.scenes_per_build, rotate_every=4)
-    specs = SceneSchedule(pool, DistContext(), 0).specs()
-    check_training_seeds([s.seed for s in specs], "SelectionConfig scenes")
-    scenes = generate_scenes(specs)
-    term = dataclasses.replace(base.env.termination, max_time=cfg.max_time)
-    fixed = dataclasses.replace(base.env.randomize, agent_size=False, camera_height=False, camera_pitch=False)
-    env_cfg = dataclasses.replace(base.env, termination=term, randomize=fixed)  # the benchmark's robot and camera
     dcfg = DiagnosticsConfig(val_envs=cfg.envs, val_seed=cfg.seed, val_max_time=cfg.max_time, val_samples=1)
     policy, _ = load_checkpoint(checkpoint)
-    res = closed_loop_validation(policy, lambda n: NavEnv.from_scenes(scenes, dataclasses.replace(env_cfg, num_envs=n)),
+    res = closed_loop_validation(policy, lambda n: training_pool_env(n, cfg.max_time, cfg.num_scenes,
+                                                                     cfg.scenes_per_build),
                                  dcfg, env_negative_safety)
     logger.info("selection: %s -> %s", checkpoint, res)
     return res

@@ -57,9 +57,12 @@ class InferenceConfig:
     # every step and the robot never moved (paper preset: "turn", as NavDP).
     stop_rule: str = "none"  # "turn" in place, "stay", or "none" (default; paper preset: "turn")
     turn_yaw_step: float = 0.1  # yaw per waypoint of the turn-in-place trajectory [rad]
+    navdp_value_offset: float = 0.0  # added to critic values on the NavDP-compatible routes, so that NavDP's
+                                     # stop threshold (-3) means what it means for NavDP (navol policy calibrate)
 
     def __post_init__(self) -> None:
         check_range(self, "num_samples", 1, 1024)
+        check(math.isfinite(self.navdp_value_offset), "InferenceConfig", "navdp_value_offset", "must be finite")
         check_choice(self, "sampler", SAMPLERS)
         check_range(self, "steps", 1, 1000)
         check_range(self, "stay_radius", 0.0)
@@ -410,10 +413,12 @@ class NavPolicy(nn.Module):
 
     @torch.no_grad()
     def plan(self, obs: Mapping[str, Any], num_samples: int | None = None, goal_type: str | None = None,
-             generator: torch.Generator | None = None, env_ids: Any = None, **overrides: Any) -> PlanResult:
+             generator: torch.Generator | None = None, env_ids: Any = None, score: bool = False,
+             **overrides: Any) -> PlanResult:
         """Encode ``obs``, sample, rank and apply NavDP's stay and stop rules.
 
         env_ids: the envs of the memory the observation rows belong to (see :meth:`encode`);
+        score: compute the critic values even without ranking (the plan is the same);
         overrides: any InferenceConfig field (sampler, steps, rank, stop_threshold, ...).
         """
         inf = replace(self.cfg.inference, **overrides) if overrides else self.cfg.inference
@@ -426,12 +431,11 @@ class NavPolicy(nn.Module):
         cache = self.denoiser.condition(tokens, self.goal_token(goal, n, goal_type))
         x = self._sample_targets(cache, s, inf.sampler, inf.steps, generator)
         cand = target_to_trajectory(x, self.cfg.target).reshape(n, s, self.cfg.horizon, 3)
-        if inf.rank:
+        if inf.rank or score:
             values = self.denoiser.predict_value(x.clamp(-1.0, 1.0), cache).reshape(n, s)
-            best = values.argmax(dim=1)
         else:
             values = torch.full((n, s), float("nan"), device=cand.device)
-            best = torch.zeros(n, dtype=torch.long, device=cand.device)
+        best = values.argmax(dim=1) if inf.rank else torch.zeros(n, dtype=torch.long, device=cand.device)
         if inf.stay_radius > 0:
             near = cand[:, :, -1, :2].norm(dim=-1) < inf.stay_radius
             cand = torch.where(near[..., None, None], cand * cand.new_tensor([0.0, 0.0, 1.0]), cand)

@@ -230,10 +230,12 @@ def navdp_response(out: PlanOutput) -> dict[str, Any]:
 
 
 def native_response(out: PlanOutput, timings_ms: dict[str, float], return_candidates: bool = True) -> dict[str, Any]:
-    """Native JSON: NavDP's fields (candidates optional) plus best, stopped, frame, units, settings, timings."""
+    """Native JSON: NavDP's fields (candidates optional) plus best, stopped, frame, units, settings, timings
+    and ``batch_envs`` (envs planned in the same batched call, all clients together)."""
     resp = {"trajectory": out.trajectory.tolist(), "best": out.best.tolist(), "stopped": out.stopped.tolist(),
             "frame": "base", "units": ["m", "m", "rad"], "sampler": out.sampler, "steps": out.steps,
-            "num_samples": out.num_samples, "timings_ms": {k: round(v, 3) for k, v in timings_ms.items()}}
+            "num_samples": out.num_samples, "timings_ms": {k: round(v, 3) for k, v in timings_ms.items()},
+            "batch_envs": out.batch_envs}
     if return_candidates:
         resp["all_trajectory"] = out.candidates.tolist()
         resp["all_values"] = out.values.tolist()

@@ -49,7 +49,8 @@ class SessionError(InputError):
 class ServiceConfig:
     """Inference defaults of the server; native requests may override sampler, steps and samples."""
 
-    num_samples: int = 16  # trajectories sampled per env (NavDP: 16; the response's all_trajectory width)
+    num_samples: int = 0  # trajectories sampled per env, the response's all_trajectory width (NavDP: 16;
+                          # 0 = the checkpoint's inference: its num_samples if it ranks them, else 1)
     sampler: str = "ddpm"  # default sampler: "ddpm" (as trained) or "ddim"
     steps: int = 0  # default denoising steps (0 = the checkpoint's inference.steps)
     stop_threshold: float = -3.0  # best critic value below this -> turn in place (NavDP: -3; reset may set it)
@@ -68,7 +69,7 @@ class ServiceConfig:
     max_batch_envs: int = 256  # most envs (all requests of a batch together) in one batched call
 
     def __post_init__(self) -> None:
-        check_range(self, "num_samples", 1, 256)
+        check_range(self, "num_samples", 0, 256)
         check_choice(self, "sampler", ("ddpm", "ddim"))
         check_choice(self, "stop_rule", ("checkpoint", "turn", "stay", "none"))
         check_choice(self, "navdp_stop_scope", STOP_SCOPES)
@@ -163,13 +164,19 @@ class PolicyService:
         """JSON-able description: goal types, horizon, defaults, expected units."""
         pc = self.policy.cfg
         return {"goal_types": list(self.goal_types), "horizon": pc.horizon, "memory_size": pc.memory_size,
-                "image_size": pc.preprocess.image_size, "num_samples": self.cfg.num_samples,
+                "image_size": pc.preprocess.image_size, "num_samples": self.cfg.num_samples or self.default_samples,
                 "sampler": self.cfg.sampler, "steps": self.default_steps, "max_steps": self.max_steps,
                 "samplers": ["ddpm", "ddim"], "stop_threshold": self.cfg.stop_threshold,
                 "depth": {"unit": "m", "kind": "z-depth", "invalid": 0.0, "range": [pc.preprocess.depth_min,
                                                                                     pc.preprocess.depth_max]},
                 "trajectory": {"frame": "base (x forward, y left, z up)", "units": ["m", "m", "rad"],
                                "cumulative": True}, "sessions": list(self._sessions)}
+
+    @property
+    def default_samples(self) -> int:
+        """Samples per env when neither the request nor the config says: the checkpoint's inference."""
+        inf = self.policy.cfg.inference
+        return int(inf.num_samples) if inf.rank else 1
 
     @property
     def default_steps(self) -> int:
@@ -225,7 +232,7 @@ class PolicyService:
         steps = int(inp.steps or self.default_steps)
         if not 1 <= steps <= self.max_steps:
             raise InputError(f"steps: must be in [1, {self.max_steps}] (the checkpoint's training steps), got {steps}")
-        s = int(inp.num_samples or self.cfg.num_samples)
+        s = int(inp.num_samples or self.cfg.num_samples or self.default_samples)
         if not 1 <= s <= 256:
             raise InputError(f"num_samples: must be in [1, 256], got {s}")
         thr = inp.stop_threshold
@@ -364,8 +371,9 @@ class PolicyService:
         for (_i, r, _sess, settings, _obs), tok, ms in zip(items, tokens, enc_ms):
             rows = slice(start, start + tok.shape[0])
             start += tok.shape[0]
-            if r.inp.rules == "navdp":
-                sel = navdp_select(cand[rows], values[rows], r.inp.goal_type, settings[3], self.cfg.navdp_stop_scope)
+            if r.inp.rules == "navdp":  # on NavDP's value scale: the checkpoint's calibration offset added
+                shifted = values[rows] + float(pol.cfg.inference.navdp_value_offset)
+                sel = navdp_select(cand[rows], shifted, r.inp.goal_type, settings[3], self.cfg.navdp_stop_scope)
             else:
                 sel = self._select(cand[rows], values[rows], settings[3])
             traj, c, v, best, stopped = (x.cpu().numpy() for x in sel)

@@ -17,7 +17,7 @@ from navol.nav.safety import trajectory_safety
 from navol.sim.env import NavEnv
 
 __all__ = ["env_config", "env_factory", "render_threads", "env_image_shape", "env_state", "env_negative_safety",
-           "env_manifest"]
+           "env_manifest", "training_pool_env"]
 
 
 def env_config(cfg: Any):
@@ -70,3 +70,23 @@ def env_manifest(env) -> dict:
     cam = {"width": int(k.width), "height": int(k.height), "fx": float(k.fx), "fy": float(k.fy),
            "cx": float(k.cx), "cy": float(k.cy), **to_dict(env.cfg.camera)}
     return {"camera": cam, "robot": to_dict(env.cfg.robot), "env": to_dict(env.cfg)}
+
+
+def training_pool_env(num_envs: int, max_time: float, num_scenes: int = 40, scenes_per_build: int = 8) -> NavEnv:
+    """A NavEnv over the first ``scenes_per_build`` scenes of the cpu-small training pool's schedule
+    (procedural scene seeds 0..num_scenes-1, below the benchmark's reserved range), with the
+    benchmark's robot and camera (no size or camera randomisation) and a ``max_time`` cap [s]:
+    where checkpoints are validated (model selection) and calibrated without touching the benchmark."""
+    from navol.seeds import check_training_seeds
+    from navol.train.config import SceneSetConfig, online_preset
+    from navol.train.distributed import DistContext
+    from navol.train.scene_rotation import SceneSchedule, generate_scenes
+
+    base = online_preset("cpu-small").env
+    pool = SceneSetConfig(num_scenes=num_scenes, scenes_per_build=scenes_per_build, rotate_every=4)
+    specs = SceneSchedule(pool, DistContext(), 0).specs()
+    check_training_seeds([s.seed for s in specs], "training_pool_env scenes")
+    fixed = dataclasses.replace(base.randomize, agent_size=False, camera_height=False, camera_pitch=False)
+    cfg = dataclasses.replace(base, num_envs=int(num_envs), randomize=fixed,
+                              termination=dataclasses.replace(base.termination, max_time=float(max_time)))
+    return NavEnv.from_scenes(generate_scenes(specs), cfg)
