@@ -56,3 +56,14 @@ def test_arm_stats_and_collisions_from_csvs(tmp_path):
                               for k in ("a", "b", "diff")}}}
     text = lcd.render(summary, tmp_path)
     assert "n/a" not in text and "paired difference, online − offline" in text
+
+
+def test_results_doc_is_what_navol_reproduce_writes_from_the_committed_results(tmp_path):
+    """docs/results.md == `navol reproduce --stage report` on results/reproduce (regenerate after each stage)."""
+    from navol.experiment.orchestra import Experiment
+    from navol.experiment.plan import ExperimentConfig
+
+    exp = Experiment(ExperimentConfig(results=str(ROOT / "results" / "reproduce"), work=str(tmp_path / "work")))
+    out = exp.report(tmp_path / "results.md")
+    assert out.read_text() == (ROOT / "docs" / "results.md").read_text(), \
+        "regenerate with: navol reproduce --stage report"
