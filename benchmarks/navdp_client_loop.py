@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import sys
 import time
 from pathlib import Path
 
@@ -83,10 +84,15 @@ def main(argv: list[str] | None = None) -> int:
                "served_sr": cmp.b["success"].mean, "served_minus_in_process": d.to_dict(),
                "requests": agent.steps, "seconds": {"in_process": round(t_in, 1), "served": round(t_srv, 1)}}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"{cmp.n} episodes; requests by {how}; stop threshold {args.stop_threshold:g}, checkpoint offset {offset:.3f}")
-    print(f"SR in process {100 * cmp.a['success'].mean:.1f} %, served through NavDP's protocol "
-          f"{100 * cmp.b['success'].mean:.1f} %: served − in-process = {100 * d.mean:+.1f} "
-          f"[{100 * d.lo:+.1f}, {100 * d.hi:+.1f}] SR points ({agent.steps} requests, {t_srv:.0f} s)")
+    lines = [f"{cmp.n} episodes; requests by {how}; stop threshold {args.stop_threshold:g}, "
+             f"checkpoint offset {offset:.3f}",
+             f"SR in process {100 * cmp.a['success'].mean:.1f} %, served through NavDP's protocol "
+             f"{100 * cmp.b['success'].mean:.1f} %: served − in-process = {100 * d.mean:+.1f} "
+             f"[{100 * d.lo:+.1f}, {100 * d.hi:+.1f}] SR points ({agent.steps} requests, {t_srv:.0f} s)"]
+    print("\n".join(lines))
+    cmd = "python benchmarks/navdp_client_loop.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    (out / "README.md").write_text("# NavDP's client driving a served checkpoint, against in-process\n\n"
+                                   f"Written by `{cmd}`.\n\n" + "\n".join(f"    {x}" for x in lines) + "\n")
     return 0
 
 

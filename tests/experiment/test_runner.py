@@ -76,7 +76,7 @@ def test_a_stage_killed_mid_stage_resumes_without_redoing_its_collection(tmp_pat
     exp.run("O")
     assert _kinds(fake.calls) == ["offline:resume"]  # neither heldout nor the data again
     done = json.loads((res / "O/seed-0/DONE").read_text())
-    assert done["core_minutes"] == pytest.approx((120 + 600) / 60)
+    assert done["core_minutes"] == pytest.approx(0.9 * (120 + 600) / 60)  # charged by CPU time
     assert (res / "O/seed-0/checkpoint/model.safetensors").is_file()
     assert not (res / "O/seed-0/checkpoint/training_state").exists()
 
@@ -99,16 +99,17 @@ def test_budgets_charge_collection_to_the_arm_that_uses_the_data(tmp_path):
     exp = _exp(tmp_path, fake)
     exp.run("B")
     b_train = [c for c in fake.calls if c[:2] == ["train", "offline"] and "--init" in c and "scratch" not in c][0]
-    # B's budget is N's 40 minutes, minus its own 2 minutes of collection
-    assert b_train[b_train.index("--time-limit-min") + 1] == "38.00"
+    # B's budget is N's 40 minutes, minus the CPU time of its own collection (0.9 x 2 minutes)
+    assert b_train[b_train.index("--time-limit-min") + 1] == "38.20"
+    assert b_train[b_train.index("--time-limit-clock") + 1] == "cpu"
     done = json.loads((Path(exp.cfg.results) / "B/seed-0/DONE").read_text())
-    assert done["core_minutes"] == pytest.approx((120 + 600) / 60)
+    assert done["core_minutes"] == pytest.approx(0.9 * (120 + 600) / 60)
     exp.run("N-replay")
     exp.run("N-latest")
     exp.run("select")
     exp.run("S")
     s_train = [c for c in fake.calls if "--init" in c and c[c.index("--init") + 1] == "scratch" and c[1] == "online"][0]
-    o_min = (120 + 600) / 60
+    o_min = 0.9 * (120 + 600) / 60
     assert float(s_train[s_train.index("--time-limit-min") + 1]) == pytest.approx(o_min + 40.0, abs=0.01)
 
 

@@ -2,9 +2,11 @@
 
 Each step of a stage leaves ``steps/<step>.json`` in the stage's results directory once it is
 finished: its command, its wall seconds summed over the processes that ran it (a killed and
-resumed run is charged for the killed process up to its last heartbeat), its CPU seconds, and
-the cores it ran on. A step's charge is ``wall x cores`` (one-core steps: their wall time), so an
-arm that uses a dataset pays for collecting it. Attempts are logged in
+resumed run is charged for the killed process up to its last heartbeat), its CPU seconds (the
+command's process and its children, every thread), and the cores it ran on. A step's charge is
+its **CPU time** in core-minutes (plus the wall time of killed attempts, whose CPU time is not
+known), so an arm pays for what it really ran, however loaded the machine was, and an arm that
+uses a dataset pays for collecting it. Attempts are logged in
 ``steps/<step>.attempts.jsonl``: a start line, a heartbeat line every ``HEARTBEAT_S`` seconds,
 then an end line.
 """
@@ -20,7 +22,7 @@ from navol.errors import InputError
 from navol.jsonfile import read_json
 
 __all__ = ["StepRecord", "step_record", "write_step_record", "log_attempt", "unfinished_seconds",
-           "finished_seconds", "has_attempts", "charged_minutes", "stage_charged_minutes", "HEARTBEAT_S"]
+           "finished_seconds", "has_attempts", "charge", "charged_minutes", "stage_charged_minutes", "HEARTBEAT_S"]
 
 #: seconds between the heartbeat lines of a running attempt (a killed attempt is charged up to its last)
 HEARTBEAT_S = 30.0
@@ -93,14 +95,22 @@ def has_attempts(stage_dir: Path, step: str) -> bool:
 def write_step_record(stage_dir: Path, step: str, argv: list[str], cores: int, wall_s: float, cpu_s: float,
                       extra: dict | None = None) -> StepRecord:
     rec = {"step": step, "command": "navol " + " ".join(argv), "cores": int(cores), "wall_s": round(wall_s, 1),
-           "cpu_s": round(cpu_s, 1), "core_minutes": round(wall_s * cores / 60.0, 2), **(extra or {})}
+           "cpu_s": round(cpu_s, 1), **(extra or {})}
+    rec["core_minutes"] = round(charge(rec), 2)
     write_atomic(_steps(stage_dir) / f"{step}.json", json.dumps(rec, indent=2) + "\n")
     return rec
 
 
+def charge(rec: StepRecord) -> float:
+    """Core-minutes a step record is charged: its CPU time plus the wall time of killed attempts."""
+    if float(rec.get("cpu_s", 0.0)) > 0:
+        return (float(rec["cpu_s"]) + float(rec.get("killed_attempt_s", 0.0))) / 60.0
+    return float(rec["wall_s"]) * int(rec.get("cores", 1)) / 60.0
+
+
 def charged_minutes(records: list[StepRecord]) -> float:
-    """Core-minutes charged for ``records`` (their sum)."""
-    return float(sum(r["core_minutes"] for r in records))
+    """Core-minutes charged for ``records`` (their sum, :func:`charge`)."""
+    return float(sum(charge(r) for r in records))
 
 
 def stage_charged_minutes(stage_dir: Path) -> float:

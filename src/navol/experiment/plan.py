@@ -175,8 +175,10 @@ def _offline(cfg: ExperimentConfig, data: Path, init: str, seed: int, run: Path,
             "--checkpoint-every", "250", "--keep-checkpoints", str(keep),
             "--diag.data", str(Path(cfg.work) / "heldout"), "--diag.every", "400",
             "--run-root", str(run.parent), "--run-name", run.name, "--no-progress")
-    if minutes is not None:
+    if minutes is not None:  # O: the prior's own wall-clock budget (its first seeds ran so)
         argv += ("--time-limit-min", f"{minutes:g}")
+    else:  # B: the rest of the arm's budget, in CPU time
+        argv += ("--time-limit-clock", "cpu")
     return Step("train", "offline", argv, str(run), budget_rest=minutes is None)
 
 
@@ -192,7 +194,7 @@ def _online(cfg: ExperimentConfig, init: str, seed: int, run: Path, rule: str, r
             "--diag.data", str(Path(cfg.work) / "heldout"), "--diag.every", "20", "--diag.val-every", "40",
             "--diag.val-envs", "16", "--diag.val-samples", "1", "--checkpoint-every", "10",
             "--keep-checkpoints", str(keep), "--torch-threads", "1", *threads,
-            "--run-root", str(run.parent), "--run-name", run.name, "--no-progress")
+            "--run-root", str(run.parent), "--run-name", run.name, "--no-progress", "--time-limit-clock", "cpu")
     return Step("train", "online", _merge(argv, extra), str(run), budget_rest=True)
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from navol.atomic import write_atomic
 from navol.bench.records import ResultSet, read_records
-from navol.experiment.ledger import step_record
+from navol.experiment.ledger import charge, stage_charged_minutes, step_record
 from navol.experiment.plan import ABLATIONS, RULES, ExperimentConfig, Stage, stage_name
 from navol.experiment.statistics import SeedEstimate, arm_estimate, paired_estimate, words
 
@@ -166,7 +166,9 @@ def _ablation_table(results: dict, main: str, other: str) -> list[str]:
 
 def _compute_table(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]:
     res = Path(cfg.results)
-    lines = ["| stage | collection | training | evaluation | total core-hours | budget core-minutes |",
+    lines = ["CPU time of every command (its processes and threads), in core-minutes; O's pretraining had a "
+             "wall-clock budget, every later arm a CPU-time one.", "",
+             "| stage | collection | training | evaluation | total core-hours | budget core-minutes |",
              "|---|---|---|---|---|---|"]
     total = 0.0
     for name, st in stages.items():
@@ -176,13 +178,13 @@ def _compute_table(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]
         for step in st.steps:
             rec = step_record(res / name, step.name)
             if rec:
-                parts["collect" if step.kind == "collect" else "train"] += rec["core_minutes"]
+                parts["collect" if step.kind == "collect" else "train"] += charge(rec)
         ev = stages.get(f"eval:{name}")
         if ev is not None:
             for step in ev.steps:
                 rec = step_record(res / name / "eval", step.name)
                 if rec:
-                    parts["eval"] += rec["core_minutes"]
+                    parts["eval"] += charge(rec)
         done = json.loads((res / name / "DONE").read_text())
         s = sum(parts.values())
         total += s
@@ -191,8 +193,8 @@ def _compute_table(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]
     for extra in ("baselines", "critic"):
         rec = step_record(res / extra / "eval", "final")
         if rec:
-            total += rec["core_minutes"]
-            lines.append(f"| eval:{extra} | – | – | {rec['core_minutes']:.1f} min | {rec['core_minutes'] / 60:.2f} | – |")
+            total += charge(rec)
+            lines.append(f"| eval:{extra} | – | – | {charge(rec):.1f} min | {charge(rec) / 60:.2f} | – |")
     lines.append(f"| **all so far** | | | | **{total / 60:.2f}** | |")
     return lines
 
@@ -208,7 +210,8 @@ def _curve_points(cfg: ExperimentConfig, stages: dict[str, Stage], results: dict
     done = json.loads(done_p.read_text())
     st = stages[name]
     base = 0.0 if arm == "S" else _charged(res / stage_name("O", k0))
-    base += sum((step_record(res / name, s.name) or {}).get("core_minutes", 0.0) for s in st.steps if s.kind == "collect")
+    base += sum(charge(step_record(res / name, s.name)) for s in st.steps
+                if s.kind == "collect" and step_record(res / name, s.name))
     pts: list[tuple[float, float]] = []
     subset = None
     for c in done.get("curve", []):
@@ -227,8 +230,7 @@ def _curve_points(cfg: ExperimentConfig, stages: dict[str, Stage], results: dict
 
 
 def _charged(stage_dir: Path) -> float:
-    p = stage_dir / "DONE"
-    return float(json.loads(p.read_text()).get("core_minutes", 0.0)) if p.is_file() else 0.0
+    return stage_charged_minutes(stage_dir)
 
 
 def _plot_curves(curves: dict[str, list[tuple[float, float]]], path: Path) -> Path | None:

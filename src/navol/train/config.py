@@ -84,6 +84,8 @@ class OnlineConfig:
     iterations: int = 20  # number of rollout + update iterations
     time_limit_min: float = 0.0  # also stop (with a checkpoint) after the iteration that passes this many
                                  # minutes of the run's training time, resumes included (0 = none)
+    time_limit_clock: str = "wall"  # what time_limit_min counts: 'wall' time, or this process's 'cpu' time
+                                    # (all threads; the same compute on a shared machine)
     num_envs: int = 16  # parallel envs N per process (rank)
     num_steps: int = 32  # rollout steps T per iteration
     rho: float = 0.8  # probability the policy's trajectory is executed (else the expert's)
@@ -124,6 +126,7 @@ class OnlineConfig:
         check_range(self, "seed", 0)
         check_range(self, "iterations", 1)
         check_range(self, "time_limit_min", 0.0)
+        check_choice(self, "time_limit_clock", ("wall", "cpu"))
         check_range(self, "num_envs", 1)
         check_range(self, "num_steps", 1)
         check_range(self, "rho", 0.0, 1.0)
@@ -207,6 +210,8 @@ class OfflineConfig:
     steps: int = 2000  # optimizer steps
     time_limit_min: float = 0.0  # also stop (with a checkpoint) after the step that passes this many minutes
                                  # of the run's training time, resumes included (0 = none)
+    time_limit_clock: str = "wall"  # what time_limit_min counts: 'wall' time, or this process's 'cpu' time
+                                    # (all threads; the same compute on a shared machine)
     batch_size: int = 64  # global minibatch size (split evenly over ranks)
     lr: float = OFFLINE_OPTIMIZER.lr  # AdamW learning rate
     weight_decay: float = OFFLINE_OPTIMIZER.weight_decay  # AdamW weight decay
@@ -231,6 +236,7 @@ class OfflineConfig:
         check_range(self, "seed", 0)
         check_range(self, "steps", 1)
         check_range(self, "time_limit_min", 0.0)
+        check_choice(self, "time_limit_clock", ("wall", "cpu"))
         check_range(self, "batch_size", 1)
         check_range(self, "lr", 0.0, lo_open=True)
         check_range(self, "weight_decay", 0.0)

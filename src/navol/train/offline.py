@@ -30,6 +30,7 @@ from navol.train.diagnostics import TrainingDiagnostics
 from navol.train.distributed import DistContext, all_reduce_mean, barrier
 from navol.train.learner import Learner
 from navol.train.policy_init import load_policy_weights, save_policy
+from navol.train.train_clock import TrainClock
 from navol.train.run_checkpoints import CheckpointManager, generator_states, restore_generators
 from navol.train.run_log import MetricsLogger
 
@@ -56,8 +57,7 @@ class OfflineTrainer:
         self.rng = np.random.default_rng([cfg.seed, self.ctx.rank, 11])
         self.noise = torch.Generator().manual_seed(cfg.seed * 1000 + self.ctx.rank)
         self.step_count = 0
-        self._started = time.perf_counter()
-        self._seconds_before = 0.0  # training seconds of earlier processes of this run (restored on resume)
+        self.clock = TrainClock(cfg.time_limit_clock)  # what time_limit_min counts, resumes included
         main = self.ctx.is_main and run_dir is not None
         self.ckpt = CheckpointManager(Path(run_dir) / "checkpoints", cfg.keep_checkpoints) if main else None
         self.metrics = MetricsLogger(run_dir if main else None,
@@ -129,8 +129,8 @@ class OfflineTrainer:
 
     @property
     def train_seconds(self) -> float:
-        """Wall seconds this run has trained, over all its processes (a resume continues the count)."""
-        return self._seconds_before + time.perf_counter() - self._started
+        """Seconds this run has trained (``time_limit_clock``), over all its processes."""
+        return self.clock.seconds
 
     def training_state(self):
         """``navol.policy.TrainingState`` with the optimizer, step count and this run's RNGs."""
@@ -138,7 +138,7 @@ class OfflineTrainer:
                              torch_rng=torch.get_rng_state(), numpy_rng=self.rng.bit_generator.state,
                              extra={"kind": "offline", "world_size": self.ctx.world_size,
                                     "torch": generator_states({"noise": self.noise}),
-                                    "train_seconds": self.train_seconds,
+                                    "train_seconds": self.train_seconds, "train_clock": self.clock.kind,
                                     "dataset": str(self.data.path)})
 
     def _checkpoint(self) -> None:
@@ -157,4 +157,4 @@ class OfflineTrainer:
             self.rng.bit_generator.state = st.numpy_rng
             restore_generators({"noise": self.noise}, st.extra["torch"])
         self.step_count = st.iteration
-        self._seconds_before, self._started = float(st.extra.get("train_seconds", 0.0)), time.perf_counter()
+        self.clock.restore(float(st.extra.get("train_seconds", 0.0)))

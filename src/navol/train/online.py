@@ -47,6 +47,7 @@ from navol.train.learner import Learner
 from navol.train.mixer import ExecutionMixer
 from navol.train.policy_init import load_policy_weights, save_policy
 from navol.train.rollout import RolloutStats, RolloutWorker
+from navol.train.train_clock import TrainClock
 from navol.train.run_checkpoints import (CheckpointManager, generator_states, numpy_states, restore_generators,
                                           restore_numpy)
 from navol.train.run_log import MetricsLogger, PhaseTimer
@@ -134,8 +135,7 @@ class OnlineTrainer:
         self.mixer = ExecutionMixer(cfg.rho, cfg.rho_mode, cfg.num_envs, self.rngs.mixer)
         self.iteration = 0
         self.timer = PhaseTimer()
-        self._started = time.perf_counter()
-        self._seconds_before = 0.0  # training seconds of earlier processes of this run (restored on resume)
+        self.clock = TrainClock(cfg.time_limit_clock)  # what time_limit_min counts, resumes included
         main = self.ctx.is_main and run_dir is not None
         self.ckpt = CheckpointManager(Path(run_dir) / "checkpoints", cfg.keep_checkpoints) if main else None
         self.metrics = MetricsLogger(run_dir if main else None, console_keys=CONSOLE_KEYS)
@@ -240,8 +240,8 @@ class OnlineTrainer:
 
     @property
     def train_seconds(self) -> float:
-        """Wall seconds this run has trained, over all its processes (a resume continues the count)."""
-        return self._seconds_before + time.perf_counter() - self._started
+        """Seconds this run has trained (``time_limit_clock``), over all its processes."""
+        return self.clock.seconds
 
     def _out_of_time(self, t0: float) -> bool:
         """True (same on every rank) once ``time_limit_min`` of the run's total training time has passed
@@ -296,7 +296,7 @@ class OnlineTrainer:
         return TrainingState(iteration=self.iteration, optimizer=self.learner.state_dict(),
                              torch_rng=torch.get_rng_state(), numpy_rng=None,
                              extra={"kind": "online", "world_size": self.ctx.world_size,
-                                    "train_seconds": self.train_seconds,
+                                    "train_seconds": self.train_seconds, "train_clock": self.clock.kind,
                                     "ranks": {str(r): st for r, st in enumerate(states)}})
 
     def _checkpoint(self) -> None:
@@ -325,7 +325,7 @@ class OnlineTrainer:
         if st.torch_rng is not None and self.ctx.is_main:
             torch.set_rng_state(st.torch_rng)
         self.iteration = st.iteration
-        self._seconds_before, self._started = float(st.extra.get("train_seconds", 0.0)), time.perf_counter()
+        self.clock.restore(float(st.extra.get("train_seconds", 0.0)))
         self.worker = None  # rebuild the env on the restored schedule at the next rollout
         if self.ctx.is_main:
             logger.info("resumed from %s at iteration %d", checkpoint, self.iteration)
