@@ -282,6 +282,8 @@ def _eval(cfg: ExperimentConfig, name: str, agents: list[tuple[str, str]], out: 
     workers = 1 if jobs > 1 else cfg.eval_workers
     argv: list[str] = ["bench", "eval", "--benchmark", cfg.benchmark, "--out", str(out),
                        "--num-envs", str(cfg.eval_envs // (cfg.eval_workers // workers)), "--workers", str(workers)]
+    if workers == 1 and jobs > 1:  # one core: one renderer thread (torch gets OMP_NUM_THREADS=1 from the runner)
+        argv += ["--render-threads", "1"]
     if subset:
         argv += ["--episodes-per-scene", str(subset)]
     for label, spec in agents:
