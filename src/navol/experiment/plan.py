@@ -281,7 +281,8 @@ def _eval(cfg: ExperimentConfig, name: str, agents: list[tuple[str, str]], out: 
     """A `navol bench eval` step; with ``jobs > 1`` it takes one core (1 worker), else ``eval_workers``."""
     workers = 1 if jobs > 1 else cfg.eval_workers
     argv: list[str] = ["bench", "eval", "--benchmark", cfg.benchmark, "--out", str(out),
-                       "--num-envs", str(cfg.eval_envs // (cfg.eval_workers // workers)), "--workers", str(workers)]
+                       "--num-envs", str(cfg.eval_envs // (cfg.eval_workers // workers)), "--workers", str(workers),
+                       "--keep-trajectories", "false"]  # the executed paths would cost ~5 MB per evaluation
     if workers == 1 and jobs > 1:  # one core: one renderer thread (torch gets OMP_NUM_THREADS=1 from the runner)
         argv += ["--render-threads", "1"]
     if subset:
