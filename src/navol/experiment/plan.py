@@ -158,10 +158,6 @@ def arm_of(name: str) -> str:
     return name.split("/")[0]
 
 
-def _rel(p: Path) -> str:
-    return str(p)
-
-
 def _collect(cfg: ExperimentConfig, out: Path, seed: int, pool: tuple[str, ...], threads: tuple[str, ...]) -> Step:
     return Step("data", "collect", ("data", "collect", "--out", str(out), "--num-envs", str(cfg.data_envs),
                                     "--num-steps", str(cfg.data_steps), "--seed", str(seed), *DART, *pool,

@@ -85,7 +85,7 @@ class StageRunner:
             if self.done(n):
                 self.echo(f"[{n}] done already ({self.stage_dir(n) / 'DONE'})")
         if self.dry:
-            for n in self._dry_order(pending):
+            for n in pending:  # callers pass stages after what they need (Experiment.resolve)
                 self.run_stage(self.stages[n])
             return
         running: dict = {}
@@ -93,8 +93,7 @@ class StageRunner:
             while pending or running:
                 ready = [n for n in pending if all(self.done(d) for d in self.stages[n].needs)]
                 while ready and len(running) < jobs:
-                    wide = max(st.cores for st in self.stages[ready[0]].steps) > 1  # uses every core
-                    if running and (wide or any(self._wide(r) for r in running.values())):
+                    if running and (self._wide(ready[0]) or any(self._wide(r) for r in running.values())):
                         break
                     n = ready.pop(0)
                     pending.remove(n)
@@ -108,26 +107,11 @@ class StageRunner:
                     f.result()  # a failure stops the run (other running stages finish first)
 
     def _wide(self, name: str) -> bool:
+        """True when a step of stage ``name`` uses more than one core (it runs alone)."""
         return max(st.cores for st in self.stages[name].steps) > 1
-
-    def _dry_order(self, pending: list[str]) -> list[str]:
-        order, seen = [], set()
-
-        def visit(n):
-            if n in seen:
-                return
-            seen.add(n)
-            for d in self.stages[n].needs:
-                if d in pending:
-                    visit(d)
-            order.append(n)
-        for n in pending:
-            visit(n)
-        return order
 
     def run_stage(self, stage: Stage) -> None:
         """Run the unfinished steps of ``stage``, then write its artifacts and DONE."""
-        sdir = self.stage_dir(stage.name)
         for step in stage.steps:
             self._run_step(stage, step)
         if self.dry:

@@ -24,7 +24,7 @@ from navol.bench import metrics
 from navol.bench.records import ResultSet, check_same_benchmark
 from navol.errors import InputError
 
-__all__ = ["SeedEstimate", "t_interval", "arm_estimate", "paired_estimate", "words", "mean_column"]
+__all__ = ["SeedEstimate", "t_interval", "arm_estimate", "paired_estimate", "words"]
 
 #: two-sided 97.5 % quantiles of Student's t for 1..30 degrees of freedom
 _T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145,
@@ -72,11 +72,6 @@ def _aligned(sets: Sequence[ResultSet], column: str) -> tuple[list[tuple[str, in
         col = np.asarray(s.column(column), np.float64)
         rows.append(col[[idx[k] for k in keys]])
     return keys, np.stack(rows)
-
-
-def mean_column(rs: ResultSet, column: str) -> float:
-    """The mean over scenes of the per-scene mean of ``column`` (the paper's mSR / mSPL convention)."""
-    return metrics.bootstrap_mean(rs.column(column), rs.scenes, num_resamples=1, label=column).mean
 
 
 def arm_estimate(sets: Sequence[ResultSet], column: str = "success", seed: int = 0) -> SeedEstimate:
