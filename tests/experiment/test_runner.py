@@ -5,6 +5,7 @@ from pathlib import Path
 
 import pytest
 
+from navol.errors import ConfigError
 from navol.experiment.ledger import log_attempt, step_record
 from navol.experiment.orchestra import Experiment
 from navol.experiment.plan import ExperimentConfig
@@ -136,3 +137,12 @@ def test_print_runs_nothing(tmp_path, capsys):
     Experiment(cfg, dry=True, execute=fake, echo=lines.append).run("all")
     assert fake.calls == [] and not (tmp_path / "r").exists()
     assert any("navol train offline" in x for x in lines) and any("navol bench eval" in x for x in lines)
+
+
+def test_comma_separated_requests_share_one_run_with_their_needs(tmp_path):
+    exp = _exp(tmp_path, FakeNavol())
+    names = exp.resolve("N-replay/seed-0, eval:O/seed-0")
+    assert names.index("O/seed-0") < names.index("N-replay/seed-0") and "eval:O/seed-0" in names
+    assert len(names) == len(set(names)) and names[0] == "heldout"
+    with pytest.raises(ConfigError, match="unknown stage"):
+        exp.resolve("N-replay/seed-0,nope")

@@ -24,7 +24,8 @@ def register(subparsers) -> None:
                               "same-compute control, ablations, report)", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--stage", default="all", help="all | eval | report | an arm (O, N-latest, N-replay, B, S, "
-                   "N-rho1, ..., select, heldout) | a stage (ARM/seed-K, eval:ARM/seed-K)")
+                   "N-rho1, ..., select, heldout) | a stage (ARM/seed-K, eval:ARM/seed-K); several, comma-separated, share "
+                   "the --jobs cores")
     p.add_argument("--seeds", type=int, nargs="+", default=None, help="training seeds of O, N, B, S [default: 0 1 2]")
     p.add_argument("--minutes", nargs="+", default=[], metavar="ARM=M",
                    help="per-arm budgets in core-minutes (O = its pretraining after collection; N, B, S whole)")

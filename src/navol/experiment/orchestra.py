@@ -47,7 +47,15 @@ class Experiment:
         return StageRunner(self.stages(), self.cfg.results, self.cfg.work, self.dry, self.execute, self.echo)
 
     def resolve(self, request: str) -> list[str]:
-        """Stage names meant by ``request`` (with the stages they need), in a runnable order."""
+        """Stage names meant by ``request`` (with the stages they need), in a runnable order.
+
+        ``request`` may list several comma-separated requests (``N-replay/seed-0,eval:O/seed-2``),
+        which then share one runner and its ``--jobs`` cores."""
+        if "," in request:
+            names: list[str] = []
+            for part in request.split(","):
+                names += [n for n in self.resolve(part.strip()) if n not in names]
+            return names
         stages = self.stages()
         if request == "all":
             names = [n for a in ORDER for n in stages if arm_of(n) == a]
