@@ -84,13 +84,13 @@ def collect_dataset(cfg: CollectConfig, make_env: Callable[[list, int], Any], ou
     manifest path.
     """
     schedule = SceneSchedule(cfg.scenes, DistContext(), cfg.seed)
-    used: dict[int, Any] = {}
+    used: dict[str, Any] = {}
 
     def build(segment: int):
         specs = schedule.specs()
         scenes = make_scenes(specs)
         for sp, sc in zip(specs, scenes):
-            used.setdefault(sp.seed, (sp, sc.content_hash()))
+            used.setdefault(sp.label, (sp, sc.content_hash()))
         env = make_env(scenes, cfg.num_envs)
         out_reset = env.reset(seed=int(np.random.SeedSequence([cfg.seed, segment]).generate_state(1)[0]))
         obs, info = out_reset if isinstance(out_reset, tuple) else (out_reset, env.last_info)

@@ -20,6 +20,7 @@ from navol.sim.env import NavEnvConfig
 from navol.train.diagnostics import DiagnosticsConfig
 from navol.train.execution_noise import ExecutionNoiseConfig
 from navol.train.learner import OFFLINE_OPTIMIZER, ONLINE_OPTIMIZER, LearnerConfig
+from navol.train.scene_files import scene_file_paths
 
 __all__ = [
     "SceneSetConfig",
@@ -46,18 +47,34 @@ class SceneSetConfig:
     pool is split into disjoint shares per distributed rank; each rank's env
     holds ``scenes_per_env_build`` scenes at a time (one compound asset) and
     draws a new subset from its share every ``rotate_every`` iterations.
+
+    Scene files (``files``: imported real interiors, ``.npz`` from ``navol scenes import`` or any
+    format it reads) join the pool beside the procedural scenes: ``file_share`` of every build's
+    scenes come from the files, the rest from the procedural scenes (``num_scenes = 0``: files
+    only). A file that is a benchmark scene (same content or geometry hash, see
+    :mod:`navol.scenes.held_out`) is refused, as reserved seeds are.
     """
 
-    num_scenes: int = 10  # size of the training scene pool (the paper's 1 / 10 / many ablation)
+    num_scenes: int = 10  # procedural scenes in the training pool (the paper's 1 / 10 / many ablation;
+                          # 0 = scene files only)
     style: str = "mixed"  # procedural style of the pool, one of ('mixed', 'home', 'office', 'cluttered')
     seed: int = 0  # seed of pool scene 0 (scene i uses seed + i); must stay below the benchmark's reserved range
     scenes_per_build: int = 4  # scenes loaded into one rank's env at a time (one compound asset)
     rotate_every: int = 0  # draw a new subset of the rank's share every this many iterations (0 = never)
     size: float = 1.0  # procedural size knob passed to the generator (1.0 = default)
     clutter: float = 1.0  # procedural furniture/clutter density passed to the generator (0 = bare rooms, 1 = default)
+    files: tuple[str, ...] = ()  # scene files in the pool (.npz or any `navol scenes import` format; comma-separated),
+                                 # or a .txt file listing one path per line (relative to the .txt)
+    file_share: float = 0.5  # share of every build's scenes drawn from `files` when the pool has both kinds
 
     def __post_init__(self) -> None:
-        check_range(self, "num_scenes", 1)
+        check_range(self, "num_scenes", 0)
+        check_range(self, "file_share", 0.0, 1.0)
+        paths = scene_file_paths(self.files)  # every named file exists (ConfigError naming `files`)
+        if self.num_scenes == 0 and not paths:
+            raise ConfigError("SceneSetConfig.num_scenes: 0 procedural scenes needs scene files in `files`")
+        if paths and self.num_scenes and self.file_share == 0:
+            raise ConfigError("SceneSetConfig.file_share: must be > 0 when `files` are given (0 never uses them)")
         check_choice(self, "style", SCENE_STYLES)
         check_range(self, "seed", 0)
         check_range(self, "scenes_per_build", 1)

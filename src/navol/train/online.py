@@ -170,7 +170,7 @@ class OnlineTrainer:
         self.worker.reset(seed=_seed(self.cfg.seed, self.ctx.rank, self.iteration, 5))
         if self.ctx.is_main:
             logger.info("env: %d envs on scenes %s", self.cfg.num_envs,
-                        ", ".join(f"{s.style}#{s.seed}" for s in specs))
+                        ", ".join(s.label for s in specs))
 
     def _make_replay(self):
         """``extra(b)`` for the learner: b · f / (1 − f) offline samples per rollout minibatch of b
