@@ -173,3 +173,106 @@ def test_all_degenerate_is_an_error_and_config_validation():
         repair_scene(s, "line.ply")
     with pytest.raises(ConfigError, match="RepairConfig.floor_bin"):
         RepairConfig(floor_bin=0.0)
+
+
+# ----------------------------------------------------------- real-data failure classes (issue 23)
+CEIL = Material("ceiling", kind="ceiling")
+
+
+def _plane(b: MeshBuilder, lo, hi, z: float, mat: Material, up: bool = True) -> None:
+    """A one-sided horizontal rectangle at height z facing up (or down)."""
+    v = np.array([[lo[0], lo[1], z], [hi[0], lo[1], z], [hi[0], hi[1], z], [lo[0], hi[1], z]])
+    f = np.array([[0, 1, 2], [0, 2, 3]])
+    b.add_mesh(v, f if up else f[:, ::-1], mat)
+
+
+def _walled(b: MeshBuilder, size: float, z0: float, z1: float) -> None:
+    for lo, hi in (((0, 0), (size, 0.1)), ((0, size - 0.1), (size, size)), ((0, 0), (0.1, size)),
+                   ((size - 0.1, 0), (size, size))):
+        b.add_box((lo[0], lo[1], z0), (hi[0], hi[1], z1), Material("wall", kind="wall"))
+
+
+def _raw(b: MeshBuilder) -> Scene:
+    """A built scene as an importer leaves it: one level whose floor is its lowest point."""
+    s = b.build()
+    lo, hi = s.bounds
+    return _with(s, levels=[Level("0", float(lo[2]), float(lo[2]), float(hi[2]),
+                                  (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])))])
+
+
+def test_floor_under_a_ceiling_and_geometry_below_is_found():
+    # the hospital: a floor slab top at 1.0, walls from 3 m below the floor to a one-sided
+    # down-facing ceiling 3 m above it, a stray box and slab far below
+    b = MeshBuilder()
+    b.add_box((0, 0, 0.9), (20, 20, 1.0), Material("floor", kind="floor"))
+    _walled(b, 20, -2.0, 4.0)
+    _plane(b, (0, 0), (20, 20), 4.0, CEIL, up=False)
+    b.add_box((3, 3, -2.0), (5, 5, -1.8), Material("stray"))  # 4 m^2 facing up, 2.8 m below the floor
+    b.add_box((8, 8, -2.0), (9, 9, 0.0), Material("stray"))
+    s, rep = repair_scene(_raw(b), "hospital.glb")
+    assert rep.floor_z[0] == pytest.approx(1.0, abs=1e-5) and rep.z_shift == pytest.approx(-1.0, abs=1e-5)
+    assert len(s.levels) == 1 and s.levels[0].floor_z == 0.0
+    assert rep.peaks[0][0][0] == pytest.approx(1.0, abs=1e-4)  # the largest peak is the floor
+
+
+def _noisy_plane(b: MeshBuilder, size: tuple[float, float], noise: float, seed: int = 0) -> None:
+    """A scanned floor: a 0.3 m grid over [0, size] with z noise U(-noise, noise) per vertex."""
+    nx, ny = int(round(size[0] / 0.3)), int(round(size[1] / 0.3))
+    xx, yy = np.meshgrid(np.linspace(0, size[0], nx + 1), np.linspace(0, size[1], ny + 1), indexing="ij")
+    z = np.random.default_rng(seed).uniform(-noise, noise, xx.shape)
+    v = np.stack([xx, yy, z], -1).reshape(-1, 3)
+    k = np.arange((nx + 1) * (ny + 1)).reshape(nx + 1, ny + 1)[:-1, :-1].ravel()
+    f = np.concatenate([np.stack([k, k + ny + 1, k + ny + 2], 1), np.stack([k, k + ny + 2, k + 1], 1)])
+    b.add_mesh(v, f, Material("floor", kind="floor"))
+
+
+def test_partial_floor_beside_a_large_table_is_not_the_table():
+    # a scan: 30 % of a 6 x 6 m floor survived (10.8 m^2, noisy: its area spreads over several height
+    # bins), a 3.4 x 2.5 m table (8.5 m^2, flat: one bin) at 0.73 m on legs
+    b = MeshBuilder()
+    _noisy_plane(b, (6, 1.8), 0.08)
+    b.add_box((1.3, 2.4, 0.70), (4.7, 4.9, 0.73), Material("table", kind="furniture"))
+    for x, y in ((1.6, 2.6), (4.3, 2.6), (1.6, 4.7), (4.3, 4.7)):
+        b.add_box((x, y, 0.0), (x + 0.1, y + 0.1, 0.70), Material("leg", kind="furniture"))
+    _walled(b, 6, 0.0, 2.5)
+    s, rep = repair_scene(_raw(b), "scan.ply")
+    assert rep.peaks[0][0][0] == pytest.approx(0.73, abs=1e-4)  # the table is the largest single peak
+    assert rep.floor_z[0] == pytest.approx(0.0, abs=0.02) and rep.z_shift == pytest.approx(-rep.floor_z[0])
+    assert detect_floor(s.vertices.astype(float), s.faces) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_table_holding_more_area_than_a_partial_floor_still_loses():
+    # the floor candidate rule: the lowest surface holding floor_share of the largest peak's area
+    b = MeshBuilder()
+    _plane(b, (0, 0), (6, 2.0), 0.0, Material("floor", kind="floor"))  # 12 m^2
+    b.add_box((0.5, 2.5, 0.70), (5.5, 5.4, 0.73), Material("table", kind="furniture"))  # 14.5 m^2
+    for x, y in ((0.6, 2.6), (5.3, 2.6), (0.6, 5.2), (5.3, 5.2)):
+        b.add_box((x, y, 0.0), (x + 0.1, y + 0.1, 0.70), Material("leg", kind="furniture"))
+    _walled(b, 6, 0.0, 2.5)
+    _, rep = repair_scene(_raw(b), "scan2.ply")
+    assert rep.floor_z[0] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_two_storeys_become_two_levels_and_a_roof_does_not():
+    b = MeshBuilder()
+    for z in (0.0, 3.0):
+        b.add_box((0, 0, z - 0.2), (10, 8, z), Material("floor", kind="floor"))
+        _walled(b, 8, z, z + 2.8)
+    b.add_box((0, 0, 5.8), (10, 8, 6.0), Material("roof"))  # a roof slab: nothing stands on it
+    s, rep = repair_scene(_raw(b), "house2.glb")
+    assert rep.floor_z == pytest.approx([0.0, 3.0], abs=1e-5)
+    assert [lv.floor_z for lv in s.levels] == pytest.approx([0.0, 3.0], abs=1e-5)
+    assert s.levels[0].z_max <= 3.0 + 1e-5 and s.levels[1].z_min >= 2.8 - 1e-5
+    tops = s.face_normals()[:, 2] > 0.9
+    zc = s.triangles()[:, :, 2].mean(axis=1)
+    assert set(s.face_level[tops & (np.abs(zc - 3.0) < 1e-4)].tolist()) == {1}  # upper floor on level 1
+    assert set(s.face_level[(s.face_normals()[:, 2] < -0.9) & (np.abs(zc - 2.8) < 1e-4)].tolist()) == {0}
+    one, _ = repair_scene(_raw(b), "house2.glb", RepairConfig(split_levels=False))
+    assert len(one.levels) == 1
+
+
+def test_walls_standing_on_nothing_is_no_floor_and_the_cause_is_named():
+    b = MeshBuilder()
+    _walled(b, 6, 0.0, 2.5)  # wall tops are the only upward area; something stands below them
+    with pytest.raises(SceneError, match="nothing stands on"):
+        repair_scene(_raw(b), "walls.obj")

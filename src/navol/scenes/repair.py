@@ -17,12 +17,16 @@
    majority of the body's area; closed (watertight) bodies are then turned so
    their normals face outward (positive volume). Open bodies keep their majority
    orientation: "outward" is undefined for them;
-5. **floor at z = 0**: per level the floor height is the z bin (``floor_bin``)
-   holding the most area of upward-facing triangles (normal z >= ``floor_normal_min``)
-   within ``floor_search`` of the level's bottom. The whole scene is shifted so
-   level 0's floor is at z = 0, and every level's ``floor_z``, ``z_min``, ``z_max``
-   and bounds are recomputed. No such surface of at least ``min_floor_area`` ->
-   :class:`SceneError` naming the source (or a warning when ``require_floor`` is false).
+5. **floors and levels**: per level the floor is found from a histogram of
+   upward-facing area by height over the level's whole mesh
+   (:func:`navol.scenes.floors.find_floors`: the lowest peak holding a large share
+   of that area; stray geometry below, table tops and ceilings do not win). A
+   one-level input with several storeys (large peaks with walls on them, a storey
+   height apart) is split into one level per storey when ``split_levels`` is set.
+   The whole scene is shifted so level 0's floor is at z = 0, and every level's
+   ``floor_z``, ``z_min``, ``z_max`` and bounds are recomputed. No floor ->
+   :class:`SceneError` naming the source and the cause (or a warning when
+   ``require_floor`` is false).
 
 The :class:`RepairReport` (JSON-able) counts what changed; it is also stored in
 the scene's ``metadata["repair"]``.
@@ -41,6 +45,7 @@ from scipy.sparse import csgraph
 
 from navol.config import check_range
 from navol.errors import SceneError
+from navol.scenes.floors import assign_levels, find_floors
 from navol.scenes.scene import Level, Scene
 
 logger = logging.getLogger(__name__)
@@ -59,9 +64,16 @@ class RepairConfig:
     floor_to_zero: bool = True  # shift the scene so level 0's floor is at z = 0
     require_floor: bool = True  # a level without a detectable floor is an error (else a warning)
     floor_normal_min: float = 0.9  # a floor triangle's normal z component is at least this
-    floor_search: float = 1.0  # look for the floor this far [m] above a level's lowest point
     floor_bin: float = 0.02  # histogram bin [m] of floor heights
     min_floor_area: float = 0.5  # least upward-facing area [m^2] that makes a floor
+    floor_share: float = 0.5  # a height is a floor candidate when it holds this share of the largest
+                              # up-facing peak's area; the lowest candidate is the floor
+    floor_wall_share: float = 0.05  # a floor has at least this share of the vertical area below it
+                                    # (within 0.9 storey_height) standing on it: wall tops and roofs do not
+    split_levels: bool = True  # split a one-level input into one level per storey found
+    storey_height: float = 2.0  # least height [m] between the floors of two levels
+    level_share: float = 0.3  # an upper level's floor holds at least this share of level 0's floor area
+    level_wall_share: float = 0.25  # and has at least this share of level 0's wall area standing on it
     scale_check: bool = True  # compare the scene's size with an indoor storey and report a factor
     auto_scale: bool = False  # apply the suggested scale factor
     target_extent: float = 10.0  # typical horizontal extent [m] of an indoor scene (scale check)
@@ -72,9 +84,13 @@ class RepairConfig:
         check_range(self, "merge_tol", 0.0, 1.0)
         check_range(self, "min_face_area", 0.0)
         check_range(self, "floor_normal_min", 0.0, 1.0, lo_open=True)
-        check_range(self, "floor_search", 0.0, lo_open=True)
         check_range(self, "floor_bin", 0.0, lo_open=True)
         check_range(self, "min_floor_area", 0.0)
+        check_range(self, "floor_share", 0.0, 1.0, lo_open=True)
+        check_range(self, "storey_height", 0.0, lo_open=True)
+        check_range(self, "level_share", 0.0, 1.0)
+        check_range(self, "floor_wall_share", 0.0, 1.0)
+        check_range(self, "level_wall_share", 0.0)
         check_range(self, "target_extent", 0.0, lo_open=True)
         check_range(self, "target_height", 0.0, lo_open=True)
         check_range(self, "scale_log_threshold", 0.5)
@@ -98,6 +114,8 @@ class RepairReport:
     scale_suggested: float = 1.0  # factor that would bring the scene to indoor size (1 = fine)
     scale_applied: float = 1.0
     floor_z: list[float | None] = field(default_factory=list)  # per level, detected, before the shift [m]
+    peaks: list[list[list[float]]] = field(default_factory=list)  # per input level: up-facing area peaks
+                                                                   # [[z, area], ...] [m, m^2], largest first
     z_shift: float = 0.0  # added to every z [m]
     messages: list[str] = field(default_factory=list)
 
@@ -110,6 +128,7 @@ class RepairReport:
         return (f"{self.source}: {self.faces_in} -> {self.faces_out} faces (degenerate {self.degenerate_faces}, "
                 f"duplicate {self.duplicate_faces}), merged {self.merged_vertices} vertices, flipped "
                 f"{self.flipped_faces} faces, scale x{self.scale_applied:g} (suggested x{self.scale_suggested:g}), "
+                f"{len(self.floor_z)} level(s), floors at {[None if z is None else round(z, 3) for z in self.floor_z]}, "
                 f"z shift {self.z_shift:+.3f} m")
 
 
@@ -256,33 +275,12 @@ def detect_floor(v: np.ndarray, f: np.ndarray, cfg: RepairConfig = RepairConfig(
                  unit: float = 1.0) -> float | None:
     """Floor height of one level's faces (in the units of ``v``), or None if no floor is found.
 
-    The z bin (``cfg.floor_bin``) with the most area of upward-facing triangles
-    within ``cfg.floor_search`` of the lowest vertex; the result is the
-    area-weighted mean z of that bin and its neighbours. ``unit``: metres per
-    unit of ``v`` (the config's lengths are metres).
+    v: (V, 3) float, z up; f: (F, 3) int. The lowest height holding a large share
+    of the upward-facing area (:func:`navol.scenes.floors.find_floors`); ``unit``:
+    metres per unit of ``v`` (the config's lengths are metres).
     """
-    search, binw, min_area = cfg.floor_search / unit, cfg.floor_bin / unit, cfg.min_floor_area / unit ** 2
-    if len(f) == 0:
-        return None
-    t = v[f]
-    n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
-    area2 = np.linalg.norm(n, axis=1)
-    nz = np.divide(n[:, 2], area2, out=np.zeros(len(f)), where=area2 > 0)
-    zc = t[:, :, 2].mean(axis=1)
-    zmin = float(t[:, :, 2].min())
-    up = (nz >= cfg.floor_normal_min) & (zc <= zmin + search)
-    if not up.any():
-        return None
-    area = 0.5 * area2[up]
-    z = zc[up]
-    nbins = max(1, int(np.ceil(search / binw)) + 1)
-    idx = np.clip(((z - zmin) / binw).astype(np.int64), 0, nbins - 1)
-    hist = np.bincount(idx, weights=area, minlength=nbins)
-    best = int(np.argmax(hist))
-    near = np.abs(idx - best) <= 1
-    if area[near].sum() < min_area:
-        return None
-    return float(np.average(z[near], weights=area[near]))
+    found = find_floors(v, f, cfg, unit)
+    return found.floors[0] if found.floors else None
 
 
 # ------------------------------------------------------------------- pipeline
@@ -299,36 +297,61 @@ def _clean(scene: Scene, v: np.ndarray, cfg: RepairConfig, rep: RepairReport, un
     return v[used], f.reshape(-1, 3), keep
 
 
-def _levels(scene: Scene, v: np.ndarray, f: np.ndarray, flevel: np.ndarray, cfg: RepairConfig,
-            rep: RepairReport, unit: float) -> tuple[list[Level], float]:
-    """Detected floors -> new levels and the z shift that puts level 0's floor at 0."""
+def _find(scene: Scene, v: np.ndarray, f: np.ndarray, flevel: np.ndarray, cfg: RepairConfig,
+          rep: RepairReport, unit: float) -> tuple[list[float | None], np.ndarray, list[str]]:
+    """Floors per input level -> (floor per output level, output face levels, output level names).
+
+    A one-level input whose mesh holds several storeys is split (``cfg.split_levels``).
+    """
     floors: list[float | None] = []
+    names = [lv.name for lv in scene.levels]
     for i, lv in enumerate(scene.levels):
         sel = flevel == i
-        fz = detect_floor(v, f[sel], cfg, unit) if sel.any() else None
-        floors.append(fz)
-        if fz is None and sel.any():
-            msg = (f"no floor found in level {lv.name!r}: no upward-facing surface of >= {cfg.min_floor_area:g} m^2 "
-                   f"within {cfg.floor_search:g} m of its bottom")
+        if not sel.any():
+            floors.append(None)
+            continue
+        found = find_floors(v, f[sel], cfg, unit)
+        rep.peaks.append([[round(p.z * unit, 4), round(p.area * unit ** 2, 3)] for p in found.peaks[:8]])
+        if not found.floors:
+            msg = f"no floor found in level {lv.name!r}: {found.problem}"
             if cfg.require_floor:
                 raise SceneError(rep.source, msg)
             rep.messages.append(msg)
             logger.warning("%s: %s", rep.source, msg)
+            floors.append(None)
+            continue
+        if len(scene.levels) == 1 and cfg.split_levels and len(found.floors) > 1:
+            flevel = assign_levels(v, f, found.floors, 0.05 / unit)
+            names = [f"{lv.name}/{k}" if lv.name != "0" else str(k) for k in range(len(found.floors))]
+            msg = (f"{len(found.floors)} storeys found (floors at "
+                   f"{', '.join(f'{z * unit:.2f}' for z in found.floors)} m): one level each")
+            rep.messages.append(msg)
+            logger.info("%s: %s", rep.source, msg)
+            return list(found.floors), flevel, names
+        floors.append(found.floors[0])
+    return floors, flevel, names
+
+
+def _levels(scene: Scene, v: np.ndarray, f: np.ndarray, flevel: np.ndarray, cfg: RepairConfig,
+            rep: RepairReport, unit: float) -> tuple[list[Level], float, np.ndarray]:
+    """Detected floors -> new levels, the z shift that puts level 0's floor at 0, and face levels."""
+    floors, flevel, names = _find(scene, v, f, flevel, cfg, rep, unit)
     rep.floor_z = floors
     base = floors[0] if floors and floors[0] is not None else None
     shift = (0.0 - base) if (cfg.floor_to_zero and base is not None) else 0.0
     levels = []
-    for i, lv in enumerate(scene.levels):
+    for i, name in enumerate(names):
         sel = flevel == i
-        fz = _um(floors[i] + shift, "round") if floors[i] is not None else lv.floor_z + shift
+        old = scene.levels[i] if len(names) == len(scene.levels) else scene.levels[0]
+        fz = _um(floors[i] + shift, "round") if floors[i] is not None else old.floor_z + shift
         if sel.any():
             pts = v[np.unique(f[sel])]
             lo, hi = pts.min(0), pts.max(0)
-            levels.append(Level(lv.name, fz, min(_um(lo[2] + shift, "floor"), fz), max(_um(hi[2] + shift, "ceil"), fz),
+            levels.append(Level(name, fz, min(_um(lo[2] + shift, "floor"), fz), max(_um(hi[2] + shift, "ceil"), fz),
                                 (_um(lo[0], "floor"), _um(lo[1], "floor"), _um(hi[0], "ceil"), _um(hi[1], "ceil"))))
         else:
-            levels.append(Level(lv.name, fz, min(lv.z_min + shift, fz), max(lv.z_max + shift, fz), lv.bounds))
-    return levels, shift
+            levels.append(Level(name, fz, min(old.z_min + shift, fz), max(old.z_max + shift, fz), old.bounds))
+    return levels, shift, flevel
 
 
 def _um(x: float, how: str) -> float:
@@ -363,7 +386,7 @@ def repair_scene(scene: Scene, source: str = "<scene>",
         flip, rep.closed_bodies, rep.open_bodies = orient_faces(v, f)
         f = np.where(flip[:, None], f[:, ::-1], f)
         rep.flipped_faces = int(flip.sum())
-    levels, shift = _levels(scene, v, f, flevel, cfg, rep, unit)
+    levels, shift, flevel = _levels(scene, v, f, flevel, cfg, rep, unit)
     v[:, 2] += shift
     rep.z_shift = float(shift)
     rep.faces_out, rep.vertices_out = int(len(f)), int(len(v))
