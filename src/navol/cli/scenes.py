@@ -4,6 +4,7 @@ Sub-verbs::
 
     navol scenes generate --style home --seed 3 --out home3.npz   (+ every ProceduralConfig field)
     navol scenes import house.glb --out house.npz                 (repair on by default)
+    navol scenes import worlds/house.world --models models --out house.npz   (Gazebo SDF)
     navol scenes info house.npz [--json]
     navol scenes stack a.npz b.npz c.npz --out stack.npz [--spacing 10]
     navol scenes preview house.npz --out house.png [--level 0]
@@ -15,6 +16,7 @@ that exists gets ``register(scenes_subparsers)`` called.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import json
 import logging
@@ -72,11 +74,15 @@ def cmd_import(args: argparse.Namespace) -> int:
     from navol.scenes.importers import ImportConfig
     from navol.scenes.loader import load_scene_any
     from navol.scenes.repair import RepairConfig, repair_scene
+    from navol.scenes.sdf import SdfConfig
 
-    icfg = apply_overrides(ImportConfig(), _cfg_overrides(args, exclude=("front3d.", "repair.")))
+    icfg = apply_overrides(ImportConfig(), _cfg_overrides(args, exclude=("front3d.", "repair.", "sdf.")))
     fcfg = apply_overrides(Front3DConfig(), _cfg_overrides(args, "front3d."))
     rcfg = apply_overrides(RepairConfig(), _cfg_overrides(args, "repair."))
-    scene = load_scene_any(args.file, icfg, front3d_cfg=fcfg)
+    scfg = apply_overrides(SdfConfig(), _cfg_overrides(args, "sdf."))
+    if args.models:
+        scfg = dataclasses.replace(scfg, model_paths=tuple(args.models) + scfg.model_paths)
+    scene = load_scene_any(args.file, icfg, front3d_cfg=fcfg, sdf_cfg=scfg)
     report = None
     if not args.no_repair:
         scene, report = repair_scene(scene, source=args.file, cfg=rcfg)
@@ -161,16 +167,21 @@ def _add_import(sub) -> None:
     from navol.scenes.front3d import Front3DConfig
     from navol.scenes.importers import ImportConfig
     from navol.scenes.repair import RepairConfig
+    from navol.scenes.sdf import SdfConfig
 
-    p = sub.add_parser("import", help="import GLB/GLTF/OBJ/PLY/USD/3D-FRONT into .npz (with repair)",
+    p = sub.add_parser("import", help="import GLB/GLTF/OBJ/PLY/USD/3D-FRONT/Gazebo SDF into .npz (with repair)",
                        description="Import a scene file, repair and normalise it, save it as .npz.")
-    p.add_argument("file", help="input file (.glb .gltf .obj .ply .usd .usda .usdc .json .npz)")
+    p.add_argument("file", help="input file (.glb .gltf .obj .ply .usd .usda .usdc .json .world .sdf .npz)")
+    p.add_argument("--models", action="append", default=[], metavar="DIR",
+                   help="SDF: a directory of Gazebo models (DIR/NAME/model.config) for model://NAME; "
+                        "repeat for several, searched in order before GAZEBO_MODEL_PATH")
     p.add_argument("--out", required=True, help="output scene file (.npz)")
     p.add_argument("--no-repair", action="store_true", help="skip repair/normalisation")
     p.add_argument("--report", default=None, help="also write the repair report as JSON here")
     add_config_args(p, ImportConfig)
     add_config_args(p, Front3DConfig, prefix="front3d.")
     add_config_args(p, RepairConfig, prefix="repair.")
+    add_config_args(p, SdfConfig, prefix="sdf.")
     p.set_defaults(func=cmd_import)
 
 

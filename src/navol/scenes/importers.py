@@ -18,9 +18,9 @@ The y-up -> z-up conversion is the proper rotation ``(x, y, z) -> (x, -z, y)``
 
 ``check_file`` checks that a file exists, is not empty and that its first bytes
 match its extension; :class:`ImportConfig`, :class:`MeshPart`, ``scene_from_parts``,
-``guess_kind`` and ``axis_matrix`` are shared by the USD (:mod:`navol.scenes.usd`)
-and 3D-FRONT (:mod:`navol.scenes.front3d`) importers; the dispatcher over every
-format is :func:`navol.scenes.loader.load_scene_any`. Every problem is one :class:`SceneError` naming
+``guess_kind`` and ``axis_matrix`` are shared by the USD (:mod:`navol.scenes.usd`),
+3D-FRONT (:mod:`navol.scenes.front3d`) and Gazebo SDF (:mod:`navol.scenes.sdf`)
+importers; the dispatcher over every format is :func:`navol.scenes.loader.load_scene_any`. Every problem is one :class:`SceneError` naming
 the file. Imported scenes are raw: run :func:`navol.scenes.repair.repair_scene`
 to clean them and put the floor at z = 0.
 """
@@ -43,11 +43,13 @@ from navol.scenes.scene import Level, Material, Scene
 logger = logging.getLogger(__name__)
 
 __all__ = ["ImportConfig", "MeshPart", "load_mesh_file", "scene_from_parts",
-           "guess_kind", "axis_matrix", "MESH_SUFFIXES", "USD_SUFFIXES", "SUPPORTED_SUFFIXES"]
+           "guess_kind", "axis_matrix", "MESH_SUFFIXES", "USD_SUFFIXES", "SDF_SUFFIXES",
+           "SUPPORTED_SUFFIXES"]
 
 MESH_SUFFIXES = (".glb", ".gltf", ".obj", ".ply")
 USD_SUFFIXES = (".usd", ".usda", ".usdc")
-SUPPORTED_SUFFIXES = (".npz",) + MESH_SUFFIXES + USD_SUFFIXES + (".json",)
+SDF_SUFFIXES = (".sdf", ".world")  # Gazebo worlds / models (navol.scenes.sdf)
+SUPPORTED_SUFFIXES = (".npz",) + MESH_SUFFIXES + USD_SUFFIXES + (".json",) + SDF_SUFFIXES
 
 #: y-up -> z-up: +90 deg about x, (x, y, z) -> (x, -z, y). Row-vector convention: v @ M.T.
 _Y_TO_Z = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
@@ -184,6 +186,8 @@ def _sniff(head: bytes) -> str:
     text = head.lstrip()
     if text.startswith((b"{", b"[")):
         return "JSON"
+    if text.startswith((b"<", b"\xef\xbb\xbf<")):  # (a UTF-8 byte order mark may lead)
+        return "XML"
     try:
         lines = text.decode("utf-8").splitlines()
     except UnicodeDecodeError:
@@ -215,7 +219,8 @@ def check_file(path: str | os.PathLike) -> Path:
     found = _sniff(head)
     expected = _MAGIC.get(suffix)
     ok = head.startswith(expected) if expected else {
-        ".gltf": found == "JSON", ".json": found == "JSON", ".obj": found in ("OBJ", "text")}[suffix]
+        ".gltf": found == "JSON", ".json": found == "JSON", ".obj": found in ("OBJ", "text"),
+        ".sdf": found == "XML", ".world": found == "XML"}[suffix]
     if suffix == ".obj" and found == "text":
         ok = False
     if not ok:
