@@ -69,7 +69,11 @@ def test_stack(tmp_path, capsys):
     assert main(["scenes", "stack", str(a), str(b), "--out", str(out), "--spacing", "5"]) == 0
     s = Scene.load(out)
     assert [lv.name for lv in s.levels] == ["a", "b"] and [lv.floor_z for lv in s.levels] == [0.0, 5.0]
-    assert main(["scenes", "stack", str(a), str(b), "--out", str(out), "--spacing", "2"]) == 1
+    assert main(["scenes", "stack", str(a), str(b), "--out", str(out), "--spacing", "2", "--strict-spacing"]) == 1
+    capsys.readouterr()
+    assert main(["scenes", "stack", str(a), str(b), "--out", str(out), "--spacing", "2"]) == 0  # grows to fit
+    assert "spacing 3.5 m (grown from 2 m to fit)" in capsys.readouterr().out
+    assert [lv.floor_z for lv in Scene.load(out).levels] == [0.0, 3.5]
 
 
 def test_generate_and_preview(tmp_path):

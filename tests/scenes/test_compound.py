@@ -9,7 +9,7 @@ import pytest
 
 from navol.errors import SceneError
 from navol.scenes import Material, Scene
-from navol.scenes.compound import stack_scenes, unstack
+from navol.scenes.compound import fit_spacing, stack_scenes, unstack
 from navol.scenes.raycaster import RayCaster
 from tests.conftest import make_room
 
@@ -68,13 +68,39 @@ def test_too_tall_scene_is_named():
     a, b, _ = _three()
     tall = make_room(wall_h=7.0)
     with pytest.raises(SceneError, match="tall") as ei:
-        stack_scenes([a, tall, b], spacing=5.0, names=["a", "tower", "b"])
+        stack_scenes([a, tall, b], spacing=5.0, names=["a", "tower", "b"], fit="error")
     assert ei.value.source == "tower"
     # each fits alone, but the second reaches 1 m below its floor into the first one's top
     low = dataclasses.replace(b, vertices=b.vertices - np.float32([0, 0, 1.0]))
     with pytest.raises(SceneError, match="overlap") as ei:
-        stack_scenes([make_room(wall_h=4.0), low], spacing=5.0, names=["high", "low"])
+        stack_scenes([make_room(wall_h=4.0), low], spacing=5.0, names=["high", "low"], fit="error")
     assert ei.value.source == "high"
+
+
+def test_scene_taller_than_the_spacing_grows_it():
+    # the warehouse: 10.1 m tall, stacked at the default 10 m spacing with a 0.5 m gap
+    a, b, _ = _three()
+    tall = make_room(wall_h=10.1)
+    s = stack_scenes([a, tall, b], spacing=10.0, names=["a", "warehouse", "b"])
+    used = s.metadata["compound"]["spacing"]
+    assert used == 11.0  # 10.15 m (floor slab included) + 0.5 m gap, rounded up to 0.5 m
+    assert fit_spacing([a, tall, b], 10.0) == used and fit_spacing([a, b], 10.0) == 10.0
+    assert [lv.floor_z for lv in s.levels] == pytest.approx([0.0, 11.0, 22.0])
+    for lo, hi in zip(s.levels[:-1], s.levels[1:]):
+        assert lo.z_max + 0.5 <= hi.z_min + 1e-6
+    # below-floor parts count: the second scene reaching 1 m below its floor into the first one's top
+    low = dataclasses.replace(b, vertices=b.vertices - np.float32([0, 0, 1.0]))
+    s2 = stack_scenes([make_room(wall_h=4.0), low], spacing=5.0, names=["high", "low"])
+    assert s2.metadata["compound"]["spacing"] == 6.0  # 4.0 + 1.0 + 0.5 = 5.5 -> 6.0 (+1e-6 rounds up)
+    assert s2.levels[0].z_max + 0.5 <= s2.levels[1].z_min + 1e-6
+
+
+def test_envs_over_a_tall_scene_stack_without_error():
+    from navol.sim.env import NavEnv, NavEnvConfig
+
+    scenes = [make_room(), make_room(wall_h=10.1)]
+    env = NavEnv.from_scenes(scenes, NavEnvConfig(num_envs=2, render=False, expert_labels=False))
+    assert env.scene.metadata["compound"]["spacing"] == 11.0 and len(env.scene.levels) == 2
 
 
 def test_unstack_and_save_roundtrip(tmp_path):

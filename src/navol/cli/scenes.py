@@ -6,7 +6,7 @@ Sub-verbs::
     navol scenes import house.glb --out house.npz                 (repair on by default)
     navol scenes import worlds/house.world --models models --out house.npz   (Gazebo SDF)
     navol scenes info house.npz [--json]
-    navol scenes stack a.npz b.npz c.npz --out stack.npz [--spacing 10]
+    navol scenes stack a.npz b.npz c.npz --out stack.npz [--spacing 10] [--strict-spacing]
     navol scenes preview house.npz --out house.png [--level 0]
 
 Other verbs may add sub-verbs: every module named in :data:`EXTRA_SCENE_COMMANDS`
@@ -134,9 +134,13 @@ def cmd_stack(args: argparse.Namespace) -> int:
 
     scenes = [load_scene_any(f) for f in args.files]
     names = args.names.split(",") if args.names else [Path(f).stem for f in args.files]
-    out = stack_scenes(scenes, spacing=args.spacing, names=names, min_gap=args.min_gap)
+    out = stack_scenes(scenes, spacing=args.spacing, names=names, min_gap=args.min_gap,
+                       fit="error" if args.strict_spacing else "grow")
     path = out.save(args.out)
-    print(f"{path}: {len(out.levels)} levels, {out.num_triangles} triangles, hash {out.content_hash()[:16]}")
+    used = out.metadata["compound"]["spacing"]
+    grown = f" (grown from {args.spacing:g} m to fit)" if used > args.spacing else ""
+    print(f"{path}: {len(out.levels)} levels, {out.num_triangles} triangles, spacing {used:g} m{grown}, "
+          f"hash {out.content_hash()[:16]}")
     return 0
 
 
@@ -200,7 +204,10 @@ def register(subparsers) -> None:
     p = sub.add_parser("stack", help="stack scenes vertically into one compound scene")
     p.add_argument("files", nargs="+", help="scene files, bottom first")
     p.add_argument("--out", required=True, help="output scene file (.npz)")
-    p.add_argument("--spacing", type=positive_float, default=10.0, help="vertical distance between floors [m]")
+    p.add_argument("--spacing", type=positive_float, default=10.0,
+                   help="least vertical distance between floors [m]; grows to fit taller scenes")
+    p.add_argument("--strict-spacing", action="store_true",
+                   help="a scene taller than --spacing allows is an error (the spacing does not grow)")
     p.add_argument("--min-gap", type=nonneg_float, default=0.5, help="least gap [m] between stacked scenes")
     p.add_argument("--names", default=None, help="comma-separated level names (default: file stems)")
     p.set_defaults(func=cmd_stack)

@@ -6,7 +6,11 @@ which never overlaps another level. Input ``i`` is shifted so its level 0 floor
 lands at ``z = i * spacing`` (x, y unchanged); each input level becomes one
 output level (named after the input; ``name/level`` when an input has several).
 Every input must fit its slot: its top must stay at least ``min_gap`` below the
-bottom of the next input, otherwise a :class:`SceneError` names the scene.
+bottom of the next input. The requested spacing is the least one: with
+``fit="grow"`` (the default) it grows (to a multiple of 0.5 m, see
+:func:`fit_spacing`) until every input fits, so a tall real scene (a 10 m
+warehouse) stacks like any other; with ``fit="error"`` a :class:`SceneError`
+names the scene that does not fit.
 
 Materials are merged (equal materials shared; same name but different
 properties renamed ``name@scene``); ``metadata["compound"]`` lists the
@@ -26,7 +30,12 @@ from navol.scenes.scene import Level, Material, Scene
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["stack_scenes", "unstack"]
+__all__ = ["stack_scenes", "unstack", "fit_spacing", "FIT_MODES"]
+
+#: What :func:`stack_scenes` does when a scene does not fit the spacing asked for.
+FIT_MODES = ("grow", "error")
+#: Grown spacings are rounded up to a multiple of this [m].
+SPACING_STEP = 0.5
 
 
 def _merge_materials(scenes: Sequence[Scene], names: Sequence[str]) -> tuple[list[Material], list[np.ndarray]]:
@@ -54,6 +63,24 @@ def _z_range(s: Scene) -> tuple[float, float]:
     return lo, hi
 
 
+def fit_spacing(scenes: Sequence[Scene], spacing: float, min_gap: float = 0.5) -> float:
+    """The least spacing [m] >= ``spacing`` at which every scene fits its slot with ``min_gap``.
+
+    ``spacing`` itself when the scenes fit; else the needed spacing rounded up to a
+    multiple of :data:`SPACING_STEP`. Needed: each scene's height (below-floor
+    part included) plus the gap, and each scene's top above its floor minus the
+    next scene's bottom below its own floor, plus the gap.
+    """
+    rel = [(lo - s.levels[0].floor_z, hi - s.levels[0].floor_z) for s, (lo, hi) in
+           zip(scenes, (_z_range(s) for s in scenes))]
+    need = max(hi - lo for lo, hi in rel) + min_gap
+    for (_, hi), (lo_next, _) in zip(rel[:-1], rel[1:]):
+        need = max(need, hi - lo_next + min_gap)
+    if need <= spacing:
+        return float(spacing)
+    return float(np.ceil((need + 1e-6) / SPACING_STEP) * SPACING_STEP)
+
+
 def _check_fit(scenes: Sequence[Scene], names: Sequence[str], spacing: float, min_gap: float) -> list[float]:
     """Per-scene z offsets; raises SceneError naming a scene that does not fit its slot."""
     offsets = [i * spacing - s.levels[0].floor_z for i, s in enumerate(scenes)]
@@ -72,11 +99,14 @@ def _check_fit(scenes: Sequence[Scene], names: Sequence[str], spacing: float, mi
 
 
 def stack_scenes(scenes: Sequence[Scene], spacing: float = 10.0, names: Sequence[str] | None = None,
-                 min_gap: float = 0.5) -> Scene:
+                 min_gap: float = 0.5, fit: str = "grow") -> Scene:
     """Stack ``scenes`` vertically into one compound Scene (see the module docstring).
 
-    spacing: vertical distance [m] between consecutive floors; min_gap: least
-    empty height [m] between one scene's top and the next one's bottom.
+    spacing: least vertical distance [m] between consecutive floors; min_gap: least
+    empty height [m] between one scene's top and the next one's bottom; fit: ``"grow"``
+    (the spacing grows until every scene fits; the one used is in
+    ``metadata["compound"]["spacing"]``) or ``"error"`` (a scene that does not fit is a
+    :class:`SceneError` naming it).
     Output: vertices (sum V_i, 3) float32 [m], ``face_level`` set per input level,
     levels with ``floor_z = i * spacing + (input floor - input level 0 floor)``.
     """
@@ -91,6 +121,15 @@ def stack_scenes(scenes: Sequence[Scene], spacing: float = 10.0, names: Sequence
         names = [f"{n}#{i}" for i, n in enumerate(names)]
     if not (np.isfinite(spacing) and spacing > 0):
         raise SceneError("<stack>", f"spacing must be > 0, got {spacing}")
+    if fit not in FIT_MODES:
+        raise SceneError("<stack>", f"fit must be one of {FIT_MODES}, got {fit!r}")
+    if fit == "grow":
+        grown = fit_spacing(scenes, spacing, min_gap)
+        if grown > spacing:
+            tall = max(range(len(scenes)), key=lambda i: float(np.ptp(_z_range(scenes[i]))))
+            logger.info("stacking spacing grows from %g m to %g m to fit %s (%.2f m tall)", spacing, grown,
+                        names[tall], float(np.ptp(_z_range(scenes[tall]))))
+        spacing = grown
     offsets = _check_fit(scenes, names, spacing, min_gap)
     materials, mat_maps = _merge_materials(scenes, names)
     verts, faces, fmat, fcol, flev, levels, sources = [], [], [], [], [], [], []

@@ -84,7 +84,8 @@ class NavEnvConfig:
     render: bool = True  # render rgb/depth (off: obs has only the goals; for expert-only evaluations)
     image_goal: bool = False  # add obs['image_goal']: the view rendered at the goal
     pixel_goal: bool = False  # add obs['pixel_goal']: the goal's floor point projected into the image
-    stack_spacing: float = 10.0  # floor-to-floor spacing [m] when several scenes are stacked (from_scenes)
+    stack_spacing: float = 10.0  # least floor-to-floor spacing [m] when several scenes are stacked (from_scenes);
+                                 # grows to fit taller scenes (navol.scenes.compound.fit_spacing)
 
     def __post_init__(self) -> None:
         check_range(self, "num_envs", 1, 100000)
