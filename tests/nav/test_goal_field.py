@@ -4,6 +4,8 @@ import pytest
 from navol.errors import PlanningError
 from navol.nav.goal_field import GoalField, GoalFieldConfig
 from navol.nav.path import geodesic_distance
+from navol.nav.walkable import WalkableMap
+from tests.conftest import make_room
 
 
 def test_straight_distance_matches_euclidean(corridor_map):
@@ -74,3 +76,24 @@ def test_descent_codes_match_brute_force(u_map):
     assert codes.dtype == np.uint8 and (codes[~np.isfinite(v)] == STOP).all()
     gi, gj, _ = u_map.cell_of(f.goal)
     assert codes[gi, gj] == STOP
+
+
+@pytest.mark.parametrize("cost", ["geodesic", "clearance"])
+def test_island_inside_the_initial_front_has_a_field_not_an_skfmm_error(cost):
+    # a corner pocket whose free space is 2 x 2 cells: a goal at its middle is within one cell of
+    # every cell, so the fast-marching front has no zero level set (skfmm: "no zero contour")
+    p = 0.6
+    room = make_room(size=3.0, boxes=[((0.1 + p, 0.1, 0), (2.9, 2.9, 1.0)), ((0.1, 0.1 + p, 0), (0.1 + p, 2.9, 1.0))])
+    wmap = WalkableMap.build(room, 0, 0.25, 0.8)
+    i, j = np.nonzero(wmap.free)
+    assert len(i) == 4
+    goal = wmap.grid_to_world(np.array([j.mean(), i.mean()]))
+    field = GoalField.compute(wmap, goal, cost)
+    vals = field.values[i, j]
+    assert field.reachable and np.isfinite(vals).all() and (vals > 0).all()
+    d = np.hypot(*(wmap.grid_to_world(np.stack([j, i], 1)) - goal).T)
+    if cost == "geodesic":
+        np.testing.assert_allclose(vals, d, rtol=1e-5)
+    else:  # time = distance / speed, speed in [min_speed, 1]
+        assert (vals >= d * (1 - 1e-5)).all() and (vals <= d / GoalFieldConfig().min_speed * (1 + 1e-5)).all()
+    assert np.isinf(np.delete(field.values.ravel(), i * wmap.shape[1] + j)).all()

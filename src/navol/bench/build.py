@@ -25,7 +25,7 @@ from navol.bench.benchmark import write_benchmark
 from navol.bench.episodes import EpisodeSet
 from navol.bench.manifest import DIFFICULTIES, BenchmarkManifest, EpisodeInfo, SceneEntry
 from navol.config import check, check_range, to_dict
-from navol.errors import InputError, PlanningError
+from navol.errors import InputError, PlanningError, SceneError
 
 __all__ = ["BenchmarkBuildConfig", "SceneSource", "parse_scene_arg", "difficulty_of", "build_benchmark",
            "import_benchmark", "episode_facts",
@@ -217,12 +217,37 @@ def sample_scene_episodes(wmap, cfg: BenchmarkBuildConfig, rng: np.random.Genera
     return [out[i] for i in order]
 
 
-def _scene_block(src: SceneSource, scene, cfg: BenchmarkBuildConfig, expert, walk_cfg):
+def _usable_map(src: SceneSource, scene, cfg: BenchmarkBuildConfig, walk_cfg):
+    """The benchmark agent's walkable map of ``src``, or a SceneError naming the scene file and why
+    the scene cannot hold the benchmark's pairs (levels, no floor, too small for min_geodesic)."""
+    from navol.nav.sampler import island_span
     from navol.nav.walkable import WalkableMap
 
+    where = src.path or f"procedural scene {src.name}"
+    if len(scene.levels) != 1:
+        raise SceneError(where, f"has {len(scene.levels)} levels ({[lv.name for lv in scene.levels]}); a "
+                                "benchmark scene has one (import it with --repair.split-levels false, or one "
+                                "storey per file)")
+    try:
+        wmap = WalkableMap.build(scene, src.level, cfg.agent_radius, cfg.agent_height, walk_cfg)
+    except SceneError as e:
+        raise SceneError(where, f"no walkable map for the benchmark agent: {e.problem}") from None
+    span = island_span(wmap)
+    if span < cfg.min_geodesic:
+        raise SceneError(where, f"too small for the benchmark's pairs: for agent radius {cfg.agent_radius} m the "
+                                f"free area is {wmap.free_area():.1f} m^2 in {wmap.num_islands} islands and the "
+                                f"longest geodesic on one is {span:.2f} m < min_geodesic {cfg.min_geodesic} m "
+                                "(lower --min-geodesic or --agent-radius, or leave the scene out)")
+    return wmap, where
+
+
+def _scene_block(src: SceneSource, scene, cfg: BenchmarkBuildConfig, expert, walk_cfg):
+    wmap, where = _usable_map(src, scene, cfg, walk_cfg)
     level = scene.levels[scene.level_index(src.level)]
-    wmap = WalkableMap.build(scene, src.level, cfg.agent_radius, cfg.agent_height, walk_cfg)
-    eps = sample_scene_episodes(wmap, cfg, _scene_rng(cfg.seed, src.name), expert)
+    try:
+        eps = sample_scene_episodes(wmap, cfg, _scene_rng(cfg.seed, src.name), expert)
+    except PlanningError as e:
+        raise SceneError(where, f"cannot supply the benchmark's pairs: {e}") from None
     z = level.floor_z
     start = np.array([[e.start[0], e.start[1], z] for e in eps])
     goal = np.array([[e.goal[0], e.goal[1], z] for e in eps])
@@ -242,8 +267,9 @@ def build_benchmark(sources: Sequence[SceneSource], out_dir: str | Path, cfg: Be
     """Build and write a benchmark over ``sources`` into ``out_dir``; returns its manifest.
 
     Raises :class:`InputError` on duplicate scene names and
-    :class:`~navol.errors.PlanningError` naming a scene that cannot supply
-    enough feasible pairs.
+    :class:`~navol.errors.SceneError` naming the scene file (or procedural scene) that
+    cannot supply enough feasible pairs, and why (several levels, no walkable floor,
+    too small for ``min_geodesic``, the sampler's own message).
     """
     from navol import __version__
     from navol.nav.expert import Expert, ExpertConfig

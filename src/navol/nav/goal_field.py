@@ -96,10 +96,10 @@ class GoalField:
                 cfg: GoalFieldConfig = GoalFieldConfig()) -> "GoalField":
         """Fast-march from ``goal_xy`` (2,) world [m] over ``wmap``; ``cost`` in :data:`COSTS`.
 
-        An unreachable goal (no free cell within ``cfg.goal_snap``) gives an all-``inf`` field.
+        An unreachable goal (no free cell within ``cfg.goal_snap``) gives an all-``inf`` field;
+        an island that lies wholly within the initial front (a few cells) gets the straight
+        distance (or time) from the goal.
         """
-        import skfmm
-
         if cost not in COSTS:
             raise PlanningError(f"{wmap.name}: unknown goal-field cost {cost!r}; choose from {COSTS}")
         req = np.asarray(goal_xy, np.float64).reshape(2)
@@ -121,16 +121,16 @@ class GoalField:
         dist_goal = np.hypot(cx - goal[0], cy - goal[1])
         phi = dist_goal - r0
         mask = wmap.islands[i0:i1, j0:j1] != island
-        phi_m = np.ma.MaskedArray(phi, mask)
         if cost == "geodesic":
-            d = skfmm.distance(phi_m, dx=res, order=cfg.order)
-            out = np.ma.filled(d, np.inf) + r0
-            inner = phi < 0
-            out[inner] = dist_goal[inner]
+            speed = np.ones_like(phi)
         else:
             speed = np.clip((wmap.clearance[i0:i1, j0:j1] - wmap.agent_radius) / cfg.ramp, cfg.min_speed, 1.0)
-            t = skfmm.travel_time(phi_m, speed, dx=res, order=cfg.order)
-            out = np.abs(np.ma.filled(t, np.inf)) + r0 / speed
+        if not (phi[~mask] >= 0).any():
+            # the whole island lies inside the initial front (a pocket of a few cells): no level set
+            # for skfmm to march; every cell is a straight segment from the goal
+            out = dist_goal / speed
+        else:
+            out = _march(wmap, phi, mask, speed, cost, res, cfg.order) + (r0 if cost == "geodesic" else r0 / speed)
             inner = phi < 0
             out[inner] = dist_goal[inner] / speed[inner]
         out[mask] = np.inf
@@ -143,6 +143,22 @@ class GoalField:
         ``inf`` when off the map or when none of the 4 surrounding cells is reachable.
         """
         return bilinear_finite(self.values, self.wmap.world_to_grid(np.asarray(xy, np.float64).reshape(-1, 2)))
+
+
+def _march(wmap: WalkableMap, phi: np.ndarray, mask: np.ndarray, speed: np.ndarray, cost: str, res: float,
+           order: int) -> np.ndarray:
+    """skfmm distance (geodesic) or travel time (clearance) from the zero level set of ``phi``
+    over the unmasked cells; ``inf`` where masked. Errors of skfmm become a PlanningError."""
+    import skfmm
+
+    phi_m = np.ma.MaskedArray(phi, mask)
+    try:
+        if cost == "geodesic":
+            return np.ma.filled(skfmm.distance(phi_m, dx=res, order=order), np.inf)
+        return np.abs(np.ma.filled(skfmm.travel_time(phi_m, speed, dx=res, order=order), np.inf))
+    except ValueError as e:
+        raise PlanningError(f"{wmap.name}: fast marching failed on an island of {int((~mask).sum())} cells "
+                            f"({e})") from None
 
 
 def descent_directions(values: np.ndarray) -> np.ndarray:

@@ -25,7 +25,7 @@ from navol.nav.goal_field import GoalField, GoalFieldConfig
 from navol.nav.path import polyline_lengths, raw_paths
 from navol.nav.walkable import WalkableMap
 
-__all__ = ["EpisodeSamplerConfig", "EpisodeSampler", "Episode"]
+__all__ = ["EpisodeSamplerConfig", "EpisodeSampler", "Episode", "island_span"]
 
 logger = logging.getLogger(__name__)
 
@@ -93,11 +93,14 @@ class EpisodeSampler:
             tries += 1
             out.extend(self._try_goal(wmap, rng, free_i, free_j, n - len(out)))
         if len(out) < n:
+            span = island_span(wmap, self.field_cfg)
+            cause = (f"; too small for the pair constraints: the longest geodesic on any island is {span:.2f} m "
+                     f"< min_geodesic {cfg.min_geodesic} m" if span < cfg.min_geodesic else "")
             raise PlanningError(
                 f"{wmap.name}: found only {len(out)} of {n} start-goal pairs after {tries} goals "
                 f"(geodesic in [{cfg.min_geodesic}, {cfg.max_geodesic}] m, >= {cfg.min_keypoints} keypoints, "
                 f"agent radius {wmap.agent_radius} m, free area {wmap.free_area():.1f} m^2, "
-                f"{wmap.num_islands} islands)")
+                f"{wmap.num_islands} islands){cause}")
         return out
 
     def _jitter(self, wmap: WalkableMap, rng: np.random.Generator, i: np.ndarray, j: np.ndarray) -> np.ndarray:
@@ -140,3 +143,29 @@ class EpisodeSampler:
             episodes.append(Episode(np.array([starts[g, 0], starts[g, 1], wrap_angle(yaw)]), field.goal.copy(),
                                     float(geo[g]), int(kps[g]), island))
         return episodes
+
+
+def island_span(wmap: WalkableMap, field_cfg: GoalFieldConfig = GoalFieldConfig(), max_islands: int = 8,
+                min_area: float = 0.25) -> float:
+    """Longest geodesic distance [m] between two free points of one island, estimated.
+
+    Per island (the ``max_islands`` largest of at least ``min_area`` m^2): a double
+    sweep (the farthest cell from one cell, then the farthest from that one), exact
+    on corridors and trees and close on rooms. The maximum over those islands; 0.0
+    when the map has no free space. No randomness.
+    """
+    areas = wmap.island_areas()
+    best = 0.0
+    for isl in np.argsort(-areas, kind="stable")[:max_islands]:
+        if areas[isl] < min_area and best > 0:
+            break
+        ii, jj = np.nonzero(wmap.islands == isl)
+        p = wmap.grid_to_world(np.array([jj[0], ii[0]], np.float64))
+        for _ in range(2):
+            vals = GoalField.compute(wmap, p, "geodesic", field_cfg).values
+            v = np.where(np.isfinite(vals), vals, -1.0)
+            k = int(np.argmax(v))
+            i, j = divmod(k, v.shape[1])
+            p = wmap.grid_to_world(np.array([j, i], np.float64))
+        best = max(best, float(v.max()))
+    return best
