@@ -234,3 +234,38 @@ def test_config_validation():
         SdfConfig(geometry="both")
     with pytest.raises(ConfigError, match="SdfConfig.missing_models"):
         SdfConfig(missing_models="ignore")
+
+
+def test_bare_ampersand_and_package_relative_file_uri(tmp_path, caplog):
+    """As the AWS worlds have them: 'door & car' in a model.config, file://models/NAME/... mesh URIs."""
+    models = make_models(tmp_path / "pkg" / "models")
+    cfg_path = models / "crate" / "model.config"
+    cfg_path.write_text(cfg_path.read_text().replace("<name>", "<description>portal, door & car</description><name>"))
+    sdf = (models / "crate" / "model.sdf").read_text().replace("model://crate/meshes", "file://models/crate/meshes")
+    (models / "crate" / "model.sdf").write_text(sdf)
+    world = _world(tmp_path / "pkg" / "w.world", "<include><uri>model://crate</uri></include>")
+    with caplog.at_level(logging.WARNING, logger="navol.scenes.sdf"):
+        scene = load_sdf(world, SdfConfig(model_paths=(str(models),), env_paths=False))
+    assert scene.num_triangles == 1 and _has(scene, (0, 0, 3.5))
+    assert any("unescaped '&'" in r.getMessage() for r in caplog.records)
+
+
+def test_mesh_uri_letter_case_tolerated_with_warning(tmp_path, caplog):
+    models = make_models(tmp_path / "models")
+    sdf = (models / "crate" / "model.sdf").read_text().replace("meshes/tri.stl", "Meshes/TRI.STL")
+    (models / "crate" / "model.sdf").write_text(sdf)
+    world = _world(tmp_path / "w.world", "<include><uri>model://crate</uri></include>")
+    with caplog.at_level(logging.WARNING, logger="navol.scenes.sdf"):
+        scene = load_sdf(world, SdfConfig(model_paths=(str(models),), env_paths=False))
+    assert scene.num_triangles == 1 and any("letter case" in r.getMessage() for r in caplog.records)
+
+
+def test_errors_name_the_model_file_that_holds_the_problem(tmp_path):
+    models = make_models(tmp_path / "models")
+    _model(models, "bad", '<link name="l"><pose>0 0 nan 0 0 0</pose></link>')
+    _model(models, "outer", "<include><uri>model://absent</uri></include>")
+    cfg = SdfConfig(model_paths=(str(models),), env_paths=False)
+    with pytest.raises(SceneError, match=r"bad[/\\]model\.sdf: <pose> must hold 6 finite numbers"):
+        load_sdf(_world(tmp_path / "a.world", "<include><uri>model://bad</uri></include>"), cfg)
+    with pytest.raises(SceneError, match=r"outer[/\\]model\.sdf: include 'model://absent'"):
+        load_sdf(_world(tmp_path / "b.world", "<include><uri>model://outer</uri></include>"), cfg)

@@ -10,9 +10,11 @@ Follows the SDFormat specification (http://sdformat.org/spec) as Gazebo reads it
   ``GZ_SIM_RESOURCE_PATH``, ``IGN_GAZEBO_RESOURCE_PATH``) holding ``DIR/NAME`` wins;
   its ``model.config`` names the model file (the ``<sdf>`` entry of the highest
   version; ``model.sdf`` when there is no ``model.config``). ``model://NAME/PATH``
-  mesh URIs resolve the same way; ``file://`` and plain paths are absolute or
-  relative to the file that names them. An include's ``<pose>`` replaces the
-  included model's own ``<pose>`` (sdformat.org/spec, ``include/pose``).
+  mesh URIs resolve the same way; ``file://`` and plain paths are absolute, or
+  relative to the file that names them, else to a model directory's parent (the
+  package root Gazebo's resource path points at: ``file://models/NAME/...``);
+  see :mod:`navol.scenes.gazebo_model_path`. An include's ``<pose>`` replaces
+  the included model's own ``<pose>`` (sdformat.org/spec, ``include/pose``).
 * ``<pose>x y z roll pitch yaw</pose>`` [m, rad]: the rotation is about the fixed
   axes x, then y, then z (extrinsic), ``R = Rz(yaw) Ry(pitch) Rx(roll)``. Poses
   compose parent model -> nested model -> link -> visual/collision: a point p of
@@ -47,7 +49,6 @@ import dataclasses
 import importlib.util
 import logging
 import os
-import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,15 +58,15 @@ import numpy as np
 
 from navol.config import check, check_choice
 from navol.errors import SceneError
+from navol.scenes.gazebo_model_path import ModelPath, model_file, read_xml
 from navol.scenes.importers import (SDF_SUFFIXES, ImportConfig, MeshPart, _trimesh_parts, check_file,
                                     guess_kind, scene_from_parts)
 from navol.scenes.scene import Material, Scene
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["SdfConfig", "load_sdf", "pose_matrix", "SDF_SUFFIXES", "ModelPath"]
+__all__ = ["SdfConfig", "load_sdf", "pose_matrix", "SDF_SUFFIXES"]
 
-_ENV_PATHS = ("GAZEBO_MODEL_PATH", "GZ_SIM_RESOURCE_PATH", "IGN_GAZEBO_RESOURCE_PATH")
 _MAX_DEPTH = 32  # include nesting deeper than this is taken for a cycle
 _PRIMITIVES = ("box", "cylinder", "sphere", "plane")
 #: RGB (0..1) of common Gazebo material scripts (gazebo.material), for primitives without <diffuse>.
@@ -148,72 +149,6 @@ def _pose(elem: ET.Element, source: str, where: str) -> np.ndarray | None:
     return pose_matrix(vals)
 
 
-# ------------------------------------------------------------------ files and URIs
-def _read_xml(path: Path) -> ET.Element:
-    """Root element of an XML file; SceneError with the line number if malformed."""
-    try:
-        return ET.parse(str(path)).getroot()
-    except ET.ParseError as e:
-        line, col = e.position
-        why = str(e).rsplit(": line", 1)[0]
-        raise SceneError(str(path), f"malformed XML at line {line}, column {col}: {why}") from None
-    except OSError as e:
-        raise SceneError(str(path), f"cannot be read ({e.strerror or e})") from None
-
-
-@dataclass
-class ModelPath:
-    """Where ``model://`` URIs are looked for: ``dirs`` in order (each holds ``NAME/model.config``)."""
-
-    dirs: list[Path]
-
-    @classmethod
-    def from_config(cls, cfg: SdfConfig) -> "ModelPath":
-        dirs = [Path(d).expanduser() for d in cfg.model_paths]
-        if cfg.env_paths:
-            for var in _ENV_PATHS:
-                dirs += [Path(d).expanduser() for d in os.environ.get(var, "").split(os.pathsep) if d]
-        missing = [str(d) for d in cfg.model_paths if not Path(d).expanduser().is_dir()]
-        if missing:
-            raise SceneError(missing[0], "model directory (--models) does not exist or is not a directory")
-        return cls(dirs)
-
-    def searched(self) -> str:
-        return ", ".join(str(d) for d in self.dirs) or "(no directories: pass --models DIR)"
-
-    def find(self, uri: str, base: Path) -> Path | None:
-        """The local path a URI names (model://, file://, absolute or relative to ``base``), or None."""
-        if uri.startswith("model://"):
-            name, _, rest = uri[len("model://"):].partition("/")
-            for d in self.dirs:
-                if (d / name).is_dir():
-                    return d / name / rest if rest else d / name
-            return None
-        if re.match(r"^[a-z][a-z0-9+.-]*://", uri) and not uri.startswith("file://"):
-            return None  # http(s) (Gazebo Fuel) and other remote URIs are not downloaded
-        p = Path(uri[len("file://"):] if uri.startswith("file://") else uri)
-        p = p if p.is_absolute() else base / p
-        return p if p.exists() else None
-
-
-def _model_file(model_dir: Path) -> Path:
-    """The SDF file of a model directory: model.config's <sdf> (highest version) or model.sdf."""
-    if model_dir.is_file():
-        return model_dir
-    config = model_dir / "model.config"
-    if config.is_file():
-        entries = _read_xml(config).findall("sdf")
-        best = max(entries, key=lambda e: tuple(int(x) for x in re.findall(r"\d+", e.get("version", "0"))),
-                   default=None)
-        if best is not None and best.text and (model_dir / best.text.strip()).is_file():
-            return model_dir / best.text.strip()
-        if best is not None and best.text:
-            raise SceneError(str(config), f"names {best.text.strip()!r}, which does not exist")
-    if (model_dir / "model.sdf").is_file():
-        return model_dir / "model.sdf"
-    raise SceneError(str(model_dir), "model directory has neither model.config nor model.sdf")
-
-
 # ------------------------------------------------------------------ the model tree
 @dataclass
 class _Geom:
@@ -222,7 +157,7 @@ class _Geom:
     transform: np.ndarray  # (4, 4) world <- geometry frame
     geometry: ET.Element
     material: ET.Element | None
-    base: Path  # directory of the file that holds it (for relative URIs)
+    file: Path  # the SDF file that holds it (named in errors; relative URIs start from its directory)
     label: str  # model/link/visual names, for materials and messages
 
 
@@ -246,64 +181,64 @@ class _Walk:
 
     def read(self, path: Path) -> ET.Element:
         if path not in self.files:
-            self.files[path] = _read_xml(path)
+            self.files[path] = read_xml(path)
         return self.files[path]
 
 
-def _items(link: ET.Element, tag: str, transform: np.ndarray, base: Path, label: str, walk: _Walk) -> list[_Geom]:
+def _items(link: ET.Element, tag: str, transform: np.ndarray, file: Path, label: str) -> list[_Geom]:
+    """The ``<visual>`` or ``<collision>`` (``tag``) elements of a link, placed in the world."""
     out = []
     for el in link.findall(tag):
         geom = el.find("geometry")
         if geom is None:
             continue
         name = f"{label}/{el.get('name', tag)}"
-        pose = _pose(el, walk.source, name)
+        pose = _pose(el, str(file), name)
         t = transform if pose is None else transform @ pose
-        out.append(_Geom(t, geom, el.find("material"), base, name))
+        out.append(_Geom(t, geom, el.find("material"), file, name))
     return out
 
 
-def _walk_model(model: ET.Element, parent: np.ndarray, base: Path, walk: _Walk, depth: int,
+def _walk_model(model: ET.Element, parent: np.ndarray, file: Path, walk: _Walk, depth: int,
                 pose_override: np.ndarray | None = None, label: str = "") -> None:
-    """Collect every link of ``model`` (and of its nested models and includes) into ``walk``."""
+    """Collect every link of ``model`` (held by SDF ``file``), of its nested models and includes."""
     walk.models += 1
     label = f"{label}/{model.get('name', 'model')}" if label else model.get("name", "model")
-    own = pose_override if pose_override is not None else _pose(model, walk.source, f"model {label!r}")
+    own = pose_override if pose_override is not None else _pose(model, str(file), f"model {label!r}")
     t = parent if own is None else parent @ own
     for link in model.findall("link"):
         name = f"{label}/{link.get('name', 'link')}"
-        lp = _pose(link, walk.source, f"link {name!r}")
+        lp = _pose(link, str(file), f"link {name!r}")
         lt = t if lp is None else t @ lp
-        walk.links.append(_Link(_items(link, "visual", lt, base, name, walk),
-                                _items(link, "collision", lt, base, name, walk)))
+        walk.links.append(_Link(_items(link, "visual", lt, file, name), _items(link, "collision", lt, file, name)))
     for sub in model.findall("model"):
-        _walk_model(sub, t, base, walk, depth + 1, label=label)
+        _walk_model(sub, t, file, walk, depth + 1, label=label)
     for inc in model.findall("include"):
-        _walk_include(inc, t, base, walk, depth + 1, label)
+        _walk_include(inc, t, file, walk, depth + 1, label)
 
 
-def _walk_include(inc: ET.Element, parent: np.ndarray, base: Path, walk: _Walk, depth: int,
+def _walk_include(inc: ET.Element, parent: np.ndarray, file: Path, walk: _Walk, depth: int,
                   label: str = "") -> None:
-    """Resolve an ``<include>`` and walk the model it names."""
+    """Resolve an ``<include>`` (held by SDF ``file``) and walk the model it names."""
     uri = (inc.findtext("uri") or "").strip()
     if not uri:
-        raise SceneError(walk.source, f"<include> without <uri> in {label or 'the world'}")
+        raise SceneError(str(file), f"<include> without <uri> in {label or 'the world'}")
     if depth > _MAX_DEPTH:
         raise SceneError(walk.source, f"includes nest deeper than {_MAX_DEPTH} at {uri!r} (a cycle?)")
-    found = walk.path.find(uri, base)
+    found = walk.path.find(uri, file.parent)
     if found is None:
-        _unresolved(uri, parent, inc, walk, label)
+        _unresolved(uri, parent, inc, file, walk, label)
         return
-    mfile = _model_file(found)
+    mfile = model_file(found, walk.read)
     root = walk.read(mfile)
     model = root if root.tag == "model" else root.find("model")
     if model is None:
         raise SceneError(str(mfile), f"included by {uri!r} but holds no <model>")
-    pose = _pose(inc, walk.source, f"include {uri!r}")
+    pose = _pose(inc, str(file), f"include {uri!r}")
     name = inc.findtext("name")
     if name:
         model = _renamed(model, name.strip())
-    _walk_model(model, parent, mfile.parent, walk, depth, pose_override=pose, label=label)
+    _walk_model(model, parent, mfile, walk, depth, pose_override=pose, label=label)
 
 
 def _renamed(model: ET.Element, name: str) -> ET.Element:
@@ -312,19 +247,19 @@ def _renamed(model: ET.Element, name: str) -> ET.Element:
     return copy
 
 
-def _unresolved(uri: str, parent: np.ndarray, inc: ET.Element, walk: _Walk, label: str) -> None:
-    """An include that resolves nowhere: Gazebo's built-ins, a warning, or a SceneError."""
+def _unresolved(uri: str, parent: np.ndarray, inc: ET.Element, file: Path, walk: _Walk, label: str) -> None:
+    """An include (held by ``file``) that resolves nowhere: Gazebo's built-ins, a warning, or a SceneError."""
     name = uri[len("model://"):].split("/")[0] if uri.startswith("model://") else uri
     if name == "sun":
         logger.info("%s: model://sun is a light; no geometry", walk.source)
         return
     if name == "ground_plane":
         if walk.cfg.ground_plane == "plane":
-            pose = _pose(inc, walk.source, "ground_plane")
+            pose = _pose(inc, str(file), "ground_plane")
             t = parent if pose is None else parent @ pose
             geom = ET.fromstring("<geometry><plane><normal>0 0 1</normal><size>100 100</size></plane></geometry>")
             mat = ET.fromstring("<material><diffuse>0.8 0.8 0.8 1</diffuse></material>")
-            walk.links.append(_Link([_Geom(t, geom, mat, Path("."), "ground_plane")], []))
+            walk.links.append(_Link([_Geom(t, geom, mat, Path(walk.source), "ground_plane")], []))
         else:
             logger.info("%s: model://ground_plane (Gazebo's) skipped (SdfConfig.ground_plane = 'skip')",
                         walk.source)
@@ -333,10 +268,11 @@ def _unresolved(uri: str, parent: np.ndarray, inc: ET.Element, walk: _Walk, labe
     why = ("is a remote URI (Gazebo Fuel models are not downloaded: put the model in a --models "
            "directory)" if remote else f"was not found in: {walk.path.searched()}")
     if walk.cfg.missing_models == "error":
-        raise SceneError(walk.source, f"include {uri!r} (in {label or 'the world'}) {why}; "
+        raise SceneError(str(file), f"include {uri!r} (in {label or 'the world'}) {why}; "
                                       "or pass --sdf.missing-models warn to skip it")
+    if uri not in walk.missing:
+        logger.warning("%s: include %r %s; skipped", walk.source, uri, why)
     walk.missing.append(uri)
-    logger.warning("%s: include %r %s; skipped", walk.source, uri, why)
 
 
 def _collect(path: Path, walk: _Walk) -> None:
@@ -350,12 +286,12 @@ def _collect(path: Path, walk: _Walk) -> None:
     if worlds:
         w = worlds[0]
         for model in w.findall("model"):
-            _walk_model(model, np.eye(4), path.parent, walk, 0)
+            _walk_model(model, np.eye(4), path, walk, 0)
         for inc in w.findall("include"):
-            _walk_include(inc, np.eye(4), path.parent, walk, 1)
+            _walk_include(inc, np.eye(4), path, walk, 1)
     elif root.find("model") is not None:
         for model in root.findall("model"):
-            _walk_model(model, np.eye(4), path.parent, walk, 0)
+            _walk_model(model, np.eye(4), path, walk, 0)
     else:
         raise SceneError(str(path), "holds neither a <world> nor a <model>")
 
@@ -482,7 +418,7 @@ class _Builder:
         uri = (el.findtext("uri") or "").strip()
         if not uri:
             raise _Unreadable("<mesh> has no <uri>")
-        path = self.walk.path.find(uri, g.base)
+        path = self.walk.path.find(uri, g.file.parent)
         if path is None:
             raise _Unreadable(f"{uri}: not found in {self.walk.path.searched()}")
         if el.find("submesh") is not None:
@@ -495,8 +431,8 @@ class _Builder:
         got = self.cache[path]
         if isinstance(got, str):
             raise _Unreadable(got)
-        scale = np.asarray(_floats(el.findtext("scale"), 3, self.walk.source, "mesh/scale") or [1, 1, 1])
-        rgb = _sdf_rgb(g.material, self.walk.source)
+        scale = np.asarray(_floats(el.findtext("scale"), 3, str(g.file), "mesh/scale") or [1, 1, 1])
+        rgb = _sdf_rgb(g.material, str(g.file))
         return [_colored(_placed(p, g.transform, scale), rgb, g.label, self.icfg) for p in got]
 
     def geometry(self, g: _Geom) -> list[MeshPart]:
@@ -509,8 +445,8 @@ class _Builder:
             what = kinds[0] if kinds else "(empty)"
             self.skipped[what] = self.skipped.get(what, 0) + 1
             return []
-        tm = _primitive(g.geometry, kind, self.scfg, self.walk.source)
-        rgb = _sdf_rgb(g.material, self.walk.source)
+        tm = _primitive(g.geometry, kind, self.scfg, str(g.file))
+        rgb = _sdf_rgb(g.material, str(g.file))
         c = np.asarray(self.icfg.default_color if rgb is None else np.rint(rgb * 255), np.float64)
         c8 = np.clip(c, 0, 255).astype(np.uint8)
         name = (g.material.findtext("script/name") or "").strip() if g.material is not None else ""
@@ -560,7 +496,7 @@ def load_sdf(path: str | os.PathLike, cfg: SdfConfig | None = None,
     p = check_file(path)
     if p.suffix.lower() not in SDF_SUFFIXES:
         raise SceneError(str(p), f"not an SDF file ({', '.join(SDF_SUFFIXES)})")
-    walk = _Walk(str(p), scfg, ModelPath.from_config(scfg))
+    walk = _Walk(str(p), scfg, ModelPath.build(scfg.model_paths, scfg.env_paths))
     _collect(p, walk)
     builder = _Builder(walk, scfg, icfg)
     links = walk.links
@@ -569,6 +505,9 @@ def load_sdf(path: str | os.PathLike, cfg: SdfConfig | None = None,
 
         links = tqdm(links, desc=f"read {p.name}", unit="link", leave=False)
     parts = [part for link in links for part in builder.link(link)]
+    if walk.missing:
+        logger.warning("%s: %d includes of %d models that resolve nowhere were skipped", p, len(walk.missing),
+                       len(set(walk.missing)))
     for what, n in builder.skipped.items():
         logger.warning("%s: %d <%s> geometries are not supported; skipped", p, n, what)
     if icfg.scale is not None:
