@@ -109,3 +109,52 @@ def test_steep_ramp_is_not_floor_and_no_floor_raises():
 def test_config_validation_names_field():
     with pytest.raises(ConfigError, match="WalkableMapConfig.resolution"):
         WalkableMapConfig(resolution=0.0)
+
+
+# ----------------------------------------------------------------- ceilings (issue 23)
+CEILING = FLOOR.__class__("ceiling", kind="ceiling")
+
+
+def _ceiling_room(kind: str):
+    """A 6 x 6 m room (walls 2.8 m) under a ceiling: a slab, a one-sided plane facing down or
+    (wrong winding) up, or ten stacked one-sided plates (ceiling, ducts, roof)."""
+    room = make_room(size=6.0, wall_h=2.8)
+    b = MeshBuilder()
+    b.add_mesh(room.vertices, room.faces, WALL)
+    if kind == "slab":
+        b.add_box((0, 0, 2.8), (6, 6, 3.0), WALL)
+    else:
+        quad = np.array([[0, 1, 2], [0, 2, 3]])
+        for z in ([2.8] if kind != "plates" else np.linspace(2.8, 4.0, 10)):
+            v = np.array([[0, 0, z], [6, 0, z], [6, 6, z], [0, 6, z]], float)
+            b.add_mesh(v, quad if kind == "up" else quad[:, ::-1], CEILING)
+    top = 4.0 if kind == "plates" else 3.0
+    return b.build([Level("0", 0.0, -0.05, top, (0.0, 0.0, 6.0, 6.0))])
+
+
+@pytest.mark.parametrize("kind", ["slab", "down", "up", "plates"])
+def test_the_floor_under_a_ceiling_is_walkable(kind):
+    open_room = WalkableMap.build(make_room(size=6.0, wall_h=2.8), 0, 0.2, 1.0)
+    m = WalkableMap.build(_ceiling_room(kind), 0, 0.2, 1.0)
+    assert m.free_area() == pytest.approx(open_room.free_area(), rel=0.005) and m.num_islands == 1
+    i, j, _ = m.cell_of(np.array([3.0, 3.0]))
+    assert m.overhead[i, j] == pytest.approx(2.8, abs=0.01)
+    assert not WalkableMap.build(_ceiling_room(kind), 0, 0.2, 2.9).free.any()  # taller than the room
+
+
+def test_open_bottom_walls_still_block():
+    # walls as boxes without a bottom face: the floor under them is inside a solid (horizontal rays
+    # from there meet the walls' faces from behind), unlike the room under a one-sided ceiling
+    b = MeshBuilder()
+    b.add_box((0, 0, -0.05), (6, 6, 0), FLOOR)
+    for lo, hi in (((0, 0, 0), (6, 0.2, 2.5)), ((0, 5.8, 0), (6, 6, 2.5)), ((0, 0, 0), (0.2, 6, 2.5)),
+                   ((5.8, 0, 0), (6, 6, 2.5)), ((2.9, 0, 0), (3.1, 6, 2.5))):
+        s = MeshBuilder()
+        s.add_box(lo, hi, WALL)
+        box = s.build()
+        keep = box.face_normals()[:, 2] > -0.5  # drop the bottom
+        b.add_mesh(box.vertices, box.faces[keep], WALL)
+    scene = b.build([Level("0", 0.0, -0.05, 2.5, (0.0, 0.0, 6.0, 6.0))])
+    m = WalkableMap.build(scene, 0, 0.2, 1.0)
+    assert m.num_islands == 2  # the middle wall splits the room
+    assert not m.walkable[m.cell_of(np.array([3.0, 3.0]))[:2]]

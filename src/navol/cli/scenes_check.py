@@ -8,7 +8,10 @@ start-goal pairs with its default constraints (geodesic >= 2 m, >= 5 keypoints;
 override with ``--sampler.*``). A level is usable when the largest island has at
 least ``--min-area`` m^2 and those pairs are found. Exit code 0 when every
 checked level is usable, 1 otherwise. SCENE is a scene file or
-``procedural:STYLE:SEED``.
+``procedural:STYLE:SEED``. Every unusable level names its cause: no floor found,
+floor area too small, too little headroom, walkable area too small for the agent
+radius, too small for the pair constraints (longest geodesic < min_geodesic), or
+the sampler's own failure.
 """
 
 from __future__ import annotations
@@ -23,9 +26,39 @@ from navol.config import add_config_args, apply_overrides
 logger = logging.getLogger(__name__)
 
 
+#: Causes of an unusable level, in the order they are tested (the JSON ``cause`` field).
+CAUSES = ("no_floor", "floor_area", "headroom", "agent_radius", "pair_constraints", "sampler")
+
+
+def _cause(wmap, min_area: float, sampler_cfg) -> tuple[str, str] | None:
+    """(cause, message) of the first size problem of a built map, or None when it is big enough."""
+    from navol.nav.sampler import island_span
+
+    cell = wmap.resolution ** 2
+    floor = float(wmap.floor_ok.sum()) * cell
+    walk = float(wmap.walkable.sum()) * cell
+    largest = float(wmap.island_areas().max()) if wmap.num_islands else 0.0
+    if floor < min_area:
+        return "floor_area", (f"floor area too small: {floor:.1f} m^2 of floor surface near z = {wmap.floor_z:g} m "
+                              f"< {min_area:g} m^2 (wrong floor height, or a partial floor)")
+    if walk < min_area:
+        return "headroom", (f"too little headroom: {floor:.1f} m^2 of floor, but only {walk:.1f} m^2 with "
+                            f"{wmap.agent_height:g} m clear above it (a ceiling or overhang lower than the agent)")
+    if largest < min_area:
+        return "agent_radius", (f"walkable area too small for agent radius {wmap.agent_radius:g} m: largest island "
+                                f"{largest:.1f} m^2 < {min_area:g} m^2 ({walk:.1f} m^2 walkable, "
+                                f"{wmap.free_area():.1f} m^2 free in {wmap.num_islands} islands)")
+    span = island_span(wmap)
+    if span < sampler_cfg.min_geodesic:
+        return "pair_constraints", (f"too small for the pair constraints: the longest geodesic on one island is "
+                                    f"{span:.2f} m < min_geodesic {sampler_cfg.min_geodesic:g} m")
+    return None
+
+
 def check_level(scene, level, radius: float, height: float, episodes: int, min_area: float, seed: int,
                 map_cfg, sampler_cfg) -> dict:
-    """JSON-able usability report of one level."""
+    """JSON-able usability report of one level; an unusable one has ``cause`` (one of
+    :data:`CAUSES`) and ``problem`` (what was measured against what)."""
     import numpy as np
 
     from navol.errors import PlanningError, SceneError
@@ -34,22 +67,22 @@ def check_level(scene, level, radius: float, height: float, episodes: int, min_a
     try:
         wmap = WalkableMap.build(scene, level, radius, height, map_cfg)
     except SceneError as e:
-        return {"level": str(level), "usable": False, "problem": e.problem}
+        return {"level": str(level), "usable": False, "cause": "no_floor", "problem": f"no floor found: {e.problem}"}
     report = wmap.summary()
     report["level"] = str(level)
-    problems = []
-    if report["largest_island_m2"] < min_area:
-        problems.append(f"largest island {report['largest_island_m2']} m^2 < {min_area} m^2")
+    report["floor_z"] = wmap.floor_z
+    report["floor_area_m2"] = round(float(wmap.floor_ok.sum()) * wmap.resolution ** 2, 3)
     found = 0
-    if episodes > 0 and not problems:
+    bad = _cause(wmap, min_area, sampler_cfg)
+    if bad is None and episodes > 0:
         try:
             found = len(EpisodeSampler(sampler_cfg).sample(wmap, np.random.default_rng(seed), episodes))
         except PlanningError as e:
-            problems.append(str(e))
+            bad = ("sampler", f"start-goal pairs not found: {e}")
     report["episodes_found"] = found
-    report["usable"] = not problems
-    if problems:
-        report["problem"] = "; ".join(problems)
+    report["usable"] = bad is None
+    if bad is not None:
+        report["cause"], report["problem"] = bad
     return report
 
 
@@ -76,13 +109,14 @@ def cmd_check(args: argparse.Namespace) -> int:
         print(f"{args.scene}: agent radius {args.radius} m, height {args.height} m")
         for r in reports:
             if "free_area_m2" in r:
-                print(f"  level {r['level']}: walkable {r['walkable_area_m2']:.1f} m^2, free {r['free_area_m2']:.1f} "
+                print(f"  level {r['level']} (floor z = {r['floor_z']:g} m): floor {r['floor_area_m2']:.1f} m^2, "
+                      f"walkable {r['walkable_area_m2']:.1f} m^2, free {r['free_area_m2']:.1f} "
                       f"m^2, {r['islands']} islands (largest {r['largest_island_m2']:.1f} m^2), "
                       f"{r['episodes_found']} episodes found -> usable: {'yes' if r['usable'] else 'no'}")
             else:
                 print(f"  level {r['level']}: usable: no")
             if r.get("problem"):
-                print(f"    problem: {r['problem']}")
+                print(f"    cause ({r['cause']}): {r['problem']}")
         print(f"usable: {'yes' if ok else 'no'}")
     return 0 if ok else 1
 

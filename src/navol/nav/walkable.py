@@ -7,6 +7,12 @@ The map is built in two stages so that agent size can be randomised per episode:
    within ``[z_min, z_max]``); the floor of a cell is the highest horizontal,
    upward-facing surface near the level's floor height; the **overhead
    clearance** is the free height from that floor to the next surface above it.
+   Surfaces above the floor band do not use up the ``max_layers`` hits (only the
+   lowest is kept), so ceilings, roofs and fixtures never hide the floor. A floor
+   under an upward-facing surface (or under a down-facing one at least
+   ``solid_check_height`` above it, which may coincide with a wall's top) is
+   inside a solid, with no overhead, unless four horizontal rays from it meet no
+   back face: so open-bottom walls block and a one-sided ceiling does not.
    Cells with a step to a neighbour larger than ``max_step_height`` are ledges.
    Only faces of this level are ray cast, and rays never leave the level's z
    range, so other levels of a compound scene are never hit. Open and
@@ -57,6 +63,9 @@ class WalkableMapConfig:
     two_sided: bool = False  # ignore face winding (for meshes with unreliable normals)
     height_bin: float = 0.05  # agent heights are rounded up to this bin for caching [m]
     num_threads: int = 0  # ray-cast threads (0 = all cores)
+    solid_check_height: float = 2.2  # a column under a down-facing surface at least this high above its floor
+                                     # is tested for lying inside a solid (a ceiling coinciding with a wall top;
+                                     # door lintels, at 2.0-2.1 m, are lower)
     max_cells: int = 4_000_000  # largest grid (cells) a level may need; a bigger level is refused with its size named
 
     def __post_init__(self) -> None:
@@ -71,6 +80,7 @@ class WalkableMapConfig:
         check_range(self, "height_bin", 1e-3, 1.0)
         check_range(self, "num_threads", 0)
         check_range(self, "max_cells", 1)
+        check_range(self, "solid_check_height", 0.0)
 
 
 @dataclass
@@ -185,6 +195,11 @@ class WalkableMap:
         return self.free.shape
 
     @property
+    def floor_ok(self) -> np.ndarray:
+        """(H, W) bool: a floor surface exists (slope ok, no ledge), before headroom and agent radius."""
+        return self._layers.floor_ok
+
+    @property
     def floor_height(self) -> np.ndarray:
         """(H, W) float32 world z of the floor [m], NaN where none."""
         return self._layers.floor_height
@@ -263,7 +278,13 @@ def scene_label(scene) -> str:
 
 
 def _cast_layers(caster, origin: np.ndarray, h: int, w: int, lv, cfg: WalkableMapConfig) -> SurfaceLayers:
-    """Multi-hit downward cast over the grid; returns the floor/overhead layers."""
+    """Multi-hit downward cast over the grid; returns the floor/overhead layers.
+
+    Hits higher than the floor band (``floor_z + max_floor_rise``) cannot be floor: only the
+    lowest of them is kept (the overhead of a column without a nearer surface), and they do not
+    use up the ``max_layers`` layers, so a ceiling, a roof and the fixtures between them never
+    hide the floor.
+    """
     res = cfg.resolution
     jj, ii = np.meshgrid(np.arange(w), np.arange(h))
     xs = (origin[0] + jj * res).ravel().astype(np.float32)
@@ -271,12 +292,15 @@ def _cast_layers(caster, origin: np.ndarray, h: int, w: int, lv, cfg: WalkableMa
     n = xs.shape[0]
     z_top = np.float32(lv.z_max + 0.01)
     z_bottom = lv.z_min - 0.01
-    hz = np.full((cfg.max_layers, n), np.nan, np.float32)  # hit heights, descending per column
+    band_top = np.float32(lv.floor_z + cfg.max_floor_rise + 1e-4)
+    hz = np.full((cfg.max_layers, n), np.nan, np.float32)  # hit heights in or below the band, descending
     hn = np.zeros((cfg.max_layers, n), np.float32)  # hit normal z (unit)
+    far = np.full((2, n), np.nan, np.float32)  # lowest hit above the band: height, normal z
+    stored = np.zeros(n, np.int64)
     alive = np.arange(n)
     zcur = np.full(n, z_top, np.float32)
     down = np.tile(np.array([[0, 0, -1]], np.float32), (n, 1))
-    for k in range(cfg.max_layers):
+    for _ in range(4 * cfg.max_layers):
         if alive.size == 0:
             break
         o = np.stack([xs[alive], ys[alive], zcur[alive]], axis=1)
@@ -286,16 +310,43 @@ def _cast_layers(caster, origin: np.ndarray, h: int, w: int, lv, cfg: WalkableMa
         zh = zcur[idx] - hits.t[ok]
         nrm = hits.normal[ok].astype(np.float64)
         nz = nrm[:, 2] / np.maximum(np.linalg.norm(nrm, axis=1), 1e-12)
-        hz[k, idx] = zh
-        hn[k, idx] = nz
+        high = zh > band_top
+        far[0, idx[high]], far[1, idx[high]] = zh[high], nz[high]
+        near = idx[~high]
+        hz[stored[near], near] = zh[~high]
+        hn[stored[near], near] = nz[~high]
+        stored[near] += 1
         zcur[idx] = zh - cfg.skip_eps
-        alive = idx
-    return _select_floor(hz, hn, h, w, lv.floor_z, cfg)
+        alive = idx[stored[idx] < cfg.max_layers]
+
+    def solid(cols: np.ndarray, fz: np.ndarray, overhead: np.ndarray) -> np.ndarray:
+        return _inside_solid(caster, xs[cols], ys[cols], fz + 0.5 * np.minimum(overhead, 1.0))
+
+    return _select_floor(hz, hn, far, h, w, lv.floor_z, cfg, solid)
 
 
-def _select_floor(hz: np.ndarray, hn: np.ndarray, h: int, w: int, floor_z: float,
-                  cfg: WalkableMapConfig) -> SurfaceLayers:
-    """Pick each column's floor among its hits and measure the overhead above it."""
+def _inside_solid(caster, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """(M,) bool: the points may be inside a solid: one of 4 horizontal rays (+-x, +-y) first meets
+    a back face (a closed wall or cabinet, or a point on its side; not the open room under a
+    one-sided ceiling, whose rays all meet walls from the front or nothing)."""
+    m = len(x)
+    if m == 0:
+        return np.zeros(0, bool)
+    o = np.repeat(np.stack([x, y, z], 1).astype(np.float32), 4, axis=0)
+    d = np.tile(np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]], np.float32), (m, 1))
+    hits = caster.cast(o, d, normals=True)
+    back = hits.hit & ((hits.normal.astype(np.float64) * d).sum(axis=1) > 0)
+    return back.reshape(m, 4).any(axis=1)
+
+
+def _select_floor(hz: np.ndarray, hn: np.ndarray, far: np.ndarray, h: int, w: int, floor_z: float,
+                  cfg: WalkableMapConfig, solid=None) -> SurfaceLayers:
+    """Pick each column's floor among its hits and measure the overhead above it.
+
+    hz, hn: (L, N) hit heights [m] and normal z, descending; far: (2, N) the lowest hit above
+    the floor band (height, normal z; NaN: none). ``solid(cols, fz, overhead) -> (M,) bool``
+    confirms that columns whose surface above faces up are inside a closed solid (None: all are).
+    """
     cos_slope = math.cos(math.radians(cfg.max_slope_deg))
     facing = np.abs(hn) if cfg.two_sided else hn
     with np.errstate(invalid="ignore"):
@@ -306,12 +357,16 @@ def _select_floor(hz: np.ndarray, hn: np.ndarray, h: int, w: int, floor_z: float
     cols = np.arange(hz.shape[1])
     fz = np.where(has, hz[k, cols], np.nan)
     above = np.maximum(k - 1, 0)
-    z_above = np.where(k > 0, hz[above, cols], np.inf)
+    z_above = np.where(k > 0, hz[above, cols], np.where(np.isnan(far[0]), np.inf, far[0]))
+    n_above = np.where(k > 0, hn[above, cols], np.where(np.isnan(far[0]), 0.0, far[1]))
     overhead = np.where(has, z_above - fz, 0.0)
     if not cfg.two_sided:
-        # the surface right above faces up: the "floor" is the inside of a closed solid
-        inside_solid = (k > 0) & (hn[above, cols] > 0)
-        overhead = np.where(inside_solid, 0.0, overhead)
+        # the surface right above faces up: the "floor" is the inside of a closed solid; a high
+        # down-facing one may be a ceiling that coincides with (and hides) the top of a wall
+        suspect = np.flatnonzero(has & ((n_above > 0) | ((n_above < 0) & (overhead >= cfg.solid_check_height))))
+        if solid is not None and suspect.size:
+            suspect = suspect[solid(suspect, fz[suspect], overhead[suspect])]
+        overhead[suspect] = 0.0
     fz = fz.reshape(h, w).astype(np.float32)
     overhead = overhead.reshape(h, w).astype(np.float32)
     ok = has.reshape(h, w)
