@@ -58,3 +58,19 @@ def test_preview_array_plain_scene():
     arr = preview_array(make_room(), dpi=50)
     assert arr.dtype == np.uint8 and arr.ndim == 3 and arr.shape[2] == 3
     assert arr.std() > 10
+
+
+def test_a_ceiling_of_either_winding_is_not_drawn_over_the_floor():
+    room = make_room(size=5.0, wall_h=2.8)
+    quad = np.array([[0, 1, 2], [0, 2, 3]])
+    v = np.array([[0, 0, 2.8], [5, 0, 2.8], [5, 5, 2.8], [0, 5, 2.8]], float)
+    for faces in (quad, quad[:, ::-1]):  # facing up (wrong winding) and down
+        b = MeshBuilder()
+        b.add_mesh(room.vertices, room.faces, Material("wall", kind="wall"))
+        b.add_mesh(v, faces, Material("plaster"))  # not named "ceiling": found by geometry
+        sc = b.build([Level("0", 0.0, -0.05, 2.8, (0, 0, 5, 5))])
+        idx, top, cls = classify_faces(sc)
+        ceiling = idx >= room.num_triangles
+        assert (cls[ceiling] == OVERHEAD).all()
+        assert (cls[~ceiling & (top > 2.7)] == STANDING).all()  # wall tops are still drawn
+        assert (cls[~ceiling & (top < 0.01)] == FLOOR).any()

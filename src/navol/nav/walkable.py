@@ -320,23 +320,9 @@ def _cast_layers(caster, origin: np.ndarray, h: int, w: int, lv, cfg: WalkableMa
         alive = idx[stored[idx] < cfg.max_layers]
 
     def solid(cols: np.ndarray, fz: np.ndarray, overhead: np.ndarray) -> np.ndarray:
-        return _inside_solid(caster, xs[cols], ys[cols], fz + 0.5 * np.minimum(overhead, 1.0))
+        return caster.inside_solid(np.stack([xs[cols], ys[cols], fz + 0.5 * np.minimum(overhead, 1.0)], 1))
 
     return _select_floor(hz, hn, far, h, w, lv.floor_z, cfg, solid)
-
-
-def _inside_solid(caster, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """(M,) bool: the points may be inside a solid: one of 4 horizontal rays (+-x, +-y) first meets
-    a back face (a closed wall or cabinet, or a point on its side; not the open room under a
-    one-sided ceiling, whose rays all meet walls from the front or nothing)."""
-    m = len(x)
-    if m == 0:
-        return np.zeros(0, bool)
-    o = np.repeat(np.stack([x, y, z], 1).astype(np.float32), 4, axis=0)
-    d = np.tile(np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]], np.float32), (m, 1))
-    hits = caster.cast(o, d, normals=True)
-    back = hits.hit & ((hits.normal.astype(np.float64) * d).sum(axis=1) > 0)
-    return back.reshape(m, 4).any(axis=1)
 
 
 def _select_floor(hz: np.ndarray, hn: np.ndarray, far: np.ndarray, h: int, w: int, floor_z: float,

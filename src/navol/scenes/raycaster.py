@@ -97,6 +97,22 @@ class RayCaster:
         t = np.where(f >= 0, t, np.float32(np.inf)).astype(np.float32, copy=False)
         return RayHits(t, f, n)
 
+    def inside_solid(self, points: np.ndarray) -> np.ndarray:
+        """(M, 3) world points [m] -> (M,) bool: the point may lie inside a closed solid.
+
+        One of 4 horizontal rays (+-x, +-y) first meets a back face (its normal along the
+        ray): a point in a wall or cabinet, or on its side. A point in an open room (under
+        a one-sided ceiling, whatever its winding) meets walls from the front, or nothing.
+        """
+        p = np.asarray(points, np.float32).reshape(-1, 3)
+        m = len(p)
+        if m == 0:
+            return np.zeros(0, bool)
+        d = np.tile(np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]], np.float32), (m, 1))
+        hits = self.cast(np.repeat(p, 4, axis=0), d, normals=True)
+        back = hits.hit & ((hits.normal.astype(np.float64) * d).sum(axis=1) > 0)
+        return back.reshape(m, 4).any(axis=1)
+
     def close(self) -> None:
         """Stop the worker threads."""
         if self._pool is not None:

@@ -5,7 +5,10 @@ picture is what one sees looking straight down with the ceiling removed.
 Each drawn face is classified by the clear space under it (one upward ray
 from just above the floor below the face centre): *floor* (at floor height,
 drawn light), *overhead* (more than ``overhead_z`` clear below: ceilings, door
-lintels, wall cabinets; not drawn, so door openings show), *raised* (more
+lintels, wall cabinets; not drawn, so door openings show and the floor under a
+ceiling is what one sees: a face high above the floor is a wall or cabinet top
+only when horizontal rays from below it meet a solid's sides from behind, so a
+one-sided ceiling of either winding, even on the wall tops, is not drawn), *raised* (more
 than ``raised_z`` clear: table tops, seats; drawn lighter and hatched: a low
 robot can pass under), else *standing* (the ray starts inside a solid or is
 blocked low; drawn in its colour, darker when taller; walls near black). Axes are in metres (world
@@ -50,11 +53,18 @@ def classify_faces(scene: Scene, level: int | str = 0, raised_z: float = 0.2,
     rc = RayCaster(scene.vertices, scene.faces[mask], num_threads=1)
     o = np.concatenate([cen[:, :2], np.full((len(cen), 1), lv.floor_z + 0.02)], axis=1).astype(np.float32)
     hits = rc.cast(o, np.tile([[0.0, 0.0, 1.0]], (len(o), 1)).astype(np.float32), normals=True)
-    rc.close()
     # An upward ray from just above the floor that leaves through a back face starts inside a solid
     # standing on the floor; one that meets a front face (or nothing) has that much clear space above.
     inside = hits.hit & (hits.normal[:, 2] > 0)
     clear = np.where(hits.hit, hits.t, top) + 0.02
+    # high above the floor, the upward ray cannot tell the top of a wall from a one-sided ceiling
+    # (either winding, or coinciding with the wall top): horizontal rays from below the face can
+    # (they meet a solid's sides from behind)
+    high = np.flatnonzero(clear > overhead_z)
+    if high.size:
+        pts = np.concatenate([cen[high, :2], np.full((high.size, 1), lv.floor_z + 0.5 * min(overhead_z, 1.0))], 1)
+        inside[high] = rc.inside_solid(pts)
+    rc.close()
     cls = np.full(len(idx), STANDING, np.int8)
     cls[~inside & (clear > raised_z)] = RAISED
     cls[~inside & (clear > overhead_z)] = OVERHEAD
