@@ -269,3 +269,10 @@ def test_errors_name_the_model_file_that_holds_the_problem(tmp_path):
         load_sdf(_world(tmp_path / "a.world", "<include><uri>model://bad</uri></include>"), cfg)
     with pytest.raises(SceneError, match=r"outer[/\\]model\.sdf: include 'model://absent'"):
         load_sdf(_world(tmp_path / "b.world", "<include><uri>model://outer</uri></include>"), cfg)
+
+
+def test_materials_named_and_kinded_by_model():
+    assert sdf_mod._kind("default", "x_001/aws_robomaker_hospital_floor_01_walls/link/visual") == "wall"
+    assert sdf_mod._kind("aws_Bed_01_visual-lib", "a/b/link/visual") == "furniture"
+    assert sdf_mod._kind("m", "aws_robomaker_warehouse_GroundB_01/link/visual") == "floor"
+    assert sdf_mod._model_name("outer/shelf/board/v") == "shelf"

@@ -49,6 +49,7 @@ import dataclasses
 import importlib.util
 import logging
 import os
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -389,17 +390,37 @@ def _placed(part: MeshPart, transform: np.ndarray, scale: np.ndarray | None = No
     return MeshPart(v, faces, part.material, part.face_colors)
 
 
+def _model_name(label: str) -> str:
+    """The innermost model's name in a ``model/.../link/visual`` label."""
+    names = label.split("/")
+    return names[-3] if len(names) >= 3 else names[0]
+
+
+def _kind(material: str, label: str) -> str:
+    """Material kind from the material name, else from the label's words, most specific (last) first
+    (``hospital_floor_01_walls`` is a wall)."""
+    kind = guess_kind(material)
+    if kind != "other":
+        return kind
+    for word in reversed(re.split(r"[/_\-\s.]+", label)):
+        kind = guess_kind(word)
+        if kind != "other":
+            return kind
+    return "other"
+
+
 def _colored(part: MeshPart, rgb: np.ndarray | None, label: str, cfg: ImportConfig) -> MeshPart:
-    """Apply an SDF colour to a part that carries none (default colour only); set the kind."""
-    kind = guess_kind(part.material.name, label)
+    """Apply an SDF colour to a part that carries none (default colour only); name it (an unnamed
+    material takes its model's name) and set its kind."""
+    name = part.material.name if part.material.name != "default" else _model_name(label)
+    kind = _kind(name, label)
     default = np.asarray(cfg.default_color, np.uint8)
     if rgb is not None and (part.face_colors == default).all():
         c = np.clip(np.rint(rgb * 255), 0, 255).astype(np.uint8)
-        name = part.material.name if part.material.name != "default" else label.split("/")[0]
         mat = Material(name, tuple(int(x) for x in c), kind=kind)
         return MeshPart(part.vertices, part.faces, mat, np.tile(c, (len(part.faces), 1)))
-    if part.material.kind != kind:
-        part = dataclasses.replace(part, material=dataclasses.replace(part.material, kind=kind))
+    if part.material.kind != kind or part.material.name != name:
+        part = dataclasses.replace(part, material=dataclasses.replace(part.material, name=name, kind=kind))
     return part
 
 
@@ -450,7 +471,8 @@ class _Builder:
         c = np.asarray(self.icfg.default_color if rgb is None else np.rint(rgb * 255), np.float64)
         c8 = np.clip(c, 0, 255).astype(np.uint8)
         name = (g.material.findtext("script/name") or "").strip() if g.material is not None else ""
-        mat = Material(name or g.label.split("/")[0], tuple(int(x) for x in c8), kind=guess_kind(name, g.label))
+        name = name or _model_name(g.label)
+        mat = Material(name, tuple(int(x) for x in c8), kind=_kind(name, g.label))
         part = MeshPart(np.asarray(tm.vertices, np.float64), np.asarray(tm.faces), mat,
                         np.tile(c8, (len(tm.faces), 1)))
         return [_placed(part, g.transform)]
