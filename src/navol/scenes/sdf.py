@@ -309,10 +309,11 @@ def _sdf_rgb(material: ET.Element | None, source: str) -> np.ndarray | None:
     for tag in ("diffuse", "ambient"):
         text = material.findtext(tag)
         if text and text.split():
-            vals = [float(v) for v in text.split()[:3]] if len(text.split()) >= 3 else None
+            n = len(text.split())
+            vals = _floats(text, n, source, f"material/{tag}") if n in (3, 4) else None
             if vals is None:
                 raise SceneError(source, f"<material><{tag}> must hold 3 or 4 numbers, got {text.strip()!r}")
-            return np.clip(np.asarray(vals, np.float64), 0.0, 1.0)
+            return np.clip(np.asarray(vals[:3], np.float64), 0.0, 1.0)
     script = (material.findtext("script/name") or "").strip().lower()
     if script.startswith("gazebo/"):
         rgb = _SCRIPT_COLORS.get(script[len("gazebo/"):])
@@ -374,7 +375,9 @@ def _primitive(geom: ET.Element, kind: str, scfg: SdfConfig, source: str):
         return trimesh.creation.icosphere(subdivisions=scfg.sphere_subdivisions, radius=r[0])
     normal = np.asarray(_floats(el.findtext("normal"), 3, source, "plane/normal") or [0, 0, 1], np.float64)
     sx, sy = _floats(el.findtext("size"), 2, source, "plane/size") or [1.0, 1.0]
-    n = normal / (np.linalg.norm(normal) or 1.0)
+    if not np.linalg.norm(normal) > 0:
+        raise SceneError(source, "<plane><normal> is the zero vector")
+    n = normal / np.linalg.norm(normal)
     u = np.cross([0.0, 1.0, 0.0] if abs(n[1]) < 0.9 else [0.0, 0.0, 1.0], n)  # x for a z normal
     u /= np.linalg.norm(u)
     v = np.cross(n, u)
@@ -432,6 +435,7 @@ class _Builder:
         self.cache: dict[Path, list[MeshPart] | str] = {}
         self.fallbacks: list[str] = []
         self.skipped: dict[str, int] = {}
+        self.skipped_collisions: set[str] = set()
 
     def mesh(self, g: _Geom) -> list[MeshPart]:
         """Parts of a <mesh> geometry in the world; _Unreadable if its file is missing/unreadable."""
@@ -490,17 +494,21 @@ class _Builder:
         if failed:
             use = "its collision geometry is used" if link.collisions else "it has no collision geometry"
             for why in failed:
-                logger.warning("%s: visual mesh of %s unreadable (%s); %s", self.walk.source,
-                               link.visuals[0].label.rsplit("/", 1)[0], why, use)
+                if why not in self.fallbacks:  # each file once (a model may be included many times)
+                    logger.warning("%s: visual mesh of %s unreadable (%s); %s", self.walk.source,
+                                   link.visuals[0].label.rsplit("/", 1)[0], why, use)
             self.fallbacks += failed
             parts += [p for g in link.collisions for p in self._safe(g)]
         return parts
 
     def _safe(self, g: _Geom) -> list[MeshPart]:
+        """Parts of a collision geometry; none (with a warning, once per file) if unreadable."""
         try:
             return self.geometry(g)
         except _Unreadable as e:
-            logger.warning("%s: collision mesh of %s unreadable (%s); skipped", self.walk.source, g.label, e)
+            if str(e) not in self.skipped_collisions:
+                logger.warning("%s: collision mesh of %s unreadable (%s); skipped", self.walk.source, g.label, e)
+                self.skipped_collisions.add(str(e))
             return []
 
 
