@@ -276,3 +276,30 @@ def test_materials_named_and_kinded_by_model():
     assert sdf_mod._kind("aws_Bed_01_visual-lib", "a/b/link/visual") == "furniture"
     assert sdf_mod._kind("m", "aws_robomaker_warehouse_GroundB_01/link/visual") == "floor"
     assert sdf_mod._model_name("outer/shelf/board/v") == "shelf"
+
+
+def test_dae_texture_in_the_model_tree_gives_face_colours(tmp_path):
+    """AWS-style DAE: <texture> names an image directly (no sampler), at ../materials/textures/."""
+    import re
+
+    from PIL import Image
+
+    assert importlib.util.find_spec("collada"), "pycollada is in the test extra"
+    models = make_models(tmp_path / "models")
+    tex_dir = models / "crate" / "materials" / "textures"
+    tex_dir.mkdir(parents=True)
+    Image.new("RGB", (4, 4), (20, 200, 30)).save(tex_dir / "tex.png")
+    m = trimesh.Trimesh(TRI, [[0, 1, 2]], process=False)
+    m.visual = trimesh.visual.TextureVisuals(uv=[[0, 0], [1, 0], [1, 1]], image=Image.new("RGB", (2, 2)))
+    text = trimesh.exchange.dae.export_collada(m).decode()
+    text, n = re.subn(r"<diffuse>.*?</diffuse>", '<diffuse><texture texture="tex-image" texcoord="CHANNEL0"/>'
+                      "</diffuse>", text, count=1, flags=re.S)
+    assert n == 1
+    text = text.replace("<library_effects>", '<library_images><image id="tex-image"><init_from>'
+                        "../materials/textures/tex.png</init_from></image></library_images><library_effects>", 1)
+    (models / "crate" / "meshes" / "tri.dae").write_text(text)
+    (models / "crate" / "model.sdf").write_text((models / "crate" / "model.sdf").read_text()
+                                                .replace("tri.stl", "tri.dae"))
+    world = _world(tmp_path / "w.world", "<include><uri>model://crate</uri></include>")
+    scene = load_sdf(world, SdfConfig(model_paths=(str(models),), env_paths=False))
+    np.testing.assert_array_equal(scene.face_colors[0], [20, 200, 30])

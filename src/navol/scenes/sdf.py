@@ -32,7 +32,8 @@ Follows the SDFormat specification (http://sdformat.org/spec) as Gazebo reads it
 * Meshes are used as Gazebo uses them: in the z-up world frame, with no axis
   conversion (Gazebo classic's ColladaLoader ignores COLLADA's ``<up_axis>``),
   scaled by a DAE's ``<unit meter>``. DAE needs pycollada (the ``gazebo`` extra).
-  Colours: a mesh's own materials and textures (trimesh); for primitives and for
+  Colours: a mesh's own materials and textures (trimesh; a texture may lie anywhere
+  in the model directory tree, as ``../materials/textures/x.png``); for primitives and for
   meshes without colour, the SDF ``<material>``'s ``<diffuse>``, else ``<ambient>``,
   else a few common ``Gazebo/<Colour>`` material scripts, else the default colour.
 * ``model://sun`` (a light) has no geometry; ``model://ground_plane`` (shipped with
@@ -335,8 +336,27 @@ def _dae_unit(path: Path) -> float:
     return 1.0
 
 
-def _read_mesh(path: Path, cfg: ImportConfig) -> list[MeshPart]:
-    """Triangles of a mesh file in its own frame [m] (DAE unit applied, no axis change)."""
+def _resolver(path: Path, root: Path):
+    """A trimesh resolver for the files a mesh names (textures), relative to its directory and
+    allowed anywhere under ``root`` (its model directory tree: ``../materials/textures/x.png``)."""
+    from urllib.parse import unquote
+
+    import trimesh
+
+    class _Tree(trimesh.resolvers.FilePathResolver):
+        def get(self, name: str) -> bytes:
+            name = unquote(name[len("file://"):] if name.startswith("file://") else name)
+            p = (path.parent / name).resolve()
+            if root not in p.parents:
+                raise ValueError(f"{name} lies outside {root}")
+            return p.read_bytes()
+
+    return _Tree(str(path))
+
+
+def _read_mesh(path: Path, cfg: ImportConfig, root: Path) -> list[MeshPart]:
+    """Triangles of a mesh file in its own frame [m] (DAE unit applied, no axis change); the
+    files it names (textures) are read from under ``root``."""
     import trimesh
 
     if not path.is_file():
@@ -349,7 +369,7 @@ def _read_mesh(path: Path, cfg: ImportConfig) -> list[MeshPart]:
                                         "pip install 'navol[gazebo]' (or pip install pycollada)")
         unit = _dae_unit(path)
     try:
-        tscene = trimesh.load_scene(str(path), process=False)
+        tscene = trimesh.load_scene(str(path), process=False, resolver=_resolver(path, root))
     except Exception as e:  # noqa: BLE001 - any reader failure makes the mesh unreadable
         raise _Unreadable(f"{type(e).__name__}: {e}") from None
     parts = _trimesh_parts(tscene, path, "z", unit, cfg)
@@ -450,7 +470,7 @@ class _Builder:
             logger.warning("%s: <submesh> of %s is not supported; the whole mesh is used", self.walk.source, uri)
         if path not in self.cache:
             try:
-                self.cache[path] = _read_mesh(path, self.icfg)
+                self.cache[path] = _read_mesh(path, self.icfg, self._root(path))
             except _Unreadable as e:
                 self.cache[path] = f"{path}: {e}"
         got = self.cache[path]
@@ -459,6 +479,14 @@ class _Builder:
         scale = np.asarray(_floats(el.findtext("scale"), 3, str(g.file), "mesh/scale") or [1, 1, 1])
         rgb = _sdf_rgb(g.material, str(g.file))
         return [_colored(_placed(p, g.transform, scale), rgb, g.label, self.icfg) for p in got]
+
+    def _root(self, path: Path) -> Path:
+        """The search directory holding ``path`` (else its model directory, two levels up)."""
+        full = path.resolve()
+        for d in self.walk.path.dirs:
+            if d.resolve() in full.parents:
+                return d.resolve()
+        return full.parent.parent
 
     def geometry(self, g: _Geom) -> list[MeshPart]:
         """Parts of any geometry (empty, with a warning, for unsupported kinds)."""
