@@ -49,3 +49,19 @@ def test_impossible_request_names_the_scene(corridor_map):
 def test_config_validation():
     with pytest.raises(ConfigError, match="max_geodesic"):
         EpisodeSamplerConfig(min_geodesic=5.0, max_geodesic=4.0)
+
+
+def test_island_span_measures_the_longest_geodesic(corridor_map, l_map):
+    from navol.nav.sampler import island_span
+
+    span = island_span(corridor_map)  # free 7.4 x 1.0 m: its diagonal is 7.47 m
+    assert 7.2 < span < 7.6
+    # the L: arms 2 m wide, free from 0.3 to 5.7 m; its ends are ~ 2 x 4.4 m apart around the corner
+    assert 8.0 < island_span(l_map) < 9.5
+
+
+def test_a_room_too_small_for_min_geodesic_says_so(corridor_map):
+    cfg = EpisodeSamplerConfig(min_geodesic=8.0, max_geodesic=9.0, min_keypoints=2, max_goal_tries=3)
+    with pytest.raises(PlanningError, match="too small for the pair constraints: the longest geodesic") as ei:
+        EpisodeSampler(cfg).sample(corridor_map, np.random.default_rng(0), 2)
+    assert "corridor" in str(ei.value) and "< min_geodesic 8.0 m" in str(ei.value)

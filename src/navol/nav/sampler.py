@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import math
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,6 +79,7 @@ class EpisodeSampler:
                  field_cfg: GoalFieldConfig = GoalFieldConfig()):
         self.cfg = cfg
         self.field_cfg = field_cfg
+        self._spans: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
     def sample(self, wmap: WalkableMap, rng: np.random.Generator, n: int) -> list[Episode]:
         """``n`` episodes on ``wmap``; raises :class:`PlanningError` naming the scene if the try
@@ -93,7 +95,7 @@ class EpisodeSampler:
             tries += 1
             out.extend(self._try_goal(wmap, rng, free_i, free_j, n - len(out)))
         if len(out) < n:
-            span = island_span(wmap, self.field_cfg)
+            span = self._span(wmap) if not out else math.inf
             cause = (f"; too small for the pair constraints: the longest geodesic on any island is {span:.2f} m "
                      f"< min_geodesic {cfg.min_geodesic} m" if span < cfg.min_geodesic else "")
             raise PlanningError(
@@ -102,6 +104,12 @@ class EpisodeSampler:
                 f"agent radius {wmap.agent_radius} m, free area {wmap.free_area():.1f} m^2, "
                 f"{wmap.num_islands} islands){cause}")
         return out
+
+    def _span(self, wmap: WalkableMap) -> float:
+        """:func:`island_span` of ``wmap``, computed once per map (for failure messages)."""
+        if wmap not in self._spans:
+            self._spans[wmap] = island_span(wmap, self.field_cfg)
+        return self._spans[wmap]
 
     def _jitter(self, wmap: WalkableMap, rng: np.random.Generator, i: np.ndarray, j: np.ndarray) -> np.ndarray:
         """World points uniformly inside cells (i, j) (the nearest cell stays the same)."""
