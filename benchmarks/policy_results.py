@@ -125,6 +125,69 @@ def _difficulty_table(results) -> list[str]:
     return lines
 
 
+def _failures(results) -> list[str]:
+    """Failures of every agent whose records carry failure labels, counted by cause."""
+    modes = ("pressed", "oscillating", "turning", "stopped", "timeout")
+    lines = ["Every failure, classified by its last 30 steps (4.5 s, the benchmark's stuck window; "
+             "`navol.bench.failures.classify_failure`): **pressed** = at least 20 % of the moves blocked or "
+             "ending within 3 cm of contact; **oscillating** = the heading turned ≥ 45° in all but more than "
+             "half of it reversed; **turning** = turned ≥ 45°, mostly one way; **stopped** = none of these, "
+             "standing in free space; **timeout** = the 120 s cap. Share of the agent's failures in brackets.", "",
+             "| agent | failures | " + " | ".join(modes) + " | stop time, median [s] | geodesic covered, median |",
+             "|---|---|" + "---|" * len(modes) + "---|---|"]
+    unlabelled = []
+    for r in results:
+        fails = [x for x in r.records if not x.success]
+        if fails and all(x.failure == "" for x in fails):
+            unlabelled.append(r.agent)
+            continue
+        cells = [f"{sum(x.failure == m for x in fails)} ({100 * np.mean([x.failure == m for x in fails]):.0f} %)"
+                 if fails else "0" for m in modes]
+        t = np.median([x.sim_time for x in fails]) if fails else float("nan")
+        cov = np.median([1 - min(x.final_distance / x.geodesic_length, 1) for x in fails]) if fails else float("nan")
+        lines.append(f"| {r.agent} | {len(fails)} | " + " | ".join(cells) + f" | {t:.1f} | {100 * cov:.0f} % |")
+    if unlabelled:
+        lines += ["", "Records without failure labels (written before failures were classified; rerun `navol bench "
+                  f"eval` to label them): {', '.join(unlabelled)}."]
+    return lines
+
+
+def _failure_pictures(root: Path, pol, bench_root: Path, out_dir: Path) -> list[str]:
+    """One top-down picture per failure cause: the first such episode of the shipped policy, its
+    recorded path drawn on the scene's walkable map. Needs ``eval/<policy>.json`` (trajectories)."""
+    from PIL import Image
+
+    from navol.bench.benchmark import Benchmark
+    from navol.nav.walkable import WalkableMap
+    from navol.viz.topdown import TopdownLayers, topdown_image
+
+    src = root / "eval" / f"{pol.agent}.json"
+    if not src.is_file():
+        return [f"(no pictures: `{src}` with trajectories is missing)"]
+    by_key = {x.key: x for x in read_records(src).records}
+    bench = Benchmark(bench_root)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lines, maps = [], {}
+    for mode in ("pressed", "oscillating", "turning", "stopped"):
+        rec = next((x for x in pol.records if x.failure == mode and by_key.get(x.key) is not None
+                    and by_key[x.key].trajectory), None)
+        if rec is None:
+            continue
+        if rec.scene not in maps:
+            m = bench.manifest
+            maps[rec.scene] = WalkableMap.build(bench.scene(rec.scene), 0, m.agent_radius, m.agent_height)
+        traj = np.asarray(by_key[rec.key].trajectory)
+        title = (f"{pol.agent}: {mode} — {rec.scene} #{rec.episode_id}\nstopped after {rec.sim_time:.1f} s, "
+                 f"{rec.final_distance:.1f} m from the goal, {rec.collisions} blocked steps")
+        img = topdown_image(maps[rec.scene], TopdownLayers(executed=traj, start=traj[0],
+                                                           goal=np.array([rec.goal_x, rec.goal_y]), title=title),
+                            size_px=420)
+        name = f"failure-{mode}.png"
+        Image.fromarray(img).save(out_dir / name)
+        lines.append(f"![{mode}]({out_dir.name}/{name})")
+    return lines
+
+
 def _diag_section(root: Path) -> list[str]:
     path, labels = root / "diag.json", root / "diag_labels.json"
     if not path.exists() or not labels.exists():
@@ -244,6 +307,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--arm", default="online-replay", help="the shipped online stages in training order, "
                     "comma-separated (results/<stage>/), e.g. online-replay,online-replay-2")
     ap.add_argument("--out", default="docs/policy_results.md")
+    ap.add_argument("--benchmark", default="benchmarks/navol-procedural-v1", help="benchmark of the records "
+                    "(its scenes are drawn under the failure pictures)")
     args = ap.parse_args(argv)
     root, out, arms = Path(args.results), Path(args.out), args.arm.split(",")
     res = {r.agent: r for r in (read_records(p) for p in sorted((root / "eval").glob("*.csv")))}
@@ -270,7 +335,9 @@ def main(argv: list[str] | None = None) -> int:
              "tracker executes); heading_err_near [rad]; goal_sensitivity = change of the first-metre heading "
              "[rad] when only the goal is mirrored (0 = ignores the goal); critic_spearman = per-state rank "
              "correlation of critic value and true safety of the label and 4 perturbed candidates.", "",
-             *_diag_section(root), "", "## SR vs training time", "", *_curve(root, out.with_name(out.stem + "_curve.png"), arms, pol),
+             *_diag_section(root), "", "## Failures by cause (same 800 episodes)", "", *_failures(order), "",
+             *_failure_pictures(root, pol, Path(args.benchmark), out.parent / "img"),
+             "", "## SR vs training time", "", *_curve(root, out.with_name(out.stem + "_curve.png"), arms, pol),
              "", "## Training cost and commands", "", *_cost(root, arms), ""]
     out.write_text("\n".join(text))
     print(f"wrote {out}")

@@ -40,6 +40,7 @@ it has them (a policy's sampler: samples, sampler, steps, rank).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass
@@ -48,6 +49,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from navol.bench.benchmark import Benchmark
+from navol.bench.failures import FailureWindow, classify_failure
 from navol.bench.records import ResultSet, score_episode
 from navol.config import check, check_range, to_dict
 from navol.errors import InputError
@@ -114,6 +116,12 @@ def env_config_for(bench: Benchmark, cfg: EvalConfig, num_envs: int, expert_labe
                         track_geodesic=track_geodesic)
 
 
+def _wmap(env, e: int):
+    """The walkable map of env ``e``'s current episode (None for envs that keep none)."""
+    maps = getattr(env, "wmaps", None)
+    return None if maps is None else maps[e]
+
+
 class _Slots:
     """Which benchmark episode each env runs, mirroring NavEnv's fixed-episode hand-out order."""
 
@@ -123,6 +131,25 @@ class _Slots:
         self.next = num_envs
         self.paths: list[list[np.ndarray]] = [[] for _ in range(num_envs)]
         self.wall = np.zeros(num_envs)
+        self.window = FailureWindow(num_envs)  # each env's last headings and blocked moves
+        self.wmaps: list = [None] * num_envs  # the walkable map of each env's episode
+
+    def start(self, env: int, pose: np.ndarray, wmap) -> None:
+        """Env ``env`` begins an episode at world ``pose`` (x, y, yaw) on map ``wmap``."""
+        self.paths[env] = [pose[:2].copy()]
+        self.window.start(env, float(pose[2]))
+        self.wmaps[env] = wmap
+
+    def step(self, env: int, pose: np.ndarray, blocked: bool) -> None:
+        """Env ``env`` reached world ``pose``; ``blocked``: its move was blocked."""
+        self.paths[env].append(pose[:2].copy())
+        self.window.push(env, float(pose[2]), blocked)
+
+    def failure(self, env: int, rec, agent_radius: float) -> str:
+        """The failure label of the episode env ``env`` just ended with record ``rec``."""
+        yaw, blocked = self.window.arrays(env)
+        clearance = float(self.wmaps[env].clearance_at(self.paths[env][-1][None])[0]) if self.wmaps[env] else np.inf
+        return classify_failure(rec.termination, rec.success, yaw, blocked, clearance, agent_radius)
 
     def active(self) -> np.ndarray:
         return self.episode < self.total
@@ -307,7 +334,7 @@ class Evaluator:
         slots = _Slots(n, total)
         for e in range(n):
             self._check_env_episode(env, e, self.queue[e])
-            slots.paths[e] = [info["pose"][e, :2].copy()]
+            slots.start(e, info["pose"][e], _wmap(env, e))
         agent.reset(np.arange(n))
         records, steps, batches = [], 0, 0
         t_agent = t_env = 0.0
@@ -325,19 +352,21 @@ class Evaluator:
             done = term | trunc
             ep = info["episode"]
             for e in np.flatnonzero(active & ~done):
-                slots.paths[e].append(info["pose"][e, :2].copy())
+                slots.step(e, info["pose"][e], info["collided"][e])
             for e in np.flatnonzero(done):
                 if active[e]:
-                    slots.paths[e].append(ep["final_pose"][e, :2].copy())
+                    slots.step(e, ep["final_pose"][e], info["collided"][e])
                     q = self.queue[slots.episode[e]]
-                    records.append(self._record(q, ep, e, slots.paths[e], float(slots.wall[e]), dt))
+                    rec = self._record(q, ep, e, slots.paths[e], float(slots.wall[e]), dt)
+                    records.append(dataclasses.replace(
+                        rec, failure=slots.failure(e, rec, self.bench.manifest.agent_radius)))
                     bar.update(1)
                     if on_episode is not None:
                         on_episode()
                 k = slots.advance(e)
                 if k < total:
                     self._check_env_episode(env, e, self.queue[k])
-                slots.paths[e] = [info["pose"][e, :2].copy()]
+                slots.start(e, info["pose"][e], _wmap(env, e))
             if done.any():
                 agent.reset(np.flatnonzero(done))
         bar.close()

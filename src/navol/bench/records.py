@@ -24,6 +24,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from navol.bench import metrics
+from navol.bench.failures import FAILURE_MODES
 from navol.bench.manifest import DIFFICULTIES
 from navol.atomic import write_atomic
 from navol.errors import InputError
@@ -51,7 +52,10 @@ class EpisodeRecord:
     goal at the end [m]; collisions: count of blocked moves; termination: one
     of :data:`TERMINATIONS`; steps: control steps taken; sim_time: simulated
     seconds; wall_time: wall-clock seconds spent on the episode (amortised
-    over parallel envs; not compared by ``==``); trajectory: executed (x, y) world path [m] (JSON only).
+    over parallel envs; not compared by ``==``); failure: why a failed episode failed
+    (:func:`navol.bench.failures.classify_failure`: pressed, oscillating, turning, stopped or
+    timeout; "" for a success, and in files written before failures were classified);
+    trajectory: executed (x, y) world path [m] (JSON only).
     """
 
     scene: str
@@ -74,6 +78,7 @@ class EpisodeRecord:
     steps: int
     sim_time: float
     wall_time: float = field(compare=False)
+    failure: str = ""
     trajectory: tuple[tuple[float, float], ...] | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
@@ -94,6 +99,9 @@ class EpisodeRecord:
             if not ok or (lo is not None and v < lo) or (hi is not None and v > hi):
                 span = f"[{lo}, {hi}]" if hi is not None else (f">= {lo}" if lo is not None else "finite")
                 raise InputError(f"{where}: {name} must be a finite number {span}, got {v!r}")
+        if self.failure not in FAILURE_LABELS or (self.success and self.failure):
+            raise InputError(f"{where}: failure must be one of {FAILURE_LABELS} (\"\" for a success), "
+                             f"got {self.failure!r}")
         if not self.success and (self.spl > 0 or self.spl_euclidean > 0):
             raise InputError(f"{where}: a failed episode has SPL 0, got spl {self.spl!r}, "
                              f"spl_euclidean {self.spl_euclidean!r}")
@@ -114,7 +122,11 @@ _FLOAT_RANGES = (("start_x", None, None), ("start_y", None, None), ("goal_x", No
 #: CSV columns, in order (every field but the trajectory).
 CSV_COLUMNS = tuple(f.name for f in dataclasses.fields(EpisodeRecord) if f.name != "trajectory")
 _TYPES = {"episode_id": int, "keypoints": int, "collisions": int, "steps": int, "scene": str,
-          "difficulty": str, "termination": str}
+          "difficulty": str, "termination": str, "failure": str}
+#: columns that files written by earlier versions lack, with the value they read as
+_OPTIONAL = {"failure": ""}
+#: the values of EpisodeRecord.failure
+FAILURE_LABELS = ("", "timeout") + FAILURE_MODES
 
 
 def score_episode(scene: str, episode_id: int, difficulty: str, keypoints: int, start_xy: np.ndarray,
@@ -234,6 +246,9 @@ def write_records(path: str | os.PathLike, results: ResultSet) -> Path:
 def _record_from_strings(row: dict[str, str], source: str, line: int) -> EpisodeRecord:
     kw: dict[str, Any] = {}
     for c in CSV_COLUMNS:
+        if (c not in row or row[c] is None) and c in _OPTIONAL:
+            kw[c] = _OPTIONAL[c]
+            continue
         if c not in row or row[c] is None:
             raise InputError(f"{source}:{line}: missing column {c!r}")
         v = row[c]
