@@ -276,3 +276,18 @@ def test_walls_standing_on_nothing_is_no_floor_and_the_cause_is_named():
     _walled(b, 6, 0.0, 2.5)  # wall tops are the only upward area; something stands below them
     with pytest.raises(SceneError, match="nothing stands on"):
         repair_scene(_raw(b), "walls.obj")
+
+
+def test_a_model_kilometres_away_is_dropped_and_does_not_fool_the_scale_check():
+    # the AWS bookstore: one book's broken transform puts 12 faces 343 km above the floor
+    b = MeshBuilder()
+    room = make_room(size=8.0)
+    b.add_mesh(room.vertices, room.faces, Material("room"))
+    b.add_box((1, 1, 343_580.0), (1.2, 1.3, 343_580.05), Material("book", kind="clutter"))
+    s, rep = repair_scene(_raw(b), "bookstore.world")
+    assert rep.scale_suggested == 1.0 and rep.outlier_faces == 12 and rep.floor_z[0] == pytest.approx(0.0)
+    assert s.bounds[1][2] == pytest.approx(2.5) and s.levels[0].z_max == pytest.approx(2.5)
+    assert any("far from the rest" in m for m in rep.messages)
+    kept, rep = repair_scene(_raw(b), "bookstore.world", RepairConfig(outlier_margin=0.0))
+    assert rep.outlier_faces == 0 and kept.bounds[1][2] > 343_000
+    assert suggest_scale(_raw(b).vertices, faces=_raw(b).faces) == 1.0

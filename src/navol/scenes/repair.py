@@ -2,7 +2,8 @@
 
 :func:`repair_scene` runs, in order:
 
-1. **scale sanity**: the scene's size is compared with a typical indoor storey
+1. **scale sanity**: the scene's size (without the outer ``scale_trim`` of its
+   area: stray far geometry) is compared with a typical indoor storey
    (``target_extent`` across, ``target_height`` tall). When the mean log10 ratio
    is at least ``scale_log_threshold`` away, the nearest power of ten is reported
    as the suggested factor (a scene in centimetres -> 0.01, NavDP's InternScenes
@@ -10,8 +11,10 @@
    applied, the metric thresholds below are converted to the scene's apparent units;
 2. **vertex merge**: vertices closer than ``merge_tol`` (grid snap) become one;
    unused vertices are dropped;
-3. **degenerate faces** (repeated vertex or area < ``min_face_area``) and
-   **duplicate faces** (same three vertices in any order; the first is kept) are removed;
+3. **degenerate faces** (repeated vertex or area < ``min_face_area``),
+   **duplicate faces** (same three vertices in any order; the first is kept) and
+   **outliers** (faces beyond the scene's trimmed box grown by its size and
+   ``outlier_margin``: a model with a broken transform km away) are removed;
 4. **winding and normals**: within every connected body (faces sharing manifold
    edges) the winding is made consistent, keeping the orientation of the
    majority of the body's area; closed (watertight) bodies are then turned so
@@ -79,6 +82,10 @@ class RepairConfig:
     target_extent: float = 10.0  # typical horizontal extent [m] of an indoor scene (scale check)
     target_height: float = 2.7  # typical storey height [m] (scale check)
     scale_log_threshold: float = 1.2  # report a factor when |mean log10(target/measured)| reaches this
+    scale_trim: float = 0.01  # the scale check leaves out this share of the area at each end of every axis
+                              # (a stray model far away)
+    outlier_margin: float = 20.0  # faces farther than this [m] plus the scene's (trimmed) size beyond its
+                                  # trimmed box are dropped (a model with a broken transform); 0 keeps all
 
     def __post_init__(self) -> None:
         check_range(self, "merge_tol", 0.0, 1.0)
@@ -94,6 +101,8 @@ class RepairConfig:
         check_range(self, "target_extent", 0.0, lo_open=True)
         check_range(self, "target_height", 0.0, lo_open=True)
         check_range(self, "scale_log_threshold", 0.5)
+        check_range(self, "scale_trim", 0.0, 0.25)
+        check_range(self, "outlier_margin", 0.0)
 
 
 @dataclass
@@ -108,6 +117,7 @@ class RepairReport:
     merged_vertices: int = 0
     degenerate_faces: int = 0
     duplicate_faces: int = 0
+    outlier_faces: int = 0  # faces far from the rest of the scene, dropped
     flipped_faces: int = 0
     closed_bodies: int = 0
     open_bodies: int = 0
@@ -133,15 +143,49 @@ class RepairReport:
 
 
 # --------------------------------------------------------------------- pieces
-def suggest_scale(vertices: np.ndarray, cfg: RepairConfig = RepairConfig()) -> float:
+def _trimmed_box(c: np.ndarray, w: np.ndarray, trim: float) -> tuple[np.ndarray, np.ndarray]:
+    """(3,) low and high corners of points ``c`` (N, 3) between the ``trim`` and ``1 - trim``
+    quantiles of their weights ``w`` (N,) along each axis."""
+    lo, hi = np.empty(3), np.empty(3)
+    total = max(float(w.sum()), 1e-300)
+    for k in range(3):
+        order = np.argsort(c[:, k], kind="stable")
+        cw = np.cumsum(w[order]) / total
+        lo[k] = c[order[min(int(np.searchsorted(cw, trim)), len(cw) - 1)], k]
+        hi[k] = c[order[min(int(np.searchsorted(cw, 1 - trim)), len(cw) - 1)], k]
+    return lo, hi
+
+
+def _extent(v: np.ndarray, faces: np.ndarray | None, trim: float) -> np.ndarray:
+    """(3,) extent of a mesh without its outliers: the trimmed box of the face centroids
+    weighted by area (of the vertices without faces), scaled back to the whole share."""
+    big = v.max(0) - v.min(0)
+    if trim <= 0:
+        return big
+    if faces is None or len(faces) == 0:
+        c, w = v, np.ones(len(v))
+    else:
+        t = v[faces]
+        c, w = t.mean(axis=1), 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+        if not w.sum() > 0:
+            return big
+    lo, hi = _trimmed_box(c, w, trim)
+    out = hi - lo
+    return np.where(out > 0, np.minimum(out / (1 - 2 * trim), big), big)
+
+
+def suggest_scale(vertices: np.ndarray, cfg: RepairConfig = RepairConfig(), faces: np.ndarray | None = None) -> float:
     """Power-of-ten factor that brings a scene to indoor size, 1.0 when it already is.
 
-    vertices: (V, 3) [file units], z up. Uses the horizontal extent against
-    ``cfg.target_extent`` and, unless the scene is flat, the height against
-    ``cfg.target_height``; the mean log10 ratio must reach ``cfg.scale_log_threshold``.
+    vertices: (V, 3) [file units], z up; faces: (F, 3) int, optional. Uses the
+    horizontal extent against ``cfg.target_extent`` and, unless the scene is flat,
+    the height against ``cfg.target_height``; the mean log10 ratio must reach
+    ``cfg.scale_log_threshold``. The extent leaves out the outer ``cfg.scale_trim``
+    of the area (of the vertices without faces) at each end, so one stray model far
+    away does not make a scene look kilometres wide.
     """
     v = np.asarray(vertices, np.float64)
-    ext = v.max(0) - v.min(0)
+    ext = _extent(v, faces, cfg.scale_trim)
     horiz, height = float(max(ext[0], ext[1])), float(ext[2])
     logs = []
     if horiz > 0:
@@ -284,6 +328,17 @@ def detect_floor(v: np.ndarray, f: np.ndarray, cfg: RepairConfig = RepairConfig(
 
 
 # ------------------------------------------------------------------- pipeline
+def _outliers(v: np.ndarray, f: np.ndarray, keep: np.ndarray, cfg: RepairConfig, unit: float) -> np.ndarray:
+    """(F,) bool: faces whose centroid lies beyond the trimmed box of the scene (``scale_trim``)
+    grown by its own size and by ``outlier_margin`` on every side (a model with a broken transform)."""
+    t = v[f]
+    c = t.mean(axis=1)
+    w = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+    lo, hi = _trimmed_box(c[keep], w[keep], cfg.scale_trim)
+    grow = (hi - lo) + cfg.outlier_margin / unit
+    return keep & ((c < lo - grow) | (c > hi + grow)).any(axis=1)
+
+
 def _clean(scene: Scene, v: np.ndarray, cfg: RepairConfig, rep: RepairReport, unit: float):
     """Merge vertices, drop degenerate/duplicate faces; returns (v, f, keep mask over input faces)."""
     v, f, rep.merged_vertices = _merge_vertices(v, scene.faces.astype(np.int64), cfg.merge_tol / unit)
@@ -292,6 +347,16 @@ def _clean(scene: Scene, v: np.ndarray, cfg: RepairConfig, rep: RepairReport, un
     keep = ~(degenerate | dup)
     if not keep.any():
         raise SceneError(rep.source, "every face is degenerate (zero area)")
+    if cfg.outlier_margin > 0:
+        far = _outliers(v, f, keep, cfg, unit)
+        rep.outlier_faces = int(far.sum())
+        if rep.outlier_faces:
+            c = v[f[far]].mean(axis=1)
+            msg = (f"{rep.outlier_faces} faces far from the rest of the scene dropped (centroids up to "
+                   f"{np.abs(c).max():.4g} units from the origin)")
+            rep.messages.append(msg)
+            logger.warning("%s: %s", rep.source, msg)
+        keep &= ~far
     f = f[keep]
     used, f = np.unique(f, return_inverse=True)
     return v[used], f.reshape(-1, 3), keep
@@ -370,7 +435,7 @@ def repair_scene(scene: Scene, source: str = "<scene>",
     rep = RepairReport(source=str(source), faces_in=scene.num_triangles, vertices_in=int(len(scene.vertices)))
     v = scene.vertices.astype(np.float64)
     if cfg.scale_check:
-        rep.scale_suggested = suggest_scale(v, cfg)
+        rep.scale_suggested = suggest_scale(v, cfg, scene.faces)
         if rep.scale_suggested != 1.0:
             msg = (f"scene size suggests wrong units: extent {np.ptp(v, axis=0).round(3).tolist()}; "
                    f"suggested scale factor {rep.scale_suggested:g}")
