@@ -109,7 +109,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         print(f"{args.scene}: agent radius {args.radius} m, height {args.height} m")
         for r in reports:
             if "free_area_m2" in r:
-                print(f"  level {r['level']} (floor z = {r['floor_z']:g} m): floor {r['floor_area_m2']:.1f} m^2, "
+                print(f"  level {r['level']} (floor z = {r['floor_z']:.3f} m): floor {r['floor_area_m2']:.1f} m^2, "
                       f"walkable {r['walkable_area_m2']:.1f} m^2, free {r['free_area_m2']:.1f} "
                       f"m^2, {r['islands']} islands (largest {r['largest_island_m2']:.1f} m^2), "
                       f"{r['episodes_found']} episodes found -> usable: {'yes' if r['usable'] else 'no'}")
