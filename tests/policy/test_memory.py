@@ -71,3 +71,30 @@ def test_push_of_some_envs_updates_only_their_rows():
         mem.push(torch.zeros(1, P, C), env_ids=[N])
     with pytest.raises(InputError, match="first step"):
         FrameMemory(M).push(torch.zeros(1, P, C), env_ids=[0])
+
+
+def test_encode_many_equals_encode_per_batch_with_its_own_memory(tiny_policy):
+    """Several sessions encoded in one call get the tokens (and memories) they get alone, over
+    steps, with different batch sizes and image sizes."""
+    import torch
+
+    from tests.policy.conftest import make_obs
+
+    pol = tiny_policy
+    shapes = [(1, 24, 32), (3, 32, 32), (2, 48, 40)]
+    memories = [None] * len(shapes)
+    alone = [None] * len(shapes)
+    with torch.no_grad():
+        for step in range(3):
+            obs = [make_obs(n, h, w, seed=10 * step + k) for k, (n, h, w) in enumerate(shapes)]
+            tokens, memories = pol.encode_many(obs, memories)
+            for k, o in enumerate(obs):
+                pol.memory.buffer = alone[k]
+                ref = pol.encode(o)
+                alone[k] = pol.memory.buffer
+                assert tokens[k].shape == ref.shape
+                torch.testing.assert_close(tokens[k], ref, atol=1e-5, rtol=1e-4)
+                torch.testing.assert_close(memories[k], alone[k], atol=1e-5, rtol=1e-4)
+    pol.memory.buffer = None
+    with pytest.raises(InputError, match="2 observations but 1 memories"):
+        pol.encode_many(obs[:2], memories[:1])

@@ -19,7 +19,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import torch
@@ -244,6 +244,34 @@ class NavPolicy(nn.Module):
             blank = self._blank_tokens() if self.memory.buffer is None and env_ids is None else None
             mem = self.memory.push(frame, blank, env_ids)
             return self.rgbd_encoder.compressor(mem, self.rgbd_encoder.depth_model(self._depth_input(depth)))
+
+    def encode_many(self, observations: Sequence[Mapping[str, Any]],
+                    memories: Sequence[torch.Tensor | None]) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+        """Encode several independent batches (one per client session, say) in one network call.
+
+        observations[i]: as for :meth:`encode` (N_i envs, any image size); memories[i]: that
+        batch's RGB memory (N_i, M, P, C) as :attr:`memory` holds it, or None for a fresh one.
+        Returns the tokens (N_i, T, d) of each batch and each batch's new memory; equal to
+        :meth:`encode` on each batch alone with its memory, within float tolerance. The
+        policy's own :attr:`memory` is not touched.
+        """
+        if len(observations) != len(memories):
+            raise InputError(f"encode_many: {len(observations)} observations but {len(memories)} memories")
+        rgbs = [self.preprocess.rgb(o) for o in observations]
+        depths = [self.preprocess.depth(o, r.shape[0]) for o, r in zip(observations, rgbs)]
+        sizes = [r.shape[0] for r in rgbs]
+        with self._grad_ctx():
+            frames = self.rgbd_encoder.rgb_model(torch.cat(rgbs)).split(sizes)
+            blank = self._blank_tokens() if any(m is None for m in memories) else None
+            mems, new = [], []
+            for frame, buf in zip(frames, memories):
+                ring = FrameMemory(self.memory.size)
+                ring.buffer = buf
+                mems.append(ring.push(frame, blank))
+                new.append(ring.buffer)
+            depth = self.rgbd_encoder.depth_model(self._depth_input(torch.cat(depths)))
+            tokens = self.rgbd_encoder.compressor(torch.cat(mems), depth)
+        return list(tokens.split(sizes)), new
 
     def encode_sequence(self, rgb_frames: Any, depth: Any) -> torch.Tensor:
         """Stateless encoding of an explicit history (offline training).

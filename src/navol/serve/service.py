@@ -341,25 +341,26 @@ class PolicyService:
 
     @torch.no_grad()
     def _run_group(self, items: list) -> list[PlanOutput]:
-        """Encode each request with its session's memory, sample and rank all of them in one call,
-        select per request."""
+        """Encode every request with its session's memory in one call (NavPolicy.encode_many), sample
+        and rank all of them in one call, select per request."""
         sampler, steps, s, _ = items[0][3]
         pol = self.policy
-        tokens, goals, gens, enc_ms = [], [], [], []
-        for _i, r, sess, _settings, obs in items:
-            t0 = time.perf_counter()
-            pol.memory.buffer = sess.memory
-            try:
-                if sess.memory is not None and r.inp.reset is not None and np.any(r.inp.reset):
+        t0 = time.perf_counter()
+        for _i, r, sess, _settings, _obs in items:  # envs that start a new episode: blank memory rows
+            if sess.memory is not None and r.inp.reset is not None and np.any(r.inp.reset):
+                pol.memory.buffer = sess.memory
+                try:
                     pol.reset(np.flatnonzero(r.inp.reset))
-                tok = pol.encode(obs)
-                goals.append(self._goal_tokens(obs, r.inp, tok.shape[0]))
-                sess.memory = pol.memory.buffer
-            finally:
-                pol.memory.buffer = None
-            tokens.append(tok)
+                    sess.memory = pol.memory.buffer
+                finally:
+                    pol.memory.buffer = None
+        tokens, memories = pol.encode_many([it[4] for it in items], [it[2].memory for it in items])
+        goals, gens = [], []
+        for (_i, r, sess, _settings, obs), tok, mem in zip(items, tokens, memories):
+            sess.memory = mem
+            goals.append(self._goal_tokens(obs, r.inp, tok.shape[0]))
             gens += self._row_generators(r.session, sess, tok.shape[0], s) if r.inp.seed is None else []
-            enc_ms.append((time.perf_counter() - t0) * 1e3)
+        enc_ms = [(time.perf_counter() - t0) * 1e3] * len(items)  # one call for the group
         seed = items[0][1].inp.seed
         gen = torch.Generator().manual_seed(int(seed)) if seed is not None else gens
         t1 = time.perf_counter()
