@@ -139,7 +139,7 @@ class RepairReport:
                 f"duplicate {self.duplicate_faces}), merged {self.merged_vertices} vertices, flipped "
                 f"{self.flipped_faces} faces, scale x{self.scale_applied:g} (suggested x{self.scale_suggested:g}), "
                 f"{len(self.floor_z)} level(s), floors at {[None if z is None else round(z, 3) for z in self.floor_z]}, "
-                f"z shift {self.z_shift:+.3f} m")
+                f"z shift {round(self.z_shift, 4) + 0.0:+.3f} m")
 
 
 # --------------------------------------------------------------------- pieces
