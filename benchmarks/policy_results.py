@@ -152,6 +152,31 @@ def _failures(results) -> list[str]:
     return lines
 
 
+def _contact_recovery(path: Path) -> list[str]:
+    """The expert from contact states (benchmarks/contact_recovery.py output)."""
+    if not path.is_file():
+        return [f"(`{path}` missing: run `python benchmarks/contact_recovery.py`)"]
+    d = json.loads(path.read_text())
+    a = d["args"]
+    lines = [f"`python benchmarks/contact_recovery.py --scenes {a['scenes']} --starts {a['starts']}` "
+             f"(training scenes, seeds 0..{a['scenes'] - 1}): the privileged expert's label executed from *contact "
+             f"states* (clearance within {100 * a['margin']:.0f} cm of the agent radius, heading at the obstacle "
+             "± 30°) and, as the reference, from open floor (clearance ≥ 0.6 m, any heading); same robot, "
+             "tracker and stuck rule as the benchmark. *Label behind* = the label's point 0.5 m along lies "
+             "behind the robot; *turn > window* = turning in place at the robot's top yaw rate to face it takes "
+             "longer than the 4.5 s stuck window, in which a robot turning in place does not move.", "",
+             "| starts | n | escaped | stuck | arrived | label behind | stuck if label within 90° | "
+             "stuck if label behind | turn > window | stuck if turn > window |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for kind in ("contact", "open"):
+        x = d["summary"][kind]
+        pct = lambda v: f"{100 * v:.0f} %"  # noqa: E731
+        lines.append(f"| {kind} | {x['starts']} | {pct(x['escaped'])} | {pct(x['stuck'])} | {pct(x['arrived'])} | "
+                     f"{pct(x['behind'])} | {pct(x['stuck_if_label_within_90deg'])} | "
+                     f"{pct(x['stuck_if_label_behind'])} | {pct(x['share_turn_longer_than_stuck_window'])} | "
+                     f"{pct(x['stuck_if_turn_longer_than_stuck_window'])} |")
+    return lines
+
+
 def _failure_pictures(root: Path, pol, bench_root: Path, out_dir: Path) -> list[str]:
     """One top-down picture per failure cause: the first such episode of the shipped policy, its
     recorded path drawn on the scene's walkable map. Needs ``eval/<policy>.json`` (trajectories)."""
@@ -304,9 +329,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--results", default="results/cpu-small-v1")
     ap.add_argument("--policy", default="cpu-small-v1", help="agent name of the shipped policy in eval/")
-    ap.add_argument("--arm", default="online-replay", help="the shipped online stages in training order, "
+    ap.add_argument("--arm", default="online-replay,online-replay-2-fixed", help="the shipped online stages in training order, "
                     "comma-separated (results/<stage>/), e.g. online-replay,online-replay-2")
     ap.add_argument("--out", default="docs/policy_results.md")
+    ap.add_argument("--contact-recovery", default="results/diagnostics/contact_recovery.json",
+                    help="benchmarks/contact_recovery.py output")
     ap.add_argument("--benchmark", default="benchmarks/navol-procedural-v1", help="benchmark of the records "
                     "(its scenes are drawn under the failure pictures)")
     args = ap.parse_args(argv)
@@ -336,7 +363,9 @@ def main(argv: list[str] | None = None) -> int:
              "[rad] when only the goal is mirrored (0 = ignores the goal); critic_spearman = per-state rank "
              "correlation of critic value and true safety of the label and 4 perturbed candidates.", "",
              *_diag_section(root), "", "## Failures by cause (same 800 episodes)", "", *_failures(order), "",
-             *_failure_pictures(root, pol, Path(args.benchmark), out.parent / "img"),
+             *_failure_pictures(root, pol, Path(args.benchmark), out.parent / "img"), "",
+             "### Can the expert itself get away from a wall?", "",
+             *_contact_recovery(Path(args.contact_recovery)),
              "", "## SR vs training time", "", *_curve(root, out.with_name(out.stem + "_curve.png"), arms, pol),
              "", "## Training cost and commands", "", *_cost(root, arms), ""]
     out.write_text("\n".join(text))

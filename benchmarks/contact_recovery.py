@@ -1,0 +1,171 @@
+"""Can the robot get away from a wall by following the expert's label? (diagnosis for cpu-small-v2)
+
+    python benchmarks/contact_recovery.py --scenes 4 --starts 32 --out results/diagnostics/contact_recovery.json
+
+Most of cpu-small-v1's failures end pressed against an obstacle (`navol.bench.failures`). A
+policy can only learn to get away from a wall if the labels it imitates, given from such
+states, are ones the tracker can execute. This script starts the robot in *contact states* of
+training scenes (procedural seeds below the benchmark's reserved range): a free cell whose
+clearance is within ``--margin`` of the agent radius, heading at the nearest obstacle (± 30°),
+with a goal at least 3 m away on the same island. From each it runs the privileged expert's label
+as the action (the oracle), with the benchmark's robot, tracker and stuck rule, and reports:
+
+* ``escaped``: share of starts that end more than 0.5 m from the start without being stuck;
+* ``stuck`` / ``arrived`` shares and the blocked moves of the first 30 steps;
+* ``behind``: share of first labels whose point 0.5 m along the path lies behind the robot
+  (|bearing| > 90°): those need the tracker to turn in place first; the stuck share split by
+  that, and by whether turning in place to face the label (at the robot's ``w_max``) takes
+  longer than the stuck window (a robot that turns in place does not move, so the rule ends
+  the episode before the turn is done);
+* the same for starts in open floor (clearance ≥ 0.6 m) as the reference.
+
+Everything runs without rendering (the expert does not look at images). Paired by construction:
+contact and open starts share scenes and goals.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from navol.nav.walkable import WalkableMap
+from navol.scenes.procedural import ProceduralConfig, generate_scene
+from navol.sim.env import FixedEpisode, NavEnv, NavEnvConfig
+from navol.sim.randomization import RandomizationConfig
+from navol.sim.robot import RobotConfig
+from navol.sim.termination import TerminationConfig
+
+STYLES = ("home", "office", "cluttered")
+
+
+def _toward_obstacle(wmap, xy: np.ndarray) -> np.ndarray:
+    """Yaw [rad] of the direction of steepest clearance descent at each xy (towards the obstacle)."""
+    h = 0.5 * wmap.resolution
+    gx = wmap.clearance_at(xy + [h, 0]) - wmap.clearance_at(xy - [h, 0])
+    gy = wmap.clearance_at(xy + [0, h]) - wmap.clearance_at(xy - [0, h])
+    return np.arctan2(-gy, -gx)
+
+
+def _starts(wmap, rng, n: int, lo: float, hi: float, facing_wall: bool) -> np.ndarray | None:
+    cells = np.argwhere(wmap.free & (wmap.clearance >= lo) & (wmap.clearance <= hi))
+    if len(cells) < n:
+        return None
+    pick = cells[rng.choice(len(cells), n, replace=False)]
+    xy = _cells_to_xy(wmap, pick)
+    yaw = _toward_obstacle(wmap, xy) if facing_wall else rng.uniform(-np.pi, np.pi, n)
+    yaw = yaw + np.deg2rad(rng.uniform(-30, 30, n))
+    return np.column_stack([xy, yaw])
+
+
+def _cells_to_xy(wmap, rc: np.ndarray) -> np.ndarray:
+    """(M, 2) (row, col) cells -> (M, 2) world xy of their centres [m]."""
+    return wmap.grid_to_world(rc[:, ::-1])
+
+
+def _goals(wmap, rng, starts: np.ndarray, min_dist: float = 3.0) -> np.ndarray:
+    free = np.argwhere(wmap.free)
+    xy_free = _cells_to_xy(wmap, free)
+    isl_free = wmap.island_at(xy_free)
+    out = []
+    for s in starts:
+        isl = wmap.island_at(s[None, :2])[0]
+        ok = (isl_free == isl) & (np.hypot(*(xy_free - s[:2]).T) >= min_dist) & (wmap.clearance_at(xy_free) > 0.5)
+        idx = np.flatnonzero(ok)
+        out.append(xy_free[rng.choice(idx)] if len(idx) else [np.nan, np.nan])
+    return np.asarray(out)
+
+
+def _run(scene, episodes, steps: int) -> dict:
+    rand = RandomizationConfig(start_goal=False, yaw_offset=False, camera_height=False, camera_pitch=False,
+                               agent_size=False, lighting=False, palette=False)
+    cfg = NavEnvConfig(num_envs=len(episodes), randomize=rand, render=False, expert_labels=True)
+    env = NavEnv(scene, cfg, episodes=episodes)
+    env.reset(0)
+    info = env.last_info
+    wp = np.asarray(info["expert"]["waypoints"])
+    seg = np.diff(np.concatenate([np.zeros((len(wp), 1, 2)), wp[:, :, :2]], 1), axis=1)  # (N, K, 2)
+    arc = np.cumsum(np.linalg.norm(seg, axis=2), axis=1)
+    k = np.argmax(arc >= 0.5, axis=1)
+    ahead = wp[np.arange(len(wp)), k, :2]
+    bearing = np.degrees(np.abs(np.arctan2(ahead[:, 1], ahead[:, 0])))
+    behind = bearing > 90.0
+    start = np.asarray(info["pose"])[:, :2].copy()
+    done = np.zeros(len(episodes), bool)
+    reason = np.full(len(episodes), "", dtype="<U8")
+    blocked = np.zeros(len(episodes))
+    far = np.zeros(len(episodes), bool)
+    last = np.asarray(info["expert"]["waypoints"], np.float32)
+    for t in range(steps):
+        valid = np.asarray(info["expert"]["valid"], bool)
+        last[valid] = np.asarray(info["expert"]["waypoints"], np.float32)[valid]
+        _obs, _r, term, trunc, info = env.step(last.copy())
+        ended = (term | trunc) & ~done
+        pose = np.where(ended[:, None], info["episode"]["final_pose"][:, :2], info["pose"][:, :2])
+        far |= ~done & (np.hypot(*(pose - start).T) > 0.5)
+        if t < 30:
+            blocked += np.asarray(info["collided"], float) * ~done
+        reason[ended] = np.asarray(info["episode"]["reason"])[ended]
+        done |= term | trunc
+        if done.all():
+            break
+    reason[~done] = "running"
+    return {"escaped": far & (reason != "stuck"), "stuck": reason == "stuck", "arrived": reason == "arrive",
+            "blocked30": blocked, "behind": behind, "bearing_deg": bearing}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenes", type=int, default=4, help="training scenes (procedural seeds 0..N-1, styles cycled)")
+    ap.add_argument("--starts", type=int, default=32, help="contact starts per scene (and as many open ones)")
+    ap.add_argument("--margin", type=float, default=0.03, help="contact: clearance within this of the radius [m]")
+    ap.add_argument("--steps", type=int, default=120, help="control steps per start (0.15 s each)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="results/diagnostics/contact_recovery.json")
+    args = ap.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+    radius = RandomizationConfig().agent_radius
+    rows = {"contact": [], "open": []}
+    t0 = time.perf_counter()
+    for i in range(args.scenes):
+        scene = generate_scene(ProceduralConfig(style=STYLES[i % 3], seed=i))
+        wmap = WalkableMap.build(scene, 0, radius, RandomizationConfig().agent_height)
+        contact = _starts(wmap, rng, args.starts, radius, radius + args.margin, True)
+        open_ = _starts(wmap, rng, args.starts, 0.6, np.inf, False)
+        if contact is None or open_ is None:
+            continue
+        for kind, st in (("contact", contact), ("open", open_)):
+            goals = _goals(wmap, rng, st)
+            keep = np.isfinite(goals[:, 0])
+            eps = [FixedEpisode(0, tuple(map(float, s)), tuple(map(float, g))) for s, g in zip(st[keep], goals[keep])]
+            res = _run(scene, eps, args.steps)
+            rows[kind].append({k: np.asarray(v).tolist() for k, v in res.items()})
+        print(f"scene {i}: done ({time.perf_counter() - t0:.0f} s)", flush=True)
+    summary = {}
+    for kind, rs in rows.items():
+        cat = {k: np.concatenate([r[k] for r in rs]) for k in rs[0]} if rs else {}
+        summary[kind] = {"starts": int(len(cat.get("escaped", []))),
+                         **{k: float(np.mean(cat[k])) for k in ("escaped", "stuck", "arrived", "behind")},
+                         "blocked_first_30_steps": float(np.mean(cat["blocked30"])) if cat else float("nan")}
+        turn_s = np.deg2rad(cat["bearing_deg"]) / RobotConfig().w_max  # time to face the label in place [s]
+        window = TerminationConfig().stuck_steps * RobotConfig().control_dt
+        for name, sel in (("label_within_90deg", cat["bearing_deg"] <= 90),
+                          ("label_behind", cat["bearing_deg"] > 90),
+                          ("turn_longer_than_stuck_window", turn_s > window)):
+            summary[kind][f"stuck_if_{name}"] = float(np.mean(cat["stuck"][sel])) if sel.any() else float("nan")
+            summary[kind][f"share_{name}"] = float(np.mean(sel))
+        print(kind, json.dumps(summary[kind]))
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"args": vars(args), "summary": summary, "seconds": time.perf_counter() - t0},
+                              indent=1) + "\n")
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
