@@ -158,3 +158,29 @@ def test_open_bottom_walls_still_block():
     m = WalkableMap.build(scene, 0, 0.2, 1.0)
     assert m.num_islands == 2  # the middle wall splits the room
     assert not m.walkable[m.cell_of(np.array([3.0, 3.0]))[:2]]
+
+
+def _panel_room(z0: float):
+    """A 6 x 4 m floor split at x = 3 by a one-sided vertical panel from z0 to 2.5 m (a scanned wall)."""
+    b = MeshBuilder()
+    b.add_box((0, 0, -0.05), (6, 4, 0), FLOOR)
+    v = np.array([[3, 0, z0], [3, 4, z0], [3, 4, 2.5], [3, 0, 2.5]], float)
+    b.add_mesh(v, np.array([[0, 1, 2], [0, 2, 3]]), WALL)
+    return b.build([Level("0", 0.0, -0.05, 2.5, (0.0, 0.0, 6.0, 4.0))])
+
+
+def test_a_thin_wall_without_a_top_splits_the_floor():
+    m = WalkableMap.build(_panel_room(0.0), 0, 0.2, 1.0)
+    assert m.num_islands == 2
+    assert WalkableMap.build(_panel_room(0.0), 0, 0.2, 1.0, WalkableMapConfig(thin_walls=False)).num_islands == 1
+    hanging = WalkableMap.build(_panel_room(1.5), 0, 0.2, 1.0)  # a panel from 1.5 m: a 1 m robot passes under
+    assert hanging.num_islands == 1 and hanging.with_agent(0.2, 1.7).num_islands == 2
+    i, j, _ = hanging.cell_of(np.array([3.0, 2.0]))
+    assert 1.4 <= hanging.overhead[i, j] <= 1.6
+
+
+def test_thin_walls_leave_closed_solids_alone():
+    room = make_room(boxes=[((2, 2, 0), (3, 3, 0.75))])
+    a = WalkableMap.build(room, 0, 0.2, 1.0)
+    b = WalkableMap.build(room, 0, 0.2, 1.0, WalkableMapConfig(thin_walls=False))
+    assert np.array_equal(a.overhead, b.overhead) and np.array_equal(a.free, b.free)

@@ -291,3 +291,18 @@ def test_a_model_kilometres_away_is_dropped_and_does_not_fool_the_scale_check():
     kept, rep = repair_scene(_raw(b), "bookstore.world", RepairConfig(outlier_margin=0.0))
     assert rep.outlier_faces == 0 and kept.bounds[1][2] > 343_000
     assert suggest_scale(_raw(b).vertices, faces=_raw(b).faces) == 1.0
+
+
+def test_open_body_faces():
+    from navol.scenes.repair import open_body_faces
+
+    room = make_room(boxes=[((2, 2, 0), (3, 3, 0.75))])
+    assert not open_body_faces(room.faces).any()  # boxes are closed
+    b = MeshBuilder()
+    b.add_box((0, 0, 0), (1, 1, 1), Material("box"))
+    s = b.build()
+    lid_off = s.faces[s.face_normals()[:, 2] < 0.5]  # a box without its top
+    _plane(b, (2, 2), (3, 3), 0.0, Material("rug"))
+    s2 = b.build()
+    assert open_body_faces(lid_off).all()
+    assert open_body_faces(s2.faces).tolist() == [False] * 12 + [True, True]

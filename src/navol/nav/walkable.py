@@ -13,6 +13,8 @@ The map is built in two stages so that agent size can be randomised per episode:
    ``solid_check_height`` above it, which may coincide with a wall's top) is
    inside a solid, with no overhead, unless four horizontal rays from it meet no
    back face: so open-bottom walls block and a one-sided ceiling does not.
+   Thin walls (open steep surfaces, which the rays pass beside) lower the
+   overhead of the cells they cross (``thin_walls``, :mod:`navol.nav.thin_walls`).
    Cells with a step to a neighbour larger than ``max_step_height`` are ledges.
    Only faces of this level are ray cast, and rays never leave the level's z
    range, so other levels of a compound scene are never hit. Open and
@@ -66,6 +68,8 @@ class WalkableMapConfig:
     solid_check_height: float = 2.2  # a column under a down-facing surface at least this high above its floor
                                      # is tested for lying inside a solid (a ceiling coinciding with a wall top;
                                      # door lintels, at 2.0-2.1 m, are lower)
+    thin_walls: bool = True  # open steep surfaces (scanned or one-sided walls, panels) block the cells they
+                             # cross below their lowest point (navol.nav.thin_walls)
     max_cells: int = 4_000_000  # largest grid (cells) a level may need; a bigger level is refused with its size named
 
     def __post_init__(self) -> None:
@@ -164,6 +168,8 @@ class WalkableMap:
             layers = _cast_layers(caster, origin, h, w, lv, cfg)
         finally:
             caster.close()
+        if cfg.thin_walls:
+            layers = _with_thin_walls(layers, scene.vertices, faces, origin, lv.floor_z, cfg)
         if not layers.floor_ok.any():
             raise SceneError(name, f"no walkable floor found near z = {lv.floor_z} m")
         return cls(layers, origin, lv.floor_z, agent_radius, agent_height, cfg, name)
@@ -275,6 +281,22 @@ def scene_label(scene) -> str:
     if md.get("source"):
         return str(md["source"])
     return scene.content_hash()[:12]
+
+
+def _with_thin_walls(layers: SurfaceLayers, vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray,
+                     floor_z: float, cfg: WalkableMapConfig) -> SurfaceLayers:
+    """The layers with the overhead cut down under thin walls (:mod:`navol.nav.thin_walls`)."""
+    from navol.nav.thin_walls import thin_wall_overhead
+
+    thin = thin_wall_overhead(vertices, faces, origin, layers.floor_height, cfg.resolution, floor_z,
+                              cfg.max_slope_deg, cfg.max_step_height)
+    cut = thin < layers.overhead
+    if not cut.any():
+        return layers
+    overhead = np.where(cut, thin, layers.overhead).astype(np.float32)
+    overhead.setflags(write=False)
+    logger.debug("thin walls lower the overhead of %d cells", int(cut.sum()))
+    return SurfaceLayers(floor_ok=layers.floor_ok, floor_height=layers.floor_height, overhead=overhead)
 
 
 def _cast_layers(caster, origin: np.ndarray, h: int, w: int, lv, cfg: WalkableMapConfig) -> SurfaceLayers:

@@ -54,7 +54,7 @@ from navol.scenes.scene import Level, Scene
 logger = logging.getLogger(__name__)
 
 __all__ = ["RepairConfig", "RepairReport", "repair_scene", "detect_floor", "suggest_scale",
-           "orient_faces"]
+           "orient_faces", "open_body_faces"]
 
 
 @dataclass(frozen=True)
@@ -275,6 +275,24 @@ def _edge_pairs(f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     np.logical_or.at(open_face, face, cnt[gid] != 2)
     ok = a != b
     return a[ok], b[ok], disagree[ok], open_face
+
+
+def open_body_faces(f: np.ndarray) -> np.ndarray:
+    """(F,) bool: the faces of bodies (faces joined by manifold edges) that are not closed.
+
+    f: (F, 3) int vertex indices (merged vertices: bodies are found by shared indices).
+    A wall or cabinet built as a box is closed; a scanned wall, a one-sided plane or a
+    box without its bottom is open.
+    """
+    f = np.asarray(f, np.int64)
+    nf = len(f)
+    if nf == 0:
+        return np.zeros(0, bool)
+    a, b, _, open_face = _edge_pairs(f)
+    adj = sparse.coo_matrix((np.ones(2 * len(a)), (np.concatenate([a, b]), np.concatenate([b, a]))),
+                            shape=(nf, nf)).tocsr()
+    ncomp, label = csgraph.connected_components(adj, directed=False)
+    return (np.bincount(label, weights=open_face.astype(float), minlength=ncomp) > 0)[label]
 
 
 def orient_faces(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, int, int]:
