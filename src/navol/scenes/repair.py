@@ -70,7 +70,7 @@ class RepairConfig:
     floor_bin: float = 0.02  # histogram bin [m] of floor heights
     min_floor_area: float = 0.5  # least upward-facing area [m^2] that makes a floor
     floor_share: float = 0.5  # a height is a floor candidate when it holds this share of the largest
-                              # up-facing peak's area; the lowest candidate is the floor
+                              # up-facing peak's area; the lowest one with something standing on it is the floor
     floor_wall_share: float = 0.05  # a floor has at least this share of the vertical area below it
                                     # (within 0.9 storey_height) standing on it: wall tops and roofs do not
     split_levels: bool = True  # split a one-level input into one level per storey found
