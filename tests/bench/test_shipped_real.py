@@ -46,3 +46,22 @@ def test_every_real_scene_has_its_source_license_and_fits_the_size_budget():
         assert len(b.manifest.episodes_of(name)) == len(b.episodes[name]) > 0
     size = sum(p.stat().st_size for p in (ROOT / "scenes").glob("*.npz"))
     assert 0 < size <= MAX_BYTES
+
+
+def test_training_refuses_the_real_scenes_by_content_and_by_geometry():
+    import dataclasses
+
+    import numpy as np
+    import pytest
+
+    from navol.errors import ConfigError
+    from navol.scenes import Scene
+    from navol.scenes.held_out import check_training_scene, held_out_scenes
+
+    held = held_out_scenes([ROOT.parent])
+    scene = Scene.load(ROOT / "scenes" / "small-warehouse.npz")
+    with pytest.raises(ConfigError, match="navol-real-v1/small-warehouse .same content hash"):
+        check_training_scene(scene, "warehouse.npz", held_out=held)
+    recoloured = dataclasses.replace(scene, face_colors=np.zeros_like(scene.face_colors))
+    with pytest.raises(ConfigError, match="navol-real-v1/small-warehouse .same geometry hash"):
+        check_training_scene(recoloured, "warehouse-grey.npz", held_out=held)
