@@ -113,3 +113,20 @@ def test_version_1_checkpoint_loads_with_navdps_target_encoding(tmp_path):
     (tmp_path / "ck" / "config.json").write_text(json.dumps(meta))
     q, _ = load_checkpoint(tmp_path / "ck")
     assert q.cfg.target == NAVDP_TARGET and q.cfg.loss.near_weight == 1.0
+
+
+def test_a_loaded_checkpoint_computes_the_same_training_loss(tmp_path):
+    """load_checkpoint builds the network on the meta device; the diffusion schedule (not a
+    module) must still hold real numbers, so fine-tuning a loaded policy works."""
+    pol, _ = _trained()
+    save_checkpoint(tmp_path / "ck", pol)
+    q, _ = load_checkpoint(tmp_path / "ck")
+    obs = make_obs(2)
+    losses = []
+    for p in (pol, q):
+        p.reset()
+        tok = p.encode(obs)
+        out = p.loss(tok, p.goal_features(obs), torch.zeros(2, 24, 3), torch.zeros(2), torch.ones(2, dtype=bool),
+                     generator=torch.Generator().manual_seed(4))
+        losses.append(out["loss"].detach())
+    assert torch.isfinite(losses[1]) and torch.allclose(losses[0], losses[1])

@@ -41,9 +41,10 @@ class NoiseSchedule:
         from diffusers import DDPMScheduler  # heavy import kept lazy
 
         self.cfg = cfg
-        self.train = DDPMScheduler(num_train_timesteps=cfg.num_train_timesteps,
-                                   beta_schedule=cfg.beta_schedule, clip_sample=cfg.clip_sample,
-                                   prediction_type="epsilon")
+        with torch.device("cpu"):  # real numbers even when the policy is built on the meta device for loading
+            self.train = DDPMScheduler(num_train_timesteps=cfg.num_train_timesteps,
+                                       beta_schedule=cfg.beta_schedule, clip_sample=cfg.clip_sample,
+                                       prediction_type="epsilon")
         self._samplers: dict[tuple[str, int], object] = {}
 
     @property
