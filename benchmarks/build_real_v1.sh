@@ -11,9 +11,12 @@
 set -euo pipefail
 
 WORK=${1:?usage: bash benchmarks/build_real_v1.sh WORK_DIR [OUT_DIR]}
+mkdir -p "$WORK"
+WORK=$(cd "$WORK" && pwd)
 OUT=${2:-$WORK/navol-real-v1}
-NAVOL=${NAVOL:-.venv/bin/navol}
-PY=${PY:-.venv/bin/python}
+abspath() { echo "$(cd "$(dirname "$1")" && pwd)/$(basename "$1")"; }  # keeps venv symlinks
+NAVOL=$(abspath "${NAVOL:-.venv/bin/navol}")
+PY=$(abspath "${PY:-.venv/bin/python}")
 export OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
 
 # scene name | repository (github.com/aws-robotics/...) | commit | world file | extra import flags
@@ -55,9 +58,11 @@ for row in "${WORLDS[@]}"; do
   for a in "${ABSENT[@]}"; do
     [ "${a%%|*}" = "$name" ] && rm -f "$dir/${a#*|}"
   done
+  # imported from inside the checkout: the scene records its source path relative to it, so the
+  # content hash does not depend on where WORK_DIR is
   # shellcheck disable=SC2086  # flags is a word list
-  "$NAVOL" -q scenes import "$dir/$world" --models "$dir/models" --sdf.env-paths false \
-    --sdf.progress false $flags --out "$WORK/scenes/$name.npz"
+  (cd "$dir" && "$NAVOL" -q scenes import "$world" --models models --sdf.env-paths false \
+    --sdf.progress false $flags --out "$WORK/scenes/$name.npz")
   SCENES+=("$WORK/scenes/$name.npz")
 done
 
