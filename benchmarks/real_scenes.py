@@ -241,11 +241,15 @@ def _turn_lines(res: dict[str, ResultSet], turns: dict | None, path: Path) -> li
              f"({term.stuck_steps} steps × {rob.control_dt} s = {window:.1f} s without moving "
              f"{term.stuck_distance} m), "
              "more with its acceleration, and the episode ends as stuck."]
-    if failed and all(k in angle for k in failed):
+    if not failed:
+        return []
+    if all(k in angle for k in failed):
         fa = [angle[k] for k in failed]
         lines[0] += (f" The oracle's {len(failed)} failures start {min(fa):.0f}–{max(fa):.0f}° away from the "
                      f"expert's heading; of the {len(ok)} episodes it succeeded on, the largest start turn is "
-                     f"{max(ok):.0f}°, and {sum(t >= min(fa) for t in ok)} turn {min(fa):.0f}° or more.")
+                     f"{max(ok):.0f}°, and {sum(t >= min(fa) for t in ok)} turn {min(fa):.0f}° or more: "
+                     + ("the start turn separates its failures from its successes." if min(fa) > max(ok) else
+                        "the start turn does not explain every failure."))
     lines[0] += (" Every pair has a valid expert plan from its start (checked at build time). NavEnv orients its "
                  "random training starts by the expert's own path for this reason; the benchmark build does not "
                  "(nor did navol-procedural-v1's).")
@@ -323,8 +327,8 @@ def render(bench, sources: dict, res: dict[str, ResultSet], proc: dict[str, Resu
     ev = meta.get("eval", {})
     base = (f"OMP_NUM_THREADS=1 navol bench eval --benchmark {_shown(args.benchmark)} --workers 1 --render-threads 1 "
             f"--num-envs {ev.get('num_envs', '?')} --out {_shown(args.results)}")
-    cmd = (f"`{base} --agent oracle --agent straight --agent reactive` and `{base} --agent "
-           f"policy:checkpoints/{POLICY} --name {POLICY}`")
+    cmd = (f"`{base} --agent oracle`, `{base} --agent policy:checkpoints/{POLICY} --name {POLICY}` and "
+           f"`{base} --agent straight --agent reactive`")
     lines = ["# Real scenes: navol-real-v1", "",
              f"<!-- written by `python benchmarks/real_scenes.py` from {_shown(args.results)}, "
              f"{_shown(args.procedural)} and {_shown(args.benchmark)}; do not edit -->", "",
