@@ -14,10 +14,12 @@ as the action (the oracle), with the benchmark's robot, tracker and stuck rule, 
 * ``stuck`` / ``arrived`` shares and the blocked moves of the first 30 steps;
 * ``behind``: share of first labels whose point 0.5 m along the path lies behind the robot
   (|bearing| > 90°): those need the tracker to turn in place first; the stuck share split by
-  that, and by whether turning in place to face the label (at the robot's ``w_max``) takes
-  longer than the stuck window (a robot that turns in place does not move, so the rule ends
-  the episode before the turn is done);
-* the same for starts in open floor (clearance ≥ 0.6 m) as the reference.
+  that, and by whether turning in place to face the label (at the robot's ``w_max``) would take
+  longer than the stuck window (a robot that turns in place does not move, so the rule would end
+  the episode before the turn is done; the tracker probe below shows it does not even start);
+* the same for starts in open floor (clearance ≥ 0.6 m) as the reference;
+* ``tracker_turn``: how far the MPC tracker turns a standing robot in the stuck window toward a
+  plan at each bearing (:func:`tracker_turn_response`).
 
 Everything runs without rendering (the expert does not look at images). Paired by construction:
 contact and open starts share scenes and goals.
@@ -118,6 +120,29 @@ def _run(scene, episodes, steps: int) -> dict:
             "blocked30": blocked, "behind": behind, "bearing_deg": bearing}
 
 
+def tracker_turn_response(bearings_deg=range(0, 181, 15), steps: int = 30) -> list[dict]:
+    """How far the benchmark's MPC tracker turns a robot standing still, in ``steps`` control steps,
+    toward a straight 2.4 m plan that starts at each bearing [deg] (0 = straight ahead). The robot
+    turns on the spot in this probe (positions are held; the plan is re-expressed in the turned base
+    frame each step), which is what a diff-drive base facing a wall can do."""
+    from navol.sim.controller import MPCTracker
+
+    dt = RobotConfig().control_dt
+    out = []
+    for b in bearings_deg:
+        a = np.deg2rad(b)
+        s = np.linspace(0.1, 2.4, 24)
+        plan = np.stack([s * np.cos(a), s * np.sin(a), np.full(24, a)], -1)
+        trk, yaw, v_sum = MPCTracker(1), 0.0, 0.0
+        for _ in range(steps):
+            c, sn = np.cos(yaw), np.sin(yaw)
+            xy = plan[:, :2] @ np.array([[c, -sn], [sn, c]])
+            v, w = trk.track(np.concatenate([xy, plan[:, 2:] - yaw], 1)[None])[0]
+            yaw, v_sum = yaw + w * dt, v_sum + v
+        out.append({"bearing_deg": int(b), "turned_deg": float(np.degrees(yaw)), "mean_v": v_sum / steps})
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenes", type=int, default=4, help="training scenes (procedural seeds 0..N-1, styles cycled)")
@@ -161,7 +186,10 @@ def main(argv: list[str] | None = None) -> int:
         print(kind, json.dumps(summary[kind]))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"args": vars(args), "summary": summary, "seconds": time.perf_counter() - t0},
+    turn = tracker_turn_response()
+    print("tracker:", ", ".join(f"{r['bearing_deg']}° -> {r['turned_deg']:.0f}°" for r in turn))
+    out.write_text(json.dumps({"args": vars(args), "summary": summary, "tracker_turn": turn,
+                               "seconds": time.perf_counter() - t0},
                               indent=1) + "\n")
     print(f"wrote {out}")
     return 0

@@ -174,6 +174,16 @@ def _contact_recovery(path: Path) -> list[str]:
                      f"{pct(x['behind'])} | {pct(x['stuck_if_label_within_90deg'])} | "
                      f"{pct(x['stuck_if_label_behind'])} | {pct(x['share_turn_longer_than_stuck_window'])} | "
                      f"{pct(x['stuck_if_turn_longer_than_stuck_window'])} |")
+    turn = d.get("tracker_turn")
+    if turn:
+        lines += ["", "The tracker itself (`tracker_turn_response`): degrees a standing robot turns in the 30-step "
+                  "stuck window toward a plan that starts at each bearing (0° = ahead):", "",
+                  "| bearing | " + " | ".join(f"{r['bearing_deg']}°" for r in turn) + " |",
+                  "|---|" + "---|" * len(turn),
+                  "| turned | " + " | ".join(f"{r['turned_deg']:.0f}°" for r in turn) + " |", "",
+                  "Beyond the largest bearing it turns to, the MPC's optimum is to stand still (its horizon is "
+                  "shorter than the turn, and turning on the spot lowers no position error within it): a label "
+                  "that points behind the robot is one the tracker cannot execute."]
     return lines
 
 
