@@ -30,14 +30,13 @@ import numpy as np
 from navol.bench.episodes import EpisodeSet, load_episodes, navdp_episode_file, navol_episode_file, save_episodes
 from navol.bench.manifest import BenchmarkManifest, SceneEntry
 from navol.errors import InputError, SceneError
+from navol.scenes.held_out import BENCHMARKS_ENV, benchmark_search_path  # one search path for both
 
 __all__ = ["Benchmark", "write_benchmark", "load_scene_entry", "SceneRegenerator", "find_shipped_benchmark",
            "SHIPPED_BENCHMARK"]
 
 #: The held-out benchmark shipped in the repository's ``benchmarks/`` directory.
 SHIPPED_BENCHMARK = "navol-procedural-v1"
-#: Environment variable naming a directory that holds the shipped benchmarks (``$NAVOL_BENCHMARKS/<name>``).
-BENCHMARKS_ENV = "NAVOL_BENCHMARKS"
 
 logger = logging.getLogger(__name__)
 
@@ -102,13 +101,7 @@ def find_shipped_benchmark(name: str = SHIPPED_BENCHMARK, explicit: str | os.Pat
         if not (p / "manifest.json").is_file():
             raise InputError(f"{p}: not a benchmark directory (no manifest.json)")
         return p
-    tried = []
-    if os.environ.get(BENCHMARKS_ENV):
-        tried.append(Path(os.environ[BENCHMARKS_ENV]) / name)
-    tried.append(Path.cwd() / "benchmarks" / name)
-    src = Path(__file__).resolve().parent.parent.parent  # .../src when imported from a checkout
-    if src.name == "src":
-        tried.append(src.parent / "benchmarks" / name)
+    tried = [root / name for root in benchmark_search_path()]
     for p in tried:
         if (p / "manifest.json").is_file():
             return p

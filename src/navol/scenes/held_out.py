@@ -28,24 +28,33 @@ from navol.errors import ConfigError
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["HeldOutScenes", "benchmark_roots", "held_out_scenes", "check_training_scene", "check_training_hashes"]
+__all__ = ["HeldOutScenes", "BENCHMARKS_ENV", "benchmark_search_path", "benchmark_roots", "held_out_scenes", "check_training_scene", "check_training_hashes"]
 
 #: Environment variable naming a directory of benchmarks (the same one ``navol bench`` reads).
 BENCHMARKS_ENV = "NAVOL_BENCHMARKS"
 
 
-def benchmark_roots(extra: Iterable[str | os.PathLike] = ()) -> list[Path]:
-    """Existing directories that may hold benchmark directories, without duplicates."""
-    cands = [Path(p) for p in extra]
+def benchmark_search_path() -> list[Path]:
+    """Where shipped benchmarks are looked for, in order (existing or not): ``$NAVOL_BENCHMARKS``,
+    ``./benchmarks`` and the ``benchmarks/`` of the source checkout this package was imported from."""
+    cands = []
     if os.environ.get(BENCHMARKS_ENV):
         cands.append(Path(os.environ[BENCHMARKS_ENV]))
     cands.append(Path.cwd() / "benchmarks")
     src = Path(__file__).resolve().parents[2]  # .../src when imported from a checkout
     if src.name == "src":
         cands.append(src.parent / "benchmarks")
+    return cands
+
+
+def benchmark_roots(extra: Iterable[str | os.PathLike] = ()) -> list[Path]:
+    """Existing directories that may hold benchmark directories (``extra``, then
+    :func:`benchmark_search_path`), without duplicates."""
     out: list[Path] = []
-    for c in cands:
-        if c.is_dir() and c.resolve() not in [o.resolve() for o in out]:
+    seen: set[Path] = set()
+    for c in [Path(p) for p in extra] + benchmark_search_path():
+        if c.is_dir() and c.resolve() not in seen:
+            seen.add(c.resolve())
             out.append(c)
     return out
 
