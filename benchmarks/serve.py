@@ -8,8 +8,11 @@ client (JPEG + 16-bit PNG); the error count, the per-stage split the native endp
 reports (decode / queue / encode / sample / rank), the mean batch, and the in-process
 baseline (the same plan without HTTP) for the HTTP overhead ratio.
 
+The native cases run ``navol serve`` in its own process (``--server process``, as deployed; its
+clients are this process's threads) or in a thread of this process (``--server thread``).
+
 Run: ``.venv/bin/python benchmarks/serve.py [--duration 12] [--size 96] [--samples 16]
-[--clients 1 8 32] [--navdp-clients 1 8]``.
+[--clients 1 8 32] [--navdp-clients 1 8] [--gather-ms 500] [--server process]``.
 The CPU may be shared with other work: absolute numbers are noisy; compare figures
 from one run.
 """
@@ -17,7 +20,12 @@ from one run.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
+import socket
 import statistics
+import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -78,15 +86,24 @@ def main() -> None:
     ap.add_argument("--clients", type=int, nargs="+", default=[1, 8, 32],
                     help="concurrent native clients [1 8 32]")
     ap.add_argument("--window-ms", type=float, default=5.0, help="batching window of the batched server [5]")
+    ap.add_argument("--gather-ms", type=float, default=500.0,
+                    help="batched server: longest wait for the other active sessions (batch_gather_ms) [500]")
     ap.add_argument("--navdp-clients", type=int, nargs="+", default=[1],
                     help="concurrent NavDP-protocol clients (sharing NavDP's one navigator) [1]")
     ap.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads (0 = torch's default) [1]")
+    ap.add_argument("--server", choices=("process", "thread"), default="process",
+                    help="native cases: `navol serve` in its own process, as deployed (process), or a server "
+                         "thread sharing this process and its GIL with the clients (thread) [process]")
     args = ap.parse_args()
 
     torch.manual_seed(0)
     with tempfile.TemporaryDirectory() as tmp:
         save_checkpoint(f"{tmp}/ckpt", NavPolicy(replace(policy_config("cpu-small"), goal_types=("point", "none"))))
         policy, _ = load_checkpoint(f"{tmp}/ckpt")
+        _run(args, policy, f"{tmp}/ckpt")
+
+
+def _run(args, policy, ckpt: str) -> None:
     service = PolicyService(policy, ServiceConfig(num_samples=args.samples, torch_threads=args.torch_threads,
                                                   batch_window_ms=0.0))
     intr = Intrinsics.from_hfov(args.size, args.size)
@@ -96,7 +113,8 @@ def main() -> None:
     goal = np.array([[3.0, 1.0]], np.float32)
     print(f"cpu-small ({sum(p.numel() for p in policy.parameters()) / 1e6:.2f} M params), {args.size}x{args.size} "
           f"RGB-D, batch 1, {args.samples} samples, DDPM {service.default_steps} steps, torch threads "
-          f"{torch.get_num_threads()}, {args.duration:.0f} s per case; CPU shared with other jobs (noisy)")
+          f"{torch.get_num_threads()}, {args.duration:.0f} s per case, native server in a {args.server}; CPU shared "
+          "with other jobs (noisy)")
 
     # in-process baseline: the same plan without HTTP
     service.reset_session("inproc", 1)
@@ -112,9 +130,9 @@ def main() -> None:
 
     rps: dict[tuple[str, int], float] = {}
     for mode, window in (("one-at-a-time", 0.0), ("batched", args.window_ms)):
-        svc = PolicyService(policy, ServiceConfig(num_samples=args.samples, torch_threads=args.torch_threads,
-                                                  batch_window_ms=window, max_sessions=max(args.clients) + 4))
-        with ServerThread(create_app(svc, ServerConfig())) as st:
+        scfg = ServiceConfig(num_samples=args.samples, torch_threads=args.torch_threads, batch_window_ms=window,
+                             batch_gather_ms=args.gather_ms, max_sessions=max(args.clients) + 4)
+        with _native_server(args.server, policy, ckpt, scfg) as st:
             for n in args.clients:
                 r = run_clients(n, args.duration, _native_client(st.url, f"{mode}-{n}", rgb, depth, intr, goal))
                 s = r["stages"]
@@ -136,6 +154,49 @@ def main() -> None:
             r = run_clients(n, args.duration, make_navdp)
             print(f"navdp   {n} client(s): {r['n']} requests, {r['rps']:.2f} req/s, p50 {r['p50']:.1f} ms, "
                   f"p95 {r['p95']:.1f} ms, errors {len(r['errors'])}")
+
+
+@contextlib.contextmanager
+def _native_server(kind: str, policy, ckpt: str, scfg: ServiceConfig):
+    """A server for the native cases: ``navol serve`` in a subprocess (kind 'process') or a
+    ServerThread in this process ('thread'); yields an object with ``url``."""
+    if kind == "thread":
+        with ServerThread(create_app(PolicyService(policy, scfg), ServerConfig())) as st:
+            yield st
+        return
+    with socket.socket() as sock:  # a free port for the subprocess
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    flags = [f"--service.{k.replace('_', '-')}" + f"={v}" for k, v in (
+        ("num_samples", scfg.num_samples), ("torch_threads", scfg.torch_threads),
+        ("batch_window_ms", scfg.batch_window_ms), ("batch_gather_ms", scfg.batch_gather_ms),
+        ("max_sessions", scfg.max_sessions))]
+    proc = subprocess.Popen([sys.executable, "-m", "navol.cli", "serve", "--checkpoint", ckpt, "--port", str(port),
+                             *flags], env={**os.environ, "OMP_NUM_THREADS": str(scfg.torch_threads or "")
+                                           } if scfg.torch_threads else None, stdout=subprocess.DEVNULL)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        import httpx
+
+        deadline = time.perf_counter() + 120.0
+        while True:
+            if proc.poll() is not None:
+                raise RuntimeError(f"navol serve exited with code {proc.returncode} before it answered")
+            try:
+                if httpx.get(f"{url}/healthz", timeout=2.0).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            if time.perf_counter() > deadline:
+                raise RuntimeError("navol serve did not answer /healthz within 120 s")
+            time.sleep(0.2)
+        yield type("Server", (), {"url": url})()
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
 
 
 def _native_client(url: str, tag: str, rgb, depth, intr, goal):

@@ -9,6 +9,15 @@ window costs nothing and the batch grows with the number of clients. A session a
 once per batch (its second request waits for the next one: the first one's memory update comes
 first). NavDP's Flask server plans one request at a time; ``window_s = 0`` in the service does
 the same here.
+
+Closed-loop clients (a robot sends its next frame when its plan arrives) need one more rule:
+under load the window alone lets them settle into groups that take turns (while one group is
+planned the other is on the wire, and each batch pays the model's fixed cost), so every request
+also waits for the other group's batch. With ``gather_s > 0`` a batch also waits until every
+session planned in the last ``active_s`` seconds has a request queued, as long as requests keep
+arriving (less than ``gap_s`` apart) and for at most ``gather_s`` after the planner became free:
+the groups merge into one batch. A single client, or clients that are all queued already, do
+not wait at all; clients that send at their own pace cost a batch at most ``gap_s``.
 """
 
 from __future__ import annotations
@@ -41,8 +50,12 @@ class Pending:
 class PlanBatcher:
     """Collects concurrent requests into batches for ``plan_many`` (see the module docstring)."""
 
-    def __init__(self, plan_many: Callable[[list[Pending]], list[Any]], window_s: float, max_envs: int):
+    def __init__(self, plan_many: Callable[[list[Pending]], list[Any]], window_s: float, max_envs: int,
+                 gather_s: float = 0.0, active_s: float = 2.0, gap_s: float = 0.05):
         self.plan_many, self.window_s, self.max_envs = plan_many, float(window_s), int(max_envs)
+        self.gather_s, self.active_s, self.gap_s = float(gather_s), float(active_s), float(gap_s)
+        self._active: dict[str, float] = {}  # session -> when its last batch was planned
+        self._free_at = time.perf_counter()  # when the planner finished its last batch
         self._queue: list[Pending] = []
         self._cv = threading.Condition()
         self._thread: threading.Thread | None = None
@@ -63,16 +76,19 @@ class PlanBatcher:
         return p.result
 
     def _take(self) -> list[Pending]:
-        """Wait for a first request, then for the window; take a batch (one request per session)."""
+        """Wait for a first request, then for the window and the active sessions; take a batch
+        (one request per session)."""
         with self._cv:
             while not self._queue:
                 self._cv.wait()
-            deadline = self._queue[0].arrived + self.window_s
-            while sum(p.envs for p in self._queue) < self.max_envs:
-                left = deadline - time.perf_counter()
-                if left <= 0:
-                    break
-                self._cv.wait(timeout=left)
+            self._wait_until(lambda: self._queue[0].arrived + self.window_s, lambda: False)
+            now = time.perf_counter()
+            expected = {s for s, t in self._active.items() if now - t <= self.active_s}
+            self._active = {s: self._active[s] for s in expected}
+            if self.gather_s > 0 and expected:
+                cap = max(self._free_at, self._queue[0].arrived) + self.gather_s
+                self._wait_until(lambda: min(cap, self._queue[-1].arrived + self.gap_s),
+                                 lambda: expected <= {p.session for p in self._queue})
             batch, seen, envs = [], set(), 0
             for p in list(self._queue):
                 if p.session in seen or (batch and envs + p.envs > self.max_envs):
@@ -83,6 +99,15 @@ class PlanBatcher:
                 self._queue.remove(p)
             return batch
 
+    def _wait_until(self, deadline: Callable[[], float], enough: Callable[[], bool]) -> None:
+        """Wait (holding the condition) until ``deadline()`` (read again after every arrival), a
+        full batch, or ``enough()``."""
+        while sum(p.envs for p in self._queue) < self.max_envs and not enough():
+            left = deadline() - time.perf_counter()
+            if left <= 0:
+                return
+            self._cv.wait(timeout=left)
+
     def _loop(self) -> None:
         while True:
             batch = self._take()
@@ -91,6 +116,10 @@ class PlanBatcher:
             except BaseException as e:  # noqa: BLE001 - handed to every waiting client, never lost
                 results = [e] * len(batch)
             self.batches += 1
+            with self._cv:
+                self._free_at = time.perf_counter()
+                for p in batch:
+                    self._active[p.session] = self._free_at
             for p, r in zip(batch, results):
                 if isinstance(r, BaseException):
                     p.error = r

@@ -66,6 +66,10 @@ class ServiceConfig:
                                      # (batch, NavDP) or of each env (env) is below the threshold
     batch_window_ms: float = 5.0  # requests of other sessions arriving within this many ms of the first are
                                   # planned in one batched call (0 = one request at a time, as NavDP's server)
+    batch_gather_ms: float = 500.0  # a batch also waits, up to this long after the planner is free
+                                    # and while requests keep arriving < 50 ms apart, until every
+                                    # session planned in the last 2 s has a request queued
+                                    # (closed-loop clients merge into one batch; 0 = the window only)
     max_batch_envs: int = 256  # most envs (all requests of a batch together) in one batched call
 
     def __post_init__(self) -> None:
@@ -78,6 +82,7 @@ class ServiceConfig:
         check_range(self, "max_batch", 1, 4096)
         check_range(self, "torch_threads", 0, 1024)
         check_range(self, "batch_window_ms", 0.0, 1000.0)
+        check_range(self, "batch_gather_ms", 0.0, 10000.0)
         check_range(self, "max_batch_envs", 1, 65536)
         if not math.isfinite(self.stop_threshold):
             raise InputError("ServiceConfig.stop_threshold: must be finite")
@@ -145,8 +150,8 @@ class PolicyService:
         self.policy = policy.eval()
         self.lock = threading.Lock()
         self._sessions: OrderedDict[str, _Session] = OrderedDict()
-        self._batcher = (PlanBatcher(self.plan_many, self.cfg.batch_window_ms / 1e3, self.cfg.max_batch_envs)
-                         if self.cfg.batch_window_ms > 0 else None)
+        self._batcher = (PlanBatcher(self.plan_many, self.cfg.batch_window_ms / 1e3, self.cfg.max_batch_envs,
+                                     self.cfg.batch_gather_ms / 1e3) if self.cfg.batch_window_ms > 0 else None)
         if self.cfg.torch_threads:
             torch.set_num_threads(self.cfg.torch_threads)
 
