@@ -42,7 +42,7 @@ from navol.scenes.scene import Level, Material, Scene
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["ImportConfig", "MeshPart", "load_mesh_file", "scene_from_parts",
+__all__ = ["ImportConfig", "MeshPart", "load_mesh_file", "scene_from_parts", "trimesh_parts",
            "guess_kind", "axis_matrix", "MESH_SUFFIXES", "USD_SUFFIXES", "SDF_SUFFIXES",
            "SUPPORTED_SUFFIXES"]
 
@@ -279,7 +279,7 @@ def _resolve_up(path: Path, up: str) -> str:
     return "z" if path.suffix.lower() == ".ply" else "y"
 
 
-def _trimesh_parts(tscene, path: Path, up: str, scale: float, cfg: ImportConfig) -> list[MeshPart]:
+def trimesh_parts(tscene, path: Path, up: str, scale: float, cfg: ImportConfig) -> list[MeshPart]:
     """Every triangle geometry of a trimesh scene graph, transformed to z-up world metres."""
     import trimesh
 
@@ -333,7 +333,7 @@ def load_mesh_file(path: str | os.PathLike, up: str | None = None, scale: float 
     except Exception as e:  # noqa: BLE001 - every reader failure becomes one SceneError
         raise SceneError(str(p), f"cannot be read as {p.suffix[1:].upper()}: {type(e).__name__}: {e}") from None
     axis = _resolve_up(p, cfg.up)
-    parts = _trimesh_parts(tscene, p, axis, float(cfg.scale or 1.0), cfg)
+    parts = trimesh_parts(tscene, p, axis, float(cfg.scale or 1.0), cfg)
     if not parts:
         raise SceneError(str(p), "contains no triangle meshes")
     meta = {"source": p.name, "format": p.suffix[1:].lower(), "up": axis, "scale": float(cfg.scale or 1.0)}

@@ -61,7 +61,7 @@ import numpy as np
 from navol.config import check, check_choice
 from navol.errors import SceneError
 from navol.scenes.gazebo_model_path import ModelPath, model_file, read_xml
-from navol.scenes.importers import (SDF_SUFFIXES, ImportConfig, MeshPart, _trimesh_parts, check_file,
+from navol.scenes.importers import (SDF_SUFFIXES, ImportConfig, MeshPart, trimesh_parts, check_file,
                                     guess_kind, scene_from_parts)
 from navol.scenes.scene import Material, Scene
 
@@ -372,7 +372,7 @@ def _read_mesh(path: Path, cfg: ImportConfig, root: Path) -> list[MeshPart]:
         tscene = trimesh.load_scene(str(path), process=False, resolver=_resolver(path, root))
     except Exception as e:  # noqa: BLE001 - any reader failure makes the mesh unreadable
         raise _Unreadable(f"{type(e).__name__}: {e}") from None
-    parts = _trimesh_parts(tscene, path, "z", unit, cfg)
+    parts = trimesh_parts(tscene, path, "z", unit, cfg)
     if not parts:
         raise _Unreadable("holds no triangles")
     return parts
