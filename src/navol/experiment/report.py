@@ -129,8 +129,11 @@ def _pair(results: dict, a: str, b: str) -> SeedEstimate | None:
     return paired_estimate([results[a][k] for k in seeds], [results[b][k] for k in seeds], "success")
 
 
-def _differences(results: dict, main: str) -> tuple[list[str], dict[str, SeedEstimate]]:
-    pairs = (("N", main, "O", "O"), ("N", main, "B", "B"), ("N", main, "S", "S"), ("S", "S", "O", "O"))
+def _differences(results: dict, main: str, other: str) -> tuple[list[str], dict[str, SeedEstimate]]:
+    """The paired differences of the claim (N − O, N − B, N − S, S − O) and the other online rule's
+    against its prior (``other`` − O: the paper's rule when the main N is the replay one)."""
+    pairs = (("N", main, "O", "O"), ("N", main, "B", "B"), ("N", main, "S", "S"), ("S", "S", "O", "O"),
+             (other, other, "O", "O"))
     lines, found = [], {}
     for nb, b, na, a in pairs:
         est = _pair(results, a, b)
@@ -298,8 +301,17 @@ def _commands(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]:
     return lines
 
 
+def _curve_table(curves: dict[str, list[tuple[float, float]]]) -> list[str]:
+    """The curve figure's points as a table (arm, core-hours, SR on the curve subset)."""
+    rows = [f"| {name} | {', '.join(f'{h:.2f} h: {100 * sr:.1f}' for h, sr in pts)} |"
+            for name, pts in curves.items() if pts]
+    if not rows:
+        return []
+    return ["| arm (seed 0) | core-hours: SR % on the curve episodes (25 per scene) |", "|---|---|", *rows, ""]
+
+
 def markdown(cfg: ExperimentConfig, stages: dict[str, Stage], main_rule: str | None, results: dict,
-             figure: Path | None) -> str:
+             figure: Path | None, curves: dict[str, list[tuple[float, float]]] | None = None) -> str:
     """The report's text."""
     main = f"N-{main_rule}" if main_rule else "N-latest"
     other = next(f"N-{r}" for r in RULES if f"N-{r}" != main)
@@ -313,7 +325,7 @@ def markdown(cfg: ExperimentConfig, stages: dict[str, Stage], main_rule: str | N
     rows = [("O", ARM_TEXT["O"]), (main, ARM_TEXT["N"] + f" ({main_rule or 'latest'} rule)"), ("B", ARM_TEXT["B"]),
             ("S", ARM_TEXT["S"]), ("oracle", "oracle (privileged expert)"), ("reactive", "reactive depth"),
             ("straight", "straight to goal")]
-    diff_lines, diffs = _differences(results, main)
+    diff_lines, diffs = _differences(results, main, other)
     parts = [
         "# NavOL's claim, tested: online imitation against its prior and the same compute offline",
         "",
@@ -346,6 +358,7 @@ def markdown(cfg: ExperimentConfig, stages: dict[str, Stage], main_rule: str | N
         *_compute_table(cfg, stages), "",
         "## Learning curves", "",
         (f"![SR against core-hours]({figure.name})" if figure else "_no curve evaluated yet_"), "",
+        *_curve_table(curves or {}),
         "## What reproduced", "", *_verdicts(results, diffs, main), "",
         "## Commands", "", "    navol reproduce --stage all --jobs 2", "", *_commands(cfg, stages), "",
     ]
@@ -356,8 +369,10 @@ def write_report(cfg: ExperimentConfig, stages: dict[str, Stage], main_rule: str
     """Write the report to ``path`` (and its curve figure beside it); returns the path."""
     results = load_results(cfg, stages)
     main = f"N-{main_rule}" if main_rule else "N-latest"
+    other = next(f"N-{r}" for r in RULES if f"N-{r}" != main)
     curves = {f"N ({main})": _curve_points(cfg, stages, results, main),
+              f"{other} (the other rule)": _curve_points(cfg, stages, results, other),
               "B": _curve_points(cfg, stages, results, "B"), "S": _curve_points(cfg, stages, results, "S")}
     fig = _plot_curves(curves, path.with_name(path.stem + "_curves.png"))
-    write_atomic(path, markdown(cfg, stages, main_rule, results, fig))
+    write_atomic(path, markdown(cfg, stages, main_rule, results, fig, curves))
     return path
