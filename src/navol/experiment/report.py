@@ -171,17 +171,23 @@ def _compute_table(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]
     res = Path(cfg.results)
     lines = ["CPU time of every command (its processes and threads), in core-minutes; O's pretraining had a "
              "wall-clock budget, every later arm a CPU-time one.", "",
-             "| stage | collection | training | evaluation | total core-hours | budget core-minutes |",
+             "The training column also gives the wall time of the training command and the updates it made "
+             "(online iterations or offline steps): the CPU clock charges CPU seconds, not work, so an arm that "
+             "ran on a more loaded machine may have done less per CPU-minute.", "",
+             "| stage | collection | training (wall, updates) | evaluation | total core-hours | budget core-minutes |",
              "|---|---|---|---|---|---|"]
     total = 0.0
     for name, st in stages.items():
         if name.startswith("eval:") or not (res / name / "DONE").is_file():
             continue
         parts = {"collect": 0.0, "train": 0.0, "eval": 0.0}
+        train_wall = 0.0
         for step in st.steps:
             rec = step_record(res / name, step.name)
             if rec:
                 parts["collect" if step.kind == "collect" else "train"] += charge(rec)
+                if step.kind != "collect":
+                    train_wall += float(rec.get("wall_s", 0.0)) + float(rec.get("killed_attempt_s", 0.0))
         ev = stages.get(f"eval:{name}")
         if ev is not None:
             for step in ev.steps:
@@ -191,7 +197,9 @@ def _compute_table(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]
         done = json.loads((res / name / "DONE").read_text())
         s = sum(parts.values())
         total += s
-        lines.append(f"| {name} | {parts['collect']:.1f} min | {parts['train']:.1f} min | {parts['eval']:.1f} min | "
+        updates = _last_step(res / name / "metrics.jsonl")
+        work = f" ({train_wall / 60:.1f} wall, {updates} updates)" if updates is not None else ""
+        lines.append(f"| {name} | {parts['collect']:.1f} min | {parts['train']:.1f} min{work} | {parts['eval']:.1f} min | "
                      f"{s / 60:.2f} | {done.get('budget_core_minutes', 0) or '–'} |")
     for extra in ("baselines", "critic"):
         rec = step_record(res / extra / "eval", "final")
@@ -200,6 +208,17 @@ def _compute_table(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]
             lines.append(f"| eval:{extra} | – | – | {charge(rec):.1f} min | {charge(rec) / 60:.2f} | – |")
     lines.append(f"| **all so far** | | | | **{total / 60:.2f}** | |")
     return lines
+
+
+def _last_step(metrics: Path) -> int | None:
+    """The last logged ``step`` of a run's metrics.jsonl (None without one)."""
+    if not metrics.is_file():
+        return None
+    last = None
+    for line in metrics.read_text().splitlines():
+        if line.strip():
+            last = json.loads(line).get("step", last)
+    return int(last) if last is not None else None
 
 
 def _curve_points(cfg: ExperimentConfig, stages: dict[str, Stage], results: dict, arm: str
