@@ -1,6 +1,7 @@
 """Can the robot get away from a wall by following the expert's label? (diagnosis for cpu-small-v2)
 
-    python benchmarks/contact_recovery.py --scenes 4 --starts 32 --out results/diagnostics/contact_recovery.json
+    python benchmarks/contact_recovery.py --scenes 6 --starts 32 --max-bearing-deg 180 100 \
+        --out results/diagnostics/contact_recovery.json
 
 Most of cpu-small-v1's failures end pressed against an obstacle (`navol.bench.failures`). A
 policy can only learn to get away from a wall if the labels it imitates, given from such
@@ -19,7 +20,10 @@ as the action (the oracle), with the benchmark's robot, tracker and stuck rule, 
   the episode before the turn is done; the tracker probe below shows it does not even start);
 * the same for starts in open floor (clearance ≥ 0.6 m) as the reference;
 * ``tracker_turn``: how far the MPC tracker turns a standing robot in the stuck window toward a
-  plan at each bearing (:func:`tracker_turn_response`).
+  plan at each bearing (:func:`tracker_turn_response`);
+* with several ``--max-bearing-deg`` (the expert's label limit, :mod:`navol.nav.bearing_limit`),
+  every limit on the same starts, and the paired differences (escaped, stuck) of each against
+  the first, with 95 % bootstrap CIs over starts.
 
 Everything runs without rendering (the expert does not look at images). Paired by construction:
 contact and open starts share scenes and goals.
@@ -35,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from navol.nav.expert import ExpertConfig
 from navol.nav.walkable import WalkableMap
 from navol.scenes.procedural import ProceduralConfig, generate_scene
 from navol.sim.env import FixedEpisode, NavEnv, NavEnvConfig
@@ -82,10 +87,11 @@ def _goals(wmap, rng, starts: np.ndarray, min_dist: float = 3.0) -> np.ndarray:
     return np.asarray(out)
 
 
-def _run(scene, episodes, steps: int) -> dict:
+def _run(scene, episodes, steps: int, max_bearing_deg: float = 180.0) -> dict:
     rand = RandomizationConfig(start_goal=False, yaw_offset=False, camera_height=False, camera_pitch=False,
                                agent_size=False, lighting=False, palette=False)
-    cfg = NavEnvConfig(num_envs=len(episodes), randomize=rand, render=False, expert_labels=True)
+    cfg = NavEnvConfig(num_envs=len(episodes), randomize=rand, render=False, expert_labels=True,
+                       expert=ExpertConfig(max_bearing_deg=max_bearing_deg))
     env = NavEnv(scene, cfg, episodes=episodes)
     env.reset(0)
     info = env.last_info
@@ -143,6 +149,33 @@ def tracker_turn_response(bearings_deg=range(0, 181, 15), steps: int = 30) -> li
     return out
 
 
+def _summary(rs: list[dict]) -> dict:
+    """Shares over the starts of one kind; the splits use the *planned* label's bearing."""
+    cat = {k: np.concatenate([r[k] for r in rs]) for k in rs[0]}
+    out = {"starts": int(len(cat["escaped"])), **{k: float(np.mean(cat[k])) for k in ("escaped", "stuck", "arrived")},
+           "behind": float(np.mean(cat["planned_behind"])), "blocked_first_30_steps": float(np.mean(cat["blocked30"]))}
+    turn_s = np.deg2rad(cat["planned_bearing_deg"]) / RobotConfig().w_max  # time to face the label in place [s]
+    window = TerminationConfig().stuck_steps * RobotConfig().control_dt
+    for name, sel in (("label_within_90deg", cat["planned_bearing_deg"] <= 90),
+                      ("label_behind", cat["planned_bearing_deg"] > 90),
+                      ("turn_longer_than_stuck_window", turn_s > window)):
+        out[f"stuck_if_{name}"] = float(np.mean(cat["stuck"][sel])) if sel.any() else float("nan")
+        out[f"share_{name}"] = float(np.mean(sel))
+    return out
+
+
+def _paired(first: list[dict], other: list[dict]) -> dict:
+    """other − first per start (same starts and goals), escaped and stuck shares: mean and 95 % CI."""
+    from navol.bench.metrics import bootstrap_mean
+
+    out = {}
+    for key in ("escaped", "stuck"):
+        d = np.concatenate([np.asarray(b[key], float) - np.asarray(a[key], float) for a, b in zip(first, other)])
+        e = bootstrap_mean(d, label=f"paired {key} differences")
+        out[key] = {"mean": e.mean, "lo": e.lo, "hi": e.hi, "n": e.n}
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenes", type=int, default=4, help="training scenes (procedural seeds 0..N-1, styles cycled)")
@@ -150,11 +183,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--margin", type=float, default=0.03, help="contact: clearance within this of the radius [m]")
     ap.add_argument("--steps", type=int, default=120, help="control steps per start (0.15 s each)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--max-bearing-deg", type=float, nargs="+", default=[180.0],
+                    help="the expert's label bearing limits to run, on the same starts (ExpertConfig.max_bearing_deg; "
+                         "180 = labels as planned; the first is the reference of the paired differences) [180]")
     ap.add_argument("--out", default="results/diagnostics/contact_recovery.json")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     radius = RandomizationConfig().agent_radius
-    rows = {"contact": [], "open": []}
+    limits = list(args.max_bearing_deg)
+    rows = {lim: {"contact": [], "open": []} for lim in limits}
     t0 = time.perf_counter()
     for i in range(args.scenes):
         scene = generate_scene(ProceduralConfig(style=STYLES[i % 3], seed=i))
@@ -167,29 +204,31 @@ def main(argv: list[str] | None = None) -> int:
             goals = _goals(wmap, rng, st)
             keep = np.isfinite(goals[:, 0])
             eps = [FixedEpisode(0, tuple(map(float, s)), tuple(map(float, g))) for s, g in zip(st[keep], goals[keep])]
-            res = _run(scene, eps, args.steps)
-            rows[kind].append({k: np.asarray(v).tolist() for k, v in res.items()})
+            planned = None
+            for lim in limits:
+                res = _run(scene, eps, args.steps, lim)
+                if planned is None:  # the splits use the label as planned (before any limit)
+                    planned = (_run(scene, eps, 0, 180.0) if lim < 180.0 else res)
+                res["planned_behind"], res["planned_bearing_deg"] = planned["behind"], planned["bearing_deg"]
+                rows[lim][kind].append({k: np.asarray(v).tolist() for k, v in res.items()})
         print(f"scene {i}: done ({time.perf_counter() - t0:.0f} s)", flush=True)
-    summary = {}
-    for kind, rs in rows.items():
-        cat = {k: np.concatenate([r[k] for r in rs]) for k in rs[0]} if rs else {}
-        summary[kind] = {"starts": int(len(cat.get("escaped", []))),
-                         **{k: float(np.mean(cat[k])) for k in ("escaped", "stuck", "arrived", "behind")},
-                         "blocked_first_30_steps": float(np.mean(cat["blocked30"])) if cat else float("nan")}
-        turn_s = np.deg2rad(cat["bearing_deg"]) / RobotConfig().w_max  # time to face the label in place [s]
-        window = TerminationConfig().stuck_steps * RobotConfig().control_dt
-        for name, sel in (("label_within_90deg", cat["bearing_deg"] <= 90),
-                          ("label_behind", cat["bearing_deg"] > 90),
-                          ("turn_longer_than_stuck_window", turn_s > window)):
-            summary[kind][f"stuck_if_{name}"] = float(np.mean(cat["stuck"][sel])) if sel.any() else float("nan")
-            summary[kind][f"share_{name}"] = float(np.mean(sel))
-        print(kind, json.dumps(summary[kind]))
+    settings = []
+    for lim in limits:
+        summary = {kind: _summary(rs) for kind, rs in rows[lim].items() if rs}
+        settings.append({"max_bearing_deg": lim, "summary": summary})
+        for kind, x in summary.items():
+            print(f"max_bearing {lim:g} {kind}", json.dumps(x))
+    paired = {f"{lim:g}-{limits[0]:g}": {kind: _paired(rows[limits[0]][kind], rows[lim][kind])
+                                          for kind in ("contact", "open") if rows[lim][kind]}
+              for lim in limits[1:]}
+    for name, p in paired.items():
+        print(f"paired {name}:", json.dumps(p))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     turn = tracker_turn_response()
     print("tracker:", ", ".join(f"{r['bearing_deg']}° -> {r['turned_deg']:.0f}°" for r in turn))
-    out.write_text(json.dumps({"args": vars(args), "summary": summary, "tracker_turn": turn,
-                               "seconds": time.perf_counter() - t0},
+    out.write_text(json.dumps({"args": vars(args), "summary": settings[0]["summary"], "settings": settings,
+                               "paired": paired, "tracker_turn": turn, "seconds": time.perf_counter() - t0},
                               indent=1) + "\n")
     print(f"wrote {out}")
     return 0

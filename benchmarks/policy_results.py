@@ -158,7 +158,9 @@ def _contact_recovery(path: Path) -> list[str]:
         return [f"(`{path}` missing: run `python benchmarks/contact_recovery.py`)"]
     d = json.loads(path.read_text())
     a = d["args"]
-    lines = [f"`python benchmarks/contact_recovery.py --scenes {a['scenes']} --starts {a['starts']}` "
+    lim = a.get("max_bearing_deg", [180.0])
+    lim_txt = "" if lim == [180.0] else " --max-bearing-deg " + " ".join(f"{v:g}" for v in lim)
+    lines = [f"`python benchmarks/contact_recovery.py --scenes {a['scenes']} --starts {a['starts']}{lim_txt}` "
              f"(training scenes, seeds 0..{a['scenes'] - 1}): the privileged expert's label executed from *contact "
              f"states* (clearance within {100 * a['margin']:.0f} cm of the agent radius, heading at the obstacle "
              "± 30°) and, as the reference, from open floor (clearance ≥ 0.6 m, any heading); same robot, "
@@ -167,13 +169,31 @@ def _contact_recovery(path: Path) -> list[str]:
              "longer than the 4.5 s stuck window, in which a robot turning in place does not move.", "",
              "| starts | n | escaped | stuck | arrived | label behind | stuck if label within 90° | "
              "stuck if label behind | turn > window | stuck if turn > window |", "|---|---|---|---|---|---|---|---|---|---|"]
-    for kind in ("contact", "open"):
-        x = d["summary"][kind]
-        pct = lambda v: f"{100 * v:.0f} %"  # noqa: E731
-        lines.append(f"| {kind} | {x['starts']} | {pct(x['escaped'])} | {pct(x['stuck'])} | {pct(x['arrived'])} | "
-                     f"{pct(x['behind'])} | {pct(x['stuck_if_label_within_90deg'])} | "
-                     f"{pct(x['stuck_if_label_behind'])} | {pct(x['share_turn_longer_than_stuck_window'])} | "
-                     f"{pct(x['stuck_if_turn_longer_than_stuck_window'])} |")
+    settings = d.get("settings") or [{"max_bearing_deg": 180.0, "summary": d["summary"]}]
+    pct = lambda v: f"{100 * v:.0f} %"  # noqa: E731
+    for st in settings:
+        lim = st["max_bearing_deg"]
+        tag = ("" if len(settings) == 1 else " (labels as planned)" if lim >= 180
+               else f" (labels limited to {lim:g}°)")
+        for kind in ("contact", "open"):
+            x = st["summary"][kind]
+            lines.append(f"| {kind}{tag} | {x['starts']} | {pct(x['escaped'])} | {pct(x['stuck'])} | "
+                         f"{pct(x['arrived'])} | {pct(x['behind'])} | {pct(x['stuck_if_label_within_90deg'])} | "
+                         f"{pct(x['stuck_if_label_behind'])} | {pct(x['share_turn_longer_than_stuck_window'])} | "
+                         f"{pct(x['stuck_if_turn_longer_than_stuck_window'])} |")
+    for name, per_kind in (d.get("paired") or {}).items():
+        lim, ref = name.split("-")
+        lines += ["", f"The expert's labels limited to {lim}° (`ExpertConfig.max_bearing_deg`, "
+                  "`navol.nav.bearing_limit`: a label that starts further off the heading is rotated about the base "
+                  f"to that bearing) against labels as planned, paired on the same starts (95 % CI over starts):",
+                  ""]
+        for kind, p in per_kind.items():
+            for key in ("stuck", "escaped"):
+                e = p[key]
+                side = "lower" if e["mean"] < 0 else "higher"
+                sure = "the CI excludes 0" if e["lo"] > 0 or e["hi"] < 0 else "the CI includes 0"
+                lines.append(f"- {kind} starts, {key}: limited − planned = {100 * e['mean']:+.1f} "
+                             f"[{100 * e['lo']:+.1f}, {100 * e['hi']:+.1f}] points: limited {side} ({sure})")
     turn = d.get("tracker_turn")
     if turn:
         lines += ["", "The tracker itself (`tracker_turn_response`): degrees a standing robot turns in the 30-step "

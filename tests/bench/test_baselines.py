@@ -131,3 +131,27 @@ def test_policy_agent_inference_overrides_and_bad_options():
                        ("num_samples=0", "num_samples"), ("steps", "KEY=VALUE")):
         with pytest.raises(InputError, match=words):
             make_agent(f"policy:{ck}@{bad}", manifest)
+
+
+def test_oracle_with_a_bearing_limit_executes_limited_labels():
+    from pathlib import Path
+
+    from navol.bench.manifest import BenchmarkManifest
+    from navol.bench.registry import make_agent
+    from navol.nav.bearing_limit import label_bearing
+
+    manifest = BenchmarkManifest.load(Path(__file__).resolve().parents[2] / "benchmarks" / "navol-procedural-v1")
+    s = 0.25 * np.arange(1, 25)
+    behind = np.stack([-s, 0.1 * s, np.full(24, math.pi)], -1)[None].astype(np.float32)
+    ahead = np.stack([s, 0 * s, 0 * s], -1)[None].astype(np.float32)
+    obs = {"expert_waypoints": np.concatenate([behind, ahead]), "expert_valid": np.ones(2, bool)}
+    plain, limited = make_agent("oracle", manifest), make_agent("oracle@max_bearing_deg=100", manifest)
+    assert limited.name == "oracle@max_bearing_deg=100" and plain.name == "oracle"
+    np.testing.assert_array_equal(plain.act(obs), obs["expert_waypoints"])
+    out = limited.act(obs)
+    assert abs(label_bearing(out[:1])[0]) == pytest.approx(math.radians(100), abs=1e-5)
+    np.testing.assert_array_equal(out[1], ahead[0])
+    for bad, words in (("max_bearing_deg=0", r"\(0, 180\]"), ("speed=2", "max_bearing_deg=DEG"),
+                       ("max_bearing_deg=x", "bad value")):
+        with pytest.raises(InputError, match=words):
+            make_agent(f"oracle@{bad}", manifest)

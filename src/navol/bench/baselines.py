@@ -10,6 +10,7 @@ arcs). The reactive depth planner and the oracle live in their own modules.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
@@ -18,6 +19,7 @@ import numpy as np
 from navol.config import check_range
 from navol.errors import InputError
 from navol.geometry import NUM_WAYPOINTS, WAYPOINT_SPACING, wrap_angle
+from navol.nav.bearing_limit import limit_bearing
 from navol.sim.agent import straight_line
 
 __all__ = ["OracleAgent", "StraightToGoalConfig", "StraightToGoalAgent", "RandomAgentConfig", "RandomAgent",
@@ -147,7 +149,15 @@ class OracleAgent:
     name = "oracle"
     privileged = True
 
-    def __init__(self) -> None:
+    def __init__(self, max_bearing_deg: float = 180.0) -> None:
+        """``max_bearing_deg`` < 180: labels are limited as ``ExpertConfig.max_bearing_deg`` does
+        (:func:`navol.nav.bearing_limit.limit_bearing`: one starting further off the heading is
+        rotated to that bearing), so this is the expert with that option."""
+        if not 0.0 < float(max_bearing_deg) <= 180.0:
+            raise InputError(f"oracle max_bearing_deg: must be in (0, 180], got {max_bearing_deg}")
+        self.max_bearing_deg = float(max_bearing_deg)
+        if self.max_bearing_deg < 180.0:
+            self.name = f"oracle@max_bearing_deg={self.max_bearing_deg:g}"
         self._last: np.ndarray | None = None
 
     def reset(self, env_ids: np.ndarray) -> None:
@@ -160,6 +170,8 @@ class OracleAgent:
         if "expert_waypoints" not in obs:
             raise InputError("OracleAgent needs obs['expert_waypoints'] (run it with expert labels on)")
         wp = np.asarray(obs["expert_waypoints"], dtype=np.float32)
+        if self.max_bearing_deg < 180.0:
+            wp = limit_bearing(wp, math.radians(self.max_bearing_deg))
         valid = np.asarray(obs.get("expert_valid", np.ones(wp.shape[0], bool)), dtype=bool)
         if self._last is None or self._last.shape != wp.shape:
             self._last = np.zeros_like(wp)

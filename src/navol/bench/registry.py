@@ -1,6 +1,7 @@
 """Agents by name, for ``navol bench eval --agent NAME``.
 
-Names: ``oracle`` (privileged expert, upper bound), ``straight`` (straight to
+Names: ``oracle`` (privileged expert, upper bound; ``oracle@max_bearing_deg=100``: its labels
+limited as ``ExpertConfig.max_bearing_deg`` does), ``straight`` (straight to
 the goal), ``reactive`` (depth cost map + arc search), ``random`` (seeded
 arcs), ``policy:CHECKPOINT_DIR`` (a NavOL / imported NavDP policy checkpoint,
 evaluated with a seeded sampler; ``policy:DIR@num_samples=1,rank=false`` overrides
@@ -125,6 +126,15 @@ def make_agent(spec: str, manifest: BenchmarkManifest, seed: int = 0):
     cam = manifest.camera
     if spec == "oracle":
         return OracleAgent()
+    if spec.startswith("oracle@"):
+        key, eq, val = spec.split("@", 1)[1].partition("=")
+        if key.strip() != "max_bearing_deg" or not eq:
+            raise InputError(f"oracle agent option {spec.split('@', 1)[1]!r}: expected max_bearing_deg=DEG")
+        try:
+            deg = float(val)
+        except ValueError:
+            raise InputError(f"oracle agent option max_bearing_deg: bad value {val!r}") from None
+        return OracleAgent(deg)
     if spec == "straight":
         return StraightToGoalAgent()
     if spec == "random":

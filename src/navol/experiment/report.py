@@ -199,8 +199,8 @@ def _compute_table(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]
         total += s
         updates = _last_step(res / name / "metrics.jsonl")
         work = f" ({train_wall / 60:.1f} wall, {updates} updates)" if updates is not None else ""
-        lines.append(f"| {name} | {parts['collect']:.1f} min | {parts['train']:.1f} min{work} | {parts['eval']:.1f} min | "
-                     f"{s / 60:.2f} | {done.get('budget_core_minutes', 0) or '–'} |")
+        lines.append(f"| {name} | {parts['collect']:.1f} min | {parts['train']:.1f} min{work} | "
+                     f"{parts['eval']:.1f} min | {s / 60:.2f} | {done.get('budget_core_minutes', 0) or '–'} |")
     for extra in ("baselines", "critic"):
         rec = step_record(res / extra / "eval", "final")
         if rec:

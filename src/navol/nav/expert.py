@@ -28,7 +28,8 @@ import numpy as np
 
 from navol.config import check_choice, check_range
 from navol.errors import InputError, PlanningError
-from navol.geometry import NUM_WAYPOINTS, WAYPOINT_SPACING, world_to_base, wrap_angle
+from navol.geometry import NUM_WAYPOINTS, WAYPOINT_SPACING, base_to_world, world_to_base, wrap_angle
+from navol.nav.bearing_limit import limit_bearing
 from navol.nav.goal_field import COSTS, GoalField, GoalFieldConfig
 from navol.nav.grid_batch import STOP, GridBank, GridBatch
 from navol.nav.path import Polylines, descend, polyline_lengths, snap_to_free, string_pull, tighten
@@ -56,6 +57,9 @@ class ExpertConfig:
     exact_pull: bool = False  # sub-cell line of sight and path tightening for the raw path (slower)
     pull_margin: float = -1.0  # shortcuts keep the descent's clearance up to this beyond the radius
                                # [m]; -1 = auto: 0 for geodesic, goal_field.ramp for clearance
+    max_bearing_deg: float = 180.0  # labels starting further off the heading (0.5 m along) are rotated
+                                    # about the base to this bearing, so the MPC tracker turns toward
+                                    # them (nav/bearing_limit.py) [deg]; 180 = labels as planned
     postprocess: PostprocessConfig = dc_field(default_factory=PostprocessConfig)
     goal_field: GoalFieldConfig = dc_field(default_factory=GoalFieldConfig)
     safety: SafetyConfig = dc_field(default_factory=SafetyConfig)
@@ -69,6 +73,7 @@ class ExpertConfig:
         check_range(self, "start_snap", 0.0)
         check_range(self, "los_step", 0.05, 1.0)
         check_range(self, "max_keypoints", 2, 10000)
+        check_range(self, "max_bearing_deg", 0.0, 180.0, lo_open=True)
         if self.pull_margin != -1.0:
             check_range(self, "pull_margin", 0.0)
 
@@ -241,7 +246,11 @@ class Expert:
         wp[..., :2] = base
         wp[..., 2] = wrap_angle(p.heading - poses[:, 2:3])
         wp[~p.ok] = 0.0
-        d = p.grids.clearance_at(p.xy)
+        xy = p.xy
+        if self.cfg.max_bearing_deg < 180.0:  # labels the tracker would not turn toward
+            wp = limit_bearing(wp, math.radians(self.cfg.max_bearing_deg))
+            xy = base_to_world(wp[..., :2].astype(np.float64), poses)
+        d = p.grids.clearance_at(xy)
         safety = np.where(p.ok, safety_score(d, self.cfg.safety.d_safe, self.cfg.safety.alpha,
                                              self.cfg.safety.reduce), 0.0).astype(np.float32)
         return ExpertLabels(wp, p.ok.copy(), safety, p.cost_to_go.astype(np.float32),
