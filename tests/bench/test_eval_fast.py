@@ -167,6 +167,28 @@ def test_skipping_the_render_of_idle_envs_keeps_the_records(bench, monkeypatch):
     assert fast.records == full.records
 
 
+@pytest.mark.parametrize("make", [OracleAgent, StraightToGoalAgent])
+def test_blind_agents_render_nothing_and_keep_the_records(bench, make, monkeypatch):
+    """Agents that never look at images (oracle, straight) get none rendered after the first
+    observation, and the records of an evaluation that renders every step."""
+    from navol.sim.env import NavEnv
+
+    real_render, real_only = NavEnv._render, NavEnv.render_only
+    rendered: list[int] = []
+
+    def count(self, cam):
+        rgb, depth = real_render(self, cam)
+        rendered.append(int((depth > 0).any(axis=(1, 2)).sum()))
+        return rgb, depth
+
+    monkeypatch.setattr(NavEnv, "_render", count)
+    fast = evaluate(make(), bench, CFG)
+    assert rendered[0] > 0 and sum(rendered[1:]) == 0  # the reset's images only
+    monkeypatch.setattr(NavEnv, "render_only", lambda self, env_ids: real_only(self, None))
+    full = evaluate(make(), bench, CFG)
+    assert fast.records == full.records
+
+
 def test_cli_eval_several_agents(bench, tmp_path, capsys):
     from navol.cli import main
 

@@ -70,6 +70,7 @@ class StraightToGoalAgent:
     """Drives straight at the goal (the goal's bearing), blind to obstacles: fails behind walls."""
 
     name = "straight-to-goal"
+    blind = True  # acts on the goal alone: the evaluator renders no images for it
 
     def __init__(self, cfg: StraightToGoalConfig = StraightToGoalConfig()):
         self.cfg = cfg
@@ -106,6 +107,7 @@ class RandomAgent:
     """
 
     name = "random"
+    blind = True  # acts on the goal alone: the evaluator renders no images for it
 
     def __init__(self, cfg: RandomAgentConfig = RandomAgentConfig()):
         self.cfg = cfg
@@ -148,6 +150,7 @@ class OracleAgent:
 
     name = "oracle"
     privileged = True
+    blind = True  # acts on the expert's labels: the evaluator renders no images for it
 
     def __init__(self, max_bearing_deg: float = 180.0) -> None:
         """``max_bearing_deg`` < 180: labels are limited as ``ExpertConfig.max_bearing_deg`` does

@@ -338,12 +338,14 @@ class Evaluator:
         agent.reset(np.arange(n))
         records, steps, batches = [], 0, 0
         t_agent = t_env = 0.0
+        blind = bool(getattr(agent, "blind", False))  # an agent that never looks at images gets none
         while slots.active().any():
             batches += 1
             t0 = time.perf_counter()
             active = slots.active()
             actions = self._act(agent, self._agent_obs(obs, info, privileged), active)
-            env.render_only(None if active.all() else np.flatnonzero(active))  # idle envs are not rendered
+            env.render_only(np.zeros(0, np.int64) if blind else
+                            None if active.all() else np.flatnonzero(active))  # idle envs are not rendered
             t1 = time.perf_counter()
             obs, _, term, trunc, info = env.step(actions)
             t_agent, t_env = t_agent + t1 - t0, t_env + time.perf_counter() - t1

@@ -13,6 +13,8 @@ left, so they cost nothing (:class:`navol.bench.registry.PolicyAgent` has it).
 Privileged agents (``privileged = True``) also read the env's ``info`` (passed
 as ``act(obs, info)``, or from the ``source`` they were given); the benchmark
 passes them the expert labels in ``obs`` (:class:`navol.bench.baselines.OracleAgent`).
+Agents that never look at the images declare ``blind = True``; the evaluator then renders none
+(the episodes are the same: images do not change the dynamics).
 
 * :class:`ExpertAgent` follows the expert labels the env attached to the
   observation (``info["expert"]``); where a label is invalid it falls back to
