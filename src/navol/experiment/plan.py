@@ -15,8 +15,9 @@ The experiment asks whether NavOL's online imitation beats the same compute spen
   pool, with N's compute, its data collection charged to it;
 - **S**: online imitation from a random initialisation, with the compute of O + N;
 - ablations of N (seed 0): rho = 1, 1 / 10 training scenes, rollout T halved / doubled, the
-  expert without path processing, no camera randomisation (and the critic at test time, an
-  evaluation of N's checkpoint).
+  expert without path processing, no camera randomisation, and (not in the paper) the expert's
+  labels limited to a bearing the tracker executes (and the critic at test time, an evaluation
+  of N's checkpoint).
 
 A *stage* is one arm at one seed (``N-latest/seed-0``); it runs its *steps* (collect, train) in
 order. :mod:`navol.experiment.runner` runs and resumes them; this module only says what they are.
@@ -64,6 +65,9 @@ ABLATIONS: dict[str, tuple[str, ...]] = {
     "N-nopost": ("--env.expert.postprocess.line-search", "false", "--env.expert.postprocess.resample", "false",
                  "--env.expert.postprocess.spline", "false", "--env.expert.postprocess.project", "false"),
     "N-nocamrand": ("--env.randomize.camera-height", "false", "--env.randomize.camera-pitch", "false"),
+    # not in the paper: labels that start behind the robot limited to 100 deg (nav/bearing_limit.py), which
+    # the benchmark's tracker executes; the policy's own states in online rollouts often need such turns
+    "N-bearing100": ("--env.expert.max-bearing-deg", "100"),
 }
 
 

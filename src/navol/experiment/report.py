@@ -36,7 +36,9 @@ ARM_TEXT = {"O": "O: offline prior, other scene family (NavDP analogue)", "N": "
 ABLATION_TEXT = {"N-rho1": "rho = 1 (no expert execution)", "N-scenes1": "1 training scene",
                  "N-scenes10": "10 training scenes", "N-T16": "rollout T = 16 (halved)",
                  "N-T64": "rollout T = 64 (doubled)", "N-nopost": "expert without path processing",
-                 "N-nocamrand": "no camera randomisation", "critic": "with the critic at test time (8 samples ranked)"}
+                 "N-nocamrand": "no camera randomisation",
+                 "N-bearing100": "expert labels limited to 100° off the heading (not in the paper)",
+                 "critic": "with the critic at test time (8 samples ranked)"}
 
 
 def _records(eval_dir: Path, label: str) -> ResultSet | None:
