@@ -146,3 +146,15 @@ def test_comma_separated_requests_share_one_run_with_their_needs(tmp_path):
     assert len(names) == len(set(names)) and names[0] == "heldout"
     with pytest.raises(ConfigError, match="unknown stage"):
         exp.resolve("N-replay/seed-0,nope")
+
+
+def test_an_evaluation_removes_the_checkpoints_no_later_stage_needs(tmp_path):
+    fake = FakeNavol()
+    exp = _exp(tmp_path, fake)
+    exp.run("eval:N-latest/seed-0,eval:B/seed-0")
+    res = Path(exp.cfg.results)
+    assert (res / "O/seed-0/checkpoint").is_dir()  # the prior: N, B and S start from it
+    assert (res / "N-latest/seed-0/checkpoint").is_dir()  # N at the first seed: the critic ablation
+    for arm in ("N-latest", "B"):  # learning-curve checkpoints, evaluated: gone
+        assert (res / arm / "seed-0/eval/DONE").is_file() and not (res / arm / "seed-0/curve").exists()
+    assert not (res / "B/seed-0/checkpoint").exists()

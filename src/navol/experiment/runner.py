@@ -204,10 +204,10 @@ class StageRunner:
         if stage.checkpoint_from:
             step = next(st for st in stage.steps if st.name == stage.checkpoint_from)
             done.update(self._keep_checkpoints(stage, Path(step.out), sdir))
-        if stage.name.startswith("eval:") and not stage.commit_checkpoint:
-            trained = sdir.parent  # evaluated: its checkpoints are not needed any more
-            for p in (trained / "checkpoint", trained / "curve"):
-                if p.exists():
+        if stage.name.startswith("eval:"):
+            trained = sdir.parent  # evaluated: its learning-curve checkpoints are not needed any more, nor its
+            for p in (trained / "curve",) + (() if stage.commit_checkpoint else (trained / "checkpoint",)):
+                if p.exists():  # final one unless a later stage needs it (the O priors, N at the first seed)
                     shutil.rmtree(p)
         (sdir / "command.txt").write_text("\n".join(commands) + "\n")
         write_atomic(sdir / "DONE", json.dumps(done, indent=2) + "\n")
