@@ -381,6 +381,11 @@ def markdown(cfg: ExperimentConfig, stages: dict[str, Stage], main_rule: str | N
         (f"![SR against core-hours]({figure.name})" if figure else "_no curve evaluated yet_"), "",
         *_curve_table(curves or {}),
         "## What reproduced", "", *_verdicts(results, diffs, main), "",
+        "Diagnoses of the online arms (measured outside this experiment's stages): online and offline",
+        "sample building agree (`benchmarks/online_offline_consistency.py`); the states online rollouts",
+        "visit carry far more expert labels behind the robot, which the benchmark's tracker does not",
+        "execute, than the DART data (`benchmarks/online_label_bearing.py`, docs/training.md); ablation",
+        "N-bearing100 trains N with those labels limited to a bearing the tracker executes.", "",
         "## Commands", "", "    navol reproduce --stage all --jobs 2", "", *_commands(cfg, stages), "",
     ]
     return "\n".join(parts)
