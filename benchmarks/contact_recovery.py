@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from navol.nav.bearing_limit import label_bearing
 from navol.nav.expert import ExpertConfig
 from navol.nav.walkable import WalkableMap
 from navol.scenes.procedural import ProceduralConfig, generate_scene
@@ -95,12 +96,8 @@ def _run(scene, episodes, steps: int, max_bearing_deg: float = 180.0) -> dict:
     env = NavEnv(scene, cfg, episodes=episodes)
     env.reset(0)
     info = env.last_info
-    wp = np.asarray(info["expert"]["waypoints"])
-    seg = np.diff(np.concatenate([np.zeros((len(wp), 1, 2)), wp[:, :, :2]], 1), axis=1)  # (N, K, 2)
-    arc = np.cumsum(np.linalg.norm(seg, axis=2), axis=1)
-    k = np.argmax(arc >= 0.5, axis=1)
-    ahead = wp[np.arange(len(wp)), k, :2]
-    bearing = np.degrees(np.abs(np.arctan2(ahead[:, 1], ahead[:, 0])))
+    # the label's bearing 0.5 m along (goals are >= 3 m away, so every label is longer than that)
+    bearing = np.degrees(np.abs(label_bearing(np.asarray(info["expert"]["waypoints"]))))
     behind = bearing > 90.0
     start = np.asarray(info["pose"])[:, :2].copy()
     done = np.zeros(len(episodes), bool)
