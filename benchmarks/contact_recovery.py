@@ -128,7 +128,7 @@ def tracker_turn_response(bearings_deg=range(0, 181, 15), steps: int = 30) -> li
     toward a straight 2.4 m plan that starts at each bearing [deg] (0 = straight ahead). The robot
     turns on the spot in this probe (positions are held; the plan is re-expressed in the turned base
     frame each step), which is what a diff-drive base facing a wall can do."""
-    from navol.sim.controller import MPCTracker
+    from navol.sim.controller import turn_in_place
 
     dt = RobotConfig().control_dt
     out = []
@@ -136,13 +136,8 @@ def tracker_turn_response(bearings_deg=range(0, 181, 15), steps: int = 30) -> li
         a = np.deg2rad(b)
         s = np.linspace(0.1, 2.4, 24)
         plan = np.stack([s * np.cos(a), s * np.sin(a), np.full(24, a)], -1)
-        trk, yaw, v_sum = MPCTracker(1), 0.0, 0.0
-        for _ in range(steps):
-            c, sn = np.cos(yaw), np.sin(yaw)
-            xy = plan[:, :2] @ np.array([[c, -sn], [sn, c]])
-            v, w = trk.track(np.concatenate([xy, plan[:, 2:] - yaw], 1)[None])[0]
-            yaw, v_sum = yaw + w * dt, v_sum + v
-        out.append({"bearing_deg": int(b), "turned_deg": float(np.degrees(yaw)), "mean_v": v_sum / steps})
+        yaw, mean_v = turn_in_place(plan, steps, dt)
+        out.append({"bearing_deg": int(b), "turned_deg": float(np.degrees(yaw)), "mean_v": mean_v})
     return out
 
 

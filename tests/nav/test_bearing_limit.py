@@ -7,7 +7,7 @@ from navol.errors import ConfigError
 from navol.nav.bearing_limit import label_bearing, limit_bearing
 from navol.nav.expert import Expert, ExpertConfig
 from navol.nav.walkable import WalkableMap
-from navol.sim.controller import MPCTracker
+from navol.sim.controller import turn_in_place
 from navol.sim.robot import RobotConfig
 
 
@@ -50,15 +50,7 @@ def test_a_label_behind_is_rotated_whole_to_the_limit_on_its_side(bearing):
 
 
 def _turned_deg(plan: np.ndarray, steps: int = 30) -> float:
-    """How far the MPC tracker turns a robot held in place toward ``plan`` (re-expressed every step)."""
-    trk, yaw = MPCTracker(1), 0.0
-    dt = RobotConfig().control_dt
-    for _ in range(steps):
-        c, s = np.cos(yaw), np.sin(yaw)
-        xy = plan[0, :, :2] @ np.array([[c, -s], [s, c]])
-        w = trk.track(np.concatenate([xy, plan[0, :, 2:] - yaw], 1)[None])[0, 1]
-        yaw += w * dt
-    return float(np.degrees(yaw))
+    return float(np.degrees(turn_in_place(plan[0], steps, RobotConfig().control_dt)[0]))
 
 
 def test_the_tracker_turns_toward_a_limited_label_but_not_toward_the_label_behind():

@@ -36,7 +36,7 @@ import numpy as np
 from navol.config import check_range
 from navol.errors import InputError
 
-__all__ = ["MPCConfig", "MPCTracker", "reference_points", "rollout", "mpc_cost"]
+__all__ = ["MPCConfig", "MPCTracker", "reference_points", "rollout", "mpc_cost", "turn_in_place"]
 
 
 @dataclass(frozen=True)
@@ -273,3 +273,21 @@ class MPCTracker:
         self._u[ids] = u
         self.last_solution = u
         return u[:, self.cfg.apply_index].copy()
+
+
+def turn_in_place(plan: np.ndarray, steps: int, dt: float, cfg: MPCConfig | None = None) -> tuple[float, float]:
+    """How the tracker turns a base held in place toward one plan: a probe of its response.
+
+    plan: (K, 3) float base-frame waypoints (x, y [m], yaw [rad]) of the standing base. The base
+    turns by the commanded w for ``steps`` control steps of ``dt`` [s] while its position is held
+    (what a diff-drive base pressed against a wall can do); every step the plan is re-expressed
+    in the turned base frame. Returns (turned yaw [rad], mean commanded v [m/s]).
+    """
+    plan = np.asarray(plan, np.float64)
+    trk, yaw, v_sum = MPCTracker(1, cfg), 0.0, 0.0
+    for _ in range(steps):
+        c, s = np.cos(yaw), np.sin(yaw)
+        xy = plan[:, :2] @ np.array([[c, -s], [s, c]])
+        v, w = trk.track(np.concatenate([xy, plan[:, 2:] - yaw], 1)[None])[0]
+        yaw, v_sum = yaw + w * dt, v_sum + v
+    return float(yaw), float(v_sum / max(steps, 1))
