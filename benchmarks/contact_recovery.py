@@ -51,21 +51,13 @@ from navol.sim.termination import TerminationConfig
 STYLES = ("home", "office", "cluttered")
 
 
-def _toward_obstacle(wmap, xy: np.ndarray) -> np.ndarray:
-    """Yaw [rad] of the direction of steepest clearance descent at each xy (towards the obstacle)."""
-    h = 0.5 * wmap.resolution
-    gx = wmap.clearance_at(xy + [h, 0]) - wmap.clearance_at(xy - [h, 0])
-    gy = wmap.clearance_at(xy + [0, h]) - wmap.clearance_at(xy - [0, h])
-    return np.arctan2(-gy, -gx)
-
-
 def _starts(wmap, rng, n: int, lo: float, hi: float, facing_wall: bool) -> np.ndarray | None:
     cells = np.argwhere(wmap.free & (wmap.clearance >= lo) & (wmap.clearance <= hi))
     if len(cells) < n:
         return None
     pick = cells[rng.choice(len(cells), n, replace=False)]
     xy = _cells_to_xy(wmap, pick)
-    yaw = _toward_obstacle(wmap, xy) if facing_wall else rng.uniform(-np.pi, np.pi, n)
+    yaw = wmap.obstacle_direction(xy) if facing_wall else rng.uniform(-np.pi, np.pi, n)
     yaw = yaw + np.deg2rad(rng.uniform(-30, 30, n))
     return np.column_stack([xy, yaw])
 

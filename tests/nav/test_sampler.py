@@ -65,3 +65,59 @@ def test_a_room_too_small_for_min_geodesic_says_so(corridor_map):
     with pytest.raises(PlanningError, match="too small for the pair constraints: the longest geodesic") as ei:
         EpisodeSampler(cfg).sample(corridor_map, np.random.default_rng(0), 2)
     assert "corridor" in str(ei.value) and "< min_geodesic 8.0 m" in str(ei.value)
+
+
+def test_contact_starts_lie_against_an_obstacle_and_face_it(u_map):
+    cfg = EpisodeSamplerConfig(min_geodesic=2.0, min_keypoints=2, starts_per_goal=32, contact_start_prob=1.0,
+                               contact_margin=0.05, contact_yaw_jitter=0.0)
+    eps = EpisodeSampler(cfg).sample(u_map, np.random.default_rng(3), 12)
+    assert len(eps) == 12 and all(e.contact for e in eps)
+    xy = np.stack([e.start[:2] for e in eps])
+    assert u_map.is_free(xy).all()
+    # within the band (a cell's half-diagonal of slack: the start is jittered inside its cell)
+    assert (u_map.clearance_at(xy) <= u_map.agent_radius + 0.05 + 0.71 * u_map.resolution).all()
+    # facing the obstacle: a step along the heading loses clearance, a step back gains it
+    head = np.stack([np.cos([e.start[2] for e in eps]), np.sin([e.start[2] for e in eps])], -1)
+    step = 2 * u_map.resolution
+    assert (u_map.clearance_at(xy + step * head) < u_map.clearance_at(xy - step * head)).all()
+    for e in eps:
+        assert 2.0 <= e.geodesic_length <= cfg.max_geodesic
+
+
+def test_contact_start_share_and_yaw_jitter(u_map):
+    cfg = EpisodeSamplerConfig(min_geodesic=2.0, min_keypoints=2, starts_per_goal=32, contact_start_prob=0.5,
+                               contact_yaw_jitter=np.deg2rad(30))
+    eps = EpisodeSampler(cfg).sample(u_map, np.random.default_rng(0), 60)
+    flags = np.array([e.contact for e in eps])
+    assert 0.3 < flags.mean() < 0.7  # 60 fair coin draws: a 4-sigma band
+    contact = np.stack([e.start for e in eps if e.contact])
+    off = np.angle(np.exp(1j * (contact[:, 2] - u_map.obstacle_direction(contact[:, :2]))))
+    assert np.abs(off).max() <= np.deg2rad(30) + 1e-9 and np.abs(off).max() > np.deg2rad(10)
+    open_xy = np.stack([e.start[:2] for e in eps if not e.contact])
+    assert (u_map.clearance_at(open_xy) > u_map.agent_radius + 0.2).any()  # the others come from all free cells
+
+
+def test_no_contact_share_leaves_the_draws_unchanged(u_map):
+    base = EpisodeSamplerConfig(min_geodesic=2.0, min_keypoints=2, starts_per_goal=16)
+    a = EpisodeSampler(base).sample(u_map, np.random.default_rng(9), 6)
+    b = EpisodeSampler(EpisodeSamplerConfig(min_geodesic=2.0, min_keypoints=2, starts_per_goal=16,
+                                            contact_margin=0.2, contact_yaw_jitter=1.0)).sample(
+        u_map, np.random.default_rng(9), 6)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x.start, y.start)
+        assert not x.contact and not y.contact
+
+
+def test_obstacle_direction_points_at_the_nearest_wall(corridor_map):
+    # corridor along +x, walls at y = 0.1 and y = 1.5 (inner faces)
+    xy = np.array([[4.0, 0.45], [4.0, 1.15]])
+    np.testing.assert_allclose(corridor_map.obstacle_direction(xy), [-np.pi / 2, np.pi / 2], atol=0.05)
+
+
+def test_contact_config_validation():
+    with pytest.raises(ConfigError, match="contact_start_prob"):
+        EpisodeSamplerConfig(contact_start_prob=1.5)
+    with pytest.raises(ConfigError, match="contact_margin"):
+        EpisodeSamplerConfig(contact_margin=0.0)
+    with pytest.raises(ConfigError, match="contact_yaw_jitter"):
+        EpisodeSamplerConfig(contact_yaw_jitter=4.0)

@@ -75,3 +75,18 @@ def test_fixed_episode_length_and_switching_labels(scene):
     env.set_expert_labels(False)
     obs, _, _, _, info = env.step(np.zeros((2, 2)))
     assert "expert" not in info
+
+
+def test_contact_starts_keep_facing_the_obstacle(scene):
+    sampler = dataclasses.replace(CFG.sampler, contact_start_prob=1.0, contact_yaw_jitter=0.0)
+    env = NavEnv(scene, dataclasses.replace(CFG, sampler=sampler))
+    env.reset(4)
+    assert env.contact_start.all()
+    poses = env.robot.poses
+    for k, wmap in enumerate(env.wmaps):  # the env did not turn them along the path (_orient_starts)
+        np.testing.assert_allclose(poses[k, 2], wmap.obstacle_direction(poses[k:k + 1, :2])[0], atol=1e-9)
+        assert wmap.clearance_at(poses[k:k + 1, :2])[0] <= wmap.agent_radius + sampler.contact_margin + wmap.resolution
+    mixed = NavEnv(scene, dataclasses.replace(CFG, num_envs=16, sampler=dataclasses.replace(
+        CFG.sampler, contact_start_prob=0.5)))
+    mixed.reset(1)
+    assert 0 < mixed.contact_start.sum() < 16  # the others start as before, oriented along the path

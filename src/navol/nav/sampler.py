@@ -8,6 +8,13 @@ F = 5; the count includes start and goal, as Habitat's path points do, and
 counts a cluster of vertices wrapping one rounded corner as one). The initial yaw
 points along the first path segment plus a uniform random offset. When the try
 budget runs out, a :class:`~navol.errors.PlanningError` names the scene.
+
+*Contact starts* (``contact_start_prob`` > 0, off by default): that share of episodes starts
+in a contact state, the kind of state most of a learned policy's failures end in: a free
+cell whose clearance is within ``contact_margin`` of the agent radius, heading at the nearest
+obstacle (± ``contact_yaw_jitter``). Imitation data from such starts shows the expert's way
+out of a wall, which expert-driven (DART) episodes almost never visit. The same pair
+constraints hold; the episode's ``contact`` flag tells the env to keep the facing-the-wall yaw.
 """
 
 from __future__ import annotations
@@ -43,6 +50,10 @@ class EpisodeSamplerConfig:
     max_goal_tries: int = 200  # goals tried before giving up
     starts_per_goal: int = 64  # candidate starts tested per goal
     episodes_per_goal: int = 1  # accepted pairs per goal (more = less diverse, faster)
+    contact_start_prob: float = 0.0  # share of episodes that start in a contact state (against an obstacle,
+                                     # facing it); 0 = none, the draws of the sampler unchanged
+    contact_margin: float = 0.05  # contact state: clearance at most agent radius + this [m]
+    contact_yaw_jitter: float = math.pi / 6  # contact start yaw = toward the obstacle + U(-this, this) [rad]
 
     def __post_init__(self) -> None:
         check_range(self, "min_geodesic", 0.0)
@@ -53,6 +64,9 @@ class EpisodeSamplerConfig:
         check_range(self, "max_goal_tries", 1)
         check_range(self, "starts_per_goal", 1)
         check_range(self, "episodes_per_goal", 1)
+        check_range(self, "contact_start_prob", 0.0, 1.0)
+        check_range(self, "contact_margin", 0.0, lo_open=True)
+        check_range(self, "contact_yaw_jitter", 0.0, math.pi)
 
 
 @dataclass
@@ -62,7 +76,8 @@ class Episode:
     start: (3,) float64 world (x [m], y [m], yaw [rad]); goal: (2,) float64 world xy [m];
     geodesic_length: shortest-path length [m] (the exact-pull keypoint path, see
     :func:`navol.nav.path.geodesic_distance`); num_keypoints: raw path points incl. both
-    ends (corners + 2); island: island id of both points.
+    ends (corners + 2); island: island id of both points; contact: the start is a contact
+    state (against an obstacle, heading at it; see :class:`EpisodeSamplerConfig`).
     """
 
     start: np.ndarray
@@ -70,6 +85,7 @@ class Episode:
     geodesic_length: float
     num_keypoints: int
     island: int
+    contact: bool = False
 
 
 class EpisodeSampler:
@@ -91,9 +107,14 @@ class EpisodeSampler:
                                 f"height {wmap.agent_height} m")
         out: list[Episode] = []
         tries = 0
+        contact = self._draw_contact(rng)
         while len(out) < n and tries < cfg.max_goal_tries:
             tries += 1
-            out.extend(self._try_goal(wmap, rng, free_i, free_j, n - len(out)))
+            # one contact draw per episode slot, kept until the slot is filled
+            found = self._try_goal(wmap, rng, free_i, free_j, 1 if contact else n - len(out), contact)
+            out.extend(found)
+            if found:
+                contact = self._draw_contact(rng)
         if len(out) < n:
             span = self._span(wmap) if not out else math.inf
             cause = (f"; too small for the pair constraints: the longest geodesic on any island is {span:.2f} m "
@@ -104,6 +125,19 @@ class EpisodeSampler:
                 f"agent radius {wmap.agent_radius} m, free area {wmap.free_area():.1f} m^2, "
                 f"{wmap.num_islands} islands){cause}")
         return out
+
+    def _draw_contact(self, rng: np.random.Generator) -> bool:
+        """Whether the next episode starts in a contact state (no draw at all when the share is 0)."""
+        p = self.cfg.contact_start_prob
+        return p > 0 and bool(rng.random() < p)
+
+    def _candidates(self, wmap: WalkableMap, free_i: np.ndarray, free_j: np.ndarray, island: int,
+                    contact: bool) -> np.ndarray:
+        """Indices into (free_i, free_j) of the start cells allowed on ``island``."""
+        ok = wmap.islands[free_i, free_j] == island
+        if contact:
+            ok &= wmap.clearance[free_i, free_j] <= wmap.agent_radius + self.cfg.contact_margin
+        return np.nonzero(ok)[0]
 
     def _span(self, wmap: WalkableMap) -> float:
         """:func:`island_span` of ``wmap``, computed once per map (for failure messages)."""
@@ -117,13 +151,15 @@ class EpisodeSampler:
         return wmap.grid_to_world(cr)
 
     def _try_goal(self, wmap: WalkableMap, rng: np.random.Generator, free_i: np.ndarray, free_j: np.ndarray,
-                  want: int) -> list[Episode]:
+                  want: int, contact: bool = False) -> list[Episode]:
         cfg = self.cfg
         k = int(rng.integers(free_i.size))
         goal = self._jitter(wmap, rng, free_i[k:k + 1], free_j[k:k + 1])[0]
         field = GoalField.compute(wmap, goal, "geodesic", self.field_cfg)
         island = field.island
-        on_island = np.nonzero(wmap.islands[free_i, free_j] == island)[0]
+        on_island = self._candidates(wmap, free_i, free_j, island, contact)
+        if on_island.size == 0:
+            return []
         cand = on_island[rng.integers(on_island.size, size=cfg.starts_per_goal)]
         starts = self._jitter(wmap, rng, free_i[cand], free_j[cand])
         fmm = field.distance_at(starts)  # ~1 % long: a loose pre-filter, the pulled path decides
@@ -146,10 +182,14 @@ class EpisodeSampler:
                           & (geo <= cfg.max_geodesic))[0]
         episodes = []
         for g in good[: min(want, cfg.episodes_per_goal)]:
-            first = lines.points[g, 1] - lines.points[g, 0]
-            yaw = math.atan2(first[1], first[0]) + rng.uniform(-cfg.yaw_offset, cfg.yaw_offset)
+            if contact:
+                yaw = float(wmap.obstacle_direction(starts[g:g + 1])[0]) + rng.uniform(
+                    -cfg.contact_yaw_jitter, cfg.contact_yaw_jitter)
+            else:
+                first = lines.points[g, 1] - lines.points[g, 0]
+                yaw = math.atan2(first[1], first[0]) + rng.uniform(-cfg.yaw_offset, cfg.yaw_offset)
             episodes.append(Episode(np.array([starts[g, 0], starts[g, 1], wrap_angle(yaw)]), field.goal.copy(),
-                                    float(geo[g]), int(kps[g]), island))
+                                    float(geo[g]), int(kps[g]), island, contact))
         return episodes
 
 

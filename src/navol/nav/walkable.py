@@ -250,6 +250,15 @@ class WalkableMap:
         """(N, 2) world xy [m] -> (N,) float32 bilinear clearance [m] (0 off the map)."""
         return bilinear(self.clearance, self.world_to_grid(xy), outside=0.0).astype(np.float32)
 
+    def obstacle_direction(self, xy: np.ndarray) -> np.ndarray:
+        """(N, 2) world xy [m] -> (N,) float64 world yaw [rad] toward the nearest obstacle: the
+        direction of steepest clearance descent (central differences half a cell apart)."""
+        xy = np.asarray(xy, np.float64)
+        h = 0.5 * self.resolution
+        gx = self.clearance_at(xy + [h, 0.0]) - self.clearance_at(xy - [h, 0.0])
+        gy = self.clearance_at(xy + [0.0, h]) - self.clearance_at(xy - [0.0, h])
+        return np.arctan2(-gy, -gx).astype(np.float64)
+
     def is_free(self, xy: np.ndarray) -> np.ndarray:
         """(N, 2) world xy [m] -> (N,) bool: the nearest cell is free (False off the map)."""
         i, j, inside = self.cell_of(xy)

@@ -163,6 +163,7 @@ class NavEnv:
         n, w = self.num_envs, self.cfg.termination.stuck_steps
         self.goal = np.zeros((n, 2))
         self.start = np.zeros((n, 3))
+        self.contact_start = np.zeros(n, bool)  # the episode starts against an obstacle, facing it (sampler)
         self.wmaps: list = [None] * n
         self._fields: list = [None] * n  # expert goal fields (built lazily when labels are off)
         self._geo: list = [None] * n  # geodesic goal fields (None when not needed)
@@ -222,7 +223,7 @@ class NavEnv:
         for k, e in enumerate(ids):
             self._new_episode(int(e), float(p.agent_radius[k]), float(p.agent_height[k]))
         if cfg.randomize.start_goal:
-            self._orient_starts(ids)
+            self._orient_starts(ids[~self.contact_start[ids]])  # contact starts keep facing the obstacle
         self.robot.reset(ids, self.start[ids])
         self.tracker.reset(ids)
         self.path_length[ids] = 0.0
@@ -249,6 +250,8 @@ class NavEnv:
         ~0.5 m ahead) + U(-yaw_offset, +yaw_offset). The sampler's yaw follows the pure
         geodesic path, which for the clearance cost may leave the other way round an
         obstacle: the base would first turn ~180 deg in place, longer than the stuck window."""
+        if ids.size == 0:
+            return
         wp = self.expert.query(self.start[ids], self.goal[ids], self._expert_fields(ids),
                                [self.wmaps[e] for e in ids])
         k = min(1, wp.waypoints.shape[1] - 1)
@@ -264,6 +267,7 @@ class NavEnv:
             ep = self._sample_episode(wmap)
             start, goal = np.asarray(ep.start, np.float64), np.asarray(ep.goal, np.float64)
             length = None
+            self.contact_start[e] = ep.contact
         else:
             fe = self._fixed[self._next_fixed % len(self._fixed)]
             self._next_fixed += 1
@@ -277,6 +281,7 @@ class NavEnv:
             wmap = self._map_for(lv, radius, height)
             start, goal = np.asarray(fe.start, np.float64), np.asarray(fe.goal, np.float64)
             length = fe.geodesic_length
+            self.contact_start[e] = False
         self.wmaps[e] = wmap
         self.robot.collider.set(e, wmap)
         self.start[e], self.goal[e] = start, goal
