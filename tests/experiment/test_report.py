@@ -59,3 +59,26 @@ def test_report_tables_from_fixture_csvs(tmp_path):
     assert any(w in line for w in ("S higher", "S lower", "no difference"))
     assert "navol train O" in text  # the commands, from DONE
     assert "N − B > 0" in text and "not evaluated yet" not in text.split("## What reproduced")[1].split("\n")[1]
+
+
+def test_compute_table_counts_killed_attempts_once_and_names_wall_charges(tmp_path):
+    from navol.experiment.ledger import write_step_record
+    cfg = ExperimentConfig(results=str(tmp_path / "res"), work=str(tmp_path / "work"), seeds=(0,))
+    stages = build_stages(cfg, "latest")
+    res = Path(cfg.results)
+    for arm, extra in (("N-latest", {"killed_attempt_s": 600.0}),  # an old record: charged at wall
+                       ("B", {"killed_attempt_s": 300.0, "killed_attempt_wall_s": 900.0})):  # CPU beats
+        d = res / f"{arm}/seed-0"
+        d.mkdir(parents=True)
+        (d / "DONE").write_text(json.dumps({"commands": ["navol x"], "core_minutes": 1.0}))
+        step = next(s for s in stages[f"{arm}/seed-0"].steps if s.kind != "collect")
+        wall = 1200.0 + extra.get("killed_attempt_wall_s", extra["killed_attempt_s"])
+        write_step_record(d, step.name, ["train"], 1, wall, 1200.0, extra)
+        (d / "metrics.jsonl").write_text('{"step": 7}\n')
+    text = write_report(cfg, stages, "latest", tmp_path / "results.md").read_text()
+    row = next(x for x in text.splitlines() if x.startswith("| N-latest/seed-0 |"))
+    assert "30.0 min (30.0 wall, 7 updates)" in row  # (1200 + 600) s charged; the wall counted once
+    row = next(x for x in text.splitlines() if x.startswith("| B/seed-0 |"))
+    assert "25.0 min (35.0 wall, 7 updates)" in row  # (1200 + 300 CPU) s charged; 2100 s wall
+    note = next(x for x in text.splitlines() if x.startswith("Killed attempts are charged"))
+    assert "N-latest/seed-0 train (10.0 min)" in note and "B/seed-0" not in note

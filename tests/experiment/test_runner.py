@@ -24,8 +24,9 @@ class FakeNavol:
         self.calls: list[list[str]] = []
         self.kill_on = kill_on  # (substring of the command, what to leave behind)
 
-    def __call__(self, argv, log):
+    def __call__(self, argv, log, on_start):
         self.calls.append(list(argv))
+        on_start(4242)
         text = " ".join(argv)
         kind = {"collect": "collect", "offline": "offline", "online": "online", "validate": "validate",
                 "eval": "eval"}[argv[1]]
@@ -158,3 +159,67 @@ def test_an_evaluation_removes_the_checkpoints_no_later_stage_needs(tmp_path):
     for arm in ("N-latest", "B"):  # learning-curve checkpoints, evaluated: gone
         assert (res / arm / "seed-0/eval/DONE").is_file() and not (res / arm / "seed-0/curve").exists()
     assert not (res / "B/seed-0/checkpoint").exists()
+
+
+def test_a_killed_attempt_whose_heartbeats_carry_cpu_time_is_charged_that(tmp_path):
+    from navol.experiment.ledger import unfinished_charge, unfinished_seconds
+    d = tmp_path / "stage"
+    log_attempt(d, "train", "start")
+    t0 = json.loads((d / "steps/train.attempts.jsonl").read_text().splitlines()[0])["time"]
+    with open(d / "steps/train.attempts.jsonl", "a") as fh:
+        for k, cpu in ((1, 20.0), (2, 41.5), (3, None)):  # the last beat could not read it: the one before counts
+            fh.write(json.dumps({"event": "beat", "time": t0 + 30 * k, **({"cpu_s": cpu} if cpu else {})}) + "\n")
+        fh.write(json.dumps({"event": "start", "time": t0 + 500}) + "\n")  # resumed; this one has no CPU beats
+        fh.write(json.dumps({"event": "beat", "time": t0 + 530}) + "\n")
+        fh.write(json.dumps({"event": "start", "time": t0 + 900}) + "\n")
+        fh.write(json.dumps({"event": "end", "time": t0 + 1000, "wall_s": 100.0, "cpu_s": 80.0}) + "\n")
+    assert unfinished_seconds(d, "train") == (pytest.approx(90.0 + 30.0), 0.0)  # wall
+    assert unfinished_charge(d, "train") == (pytest.approx(41.5 + 30.0), 0.0)  # CPU where known, else wall
+
+
+def test_the_runner_charges_killed_attempts_by_the_cpu_time_of_their_heartbeats(tmp_path, monkeypatch):
+    import navol.experiment.runner as runner_mod
+    from navol.experiment import ledger
+    monkeypatch.setattr(runner_mod, "HEARTBEAT_S", 0.01)
+    monkeypatch.setattr(runner_mod, "process_tree_cpu_s", lambda pid: 7.0 if pid == 4242 else None)
+
+    class Slow(FakeNavol):
+        def __call__(self, argv, log, on_start):
+            import time
+            on_start(4242)
+            time.sleep(0.1)  # a few heartbeats before the command ends (or is killed)
+            return super().__call__(argv, log, on_start)
+
+    fake = Slow(kill_on="train offline --data")
+    exp = _exp(tmp_path, fake)
+    with pytest.raises(Killed):
+        exp.run("O")
+    exp.run("O")
+    rec = step_record(Path(exp.cfg.results) / "O/seed-0", "train")
+    assert rec["killed_attempt_s"] == pytest.approx(7.0)  # the heartbeat's CPU seconds, not its wall time
+    assert ledger.charge(rec) == pytest.approx((0.9 * 600 + 7.0) / 60)
+
+
+def test_process_tree_cpu_counts_live_and_reaped_descendants():
+    import subprocess
+    import sys
+    import time
+
+    from navol.experiment.runner import process_tree_cpu_s
+    busy = "import time\nwhile time.process_time() < 0.4: pass\n"
+    # a child that runs one busy grandchild to its end (reaped: in the child's cutime), starts a second
+    # that stays alive (busy, then asleep), and waits
+    code = (f"import subprocess, sys, time\nsubprocess.run([sys.executable, '-c', {busy!r}])\n"
+            f"p = subprocess.Popen([sys.executable, '-c', {busy + 'time.sleep(5)'!r}])\ntime.sleep(5)\n")
+    child = subprocess.Popen([sys.executable, "-c", code])
+    try:
+        deadline = time.time() + 20
+        cpu = 0.0
+        while time.time() < deadline and cpu < 0.8:
+            time.sleep(0.2)
+            cpu = process_tree_cpu_s(child.pid) or 0.0
+        assert cpu >= 0.8
+    finally:
+        child.kill()
+        child.wait()
+    assert process_tree_cpu_s(child.pid) is None  # reaped: gone from /proc

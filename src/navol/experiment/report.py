@@ -189,7 +189,7 @@ def _compute_table(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]
             if rec:
                 parts["collect" if step.kind == "collect" else "train"] += charge(rec)
                 if step.kind != "collect":
-                    train_wall += float(rec.get("wall_s", 0.0)) + float(rec.get("killed_attempt_s", 0.0))
+                    train_wall += float(rec.get("wall_s", 0.0))  # killed attempts included (ledger)
         ev = stages.get(f"eval:{name}")
         if ev is not None:
             for step in ev.steps:
@@ -209,7 +209,25 @@ def _compute_table(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]
             total += charge(rec)
             lines.append(f"| eval:{extra} | – | – | {charge(rec):.1f} min | {charge(rec) / 60:.2f} | – |")
     lines.append(f"| **all so far** | | | | **{total / 60:.2f}** | |")
-    return lines
+    return lines + _wall_charged(res, stages)
+
+
+def _wall_charged(res: Path, stages: dict[str, Stage]) -> list[str]:
+    """A note naming the steps whose killed attempts are charged their wall time (an upper bound of
+    their CPU time: the heartbeats of those attempts carried no CPU time)."""
+    items = []
+    for name, st in stages.items():
+        sdir = res / name[len("eval:"):] / "eval" if name.startswith("eval:") else res / name
+        for step in st.steps:
+            rec = step_record(sdir, step.name) if (sdir / "steps").is_dir() else None
+            killed = float(rec.get("killed_attempt_s", 0.0)) if rec else 0.0
+            if killed > 0 and float(rec.get("killed_attempt_wall_s", killed)) == killed:
+                items.append(f"{name} {step.name} ({killed / 60:.1f} min)")
+    if not items:
+        return []
+    return ["", "Killed attempts are charged their CPU time up to their last heartbeat; these were charged their "
+            "wall time instead (an upper bound: their heartbeats did not record CPU time yet): "
+            + ", ".join(items) + "."]
 
 
 def _last_step(metrics: Path) -> int | None:

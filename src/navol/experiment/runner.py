@@ -28,7 +28,8 @@ from typing import Callable
 from navol.atomic import write_atomic
 from navol.errors import ConfigError, NavolError
 from navol.experiment.ledger import (HEARTBEAT_S, finished_seconds, has_attempts, log_attempt,
-                                     stage_charged_minutes, step_record, unfinished_seconds, write_step_record)
+                                     stage_charged_minutes, step_record, unfinished_charge, unfinished_seconds,
+                                     write_step_record)
 from navol.experiment.plan import Stage, Step
 
 logger = logging.getLogger(__name__)
@@ -47,12 +48,12 @@ class StageRunner:
     """Runs stages of one experiment.
 
     stages: every stage by name (``plan.build_stages``); results / work: the committed and the
-    scratch roots; dry: print the commands only; execute(argv, log) -> (rc, wall_s, cpu_s) runs a
-    command (tests pass a fake).
+    scratch roots; dry: print the commands only; execute(argv, log, on_start) -> (rc, wall_s, cpu_s)
+    runs a command, calling ``on_start(pid)`` once its process runs (tests pass a fake).
     """
 
     def __init__(self, stages: dict[str, Stage], results: str | Path, work: str | Path, dry: bool = False,
-                 execute: Callable[[list[str], Path], tuple[int, float, float]] | None = None,
+                 execute: Callable[[list[str], Path, Callable[[int], None]], tuple[int, float, float]] | None = None,
                  echo: Callable[[str], None] = print):
         self.stages, self.results, self.work = stages, Path(results), Path(work)
         self.dry, self.execute, self.echo = dry, execute or run_command, echo
@@ -148,11 +149,11 @@ class StageRunner:
         log = self.work / "logs" / stage.name / f"{step.name}.log"
         log.parent.mkdir(parents=True, exist_ok=True)
         log_attempt(sdir, step.name, "start")
-        stop = threading.Event()
-        beat = threading.Thread(target=_heartbeat, args=(sdir, step.name, stop), daemon=True)
+        stop, pids = threading.Event(), []
+        beat = threading.Thread(target=_heartbeat, args=(sdir, step.name, stop, pids), daemon=True)
         beat.start()
         try:
-            rc, wall, cpu = self.execute(argv, log)
+            rc, wall, cpu = self.execute(argv, log, pids.append)
         finally:
             stop.set()
             beat.join()
@@ -160,9 +161,11 @@ class StageRunner:
         if rc != 0:
             raise StageFailed(f"{stage.name}: step {step.name!r} failed (exit {rc}); see {log}")
         fw, fc = finished_seconds(sdir, step.name)
-        kept, lost = unfinished_seconds(sdir, step.name)
-        extra = {k: round(v, 1) for k, v in (("killed_attempt_s", kept), ("lost_s", lost)) if v}
-        write_step_record(sdir, step.name, list(step.argv), step.cores, fw + kept, fc, extra or None)
+        kept_wall, _ = unfinished_seconds(sdir, step.name)
+        kept, lost = unfinished_charge(sdir, step.name)
+        extra = {k: round(v, 1) for k, v in (("killed_attempt_s", kept), ("killed_attempt_wall_s", kept_wall),
+                                             ("lost_s", lost)) if v}
+        write_step_record(sdir, step.name, list(step.argv), step.cores, fw + kept_wall, fc, extra or None)
 
     def _clear_partial(self, step: Step, out: Path) -> bool:
         """Remove what a killed step left that cannot be continued; True when the step starts over."""
@@ -191,7 +194,7 @@ class StageRunner:
                     shutil.rmtree(arg)
                 log = self.work / "logs" / src_stage.name / f"{src.name}.regen.log"
                 log.parent.mkdir(parents=True, exist_ok=True)
-                rc, _, _ = self.execute(list(src.argv), log)
+                rc, _, _ = self.execute(list(src.argv), log, lambda pid: None)
                 if rc != 0:
                     raise StageFailed(f"regenerating {arg} failed (exit {rc}); see {log}")
 
@@ -246,19 +249,53 @@ def _train_seconds(ck: Path) -> float:
     return float(json.loads(state.read_text()).get("extra", {}).get("train_seconds", 0.0))
 
 
-def _heartbeat(stage_dir: Path, step: str, stop: threading.Event) -> None:
+def _heartbeat(stage_dir: Path, step: str, stop: threading.Event, pids: list[int]) -> None:
+    """A 'beat' line every HEARTBEAT_S seconds, with the CPU seconds of the command's process tree."""
     while not stop.wait(HEARTBEAT_S):
-        log_attempt(stage_dir, step, "beat")
+        cpu = process_tree_cpu_s(pids[0]) if pids else None
+        log_attempt(stage_dir, step, "beat", **({"cpu_s": round(cpu, 1)} if cpu is not None else {}))
 
 
-def run_command(argv: list[str], log: Path) -> tuple[int, float, float]:
-    """Run ``navol ARGV`` as a subprocess, output appended to ``log``; (exit code, wall s, CPU s)."""
+def process_tree_cpu_s(pid: int) -> float | None:
+    """CPU seconds (user + system, every thread) used so far by process ``pid`` and its descendants:
+    the live ones, and the reaped ones through their parents' counts. From Linux's /proc; None
+    where ``pid`` is not readable there (gone, or another OS)."""
+    tree: dict[int, list[int]] = {}
+    cpu: dict[int, int] = {}
+    proc = Path("/proc")
+    if not (proc / str(pid) / "stat").is_file():
+        return None
+    for d in proc.iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            text = (d / "stat").read_text()
+        except OSError:  # ended meanwhile
+            continue
+        fields = text[text.rindex(")") + 2:].split()  # from field 3 (state) on
+        tree.setdefault(int(fields[1]), []).append(int(d.name))
+        cpu[int(d.name)] = sum(int(x) for x in fields[11:15])  # utime stime cutime cstime [ticks]
+    if pid not in cpu:
+        return None
+    total, todo = 0, [pid]
+    while todo:
+        p = todo.pop()
+        total += cpu.get(p, 0)
+        todo.extend(tree.get(p, ()))
+    return total / os.sysconf("SC_CLK_TCK")
+
+
+def run_command(argv: list[str], log: Path, on_start: Callable[[int], None] = lambda pid: None
+                ) -> tuple[int, float, float]:
+    """Run ``navol ARGV`` as a subprocess, output appended to ``log``; (exit code, wall s, CPU s).
+    ``on_start(pid)`` is called once the process runs (the heartbeat reads its CPU time)."""
     t0 = time.time()
     with open(log, "a") as fh:
         fh.write(f"$ navol {' '.join(argv)}\n")
         fh.flush()
         env = {**os.environ, "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
         proc = subprocess.Popen([*DRIVER, *argv], stdout=fh, stderr=subprocess.STDOUT, env=env)
+        on_start(proc.pid)
         try:
             _, status, usage = os.wait4(proc.pid, 0)
         except BaseException:
