@@ -148,7 +148,8 @@ def cmd_offline(args: argparse.Namespace) -> int:
     try:
         data = ExpertDataset.open(cfg.data)
         init = str(ckpt) if ckpt is not None else cfg.init
-        policy = init_policy(init, cfg.policy_preset, cfg.finetune_encoder, cfg.image_size, cfg.seed)
+        policy = init_policy(init, cfg.policy_preset, cfg.finetune_encoder, cfg.image_size, cfg.seed,
+                             _aux_rays(cfg, data))
         seed_torch(cfg.seed)  # a resumed run restores the state saved with its checkpoint
         fresh = run_dir is None
         run_dir = _shared_run_dir(ctx, cfg, "offline", run_dir, args.run_name, ckpt)
@@ -164,6 +165,21 @@ def cmd_offline(args: argparse.Namespace) -> int:
     finally:
         shutdown(ctx)
     return 0
+
+
+def _aux_rays(cfg, data):
+    """The ray head of a policy built from scratch with ``--aux-rays``: the dataset's clearance rays."""
+    from navol.errors import ConfigError
+    if not cfg.aux_rays:
+        return None
+    if cfg.init != "scratch":
+        raise ConfigError(f"OfflineConfig.aux_rays: only for a policy built from scratch; a checkpoint "
+                          f"({cfg.init}) keeps its own ray head, or none")
+    rays = data.rays_config()
+    if rays is None or not rays.num_rays:
+        raise ConfigError(f"OfflineConfig.aux_rays: {data.path} has no clearance rays; collect it with "
+                          "navol data collect --rays.num-rays R")
+    return rays
 
 
 def register(subparsers) -> None:

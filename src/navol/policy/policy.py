@@ -28,6 +28,7 @@ from torch import nn
 from navol.config import check, check_choice, check_range
 from navol.errors import ConfigError, InputError
 from navol.geometry import NUM_WAYPOINTS
+from navol.nav.clearance_rays import ClearanceRaysConfig
 from navol.policy.compressor import Compressor, CompressorConfig
 from navol.policy.denoiser import ConditionCache, Denoiser, DenoiserConfig
 from navol.policy.encoder import EncoderConfig, build_encoder
@@ -111,6 +112,8 @@ class NavPolicyConfig:
     schedule: NoiseScheduleConfig = field(default_factory=NoiseScheduleConfig)  # DDPM training schedule
     inference: InferenceConfig = field(default_factory=InferenceConfig)  # sampling/ranking defaults
     loss: LossConfig = field(default_factory=LossConfig)  # loss weights
+    aux_rays: ClearanceRaysConfig = ClearanceRaysConfig()  # clearance rays predicted from the visual tokens as an
+                                                           # auxiliary training target (num_rays 0 = no such head)
 
     def __post_init__(self) -> None:
         check_range(self, "d_model", 8)
@@ -192,6 +195,8 @@ class NavPolicy(nn.Module):
                                  d.goal_slots, cfg.horizon, d.waypoints_per_token, d.dropout)
         self.schedule = NoiseSchedule(cfg.schedule)
         self.memory = FrameMemory(cfg.memory_size)
+        if cfg.aux_rays.num_rays:  # a linear read-out of every visual token (their grid keeps where things are)
+            self.aux_head = nn.Linear(cfg.num_tokens * cfg.d_model, cfg.aux_rays.num_rays)
         if cfg.freeze_encoder:
             self.rgbd_encoder.requires_grad_(False)
 
@@ -337,15 +342,33 @@ class NavPolicy(nn.Module):
         return self.goal_encoders[g].embed(goal)
 
     # -- training -----------------------------------------------------------------------------
+    def predict_rays(self, tokens: torch.Tensor) -> torch.Tensor:
+        """Clearance rays (:mod:`navol.nav.clearance_rays`) read out of tokens (N, T, d): (N, R) [m]
+        (a policy built with ``aux_rays.num_rays`` > 0)."""
+        if not hasattr(self, "aux_head"):
+            raise ConfigError("NavPolicyConfig.aux_rays: this policy has no clearance-ray head (num_rays 0)")
+        return self.aux_head(tokens.flatten(1)) * self.cfg.aux_rays.max_range
+
+    def _aux_loss(self, tokens: torch.Tensor, rays: Any) -> torch.Tensor:
+        """MSE of the predicted clearance rays to ``rays`` (N, R) [m], both divided by max_range."""
+        rays = as_tensor(rays, "rays").to(self.device).float()
+        want = (tokens.shape[0], self.cfg.aux_rays.num_rays)
+        if rays.shape != want:
+            raise InputError(f"rays: expected {want} clearance rays (aux_rays.num_rays), got {tuple(rays.shape)}")
+        scale = self.cfg.aux_rays.max_range
+        return ((self.predict_rays(tokens) - rays) ** 2).mean() / scale ** 2
+
     def loss(self, tokens: torch.Tensor, goal: torch.Tensor | None, expert: torch.Tensor, safety: torch.Tensor,
              valid: torch.Tensor, goal_type: str | None = None, critic_trajs: torch.Tensor | None = None,
-             generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+             generator: torch.Generator | None = None, rays: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """DDPM actor loss on the expert trajectory + λ · critic MSE to the safety score.
 
         tokens: (N, T, d) from :meth:`encode`; goal: (N, F) goal features (point: (N, 2) [m]);
         expert: (N, K, 3) float32 expert waypoints (base frame); safety: (N,) float32 critic
         target of ``critic_trajs`` (default: of ``expert``); valid: (N,) bool, rows without a
-        label are masked out. Returns {"loss", "actor", "critic"} scalars (the mean over valid rows).
+        label are masked out. Returns {"loss", "actor", "critic"} scalars (the mean over valid rows);
+        with ``rays`` (N, R) float32 [m] clearance rays and a ray head (``aux_rays``), also "aux":
+        their MSE over all rows, in units of max_range² (the caller weights it into its total).
         """
         n = tokens.shape[0]
         expert = as_tensor(expert, "expert").to(self.device).float()
@@ -367,7 +390,10 @@ class NavPolicy(nn.Module):
         trajs = expert if critic_trajs is None else as_tensor(critic_trajs, "critic_trajs").to(self.device).float()
         value = self.denoiser.predict_value(trajectory_to_target(trajs, self.cfg.target), cache)
         critic = (((value - safety) ** 2) * mask).sum() / denom
-        return {"loss": actor + self.cfg.loss.critic_weight * critic, "actor": actor, "critic": critic}
+        out = {"loss": actor + self.cfg.loss.critic_weight * critic, "actor": actor, "critic": critic}
+        if rays is not None and hasattr(self, "aux_head"):
+            out["aux"] = self._aux_loss(tokens, rays)
+        return out
 
     # -- sampling -----------------------------------------------------------------------------
     def _sample_targets(self, cache: ConditionCache, num_samples: int, sampler: str, steps: int,

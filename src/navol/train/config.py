@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 from navol.config import check, check_choice, check_range
 from navol.errors import ConfigError
+from navol.nav.clearance_rays import ClearanceRaysConfig
 from navol.seeds import check_training_seeds
 from navol.sim.env import NavEnvConfig
 from navol.train.diagnostics import DiagnosticsConfig
@@ -198,6 +199,8 @@ class CollectConfig:
     scenes: SceneSetConfig = field(default_factory=SceneSetConfig)  # training scene pool
     # the NavEnv (same fields as online training: keep them equal); num_envs replaces its num_envs
     env: NavEnvConfig = field(default_factory=NavEnvConfig)
+    rays: ClearanceRaysConfig = ClearanceRaysConfig()  # clearance rays stored with every sample, an auxiliary
+                                                       # target (navol train offline --aux-rays); 0 rays = none
 
     def __post_init__(self) -> None:
         check_range(self, "seed", 0)
@@ -241,6 +244,9 @@ class OfflineConfig:
     policy_preset: str = "cpu-small"  # navol.policy preset of a policy built from scratch
     image_size: int = 0  # override the input size of a policy built from scratch in pixels (0 = preset's)
     finetune_encoder: bool = True  # train the visual encoder (True for pretraining from scratch)
+    aux_rays: bool = False  # a policy built from scratch also predicts the dataset's clearance rays from its
+                            # visual tokens (navol data collect --rays.num-rays R), an auxiliary loss
+    aux_weight: float = 1.0  # weight of that clearance-ray loss in the total (in units of max_range^2)
     device: str = "cpu"  # 'cpu', 'cuda' or 'auto'
     torch_threads: int = 0  # torch intra-op threads per process (0 = torch's default; with the env's
                             # renderer threads on 2 cores, 1 was 5-10x faster than 2 in benchmarks/train.py)
@@ -263,13 +269,15 @@ class OfflineConfig:
         check_range(self, "keep_checkpoints", 1)
         check_range(self, "log_every", 1)
         check_range(self, "image_size", 0)
+        check_range(self, "aux_weight", 0.0)
         check_range(self, "torch_threads", 0)
         check_choice(self, "device", ("cpu", "cuda", "auto"))
 
     def learner_config(self) -> LearnerConfig:
-        """The offline learner's optimiser settings: AdamW with this config's lr, decay, clip and lambda."""
+        """The offline learner's optimiser settings: AdamW with this config's lr, decay, clip and lambdas."""
         return dataclasses.replace(OFFLINE_OPTIMIZER, lr=self.lr, weight_decay=self.weight_decay,
-                                   max_grad_norm=self.max_grad_norm, critic_weight=self.critic_weight)
+                                   max_grad_norm=self.max_grad_norm, critic_weight=self.critic_weight,
+                                   aux_weight=self.aux_weight)
 
 
 _PAPER_SCENES = SceneSetConfig(num_scenes=50, scenes_per_build=50)

@@ -27,8 +27,10 @@ from typing import Any
 import numpy as np
 
 from navol.atomic import write_atomic
-from navol.errors import InputError
+from navol.config import from_dict
+from navol.errors import ConfigError, InputError
 from navol.jsonfile import read_json
+from navol.nav.clearance_rays import ClearanceRaysConfig
 
 logger = logging.getLogger(__name__)
 
@@ -207,6 +209,18 @@ class ExpertDataset:
         merged.manifest = {**first.manifest, "parts": [p.manifest for p in parts],
                            "counts": {"samples": int(sum(len(p) for p in parts))}}
         return merged
+
+    def rays_config(self) -> ClearanceRaysConfig | None:
+        """The clearance rays its samples carry (``CollectConfig.rays``), None without a ``rays`` field."""
+        if "rays" not in self.fields:
+            return None
+        specs = [m.get("config", {}).get("rays") for m in self.manifest.get("parts", [self.manifest])]
+        if any(sp != specs[0] for sp in specs):
+            raise InputError(f"{self.path}: merged datasets were collected with different clearance rays {specs}")
+        try:
+            return from_dict(ClearanceRaysConfig, specs[0])
+        except ConfigError as e:
+            raise InputError(f"{self.path}: manifest config.rays: {e}") from None
 
     def memory_index(self, memory_size: int) -> np.ndarray:
         """(n, M) indices of each sample's M frames, oldest first, current last.

@@ -69,7 +69,8 @@ class DatasetBatcher:
             safety = np.where(neg, a["neg_safety"][idx, np.maximum(pick - 1, 0)], safety).astype(np.float32)
         t = lambda x, dt=torch.float32: torch.as_tensor(np.ascontiguousarray(x), dtype=dt, device=dev)
         common = dict(goal=t(a["goal"][idx]), expert=t(expert), safety=t(safety), valid=t(a["valid"][idx], torch.bool),
-                      by_expert=torch.ones(len(idx), dtype=torch.bool, device=dev), critic_trajs=t(critic))
+                      by_expert=torch.ones(len(idx), dtype=torch.bool, device=dev), critic_trajs=t(critic),
+                      rays=t(a["rays"][idx]) if "rays" in a else None)
         if self.tokens is not None:
             return Minibatch(tokens=self.tokens[torch.as_tensor(idx, device=dev)], **common)
         return Minibatch(tokens=torch.empty(len(idx), 0, device=dev), rgb_frames=t(self.frames(idx), torch.uint8),

@@ -64,6 +64,14 @@ def env_negative_safety(env, trajs: np.ndarray) -> np.ndarray:
     return trajectory_safety(list(env.wmaps), env.robot.poses, trajs, env.expert.cfg.safety)
 
 
+def env_clearance_rays(env, cfg) -> np.ndarray:
+    """Clearance rays (N, R) float32 [m] of every env's robot pose on its episode map
+    (:func:`navol.nav.clearance_rays.clearance_rays`; ``cfg``: a ClearanceRaysConfig)."""
+    from navol.nav.clearance_rays import clearance_rays
+    poses = np.asarray(env.robot.poses, np.float64)
+    return np.concatenate([clearance_rays(wmap, poses[e:e + 1], cfg) for e, wmap in enumerate(env.wmaps)])
+
+
 def env_manifest(env) -> dict:
     """Camera, robot and randomisation parameters of a NavEnv, for dataset manifests."""
     k = env.intrinsics

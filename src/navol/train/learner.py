@@ -38,6 +38,7 @@ class LearnerConfig:
     max_grad_norm: float = 1.0  # gradient-norm clip (0 = no clipping)
     critic_weight: float = 0.01  # lambda: total loss = actor + lambda * critic
     optimizer: str = "adam"  # 'adam' or 'adamw'
+    aux_weight: float = 1.0  # weight of the clearance-ray loss (a policy with a ray head, on data with rays)
 
     def __post_init__(self) -> None:
         check_range(self, "lr", 0.0, lo_open=True)
@@ -45,6 +46,7 @@ class LearnerConfig:
         check_range(self, "max_grad_norm", 0.0)
         check_range(self, "critic_weight", 0.0)
         check_choice(self, "optimizer", ("adam", "adamw"))
+        check_range(self, "aux_weight", 0.0)
 
 
 #: The optimiser defaults of the two trainers (their ``cpu-small`` presets), set only here:
@@ -71,17 +73,20 @@ class PolicyLoss(nn.Module):
         params = inspect.signature(policy.loss).parameters
         self._takes_generator = "generator" in params
         self._takes_critic_trajs = "critic_trajs" in params
+        self._takes_rays = "rays" in params
 
     def forward(self, tokens: torch.Tensor, goal: torch.Tensor, expert: torch.Tensor,
                 safety: torch.Tensor, valid: torch.Tensor, rgb_frames: torch.Tensor | None = None,
                 depth: torch.Tensor | None = None, critic_trajs: torch.Tensor | None = None,
-                generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+                generator: torch.Generator | None = None, rays: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """The policy's loss dict; with raw frames the tokens are re-encoded (encoder fine-tuning)."""
         if rgb_frames is not None:
             tokens = self.policy.encode_sequence(rgb_frames, depth)
         kw: dict = {}
         if critic_trajs is not None and self._takes_critic_trajs:
             kw["critic_trajs"] = critic_trajs
+        if rays is not None and self._takes_rays:
+            kw["rays"] = rays
         if self._takes_generator:
             kw["generator"] = generator
         return self.policy.loss(tokens, goal, expert, safety, valid, **kw)
@@ -106,9 +111,12 @@ class Learner:
         self.policy.train()
         self.optimizer.zero_grad(set_to_none=True)
         out = self.loss_module(batch.tokens, batch.goal, batch.expert, batch.safety, batch.valid,
-                               batch.rgb_frames, batch.depth, batch.critic_trajs, generator=generator)
+                               batch.rgb_frames, batch.depth, batch.critic_trajs, generator=generator,
+                               rays=batch.rays)
         actor, critic = out["actor"], out["critic"]
         total = actor + self.cfg.critic_weight * critic
+        if "aux" in out:
+            total = total + self.cfg.aux_weight * out["aux"]
         total.backward()
         if self.cfg.max_grad_norm > 0:
             norm = torch.nn.utils.clip_grad_norm_(self.params, self.cfg.max_grad_norm)
@@ -116,8 +124,11 @@ class Learner:
             norm = torch.linalg.vector_norm(torch.stack(
                 [p.grad.norm() for p in self.params if p.grad is not None]))
         self.optimizer.step()
-        return {"loss": float(total.detach()), "actor": float(actor.detach()),
-                "critic": float(critic.detach()), "grad_norm": float(norm)}
+        metrics = {"loss": float(total.detach()), "actor": float(actor.detach()),
+                   "critic": float(critic.detach()), "grad_norm": float(norm)}
+        if "aux" in out:
+            metrics["aux"] = float(out["aux"].detach())
+        return metrics
 
     def update(self, storage: RolloutStorage, batch_size: int, epochs: int,
                generator: torch.Generator | None = None,

@@ -63,10 +63,21 @@ class OfflineTrainer:
         self.metrics = MetricsLogger(run_dir if main else None,
                                      console_keys=("train/loss", "train/actor", "train/critic", "train/samples_per_s"))
         self.diag = TrainingDiagnostics.from_config(cfg.diag, policy.cfg.memory_size) if main else None
+        self._check_rays(policy, data)
         valid = np.nonzero(data.arrays["valid"])[0]
         if len(valid) == 0:
             raise InputError(f"{data.path}: no valid expert labels to train on")
         self.indices = valid
+
+    @staticmethod
+    def _check_rays(policy: Any, data: ExpertDataset) -> None:
+        """A policy with a clearance-ray head needs data with the same rays (InputError otherwise)."""
+        want, have = policy.cfg.aux_rays, data.rays_config()
+        if want.num_rays and have != want:
+            raise InputError(f"{data.path}: the policy predicts clearance rays {want.to_json()} but the dataset "
+                             f"has {have.to_json() if have else 'none'} (navol data collect --rays.*)")
+        if have is not None and not want.num_rays:
+            logger.info("%s: the dataset's clearance rays are not used (the policy has no ray head)", data.path)
 
     def _draw(self) -> np.ndarray:
         local = max(1, self.cfg.batch_size // self.ctx.world_size)

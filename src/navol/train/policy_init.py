@@ -40,10 +40,12 @@ def seed_torch(seed: int) -> None:
     torch.manual_seed(init_seed(seed, _GLOBAL_STREAM))
 
 
-def build_policy(preset: str, finetune_encoder: bool = False, image_size: int = 0, seed: int | None = None):
+def build_policy(preset: str, finetune_encoder: bool = False, image_size: int = 0, seed: int | None = None,
+                 aux_rays=None):
     """A fresh ``NavPolicy`` of ``preset`` (``freeze_encoder = not finetune_encoder``).
 
     image_size: override the policy's input size in pixels (0 = the preset's).
+    aux_rays: a ``ClearanceRaysConfig`` the policy learns to predict (a ray head), None = the preset's.
     seed: the initial weights are drawn from ``init_seed(seed)`` (bit-identical for the same seed
     on the same machine and thread count; torch's global RNG is left as it was); ``None`` draws
     them from torch's global RNG.
@@ -52,6 +54,8 @@ def build_policy(preset: str, finetune_encoder: bool = False, image_size: int = 
     repl: dict[str, Any] = {"freeze_encoder": not finetune_encoder}
     if image_size:
         repl["preprocess"] = dataclasses.replace(cfg.preprocess, image_size=image_size)
+    if aux_rays is not None:
+        repl["aux_rays"] = aux_rays
     if seed is None:
         return NavPolicy(dataclasses.replace(cfg, **repl))
     with torch.random.fork_rng(devices=[]):
@@ -60,15 +64,15 @@ def build_policy(preset: str, finetune_encoder: bool = False, image_size: int = 
 
 
 def init_policy(init: str, preset: str, finetune_encoder: bool = False, image_size: int = 0,
-                seed: int | None = None):
-    """``init = "scratch"`` -> :func:`build_policy` (initial weights from ``seed``); else a checkpoint
-    directory to start from.
+                seed: int | None = None, aux_rays=None):
+    """``init = "scratch"`` -> :func:`build_policy` (initial weights from ``seed``, ray head from
+    ``aux_rays``); else a checkpoint directory to start from (its own ray head, if any).
 
     A loaded policy's encoder is frozen or trainable as ``finetune_encoder`` says
     (its weights are unchanged either way).
     """
     if init == "scratch":
-        return build_policy(preset, finetune_encoder, image_size, seed)
+        return build_policy(preset, finetune_encoder, image_size, seed, aux_rays)
     loaded, _ = load_checkpoint(init)
     # a fresh module with the checkpoint's weights: the encoder's trainability follows finetune_encoder
     policy = NavPolicy(dataclasses.replace(loaded.cfg, freeze_encoder=not finetune_encoder))

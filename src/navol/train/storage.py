@@ -88,7 +88,8 @@ class Minibatch:
     rgb_frames: (B, M, H, W, 3) uint8 oldest first and depth: (B, H, W)
     float32 [m] when the storage keeps raw observations, else None;
     critic_trajs: (B, K, 3) trajectories the critic is trained on with target
-    ``safety`` (None in a batch: the expert's).
+    ``safety`` (None in a batch: the expert's); rays: (B, R) float32 clearance rays [m]
+    (:mod:`navol.nav.clearance_rays`), an auxiliary target of datasets collected with them.
     """
 
     tokens: torch.Tensor
@@ -100,11 +101,13 @@ class Minibatch:
     rgb_frames: torch.Tensor | None = None
     depth: torch.Tensor | None = None
     critic_trajs: torch.Tensor | None = None
+    rays: torch.Tensor | None = None
 
     def cat(self, other: "Minibatch") -> "Minibatch":
         """This batch followed by ``other`` (both with or both without raw frames).
 
-        A side without ``critic_trajs`` contributes its expert trajectories (what None means)."""
+        A side without ``critic_trajs`` contributes its expert trajectories (what None means);
+        ``rays`` are kept only when both sides have them."""
         def both(a, b):
             return None if a is None and b is None else torch.cat([a, b])
         ct = None
@@ -114,7 +117,8 @@ class Minibatch:
         return Minibatch(torch.cat([self.tokens, other.tokens]), torch.cat([self.goal, other.goal]),
                          torch.cat([self.expert, other.expert]), torch.cat([self.safety, other.safety]),
                          torch.cat([self.valid, other.valid]), torch.cat([self.by_expert, other.by_expert]),
-                         both(self.rgb_frames, other.rgb_frames), both(self.depth, other.depth), ct)
+                         both(self.rgb_frames, other.rgb_frames), both(self.depth, other.depth), ct,
+                         None if self.rays is None or other.rays is None else torch.cat([self.rays, other.rays]))
 
 
 class RolloutStorage:
