@@ -20,7 +20,7 @@ from navol.experiment.selection import choose_rule
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["Experiment"]
+__all__ = ["Experiment", "with_needs"]
 
 #: the order in which `all` works through the arms (training first, evaluations last)
 ORDER = ("heldout", "O", "N-latest", "N-replay", "select", "B", "S")
@@ -74,7 +74,7 @@ class Experiment:
                 hint = "" if self.main_rule else " (ablations appear once stage 'select' has chosen the rule)"
                 raise ConfigError(f"--stage: unknown stage or arm {request!r}; arms: {', '.join(arms)}, or all, "
                                   f"eval, report{hint}")
-        return _with_needs(names, stages)
+        return with_needs(names, stages)
 
     def run(self, request: str) -> None:
         names = self.resolve(request)
@@ -89,7 +89,8 @@ class Experiment:
         return write_report(self.cfg, self.stages(), self.main_rule, Path(docs))
 
 
-def _with_needs(names: list[str], stages: dict) -> list[str]:
+def with_needs(names: list[str], stages: dict) -> list[str]:
+    """``names`` with every stage they need (transitively) before them, each once."""
     out: list[str] = []
 
     def add(n):

@@ -32,7 +32,7 @@ from pathlib import Path
 from navol.config import check, check_range
 from navol.errors import ConfigError
 
-__all__ = ["ExperimentConfig", "Step", "Stage", "build_stages", "MAIN_SEEDED_ARMS", "ABLATIONS",
+__all__ = ["ExperimentConfig", "Step", "Stage", "build_stages", "heldout_stage", "MAIN_SEEDED_ARMS", "ABLATIONS",
            "RULES", "PRIOR_FAMILY", "TARGET_POOL", "arm_of", "stage_name"]
 
 #: the benchmark family's training pool (seeds 0..39, below the reserved range): what N, B, S train on
@@ -209,18 +209,23 @@ def _merge(argv: tuple[str, ...], extra: tuple[str, ...]) -> tuple[str, ...]:
     return tuple(out)
 
 
+def heldout_stage(work: Path, threads: tuple[str, ...] = ()) -> Stage:
+    """The held-out diagnostics set (``diag/*`` of every training run): DART states of 4 training-range
+    scenes (seeds 500-503) no arm trains on, 8 s episodes so the states are diverse."""
+    heldout = work / "heldout"
+    return Stage("heldout", "heldout", 0, (Step("data", "collect", (
+        "data", "collect", "--out", str(heldout), "--num-envs", "32", "--num-steps", "120", "--seed", "99",
+        *DART, "--scenes.seed", "500", "--scenes.num-scenes", "4", "--env.termination.max-time", "8",
+        "--env.randomize.yaw-offset-deg", "90", *threads, "--no-progress"), str(heldout)),))
+
+
 def build_stages(cfg: ExperimentConfig, main_rule: str | None, jobs: int = 1) -> dict[str, Stage]:
     """Every stage of the experiment, by name. ``main_rule`` (from stage ``select``; None before it
     has run) decides the rule of the ablations; ``jobs > 1`` gives every command one renderer thread."""
     work, res = Path(cfg.work), Path(cfg.results)
     threads = ("--env.renderer.num-threads", "1", "--env.walkable.num-threads", "1") if jobs > 1 else ()
-    heldout = work / "heldout"
     k0 = cfg.seeds[0]
-    out: dict[str, Stage] = {}
-    out["heldout"] = Stage("heldout", "heldout", 0, (Step("data", "collect", (
-        "data", "collect", "--out", str(heldout), "--num-envs", "32", "--num-steps", "120", "--seed", "99",
-        *DART, "--scenes.seed", "500", "--scenes.num-scenes", "4", "--env.termination.max-time", "8",
-        "--env.randomize.yaw-offset-deg", "90", *threads, "--no-progress"), str(heldout)),))
+    out: dict[str, Stage] = {"heldout": heldout_stage(work, threads)}
 
     def train_dir(arm: str, k: int) -> Path:
         return work / arm / f"seed-{k}" / "train"

@@ -1,0 +1,97 @@
+"""The cpu-small-v2 recipe: its levers measured on validation, the best continued online, v2 against v1.
+
+    python benchmarks/recipe_cpu_small_v2.py --print                 # every command, nothing run
+    python benchmarks/recipe_cpu_small_v2.py --stage all --jobs 2    # everything still to do
+    python benchmarks/recipe_cpu_small_v2.py --stage prior/recovery  # one stage (and what it needs)
+    python benchmarks/recipe_cpu_small_v2.py --stage report          # docs/recipe_v2.md
+
+What the stages are: ``navol.experiment.levers`` (levers ``base``, ``recovery``, ``rays``,
+``recovery-rays``; validation on ``benchmarks/navol-val-v1``). They run on the same resumable
+runner as ``navol reproduce``: a finished stage is skipped, a killed one continues, every command's
+CPU time is charged, and the artifacts (records, metrics, commands, the checkpoints a fresh clone
+needs) go to ``results/cpu-small-v2/`` for committing. The online stage and the benchmark
+evaluations appear once every prior is evaluated (the choice is made from their records).
+Exporting the result to ``checkpoints/cpu-small-v2`` is ``--stage export``, once v2 − v1 is measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+from navol.experiment.levers import LEVERS, LeverStudyConfig, build_lever_stages, chosen_lever, lever_report
+from navol.experiment.orchestra import with_needs
+from navol.experiment.runner import StageRunner
+
+#: the order in which ``all`` works through the stages (training first, the benchmark last)
+ORDER = ("heldout", "data/base", "data/recovery", *(f"prior/{lv}" for lv in LEVERS),
+         *(f"eval:prior/{lv}" for lv in LEVERS), "online", "eval:online", "eval:benchmark/v2", "eval:benchmark/v1")
+
+
+def _resolve(request: str, stages: dict) -> list[str]:
+    if request == "all":
+        return [n for n in ORDER if n in stages]
+    names = []
+    for part in request.split(","):
+        part = part.strip()
+        match = [part] if part in stages else [n for n in stages if n.split("/")[0] == part]
+        if not match:
+            raise SystemExit(f"--stage: unknown stage {part!r}; stages: {', '.join(stages)}, all, report, export")
+        names += [n for n in match if n not in names]
+    return with_needs(names, stages)
+
+
+def _export(cfg: LeverStudyConfig, out: Path) -> None:
+    res = Path(cfg.results)
+    done = res / "benchmark" / "v2" / "eval" / "DONE"
+    if not done.is_file():
+        raise SystemExit("export: evaluate v2 on the benchmark first (--stage eval:benchmark/v2)")
+    if out.exists():
+        shutil.rmtree(out)
+    shutil.copytree(res / "online" / "checkpoint", out)
+    stages = ["heldout", "data/base", "data/recovery", f"prior/{chosen_lever(cfg)}", "online"]
+    facts = {name: json.loads((res / name / "DONE").read_text()) for name in stages if (res / name / "DONE").is_file()}
+    (out / "training.json").write_text(json.dumps({"recipe": "benchmarks/recipe_cpu_small_v2.py",
+                                                   "lever": chosen_lever(cfg), "stages": facts}, indent=2) + "\n")
+    print(f"exported {res / 'online' / 'checkpoint'} -> {out}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--stage", default="all", help="all | report | export | a stage or stages, comma-separated")
+    ap.add_argument("--jobs", type=int, default=1, help="stages side by side, one core each [1]")
+    ap.add_argument("--print", action="store_true", help="show the commands, run nothing")
+    ap.add_argument("--prior-min", type=float, default=LeverStudyConfig.prior_min,
+                    help="offline pretraining per lever, CPU minutes")
+    ap.add_argument("--online-min", type=float, default=LeverStudyConfig.online_min,
+                    help="online imitation from the chosen prior, CPU minutes")
+    ap.add_argument("--results", default=LeverStudyConfig.results)
+    ap.add_argument("--work", default=LeverStudyConfig.work)
+    ap.add_argument("--docs", default="docs/recipe_v2.md")
+    ap.add_argument("--export-to", default="checkpoints/cpu-small-v2")
+    args = ap.parse_args(argv)
+    cfg = LeverStudyConfig(results=args.results, work=args.work, prior_min=args.prior_min,
+                           online_min=args.online_min)
+    stages = build_lever_stages(cfg, chosen_lever(cfg), args.jobs)
+    if args.stage == "report":
+        Path(args.docs).write_text(lever_report(cfg, stages))
+        print(f"report written to {args.docs}")
+        return 0
+    if args.stage == "export":
+        _export(cfg, Path(args.export_to))
+        return 0
+    runner = StageRunner(stages, cfg.results, cfg.work, dry=args.print, echo=lambda s: print(s, flush=True))
+    names = _resolve(args.stage, stages)
+    runner.run(names, args.jobs)
+    if args.stage == "all" and not args.print:  # the online stage exists once the levers are evaluated
+        stages = build_lever_stages(cfg, chosen_lever(cfg), args.jobs)
+        runner = StageRunner(stages, cfg.results, cfg.work, echo=lambda s: print(s, flush=True))
+        runner.run(_resolve("all", stages), args.jobs)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

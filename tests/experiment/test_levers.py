@@ -1,0 +1,91 @@
+"""The cpu-small-v2 lever study: its stages, the choice on validation records, and its report."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from navol.bench.records import write_records
+from navol.experiment.levers import (LEVERS, LeverStudyConfig, build_lever_stages, choose_lever, chosen_lever,
+                                     lever_report)
+from tests.experiment.test_report import _set
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _cfg(tmp_path):
+    return LeverStudyConfig(results=str(tmp_path / "res"), work=str(tmp_path / "work"))
+
+
+def _argv(stage):
+    return [a for st in stage.steps for a in st.argv]
+
+
+def test_levers_differ_only_in_their_lever(tmp_path):
+    stages = build_lever_stages(_cfg(tmp_path), None)
+    assert "online" not in stages and "eval:benchmark/v2" not in stages  # nothing past the choice yet
+    base, rec = _argv(stages["data/base"]), _argv(stages["data/recovery"])
+    for argv in (base, rec):  # both datasets carry the rays: base and rays train on the same samples
+        assert argv[argv.index("--rays.num-rays") + 1] == "16"
+    flags = ["--env.sampler.contact-start-prob", "0.25", "--env.expert.max-bearing-deg", "100"]
+    assert rec == [a.replace("data/base", "data/recovery") for a in base] + flags
+    p_base, p_rays = _argv(stages["prior/base"]), _argv(stages["prior/rays"])
+    assert p_rays == [a.replace("prior/base", "prior/rays") for a in p_base] + ["--aux-rays", "true"]
+    assert p_base[p_base.index("--data") + 1] == p_rays[p_rays.index("--data") + 1]
+    for lever, (data, _) in LEVERS.items():
+        st = stages[f"prior/{lever}"]
+        assert st.budget_min == 30.0 and st.needs == ("heldout", f"data/{data}")
+        ev = _argv(stages[f"eval:prior/{lever}"])
+        assert ev[ev.index("--benchmark") + 1] == "benchmarks/navol-val-v1"  # never the benchmark
+
+
+def test_choice_goes_to_the_best_and_ties_to_the_simpler():
+    assert choose_lever({"base": 0.4, "recovery": 0.5, "rays": 0.45, "recovery-rays": 0.5}) == "recovery"
+    assert choose_lever({"base": 0.5, "rays": 0.5}) == "base"
+    with pytest.raises(ValueError):
+        choose_lever({})
+
+
+def _evaluated(cfg, rates):
+    rng = np.random.default_rng(1)
+    res = Path(cfg.results)
+    for lever, p in rates.items():
+        d = res / f"prior/{lever}"
+        (d / "eval").mkdir(parents=True)
+        (d / "DONE").write_text(json.dumps({"commands": [f"navol train offline {lever}"], "core_minutes": 39.5}))
+        (d / "eval" / "DONE").write_text(json.dumps({"commands": [f"navol bench eval {lever}"]}))
+        write_records(d / "eval" / f"v2-prior-{lever}.csv", _set(f"v2-prior-{lever}", rng.random(60) < p))
+
+
+def test_the_online_stage_continues_the_chosen_prior_with_its_flags(tmp_path):
+    cfg = _cfg(tmp_path)
+    _evaluated(cfg, {"base": 0.2, "recovery": 0.9, "rays": 0.3})
+    assert chosen_lever(cfg) is None  # one lever is not evaluated yet
+    _evaluated(cfg, {"recovery-rays": 0.25})
+    assert chosen_lever(cfg) == "recovery"
+    stages = build_lever_stages(cfg, "recovery")
+    on = _argv(stages["online"])
+    assert on[on.index("--init") + 1].endswith("prior/recovery/checkpoint")
+    assert on[on.index("--replay-data") + 1].endswith("data/recovery")
+    assert on[on.index("--env.sampler.contact-start-prob") + 1] == "0.25"
+    assert stages["online"].budget_min == 90.0 and stages["online"].curve
+    v1, v2 = _argv(stages["eval:benchmark/v1"]), _argv(stages["eval:benchmark/v2"])
+    assert v1[v1.index("--benchmark") + 1] == v2[v2.index("--benchmark") + 1] == "benchmarks/navol-procedural-v1"
+    assert "policy:checkpoints/cpu-small-v1@num_samples=1,rank=false,sampler=ddpm,steps=10" in v1
+    text = lever_report(cfg, stages)
+    assert "Chosen (highest validation SR, ties to the simpler): **recovery**" in text
+    row = next(x for x in text.splitlines() if x.startswith("| recovery |"))
+    assert "recovery − base = +" in row and "recovery higher" in row and "| 39.5 |" in row
+    assert "navol train offline base" in text  # the commands, from DONE
+
+
+def test_the_script_prints_its_commands_and_runs_nothing(tmp_path):
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks/recipe_cpu_small_v2.py"), "--print",
+                          "--results", str(tmp_path / "r"), "--work", str(tmp_path / "w")],
+                         capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "[prior/recovery-rays] navol train offline" in out.stdout and "--aux-rays true" in out.stdout
+    assert not (tmp_path / "r").exists() and not (tmp_path / "w").exists()
