@@ -82,3 +82,27 @@ def test_compute_table_counts_killed_attempts_once_and_names_wall_charges(tmp_pa
     assert "25.0 min (35.0 wall, 7 updates)" in row  # (1200 + 300 CPU) s charged; 2100 s wall
     note = next(x for x in text.splitlines() if x.startswith("Killed attempts are charged"))
     assert "N-latest/seed-0 train (10.0 min)" in note and "B/seed-0" not in note
+
+
+def test_the_status_projects_what_is_left_from_finished_stages_of_the_same_kind(tmp_path):
+    from navol.experiment.ledger import write_step_record
+    from navol.experiment.report import _projection
+    cfg = ExperimentConfig(results=str(tmp_path / "res"), work=str(tmp_path / "work"), seeds=(0, 1))
+    stages = build_stages(cfg, "replay")
+    res = Path(cfg.results)
+
+    def finish(name, minutes, sub=""):
+        d = res / name / sub if sub else res / name
+        d.mkdir(parents=True, exist_ok=True)
+        write_step_record(d, "train", ["x"], 1, 60.0 * minutes, 60.0 * minutes)
+        (d / "DONE").write_text("{}")
+    finish("N-replay/seed-0", 40.0)
+    finish("N-latest/seed-0", 44.0)
+    finish("N-replay/seed-0", 50.0, "eval")  # an evaluation with learning curves
+    done = ["N-replay/seed-0", "N-latest/seed-0", "eval:N-replay/seed-0"]
+    todo = ["N-replay/seed-1", "N-rho1/seed-0", "eval:N-latest/seed-0", "S/seed-0"]
+    text = _projection(res, stages, done, todo)
+    # two N stages at the N mean (42), an evaluation with curves at 50, S at its budget (40; O not charged yet)
+    left = (2 * 42.0 + 50.0 + 40.0) / 60
+    assert f"Spent so far: {134 / 60:.1f} CPU-core-hours" in text and f"about {left:.1f} more" in text
+    assert f"about {(134 / 60 + left):.0f} core-hours" in text

@@ -322,18 +322,52 @@ def _verdicts(results: dict, diffs: dict[str, SeedEstimate], main: str) -> list[
     return out
 
 
+def _stage_dir(res: Path, name: str) -> Path:
+    return res / (name[5:] + "/eval" if name.startswith("eval:") else name)
+
+
 def _status(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]:
     res = Path(cfg.results)
-    done = [n for n in stages if (Path(cfg.results) / (n[5:] + "/eval" if n.startswith("eval:") else n) / "DONE").is_file()]
+    done = [n for n in stages if (_stage_dir(res, n) / "DONE").is_file()]
     todo = [n for n in stages if n not in done]
-    return [f"{len(done)} of {len(stages)} stages done. Still to run: " + (", ".join(todo) if todo else "none") + "."]
+    return [f"{len(done)} of {len(stages)} stages done. Still to run: " + (", ".join(todo) if todo else "none") + ".",
+            "", _projection(res, stages, done, todo)]
+
+
+def _kind(name: str, stages: dict[str, Stage]) -> str:
+    """What a stage's cost is estimated from: its arm (N's ablations: N's online arms), or for an
+    evaluation whether it also evaluates learning-curve checkpoints."""
+    if name.startswith("eval:"):
+        return "eval+curve" if len(stages[name].steps) > 1 else "eval"
+    arm = stages[name].arm
+    return "N" if arm.startswith("N-") else arm
+
+
+def _projection(res: Path, stages: dict[str, Stage], done: list[str], todo: list[str]) -> str:
+    """Core-hours spent, and the cost of the stages still to run at the measured mean cost of the
+    finished stages of their kind (:func:`_kind`; the stage's budget where none has finished)."""
+    cost = {n: stage_charged_minutes(_stage_dir(res, n)) for n in done}
+    by_kind: dict[str, list[float]] = {}
+    for n in done:
+        by_kind.setdefault(_kind(n, stages), []).append(cost[n])
+    left = 0.0
+    for n in todo:
+        seen = by_kind.get(_kind(n, stages))
+        st = stages[n]
+        left += float(np.mean(seen)) if seen else st.budget_min + sum(
+            stage_charged_minutes(_stage_dir(res, c)) for c in st.charged_from)  # S: its budget, O's included
+    spent = sum(cost.values())
+    return (f"Spent so far: {spent / 60:.1f} CPU-core-hours. The {len(todo)} stages still to run would cost about "
+            f"{left / 60:.1f} more, at the measured mean cost of finished stages of the same kind (arm, or evaluation "
+            f"with / without learning curve): the whole experiment about {(spent + left) / 60:.0f} core-hours, "
+            f"{(spent + left) / 120:.0f} hours on this 2-core machine with two stages side by side.")
 
 
 def _commands(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]:
     res = Path(cfg.results)
     lines = []
     for name in stages:
-        d = res / (name[5:] + "/eval" if name.startswith("eval:") else name) / "DONE"
+        d = _stage_dir(res, name) / "DONE"
         if d.is_file():
             for c in json.loads(d.read_text()).get("commands", []):
                 lines.append(f"    # {name}\n    {c}")
