@@ -127,8 +127,11 @@ def test_policy_agent_inference_overrides_and_bad_options():
     inf = agent.policy.cfg.inference
     assert (inf.num_samples, inf.rank, inf.sampler, inf.steps) == (1, False, "ddim", 3)
     assert agent.name.endswith("@num_samples=1,rank=false,sampler=ddim,steps=3")
+    limited = make_agent(f"policy:{ck}@num_samples=1,rank=false,max_bearing_deg=100", manifest)
+    assert limited.policy.cfg.inference.max_bearing_deg == 100.0
+    assert limited.settings["max_bearing_deg"] == 100.0 and "max_bearing_deg" not in agent.settings
     for bad, words in (("rank=maybe", "true/false"), ("colour=red", "KEY=VALUE"), ("steps=x", "bad value"),
-                       ("num_samples=0", "num_samples"), ("steps", "KEY=VALUE")):
+                       ("num_samples=0", "num_samples"), ("steps", "KEY=VALUE"), ("max_bearing_deg=0", "max_bearing")):
         with pytest.raises(InputError, match=words):
             make_agent(f"policy:{ck}@{bad}", manifest)
 

@@ -79,3 +79,12 @@ def test_max_bearing_validation():
         ExpertConfig(max_bearing_deg=0.0)
     with pytest.raises(ConfigError, match="max_bearing_deg"):
         ExpertConfig(max_bearing_deg=200.0)
+
+
+def test_only_the_rotated_labels_change_and_unwrapped_yaws_elsewhere_stay():
+    spiral = straight(20)
+    spiral[0, :, 2] = np.linspace(0.5, 9.0, 24)  # cumulative yaw beyond pi (a policy's plan may have it)
+    wp = np.concatenate([spiral, straight(150)]).astype(np.float32)
+    out = limit_bearing(wp, np.deg2rad(100))
+    np.testing.assert_array_equal(out[0], wp[0])
+    assert abs(label_bearing(out[1:])[0]) == pytest.approx(np.deg2rad(100), abs=1e-6)

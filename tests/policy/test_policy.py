@@ -191,3 +191,22 @@ def test_grid_tokens_carry_the_image():
     delta = (tl - ta).abs().mean(-1)[0, 16:].reshape(4, 4)  # depth tokens as the 4 x 4 grid
     assert delta[:, :2].mean() > 1e-3 and delta[:, 3].max() < 1e-6
     assert not torch.allclose(ta, tb)
+
+
+def test_plans_behind_the_robot_are_limited_to_the_bearing_the_tracker_executes(tiny_policy):
+    from navol.nav.bearing_limit import label_bearing
+    obs = make_obs(16)
+    tiny_policy.reset()
+    free = tiny_policy.plan(obs, rank=False, generator=torch.Generator().manual_seed(3)).trajectory.numpy()
+    tiny_policy.reset()  # the same memory, the same draws
+    lim = tiny_policy.plan(obs, rank=False, max_bearing_deg=60.0,
+                           generator=torch.Generator().manual_seed(3)).trajectory.numpy()
+    b_free, b_lim = np.degrees(np.abs(label_bearing(free))), np.degrees(np.abs(label_bearing(lim)))
+    assert (b_free > 60.0).any() and (b_free <= 60.0).any()  # an untrained policy plans every way
+    np.testing.assert_array_equal(lim[b_free <= 60.0], free[b_free <= 60.0])  # the others as sampled
+    np.testing.assert_allclose(b_lim[b_free > 60.0], 60.0, atol=1e-3)
+    # a rotation about the base: every waypoint keeps its distance from the robot
+    np.testing.assert_allclose(np.linalg.norm(lim[..., :2], axis=-1), np.linalg.norm(free[..., :2], axis=-1),
+                               atol=1e-5)
+    with pytest.raises(ConfigError, match="max_bearing_deg"):
+        tiny_policy.plan(obs, max_bearing_deg=0.0)

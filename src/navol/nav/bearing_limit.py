@@ -42,17 +42,20 @@ def limit_bearing(waypoints: np.ndarray, max_bearing: float, arc: float = BEARIN
     off the heading (see the module doc); labels within it are returned unchanged.
 
     waypoints: (N, K, 3) cumulative (x, y, yaw) in each base frame, float32 or float64 ->
-    the same shape and dtype (yaws rotated with the points, wrapped to (-pi, pi]).
+    the same shape and dtype (a rotated label's yaws turn with its points, wrapped to (-pi, pi];
+    the other labels are copied bit for bit).
     """
     wp = np.asarray(waypoints)
     b = label_bearing(wp, arc)
     turn = np.where(np.abs(b) > max_bearing, np.sign(b) * max_bearing - b, 0.0)  # (N,) rotation [rad]
-    if not turn.any():
-        return wp.copy()
-    c, s = np.cos(turn)[:, None], np.sin(turn)[:, None]
-    x, y = wp[..., 0].astype(np.float64), wp[..., 1].astype(np.float64)
-    out = np.empty_like(wp)
-    out[..., 0] = c * x - s * y
-    out[..., 1] = s * x + c * y
-    out[..., 2] = wrap_angle(wp[..., 2].astype(np.float64) + turn[:, None])
+    out = wp.copy()
+    rows = np.flatnonzero(turn)
+    if rows.size == 0:
+        return out
+    t = turn[rows]
+    c, s = np.cos(t)[:, None], np.sin(t)[:, None]
+    x, y = wp[rows, :, 0].astype(np.float64), wp[rows, :, 1].astype(np.float64)
+    out[rows, :, 0] = c * x - s * y
+    out[rows, :, 1] = s * x + c * y
+    out[rows, :, 2] = wrap_angle(wp[rows, :, 2].astype(np.float64) + t[:, None])
     return out

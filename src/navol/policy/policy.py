@@ -28,6 +28,7 @@ from torch import nn
 from navol.config import check, check_choice, check_range
 from navol.errors import ConfigError, InputError
 from navol.geometry import NUM_WAYPOINTS
+from navol.nav.bearing_limit import limit_bearing
 from navol.nav.clearance_rays import ClearanceRaysConfig
 from navol.policy.compressor import Compressor, CompressorConfig
 from navol.policy.denoiser import ConditionCache, Denoiser, DenoiserConfig
@@ -60,9 +61,13 @@ class InferenceConfig:
     turn_yaw_step: float = 0.1  # yaw per waypoint of the turn-in-place trajectory [rad]
     navdp_value_offset: float = 0.0  # added to critic values on the NavDP-compatible routes, so that NavDP's
                                      # stop threshold (-3) means what it means for NavDP (navol policy calibrate)
+    max_bearing_deg: float = 180.0  # an executed plan that starts further off the heading is rotated about the
+                                    # base to this bearing [deg] (navol.nav.bearing_limit: the MPC tracker does
+                                    # not turn a standing robot toward a plan behind it); 180 = as sampled
 
     def __post_init__(self) -> None:
         check_range(self, "num_samples", 1, 1024)
+        check_range(self, "max_bearing_deg", 0.0, 180.0, lo_open=True)
         check(math.isfinite(self.navdp_value_offset), "InferenceConfig", "navdp_value_offset", "must be finite")
         check_choice(self, "sampler", SAMPLERS)
         check_range(self, "steps", 1, 1000)
@@ -499,6 +504,9 @@ class NavPolicy(nn.Module):
             stopped = values.max(dim=1).values < inf.stop_threshold
             stop_traj = self._stop_trajectory(traj) if inf.stop_rule == "turn" else torch.zeros_like(traj)
             traj = torch.where(stopped[:, None, None], stop_traj, traj)
+        if inf.max_bearing_deg < 180.0:
+            limited = limit_bearing(traj.cpu().numpy(), math.radians(inf.max_bearing_deg))
+            traj = torch.as_tensor(limited, dtype=traj.dtype, device=traj.device)
         return PlanResult(traj, cand, values, best, stopped)
 
     def act(self, obs: Mapping[str, Any]) -> np.ndarray:
