@@ -207,6 +207,44 @@ def _contact_recovery(path: Path) -> list[str]:
     return lines
 
 
+def _plan_bearing(path: Path, val_dir: Path) -> list[str]:
+    """Why the policy stands still in free space (benchmarks/policy_plan_bearing.py output), and the
+    validation comparison of its plans limited to the bearing the tracker executes."""
+    if not path.is_file():
+        return [f"(`{path}` missing: run `python benchmarks/policy_plan_bearing.py`)"]
+    d = json.loads(path.read_text())
+    a = d["args"]
+    lines = [f"`python benchmarks/policy_plan_bearing.py --successes {a['successes']}` runs the policy again on the "
+             "episodes its records end `stuck` without a single collision, and on solved ones as the reference, "
+             "logging the bearing of every plan it makes (the direction of the point 0.5 m along it). Rows: what "
+             f"the episode did in the records, and in this run (new diffusion draws); the plans of the last 30 "
+             f"steps (the stuck window). *Behind* = more than {a['behind_deg']:g}° off the heading, which the "
+             "tracker does not turn a standing robot toward (table above).", "",
+             "| episodes | n | plans behind | episodes mostly behind | median abs. bearing | median plan length |",
+             "|---|---|---|---|---|---|"]
+    for name, g in d["groups"].items():
+        if g.get("episodes"):
+            lines.append(f"| {name} | {g['episodes']} | {100 * g['share_plans_behind']:.0f} % | "
+                         f"{100 * g['episodes_mostly_behind']:.0f} % | {g['median_abs_bearing_deg']:.0f}° | "
+                         f"{g['median_plan_length_m']:.1f} m |")
+    plain, limited = val_dir / "v1.csv", val_dir / "v1-b100.csv"
+    if plain.is_file() and limited.is_file():
+        a_, b_ = read_records(plain), read_records(limited)
+        lines += ["", "The policy's executed plans limited to 100° (`policy:CKPT@max_bearing_deg=100`, "
+                  "`InferenceConfig.max_bearing_deg`: a plan that starts further off the heading is rotated about "
+                  "the base to that bearing, as the expert's labels above), against its plans as sampled, on the "
+                  f"{len(a_.records)} episodes of the validation set `benchmarks/navol-val-v1` (training-range "
+                  "scenes no arm trains on; the benchmark is not used for this choice), paired:", "",
+                  f"- SR: {_diff(b_, a_, 'success')} (v1-b100: limited; v1: as sampled)",
+                  f"- collisions / episode: {_diff(b_, a_, 'collisions')}",
+                  f"- SR as sampled {100 * np.mean([r.success for r in a_.records]):.1f} %, limited "
+                  f"{100 * np.mean([r.success for r in b_.records]):.1f} % (`navol bench eval --benchmark "
+                  "benchmarks/navol-val-v1 --agent policy:checkpoints/cpu-small-v1@num_samples=1,rank=false "
+                  "--name v1 --agent policy:checkpoints/cpu-small-v1@num_samples=1,rank=false,max_bearing_deg=100 "
+                  "--name v1-b100 --num-envs 64`; records in results/diagnostics/v1-bearing-val)"]
+    return lines
+
+
 def _failure_pictures(root: Path, pol, bench_root: Path, out_dir: Path) -> list[str]:
     """One top-down picture per failure cause: the first such episode of the shipped policy, its
     recorded path drawn on the scene's walkable map. Needs ``eval/<policy>.json`` (trajectories)."""
@@ -364,6 +402,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="docs/policy_results.md")
     ap.add_argument("--contact-recovery", default="results/diagnostics/contact_recovery.json",
                     help="benchmarks/contact_recovery.py output")
+    ap.add_argument("--plan-bearing", default="results/diagnostics/v1_plan_bearing.json",
+                    help="benchmarks/policy_plan_bearing.py output")
+    ap.add_argument("--bearing-val", default="results/diagnostics/v1-bearing-val",
+                    help="records of the policy with and without its plans limited, on the validation set")
     ap.add_argument("--benchmark", default="benchmarks/navol-procedural-v1", help="benchmark of the records "
                     "(its scenes are drawn under the failure pictures)")
     args = ap.parse_args(argv)
@@ -396,6 +438,8 @@ def main(argv: list[str] | None = None) -> int:
              *_failure_pictures(root, pol, Path(args.benchmark), out.parent / "img"), "",
              "### Can the expert itself get away from a wall?", "",
              *_contact_recovery(Path(args.contact_recovery)),
+             "", "### Why does it stand still in free space?", "",
+             *_plan_bearing(Path(args.plan_bearing), Path(args.bearing_val)),
              "", "## SR vs training time", "", *_curve(root, out.with_name(out.stem + "_curve.png"), arms, pol),
              "", "## Training cost and commands", "", *_cost(root, arms), ""]
     out.write_text("\n".join(text))
