@@ -242,6 +242,17 @@ def _plan_bearing(path: Path, val_dir: Path) -> list[str]:
                   "benchmarks/navol-val-v1 --agent policy:checkpoints/cpu-small-v1@num_samples=1,rank=false "
                   "--name v1 --agent policy:checkpoints/cpu-small-v1@num_samples=1,rank=false,max_bearing_deg=100 "
                   "--name v1-b100 --num-envs 64`; records in results/diagnostics/v1-bearing-val)"]
+        for rs, label in ((a_, "as sampled"), (b_, "limited")):
+            fails = [x.failure for x in rs.records if not x.success]
+            counts = ", ".join(f"{m} {fails.count(m)}" for m in ("pressed", "oscillating", "turning", "stopped",
+                                                                  "timeout") if fails.count(m))
+            lines.append(f"- failures {label}: {len(fails)} ({counts})")
+        lines += ["", "Read with the table above: where the policy stands still in free space, it plans behind "
+                  "itself; executing such plans (limited) turns those stops into turning back and forth, because "
+                  "the next plan from the turned pose flips to the other side, and the success rate does not "
+                  "move. The remedy has to be in what the policy learns (labels from such states that the "
+                  "tracker executes: the `recovery` lever of `benchmarks/recipe_cpu_small_v2.py`), not in the "
+                  "executed plan."]
     return lines
 
 
