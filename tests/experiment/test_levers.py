@@ -79,6 +79,7 @@ def test_the_online_stage_continues_the_chosen_prior_with_its_flags(tmp_path):
     assert "Chosen (highest validation SR, ties to the simpler): **recovery**" in text
     row = next(x for x in text.splitlines() if x.startswith("| recovery |"))
     assert "recovery − base = +" in row and "recovery higher" in row and "| 39.5 |" in row
+    assert row.count(" / ") == 4  # failures by cause
     assert "navol train offline base" in text  # the commands, from DONE
 
 

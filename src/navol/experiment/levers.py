@@ -182,6 +182,12 @@ def _pct(x: float) -> str:
     return f"{100 * x:.1f}"
 
 
+def _failures(r: ResultSet) -> str:
+    """Failure counts by cause (navol.bench.failures), in the order of the table's header."""
+    fails = [x.failure for x in r.records if not x.success]
+    return " / ".join(str(fails.count(m)) for m in ("pressed", "oscillating", "turning", "stopped", "timeout"))
+
+
 def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage]) -> str:
     """Markdown: every lever's validation SR, its paired difference to ``base``, the choice, the online
     stage's curve and final validation SR, v2 against v1 on the benchmark; from committed records only."""
@@ -193,13 +199,14 @@ def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage]) -> str:
              f"{EVAL_INFERENCE}.", "",
              "## Levers (offline priors from scratch, the same CPU budget each)", "",
              "| lever | data | clearance-ray loss | validation SR [95 % CI] | lever − base (paired, SR points) |"
-             " core-minutes |", "|---|---|---|---|---|---|"]
+             " failures (pressed / oscillating / turning / stopped / timeout) | core-minutes |",
+             "|---|---|---|---|---|---|---|"]
     recs = _prior_records(cfg)
     base = recs.get("base")
     for lever, (data, aux) in LEVERS.items():
         r = recs.get(lever)
         if r is None:
-            lines.append(f"| {lever} | {data} | {'yes' if aux else 'no'} | not evaluated yet | – | – |")
+            lines.append(f"| {lever} | {data} | {'yes' if aux else 'no'} | not evaluated yet | – | – | – |")
             continue
         est = arm_estimate([r])
         diff = words(lever, "base", paired_estimate([base], [r])) if base is not None and lever != "base" else (
@@ -207,7 +214,7 @@ def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage]) -> str:
         done = res / f"prior/{lever}" / "DONE"
         minutes = json.loads(done.read_text()).get("core_minutes", "–") if done.is_file() else "–"
         lines.append(f"| {lever} | {data} | {'yes' if aux else 'no'} | {_pct(est.mean)} "
-                     f"[{_pct(est.episodes[0])}, {_pct(est.episodes[1])}] | {diff} | {minutes} |")
+                     f"[{_pct(est.episodes[0])}, {_pct(est.episodes[1])}] | {diff} | {_failures(r)} | {minutes} |")
     chosen = chosen_lever(cfg)
     lines += ["", f"Chosen (highest validation SR, ties to the simpler): **{chosen or 'not yet'}**."]
     online = _records(cfg, "online", "v2-online")
