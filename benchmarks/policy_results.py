@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from navol.bench import metrics
+from navol.bench.failures import FAILURE_CAUSES, count_failures
 from navol.bench.records import read_records
 from navol.bench.report import markdown_report
 
@@ -127,7 +128,7 @@ def _difficulty_table(results) -> list[str]:
 
 def _failures(results) -> list[str]:
     """Failures of every agent whose records carry failure labels, counted by cause."""
-    modes = ("pressed", "oscillating", "turning", "stopped", "timeout")
+    modes = FAILURE_CAUSES
     lines = ["Every failure, classified by its last 30 steps (4.5 s, the benchmark's stuck window; "
              "`navol.bench.failures.classify_failure`): **pressed** = at least 20 % of the moves blocked or "
              "ending within 3 cm of contact; **oscillating** = the heading turned ≥ 45° in all but more than "
@@ -141,8 +142,8 @@ def _failures(results) -> list[str]:
         if fails and all(x.failure == "" for x in fails):
             unlabelled.append(r.agent)
             continue
-        cells = [f"{sum(x.failure == m for x in fails)} ({100 * np.mean([x.failure == m for x in fails]):.0f} %)"
-                 if fails else "0" for m in modes]
+        counts = count_failures(x.failure for x in fails)
+        cells = [f"{counts[m]} ({100 * counts[m] / len(fails):.0f} %)" if fails else "0" for m in modes]
         t = np.median([x.sim_time for x in fails]) if fails else float("nan")
         cov = np.median([1 - min(x.final_distance / x.geodesic_length, 1) for x in fails]) if fails else float("nan")
         lines.append(f"| {r.agent} | {len(fails)} | " + " | ".join(cells) + f" | {t:.1f} | {100 * cov:.0f} % |")
@@ -243,10 +244,9 @@ def _plan_bearing(path: Path, val_dir: Path) -> list[str]:
                   "--name v1 --agent policy:checkpoints/cpu-small-v1@num_samples=1,rank=false,max_bearing_deg=100 "
                   "--name v1-b100 --num-envs 64`; records in results/diagnostics/v1-bearing-val)"]
         for rs, label in ((a_, "as sampled"), (b_, "limited")):
-            fails = [x.failure for x in rs.records if not x.success]
-            counts = ", ".join(f"{m} {fails.count(m)}" for m in ("pressed", "oscillating", "turning", "stopped",
-                                                                  "timeout") if fails.count(m))
-            lines.append(f"- failures {label}: {len(fails)} ({counts})")
+            counts = count_failures(x.failure for x in rs.records)
+            text = ", ".join(f"{m} {n}" for m, n in counts.items() if n)
+            lines.append(f"- failures {label}: {sum(not x.success for x in rs.records)} ({text})")
         lines += ["", "Read with the table above: where the policy stands still in free space, it plans behind "
                   "itself; executing such plans (limited) turns those stops into turning back and forth, because "
                   "the next plan from the turned pose flips to the other side, and the success rate does not "

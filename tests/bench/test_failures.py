@@ -11,7 +11,9 @@ from navol.bench.baselines import StraightToGoalAgent
 from navol.bench.benchmark import Benchmark
 from navol.bench.build import SceneSource, build_benchmark
 from navol.bench.evaluator import EvalConfig, evaluate
-from navol.bench.failures import FailureConfig, FailureWindow, classify_failure, window_stats
+from navol.bench.failures import (FAILURE_CAUSES, FailureConfig, FailureWindow, classify_failure, count_failures,
+                                  window_stats)
+from navol.errors import InputError
 from navol.bench.records import read_records, write_records
 from navol.errors import ConfigError, InputError
 from tests.bench.test_build_eval import TINY, _two_rooms
@@ -54,6 +56,14 @@ def test_stopped_in_free_space():
 def test_successes_and_timeouts_keep_their_own_labels():
     assert _label(np.zeros(W), success=True, termination="arrive") == ""
     assert _label(np.linspace(0, 3, W), termination="timeout") == "timeout"
+
+
+def test_failures_are_counted_by_cause_in_table_order():
+    counts = count_failures(["", "stopped", "timeout", "stopped", "pressed", ""])
+    assert list(counts) == list(FAILURE_CAUSES) and FAILURE_CAUSES[-1] == "timeout"
+    assert counts == {"pressed": 1, "oscillating": 0, "turning": 0, "stopped": 2, "timeout": 1}
+    with pytest.raises(InputError, match="stuck"):
+        count_failures(["stuck"])  # a termination, not a failure label
 
 
 def test_the_window_keeps_the_last_steps_only():

@@ -1,6 +1,8 @@
 """The experiment plan: every arm trains on training seeds only; O's family is not the benchmark's."""
 
-from navol.experiment.plan import ABLATIONS, ExperimentConfig, build_stages
+from pathlib import Path
+
+from navol.experiment.plan import ABLATIONS, ExperimentConfig, build_stages, stage_dir
 from navol.seeds import check_training_seeds
 from navol.train.config import SceneSetConfig
 
@@ -54,3 +56,12 @@ def test_arms_start_where_the_design_says():
     assert stages["B/seed-0"].budget_min == stages["N-latest/seed-0"].budget_min == cfg.online_min
     for k in (0, 1):  # the seeds are the runs' master seeds
         assert _flag(stages[f"N-replay/seed-{k}"].steps[0].argv, "--seed") == str(k)
+
+
+def test_every_stage_has_its_own_results_folder():
+    cfg = ExperimentConfig(seeds=(0, 1))
+    stages = build_stages(cfg, "replay")
+    dirs = {n: stage_dir(Path(cfg.results), n) for n in stages}
+    assert len(set(dirs.values())) == len(dirs)
+    assert dirs["eval:N-replay/seed-1"] == dirs["N-replay/seed-1"] / "eval"
+    assert dirs["O/seed-0"] == Path(cfg.results) / "O" / "seed-0"

@@ -50,6 +50,8 @@ def test_report_tables_from_fixture_csvs(tmp_path):
             (d / "eval").mkdir(parents=True)
             (d / "DONE").write_text(json.dumps({"commands": [f"navol train {arm}"], "core_minutes": 40.0}))
             write_records(d / "eval" / f"{arm}-seed{k}.csv", _set(f"{arm}-seed{k}", rng.random(40) < p))
+            if (arm, k) != ("S", 1):  # S/seed-1's evaluation has not finished: its file is not read
+                (d / "eval" / "DONE").write_text("{}")
     out = write_report(cfg, stages, "latest", tmp_path / "docs" / "results.md")
     text = out.read_text()
     assert "| O: offline prior" in text and "| N: NavOL online from O (latest rule)" in text
@@ -58,6 +60,8 @@ def test_report_tables_from_fixture_csvs(tmp_path):
     line = next(x for x in text.splitlines() if x.startswith("- S − O = "))
     assert any(w in line for w in ("S higher", "S lower", "no difference"))
     assert "navol train O" in text  # the commands, from DONE
+    s_rows = [x for x in text.split("## Per seed")[1].splitlines() if x.startswith("| S: online from scratch")]
+    assert [x.split(" | ")[1] for x in s_rows] == ["0", "1"]  # seed 0 only; then "1 seed" across seeds
     assert "N − B > 0" in text and "not evaluated yet" not in text.split("## What reproduced")[1].split("\n")[1]
 
 

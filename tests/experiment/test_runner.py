@@ -206,7 +206,7 @@ def test_process_tree_cpu_counts_live_and_reaped_descendants():
     import time
 
     from navol.experiment.runner import process_tree_cpu_s
-    busy = "import time\nwhile time.process_time() < 0.4: pass\n"
+    busy = "import time\nwhile time.process_time() < 0.6: pass\n"  # 0.6 CPU-s each, startup included
     # a child that runs one busy grandchild to its end (reaped: in the child's cutime), starts a second
     # that stays alive (busy, then asleep), and waits
     code = (f"import subprocess, sys, time\nsubprocess.run([sys.executable, '-c', {busy!r}])\n"
@@ -215,10 +215,10 @@ def test_process_tree_cpu_counts_live_and_reaped_descendants():
     try:
         deadline = time.time() + 20
         cpu = 0.0
-        while time.time() < deadline and cpu < 0.8:
+        while time.time() < deadline and cpu < 1.0:
             time.sleep(0.2)
             cpu = process_tree_cpu_s(child.pid) or 0.0
-        assert cpu >= 0.8
+        assert cpu >= 1.0  # both grandchildren (1.2 s; one alone and the child stay well below 1.0)
     finally:
         child.kill()
         child.wait()

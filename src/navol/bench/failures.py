@@ -27,11 +27,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from navol.config import check_range
+from navol.errors import InputError
 
-__all__ = ["FAILURE_MODES", "FailureConfig", "FailureWindow", "classify_failure", "window_stats"]
+__all__ = ["FAILURE_MODES", "FAILURE_CAUSES", "FailureConfig", "FailureWindow", "classify_failure", "count_failures",
+           "window_stats"]
 
 #: Failure labels of stuck episodes, in the order they are tested.
 FAILURE_MODES = ("pressed", "oscillating", "turning", "stopped")
+#: Every cause a failed episode can carry, in the order tables list them.
+FAILURE_CAUSES = FAILURE_MODES + ("timeout",)
 
 
 @dataclass(frozen=True)
@@ -87,6 +91,17 @@ def classify_failure(termination: str, success: bool, yaw: np.ndarray, blocked: 
         reversed_share = 1.0 - s["net_turn"] / s["total_turn"]
         return "oscillating" if reversed_share > cfg.reversal_share else "turning"
     return "stopped"
+
+
+def count_failures(labels) -> dict[str, int]:
+    """Failures by cause: ``labels`` are the ``failure`` labels of episodes; ``""`` (a success, or a
+    failure in records written before failures were classified) is not counted. Returns
+    ``{cause: count}`` for every cause of :data:`FAILURE_CAUSES`, in that order."""
+    labels = [x for x in labels if x]
+    unknown = sorted(set(labels) - set(FAILURE_CAUSES))
+    if unknown:
+        raise InputError(f"unknown failure labels {unknown}; expected {FAILURE_CAUSES}")
+    return {c: labels.count(c) for c in FAILURE_CAUSES}
 
 
 class FailureWindow:

@@ -33,10 +33,12 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from navol.bench.records import ResultSet, read_records
+from navol.bench.failures import FAILURE_CAUSES, count_failures
+from navol.bench.records import ResultSet
 from navol.config import check_range
 from navol.experiment.plan import (EVAL_INFERENCE, TARGET_POOL, ExperimentConfig, Stage, Step, _collect, _eval,
-                                   _merge, _offline, _online, heldout_stage)
+                                   _merge, _offline, _online, heldout_stage, stage_dir)
+from navol.experiment.report import eval_records
 from navol.experiment.statistics import arm_estimate, paired_estimate, words
 
 __all__ = ["LeverStudyConfig", "LEVERS", "build_lever_stages", "choose_lever", "chosen_lever", "lever_report",
@@ -159,14 +161,8 @@ def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1)
     return out
 
 
-def _records(cfg: LeverStudyConfig, name: str, label: str) -> ResultSet | None:
-    """The final records of stage ``eval:<name>`` (None until it is DONE)."""
-    d = Path(cfg.results) / name / "eval"
-    return read_records(d / f"{label}.csv") if (d / "DONE").is_file() else None
-
-
 def _prior_records(cfg: LeverStudyConfig) -> dict[str, ResultSet]:
-    out = {lv: _records(cfg, f"prior/{lv}", f"v2-prior-{lv}") for lv in LEVERS}
+    out = {lv: eval_records(Path(cfg.results), f"prior/{lv}", f"v2-prior-{lv}") for lv in LEVERS}
     return {k: v for k, v in out.items() if v is not None}
 
 
@@ -184,8 +180,7 @@ def _pct(x: float) -> str:
 
 def _failures(r: ResultSet) -> str:
     """Failure counts by cause (navol.bench.failures), in the order of the table's header."""
-    fails = [x.failure for x in r.records if not x.success]
-    return " / ".join(str(fails.count(m)) for m in ("pressed", "oscillating", "turning", "stopped", "timeout"))
+    return " / ".join(str(n) for n in count_failures(x.failure for x in r.records).values())
 
 
 def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage]) -> str:
@@ -199,7 +194,7 @@ def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage]) -> str:
              f"{EVAL_INFERENCE}.", "",
              "## Levers (offline priors from scratch, the same CPU budget each)", "",
              "| lever | data | clearance-ray loss | validation SR [95 % CI] | lever − base (paired, SR points) |"
-             " failures (pressed / oscillating / turning / stopped / timeout) | core-minutes |",
+             f" failures ({' / '.join(FAILURE_CAUSES)}) | core-minutes |",
              "|---|---|---|---|---|---|---|"]
     recs = _prior_records(cfg)
     base = recs.get("base")
@@ -211,23 +206,22 @@ def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage]) -> str:
         est = arm_estimate([r])
         diff = words(lever, "base", paired_estimate([base], [r])) if base is not None and lever != "base" else (
             "reference" if lever == "base" else "–")
-        done = res / f"prior/{lever}" / "DONE"
+        done = stage_dir(res, f"prior/{lever}") / "DONE"
         minutes = json.loads(done.read_text()).get("core_minutes", "–") if done.is_file() else "–"
         lines.append(f"| {lever} | {data} | {'yes' if aux else 'no'} | {_pct(est.mean)} "
                      f"[{_pct(est.episodes[0])}, {_pct(est.episodes[1])}] | {diff} | {_failures(r)} | {minutes} |")
     chosen = chosen_lever(cfg)
     lines += ["", f"Chosen (highest validation SR, ties to the simpler): **{chosen or 'not yet'}**."]
-    online = _records(cfg, "online", "v2-online")
+    online = eval_records(res, "online", "v2-online")
     if online is not None:
         lines += ["", "## Online imitation from the chosen prior", ""]
-        curve = [(f"c{i + 1}", read_records(res / "online" / "eval" / "curve" / f"v2-online-c{i + 1}.csv"))
-                 for i in range(len(CURVE))
-                 if (res / "online" / "eval" / "curve" / f"v2-online-c{i + 1}.csv").is_file()]
+        curve = [(f"c{i + 1}", r) for i in range(len(CURVE))
+                 if (r := eval_records(res, "online", f"v2-online-c{i + 1}", "curve")) is not None]
         pts = [f"{name}: {_pct(arm_estimate([r]).mean)}" for name, r in curve]
         lines.append(f"- validation SR {_pct(arm_estimate([online]).mean)} (curve: {', '.join(pts) or '–'})")
         if chosen and chosen in recs:
             lines.append("- " + words("online", f"prior {chosen}", paired_estimate([recs[chosen]], [online])))
-    v1, v2 = _records(cfg, "benchmark/v1", "cpu-small-v1"), _records(cfg, "benchmark/v2", "cpu-small-v2")
+    v1, v2 = eval_records(res, "benchmark/v1", "cpu-small-v1"), eval_records(res, "benchmark/v2", "cpu-small-v2")
     if v1 is not None and v2 is not None:
         e1, e2 = arm_estimate([v1]), arm_estimate([v2])
         lines += ["", "## cpu-small-v2 against cpu-small-v1 (all benchmark episodes)", "",
@@ -236,7 +230,7 @@ def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage]) -> str:
                   "- " + words("v2", "v1", paired_estimate([v1], [v2]))]
     lines += ["", "## Commands", "", "```"]
     for name in stages:
-        done = (res / name[len("eval:"):] / "eval" if name.startswith("eval:") else res / name) / "DONE"
+        done = stage_dir(res, name) / "DONE"
         if done.is_file():
             lines += json.loads(done.read_text()).get("commands", [])
     lines += ["```", ""]

@@ -32,7 +32,7 @@ from pathlib import Path
 from navol.config import check, check_range
 from navol.errors import ConfigError
 
-__all__ = ["ExperimentConfig", "Step", "Stage", "build_stages", "heldout_stage", "MAIN_SEEDED_ARMS", "ABLATIONS",
+__all__ = ["ExperimentConfig", "Step", "Stage", "build_stages", "heldout_stage", "stage_dir", "MAIN_SEEDED_ARMS", "ABLATIONS",
            "RULES", "PRIOR_FAMILY", "TARGET_POOL", "arm_of", "stage_name"]
 
 #: the benchmark family's training pool (seeds 0..39, below the reserved range): what N, B, S train on
@@ -217,6 +217,14 @@ def heldout_stage(work: Path, threads: tuple[str, ...] = ()) -> Stage:
         "data", "collect", "--out", str(heldout), "--num-envs", "32", "--num-steps", "120", "--seed", "99",
         *DART, "--scenes.seed", "500", "--scenes.num-scenes", "4", "--env.termination.max-time", "8",
         "--env.randomize.yaw-offset-deg", "90", *threads, "--no-progress"), str(heldout)),))
+
+
+def stage_dir(results: Path, name: str) -> Path:
+    """Where stage ``name`` keeps its artifacts: ``<results>/<arm>/seed-<k>``; an evaluation
+    ``eval:<stage>`` lives in ``<results>/<stage>/eval``."""
+    if name.startswith("eval:"):
+        return Path(results) / name[len("eval:"):] / "eval"
+    return Path(results) / name
 
 
 def build_stages(cfg: ExperimentConfig, main_rule: str | None, jobs: int = 1) -> dict[str, Stage]:

@@ -19,12 +19,12 @@ import numpy as np
 from navol.atomic import write_atomic
 from navol.bench.records import ResultSet, read_records
 from navol.experiment.ledger import charge, stage_charged_minutes, step_record
-from navol.experiment.plan import ABLATIONS, RULES, ExperimentConfig, Stage, stage_name
+from navol.experiment.plan import ABLATIONS, RULES, ExperimentConfig, Stage, stage_dir, stage_name
 from navol.experiment.statistics import SeedEstimate, arm_estimate, paired_estimate, words
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["load_results", "write_report", "PAPER", "markdown"]
+__all__ = ["load_results", "eval_records", "write_report", "PAPER", "markdown"]
 
 #: the paper's figures (its own benchmark, mSR / mSPL %), for the table beside ours
 PAPER = {"O": (42.2, 37.7), "N": (69.0, 63.7), "S": (48.3, 45.5), "B": None,
@@ -41,9 +41,12 @@ ABLATION_TEXT = {"N-rho1": "rho = 1 (no expert execution)", "N-scenes1": "1 trai
                  "critic": "with the critic at test time (8 samples ranked)"}
 
 
-def _records(eval_dir: Path, label: str) -> ResultSet | None:
-    p = eval_dir / f"{label}.csv"
-    return read_records(p) if p.is_file() else None
+def eval_records(results: Path, stage: str, label: str, sub: str = "") -> ResultSet | None:
+    """The records ``<label>.csv`` (in subfolder ``sub``, e.g. ``curve``) of the evaluation of stage
+    ``stage`` (its stage ``eval:<stage>``); None until that evaluation is DONE or if it has no such file."""
+    d = stage_dir(results, f"eval:{stage}")
+    p = d / sub / f"{label}.csv"
+    return read_records(p) if (d / "DONE").is_file() and p.is_file() else None
 
 
 def load_results(cfg: ExperimentConfig, stages: dict[str, Stage]) -> dict[str, dict[int, ResultSet]]:
@@ -53,14 +56,15 @@ def load_results(cfg: ExperimentConfig, stages: dict[str, Stage]) -> dict[str, d
     for name, st in stages.items():
         if name.startswith("eval:") or not st.checkpoint_from:
             continue
-        rs = _records(res / name / "eval", f"{st.arm}-seed{st.seed}")
+        rs = eval_records(res, name, f"{st.arm}-seed{st.seed}")
         if rs is not None:
             out.setdefault(st.arm, {})[st.seed] = rs
     for label in ("oracle", "straight", "reactive"):
-        rs = _records(res / "baselines" / "eval", label)
+        rs = eval_records(res, "baselines", label)
         if rs is not None:
             out[label] = {0: rs}
-    crit = sorted((res / "critic" / "eval").glob("*-critic.csv")) if (res / "critic" / "eval").is_dir() else []
+    crit_dir = stage_dir(res, "eval:critic")
+    crit = sorted(crit_dir.glob("*-critic.csv")) if (crit_dir / "DONE").is_file() else []
     if crit:
         rs = read_records(crit[0])
         out["critic"] = {int(rs.agent.split("-seed")[1].split("-")[0]): rs}
@@ -257,7 +261,7 @@ def _curve_points(cfg: ExperimentConfig, stages: dict[str, Stage], results: dict
     pts: list[tuple[float, float]] = []
     subset = None
     for c in done.get("curve", []):
-        rs = _records(res / name / "eval" / "curve", f"{st.arm}-seed{k0}-{c['name']}")
+        rs = eval_records(res, name, f"{st.arm}-seed{k0}-{c['name']}", "curve")
         if rs is not None:
             subset = set(rs.keys)
             pts.append(((base + c["train_seconds"] / 60) / 60, float(rs.column("success").mean())))
@@ -322,13 +326,9 @@ def _verdicts(results: dict, diffs: dict[str, SeedEstimate], main: str) -> list[
     return out
 
 
-def _stage_dir(res: Path, name: str) -> Path:
-    return res / (name[5:] + "/eval" if name.startswith("eval:") else name)
-
-
 def _status(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]:
     res = Path(cfg.results)
-    done = [n for n in stages if (_stage_dir(res, n) / "DONE").is_file()]
+    done = [n for n in stages if (stage_dir(res, n) / "DONE").is_file()]
     todo = [n for n in stages if n not in done]
     return [f"{len(done)} of {len(stages)} stages done. Still to run: " + (", ".join(todo) if todo else "none") + ".",
             "", _projection(res, stages, done, todo)]
@@ -346,7 +346,7 @@ def _kind(name: str, stages: dict[str, Stage]) -> str:
 def _projection(res: Path, stages: dict[str, Stage], done: list[str], todo: list[str]) -> str:
     """Core-hours spent, and the cost of the stages still to run at the measured mean cost of the
     finished stages of their kind (:func:`_kind`; the stage's budget where none has finished)."""
-    cost = {n: stage_charged_minutes(_stage_dir(res, n)) for n in done}
+    cost = {n: stage_charged_minutes(stage_dir(res, n)) for n in done}
     by_kind: dict[str, list[float]] = {}
     for n in done:
         by_kind.setdefault(_kind(n, stages), []).append(cost[n])
@@ -355,7 +355,7 @@ def _projection(res: Path, stages: dict[str, Stage], done: list[str], todo: list
         seen = by_kind.get(_kind(n, stages))
         st = stages[n]
         left += float(np.mean(seen)) if seen else st.budget_min + sum(
-            stage_charged_minutes(_stage_dir(res, c)) for c in st.charged_from)  # S: its budget, O's included
+            stage_charged_minutes(stage_dir(res, c)) for c in st.charged_from)  # S: its budget, O's included
     spent = sum(cost.values())
     return (f"Spent so far: {spent / 60:.1f} CPU-core-hours. The {len(todo)} stages still to run would cost about "
             f"{left / 60:.1f} more, at the measured mean cost of finished stages of the same kind (arm, or evaluation "
@@ -367,7 +367,7 @@ def _commands(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]:
     res = Path(cfg.results)
     lines = []
     for name in stages:
-        d = _stage_dir(res, name) / "DONE"
+        d = stage_dir(res, name) / "DONE"
         if d.is_file():
             for c in json.loads(d.read_text()).get("commands", []):
                 lines.append(f"    # {name}\n    {c}")

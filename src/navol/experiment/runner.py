@@ -30,7 +30,7 @@ from navol.errors import ConfigError, NavolError
 from navol.experiment.ledger import (HEARTBEAT_S, finished_seconds, has_attempts, log_attempt,
                                      stage_charged_minutes, step_record, unfinished_charge, unfinished_seconds,
                                      write_step_record)
-from navol.experiment.plan import Stage, Step
+from navol.experiment.plan import Stage, Step, stage_dir
 
 logger = logging.getLogger(__name__)
 
@@ -62,10 +62,8 @@ class StageRunner:
 
     # -- state ---------------------------------------------------------------------------------
     def stage_dir(self, name: str) -> Path:
-        """``<results>/<arm>/seed-<k>``; an evaluation ``eval:<stage>`` lives in ``<stage>/eval``."""
-        if name.startswith("eval:"):
-            return self.results / name[len("eval:"):] / "eval"
-        return self.results / name
+        """:func:`navol.experiment.plan.stage_dir` under this runner's results."""
+        return stage_dir(self.results, name)
 
     def done(self, name: str) -> bool:
         return (self.stage_dir(name) / "DONE").is_file()
