@@ -110,3 +110,18 @@ def test_the_status_projects_what_is_left_from_finished_stages_of_the_same_kind(
     left = (2 * 42.0 + 50.0 + 40.0) / 60
     assert f"Spent so far: {134 / 60:.1f} CPU-core-hours" in text and f"about {left:.1f} more" in text
     assert f"about {(134 / 60 + left):.0f} core-hours" in text
+
+
+def test_failures_are_tabled_by_cause_and_unlabelled_records_named():
+    import dataclasses
+
+    from navol.experiment.report import _failure_table
+    s = _set("N-replay-seed0", [1, 0, 0, 0, 1])
+    causes = iter(["pressed", "pressed", "timeout"])
+    labelled = ResultSet(s.agent, s.benchmark, [r if r.success else dataclasses.replace(
+        r, failure=next(causes), termination="stuck") for r in s.records])
+    results = {"N-replay": {0: labelled}, "O": {0: _set("O-seed0", [0, 1, 0, 0, 0])}}
+    lines = _failure_table(results, [("O", "O"), ("N-replay", "N")])
+    row = next(x for x in lines if x.startswith("| N | 0 |"))
+    assert row == "| N | 0 | 3 | 2 (67 %) | 0 (0 %) | 0 (0 %) | 0 (0 %) | 1 (33 %) |"
+    assert not any(x.startswith("| O |") for x in lines) and lines[-1].endswith("O/seed-0.")

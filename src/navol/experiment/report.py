@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from navol.atomic import write_atomic
+from navol.bench.failures import FAILURE_CAUSES, count_failures
 from navol.bench.records import ResultSet, read_records
 from navol.experiment.ledger import charge, stage_charged_minutes, step_record
 from navol.experiment.plan import ABLATIONS, RULES, ExperimentConfig, Stage, stage_dir, stage_name
@@ -122,6 +123,29 @@ def _seed_table(results: dict, arms: list[tuple[str, str]]) -> list[str]:
         across.append(f"| {label} | {len(sets)} | {_pct(sr.mean)} | {_ci(*sr.episodes)} | {_ci(*sr.seeds)} | "
                       f"{_pct(spl.mean)} | {_ci(*spl.seeds)} |")
     return lines + [""] + across
+
+
+def _failure_table(results: dict, arms: list[tuple[str, str]]) -> list[str]:
+    """Failures of every evaluated arm and seed by cause (:func:`navol.bench.failures.count_failures`)."""
+    lines = ["Every failure, classified by its last 4.5 s (the benchmark's stuck window;",
+             "`navol.bench.failures.classify_failure`): **pressed** = against an obstacle, **oscillating** /",
+             "**turning** = turning in place back and forth / one way, **stopped** = standing in free space,",
+             "**timeout** = the 120 s cap. Share of the row's failures in brackets.", "",
+             "| arm | seed | failures | " + " | ".join(FAILURE_CAUSES) + " |", "|---|---|---|" + "---|" * len(FAILURE_CAUSES)]
+    unlabelled = []
+    for arm, label in arms:
+        for k in sorted(results.get(arm, {})):
+            fails = [x.failure for x in results[arm][k].records if not x.success]
+            if fails and all(f == "" for f in fails):
+                unlabelled.append(f"{arm}/seed-{k}")
+                continue
+            n = count_failures(fails)
+            cells = [f"{c} ({100 * c / len(fails):.0f} %)" if fails else "0" for c in n.values()]
+            lines.append(f"| {label} | {k} | {len(fails)} | " + " | ".join(cells) + " |")
+    if unlabelled:
+        lines += ["", f"Records without failure labels (evaluated before failures were classified): "
+                  f"{', '.join(unlabelled)}."]
+    return lines
 
 
 def _common_seeds(results: dict, a: str, b: str) -> list[int]:
@@ -421,6 +445,9 @@ def markdown(cfg: ExperimentConfig, stages: dict[str, Stage], main_rule: str | N
         *_scene_table(results, rows), "",
         "## Per seed and across seeds", "",
         *_seed_table(results, rows[:4]), "",
+        "## Why episodes fail", "",
+        *_failure_table(results, [*rows[:4], (other, f"N, the other rule ({other})"),
+                                  *((a, f"{a}: {ABLATION_TEXT[a]}") for a in (*ABLATIONS, "critic")), *rows[4:]]), "",
         "## Paired differences (same episodes, seed k against seed k)", "",
         "The bracket is the 95 % CI over episodes (paired, scene-stratified bootstrap of the seed-averaged",
         "difference); the interval over seeds (Student t) follows.", "",
