@@ -223,3 +223,29 @@ def test_process_tree_cpu_counts_live_and_reaped_descendants():
         child.kill()
         child.wait()
     assert process_tree_cpu_s(child.pid) is None  # reaped: gone from /proc
+
+
+def test_two_stages_needing_one_missing_dataset_regenerate_it_once(tmp_path):
+    import shutil
+    import threading
+    import time
+
+    class SlowCollect(FakeNavol):  # a collection takes a while: the other stage asks for it meanwhile
+        lock = threading.Lock()
+
+        def __call__(self, argv, log, on_start):
+            if argv[1] == "collect":  # the held-out set is still being written when N-replay asks for it
+                time.sleep(1.0 if "heldout" in argv[argv.index("--out") + 1] else 0.1)
+            with self.lock:
+                return super().__call__(argv, log, on_start)
+
+    fake = SlowCollect()
+    exp = _exp(tmp_path, fake)
+    exp.run("O")
+    shutil.rmtree(exp.cfg.work)  # a fresh clone: no datasets, the committed results only
+    fake.calls.clear()
+    exp.jobs = 2
+    exp.run("N-latest/seed-0,N-replay/seed-0")  # both read the held-out set; N-replay O's data too
+    regen = [c[c.index("--out") + 1] for c in fake.calls if c[1] == "collect"]
+    assert sorted(regen) == sorted(set(regen)) and len(regen) == 2  # held-out set and O's data, once each
+    assert _kinds(fake.calls).count("online") == 2

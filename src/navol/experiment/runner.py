@@ -58,6 +58,7 @@ class StageRunner:
         self.stages, self.results, self.work = stages, Path(results), Path(work)
         self.dry, self.execute, self.echo = dry, execute or run_command, echo
         self._lock = threading.Lock()
+        self._regen_locks: dict[str, threading.Lock] = {}  # one per dataset: two stages needing it regenerate it once
         self.producers = {st.out: (s, st) for s in stages.values() for st in s.steps if st.kind == "collect"}
 
     # -- state ---------------------------------------------------------------------------------
@@ -180,21 +181,30 @@ class StageRunner:
     def _ensure_inputs(self, step: Step) -> None:
         """Regenerate datasets ``step`` reads that are missing here (a fresh clone), uncharged."""
         for arg in step.argv:
-            if arg in self.producers and arg != step.out and not (Path(arg) / "manifest.json").is_file():
-                src_stage, src = self.producers[arg]
-                if not self.done(src_stage.name) and step_record(self.stage_dir(src_stage.name), src.name) is None:
-                    raise ConfigError(f"{arg}: needed by step {step.name!r} but its stage {src_stage.name} "
-                                      "has not collected it yet")
-                self.echo(f"[{src_stage.name}] regenerating {arg} (not committed; deterministic from its seed)")
-                if self.dry:
-                    continue
-                if Path(arg).exists():
-                    shutil.rmtree(arg)
-                log = self.work / "logs" / src_stage.name / f"{src.name}.regen.log"
-                log.parent.mkdir(parents=True, exist_ok=True)
-                rc, _, _ = self.execute(list(src.argv), log, lambda pid: None)
-                if rc != 0:
-                    raise StageFailed(f"regenerating {arg} failed (exit {rc}); see {log}")
+            if arg in self.producers and arg != step.out:
+                with self._lock:
+                    lock = self._regen_locks.setdefault(arg, threading.Lock())
+                with lock:  # another stage may be regenerating it right now: wait, then see whether it is there
+                    self._regenerate(step, arg)
+
+    def _regenerate(self, step: Step, arg: str) -> None:
+        """Regenerate dataset ``arg`` from its producing step unless its manifest is there."""
+        if (Path(arg) / "manifest.json").is_file():
+            return
+        src_stage, src = self.producers[arg]
+        if not self.done(src_stage.name) and step_record(self.stage_dir(src_stage.name), src.name) is None:
+            raise ConfigError(f"{arg}: needed by step {step.name!r} but its stage {src_stage.name} "
+                              "has not collected it yet")
+        self.echo(f"[{src_stage.name}] regenerating {arg} (not committed; deterministic from its seed)")
+        if self.dry:
+            return
+        if Path(arg).exists():
+            shutil.rmtree(arg)
+        log = self.work / "logs" / src_stage.name / f"{src.name}.regen.log"
+        log.parent.mkdir(parents=True, exist_ok=True)
+        rc, _, _ = self.execute(list(src.argv), log, lambda pid: None)
+        if rc != 0:
+            raise StageFailed(f"regenerating {arg} failed (exit {rc}); see {log}")
 
     def _finish(self, stage: Stage) -> None:
         sdir = self.stage_dir(stage.name)
