@@ -91,7 +91,7 @@ def test_compute_table_counts_killed_attempts_once_and_names_wall_charges(tmp_pa
 def test_the_status_projects_what_is_left_from_finished_stages_of_the_same_kind(tmp_path):
     from navol.experiment.ledger import write_step_record
     from navol.experiment.report import _projection
-    cfg = ExperimentConfig(results=str(tmp_path / "res"), work=str(tmp_path / "work"), seeds=(0, 1))
+    cfg = ExperimentConfig(results=str(tmp_path / "res"), work=str(tmp_path / "work"), seeds=(0, 1), budget_unit="cpu")
     stages = build_stages(cfg, "replay")
     res = Path(cfg.results)
 
@@ -110,6 +110,10 @@ def test_the_status_projects_what_is_left_from_finished_stages_of_the_same_kind(
     left = (2 * 42.0 + 50.0 + 40.0) / 60
     assert f"Spent so far: {134 / 60:.1f} CPU-core-hours" in text and f"about {left:.1f} more" in text
     assert f"about {(134 / 60 + left):.0f} core-hours" in text
+    work = build_stages(cfg.with_overrides(budget_unit="work"), "replay")  # S: what O and N cost
+    finish("O/seed-0", 30.0)
+    text = _projection(res, work, done + ["O/seed-0"], ["S/seed-1"])
+    assert f"about {(30.0 + 42.0) / 60:.1f} more" in text
 
 
 def test_failures_are_tabled_by_cause_and_unlabelled_records_named():

@@ -58,7 +58,7 @@ class FakeNavol:
 
 def _exp(tmp_path, fake, seeds=(0,)):
     cfg = ExperimentConfig(results=str(tmp_path / "results"), work=str(tmp_path / "work"), seeds=seeds,
-                           ablation_seeds=seeds[:1], prior_min=25.0, online_min=40.0)
+                           ablation_seeds=seeds[:1], prior_min=25.0, online_min=40.0, budget_unit="cpu")
     return Experiment(cfg, execute=fake, echo=lambda s: None)
 
 

@@ -28,7 +28,11 @@ def register(subparsers) -> None:
                    "the --jobs cores")
     p.add_argument("--seeds", type=int, nargs="+", default=None, help="training seeds of O, N, B, S [default: 0 1 2]")
     p.add_argument("--minutes", nargs="+", default=[], metavar="ARM=M",
-                   help="per-arm budgets in core-minutes (O = its pretraining after collection; N, B, S whole)")
+                   help="per-arm CPU-minute budgets instead of the arm's update count (O = its pretraining after "
+                   "collection; N, B, S whole)")
+    p.add_argument("--budget-unit", choices=("work", "cpu"), default="work",
+                   help="work: every arm makes a fixed number of updates, the same on any machine; cpu: CPU-minute "
+                   "budgets (the first seeds ran so) [default: work]")
     p.add_argument("--jobs", type=positive_int, default=1, help="stages run side by side, one core each [default: 1]")
     p.add_argument("--results", default="results/reproduce", help="committed artifacts [default: results/reproduce]")
     p.add_argument("--work", default="runs/reproduce", help="datasets and run directories [default: runs/reproduce]")
@@ -50,7 +54,7 @@ def _config(args):
             sep = ""
         if not sep:
             raise ConfigError(f"--minutes: expected ARM=MINUTES (e.g. N=40), got {item!r}")
-    kw = {"results": args.results, "work": args.work, "minutes": minutes}
+    kw = {"results": args.results, "work": args.work, "minutes": minutes, "budget_unit": args.budget_unit}
     if args.seeds is not None:
         kw["seeds"] = tuple(args.seeds)
         kw["ablation_seeds"] = (args.seeds[0],)

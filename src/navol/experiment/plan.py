@@ -13,7 +13,8 @@ The experiment asks whether NavOL's online imitation beats the same compute spen
   at seed 0 (stage ``select``); the other becomes an ablation row;
 - **B** (the control the paper lacks): O + offline fine-tuning on DART data from the target
   pool, with N's compute, its data collection charged to it;
-- **S**: online imitation from a random initialisation, with the compute of O + N;
+- **S**: online imitation from a random initialisation (the paper's rule: its encoder is trained, which
+  the replay rule's cached tokens exclude), with the compute of O + N;
 - ablations of N (seed 0): rho = 1, 1 / 10 training scenes, rollout T halved / doubled, the
   expert without path processing, no camera randomisation, and (not in the paper) the expert's
   labels limited to a bearing the tracker executes (and the critic at test time, an evaluation
@@ -53,6 +54,10 @@ RULES = ("latest", "replay")
 CURVE = (1 / 3, 2 / 3)
 #: the arms with learning curves (at the first seed)
 CURVE_ARMS = ("N-latest", "N-replay", "B", "S")
+#: S's work budget: online iterations that cost what O (its collection and 1625 offline steps) and the
+#: main N (66 iterations) cost, at the unit costs measured side by side on one machine by
+#: `python benchmarks/experiment_unit_costs.py` (results/reproduce/unit_costs.json)
+S_ITERATIONS = 231
 #: the arms run at every seed
 MAIN_SEEDED_ARMS = ("O", "N-latest", "N-replay", "B", "S")
 #: ablations of the main N (one seed each): name -> extra flags of `navol train online`
@@ -73,25 +78,43 @@ ABLATIONS: dict[str, tuple[str, ...]] = {
 
 @dataclass(frozen=True)
 class ExperimentConfig:
-    """Where the experiment lives, its seeds and the per-arm budgets (wall minutes of one core)."""
+    """Where the experiment lives, its seeds and the per-arm budgets.
+
+    Budgets are work by default: every arm makes a fixed number of updates, the same on any machine.
+    Seeds 0-1 ran with CPU-minute budgets (``budget_unit='cpu'``: ``prior_min``, ``online_min``), and
+    a CPU-minute bought 3-6x more work in a later sitting's machine than in theirs; the work budgets
+    are the updates those runs made (their means), so later seeds repeat their work, not their clock.
+    """
 
     results: str = "results/reproduce"  # committed artifacts: results/<arm>/seed-<k>/ (DONE, metrics, records)
     work: str = "runs/reproduce"  # scratch: datasets and run directories (not committed; regenerated from seeds)
     benchmark: str = "benchmarks/navol-procedural-v1"  # the benchmark every arm is evaluated on
     seeds: tuple[int, ...] = (0, 1, 2)  # training seeds of O, N, B and S
     ablation_seeds: tuple[int, ...] = (0,)  # training seeds of the ablations
-    prior_min: float = 25.0  # O: offline pretraining minutes (after its data collection)
-    online_min: float = 40.0  # N and its ablations: online minutes from O
+    budget_unit: str = "work"  # 'work': the update counts below; 'cpu': CPU-minute budgets (prior_min, online_min)
+    prior_steps: int = 1625  # O (work): offline steps after its collection (seeds 0-2 made 1597, 1601, 1677)
+    replay_iterations: int = 66  # N-replay (work): online iterations (seeds 0-1 made 70, 61)
+    ablation_iterations: int = 70  # N's ablations (work): online iterations, those of N at seed 0, their reference
+    latest_iterations: int = 105  # N-latest (and its ablations under that rule) (work): online iterations (seed 0: 105)
+    b_steps: int = 2658  # B (work): offline steps after its collection (seeds 0-1 made 2734, 2581)
+    s_iterations: int = S_ITERATIONS  # S (work): online iterations after its collection, O's and N's cost (see S_ITERATIONS)
+    prior_min: float = 25.0  # O ('cpu'): offline pretraining wall minutes (after its data collection)
+    online_min: float = 40.0  # N and its ablations ('cpu'): online CPU minutes from O; B the same, collection included
     data_envs: int = 32  # DART collection: envs (O's and B's data)
     data_steps: int = 1500  # DART collection: env steps (32 x 1500 = 48k samples, about 6.5 min on one core)
     eval_envs: int = 128  # benchmark evaluation: envs in all
     eval_workers: int = 2  # benchmark evaluation: worker processes (one core each)
-    minutes: dict = field(default_factory=dict)  # per-arm overrides ARM=M (O, N, B, S): the arm's whole budget
+    minutes: dict = field(default_factory=dict)  # per-arm CPU-minute budgets ARM=M (O, N, B, S), whatever budget_unit
 
     def __post_init__(self) -> None:
         check(len(self.seeds) >= 1, "ExperimentConfig", "seeds", "needs at least one seed")
         for s in (*self.seeds, *self.ablation_seeds):
             check(isinstance(s, int) and s >= 0, "ExperimentConfig", "seeds", f"seeds are integers >= 0, got {s!r}")
+        check(self.budget_unit in ("work", "cpu"), "ExperimentConfig", "budget_unit",
+              f"must be 'work' or 'cpu', got {self.budget_unit!r}")
+        for name in ("prior_steps", "replay_iterations", "ablation_iterations", "latest_iterations", "b_steps",
+                     "s_iterations"):
+            check_range(self, name, 1)
         check_range(self, "prior_min", 0.0, lo_open=True)
         check_range(self, "online_min", 0.0, lo_open=True)
         check_range(self, "data_envs", 1)
@@ -103,6 +126,18 @@ class ExperimentConfig:
                 raise ConfigError(f"ExperimentConfig.minutes: unknown arm {k!r} (O, N, B or S)")
             if not float(v) > 0:
                 raise ConfigError(f"ExperimentConfig.minutes: {k}={v} must be > 0 minutes")
+
+    def updates(self, arm: str, rule: str | None = None) -> int | None:
+        """Updates ``arm`` makes under a work budget (offline steps or online iterations; N's ablations
+        those of ``rule``), or None where it has a CPU-minute one (``budget_unit='cpu'`` or ``minutes``)."""
+        key = "N" if arm.startswith("N") else arm
+        if self.budget_unit == "cpu" or key in self.minutes:
+            return None
+        if arm in ABLATIONS:
+            return self.ablation_iterations
+        if key == "N":
+            return self.latest_iterations if (rule or arm[2:]) == "latest" else self.replay_iterations
+        return {"O": self.prior_steps, "B": self.b_steps, "S": self.s_iterations}[key]
 
     def budget(self, arm: str) -> float:
         """Nominal budget of ``arm`` in core-minutes (N's ablations have N's)."""
@@ -169,12 +204,16 @@ def _collect(cfg: ExperimentConfig, out: Path, seed: int, pool: tuple[str, ...],
 
 
 def _offline(cfg: ExperimentConfig, data: Path, init: str, seed: int, run: Path, minutes: float | None,
-             keep: int = 2) -> Step:
-    argv = ("train", "offline", "--data", str(data), "--init", init, "--steps", "1000000", "--seed", str(seed),
+             keep: int = 2, steps: int | None = None) -> Step:
+    """Offline training: ``steps`` updates (a work budget), else ``minutes`` of wall clock (O's CPU
+    path), else the rest of the stage's CPU budget (B's CPU path)."""
+    argv = ("train", "offline", "--data", str(data), "--init", init, "--steps", str(steps or 1000000), "--seed", str(seed),
             "--batch-size", "64", "--lr", "5e-4", "--critic-weight", "0.002", "--torch-threads", "1",
             "--checkpoint-every", "250", "--keep-checkpoints", str(keep),
             "--diag.data", str(Path(cfg.work) / "heldout"), "--diag.every", "400",
             "--run-root", str(run.parent), "--run-name", run.name, "--no-progress")
+    if steps is not None:
+        return Step("train", "offline", argv, str(run))
     if minutes is not None:  # O: the prior's own wall-clock budget (its first seeds ran so)
         argv += ("--time-limit-min", f"{minutes:g}")
     else:  # B: the rest of the arm's budget, in CPU time
@@ -183,19 +222,27 @@ def _offline(cfg: ExperimentConfig, data: Path, init: str, seed: int, run: Path,
 
 
 def _online(cfg: ExperimentConfig, init: str, seed: int, run: Path, rule: str, replay: Path | None,
-            extra: tuple[str, ...], threads: tuple[str, ...], keep: int = 2) -> Step:
+            extra: tuple[str, ...], threads: tuple[str, ...], keep: int = 2, iterations: int | None = None) -> Step:
+    """Online imitation: ``iterations`` (a work budget), else the rest of the stage's CPU budget."""
     rule_flags = (("--keep-rollouts", "0") if rule == "latest" else
                   ("--keep-rollouts", "3", "--replay-data", str(replay), "--replay-fraction", "0.5"))
     finetune = "true" if init == "scratch" else "false"
-    argv = ("train", "online", "--init", init, "--seed", str(seed), "--iterations", "1000000",
+    argv = ("train", "online", "--init", init, "--seed", str(seed), "--iterations", str(iterations or 1000000),
             "--num-envs", "16", "--rho", "0.8", "--finetune-encoder", finetune, *rule_flags,
             "--critic-weight", "0.002", "--lr", "2e-5" if init != "scratch" else "5e-4", "--epochs", "1",
             *TARGET_POOL, *EPISODES,
             "--diag.data", str(Path(cfg.work) / "heldout"), "--diag.every", "20", "--diag.val-every", "40",
             "--diag.val-envs", "16", "--diag.val-samples", "1", "--checkpoint-every", "10",
             "--keep-checkpoints", str(keep), "--torch-threads", "1", *threads,
-            "--run-root", str(run.parent), "--run-name", run.name, "--no-progress", "--time-limit-clock", "cpu")
-    return Step("train", "online", _merge(argv, extra), str(run), budget_rest=True)
+            "--run-root", str(run.parent), "--run-name", run.name, "--no-progress")
+    if iterations is not None:
+        return Step("train", "online", _merge(argv, extra), str(run))
+    return Step("train", "online", _merge(argv + ("--time-limit-clock", "cpu"), extra), str(run), budget_rest=True)
+
+
+def _cpu(cfg: ExperimentConfig, arm: str, minutes: float) -> float:
+    """``minutes``, the stage's CPU budget, where ``arm`` has one; 0 (none) under a work budget."""
+    return minutes if cfg.updates(arm, "replay") is None else 0.0
 
 
 def _merge(argv: tuple[str, ...], extra: tuple[str, ...]) -> tuple[str, ...]:
@@ -245,32 +292,32 @@ def build_stages(cfg: ExperimentConfig, main_rule: str | None, jobs: int = 1) ->
         o_data, o_ck = work / "O" / f"seed-{k}" / "data", str(res / "O" / f"seed-{k}" / "checkpoint")
         out[stage_name("O", k)] = Stage(
             stage_name("O", k), "O", k, (_collect(cfg, o_data, k, PRIOR_FAMILY, threads),
-                                         _offline(cfg, o_data, "scratch", k, train_dir("O", k), cfg.budget("O"))),
+                                         _offline(cfg, o_data, "scratch", k, train_dir("O", k), cfg.budget("O"),
+                                                  steps=cfg.updates("O"))),
             needs=("heldout",), checkpoint_from="train", commit_checkpoint=True)
         for rule in RULES:
             arm = f"N-{rule}"
             fr, keep = curve(arm, k)
             out[stage_name(arm, k)] = Stage(
                 stage_name(arm, k), arm, k,
-                (_online(cfg, o_ck, k, train_dir(arm, k), rule, o_data, (), threads, keep),),
-                needs=(stage_name("O", k),), budget_min=cfg.budget("N"), checkpoint_from="train",
+                (_online(cfg, o_ck, k, train_dir(arm, k), rule, o_data, (), threads, keep, cfg.updates(arm)),),
+                needs=(stage_name("O", k),), budget_min=_cpu(cfg, arm, cfg.budget("N")), checkpoint_from="train",
                 commit_checkpoint=k == k0, curve=fr)
         b_data = work / "B" / f"seed-{k}" / "data"
         fr, keep = curve("B", k)
         out[stage_name("B", k)] = Stage(
             stage_name("B", k), "B", k, (_collect(cfg, b_data, 1000 + k, TARGET_POOL, threads),
-                                         _offline(cfg, b_data, o_ck, k, train_dir("B", k), None, keep)),
-            needs=(stage_name("O", k),), budget_min=cfg.budget("B"), checkpoint_from="train", curve=fr)
-        rule = main_rule or "latest"
-        s_data = work / "S" / f"seed-{k}" / "data"
+                                         _offline(cfg, b_data, o_ck, k, train_dir("B", k), None, keep, cfg.updates("B"))),
+            needs=(stage_name("O", k),), budget_min=_cpu(cfg, "B", cfg.budget("B")), checkpoint_from="train", curve=fr)
+        # S trains its encoder from scratch, so it takes the paper's rule: replay needs the frozen encoder's
+        # cached tokens (train.config.OnlineConfig); the same rule as N-latest, whatever the main rule
         fr, keep = curve("S", k)
-        s_train = _online(cfg, "scratch", k, train_dir("S", k), rule, s_data, (), threads, keep)
-        s_steps = (s_train,) if rule == "latest" else (_collect(cfg, s_data, 2000 + k, TARGET_POOL, threads), s_train)
-        own = "S" in cfg.minutes
+        s_steps = (_online(cfg, "scratch", k, train_dir("S", k), "latest", None, (), threads, keep, cfg.updates("S")),)
+        own, cpu = "S" in cfg.minutes, cfg.updates("S") is None
         out[stage_name("S", k)] = Stage(
             stage_name("S", k), "S", k, s_steps, needs=("heldout", "select"), checkpoint_from="train",
-            budget_min=cfg.budget("S") if own else cfg.budget("N"),
-            charged_from=() if own else (stage_name("O", k),), curve=fr)
+            budget_min=(cfg.budget("S") if own else cfg.budget("N")) if cpu else 0.0,
+            charged_from=() if own or not cpu else (stage_name("O", k),), curve=fr)
     sel = res / "select" / "validation.json"
     out["select"] = Stage("select", "select", k0, (Step("validate", "validate", (
         "policy", "validate", *(str(res / f"N-{r}" / f"seed-{k0}" / "checkpoint") for r in RULES),
@@ -283,8 +330,10 @@ def build_stages(cfg: ExperimentConfig, main_rule: str | None, jobs: int = 1) ->
                 o_data = work / "O" / f"seed-{k}" / "data"
                 out[stage_name(name, k)] = Stage(
                     stage_name(name, k), name, k,
-                    (_online(cfg, o_ck, k, train_dir(name, k), main_rule, o_data, extra, threads),),
-                    needs=(stage_name("O", k), "select"), budget_min=cfg.budget("N"), checkpoint_from="train")
+                    (_online(cfg, o_ck, k, train_dir(name, k), main_rule, o_data, extra, threads,
+                             iterations=cfg.updates(name, main_rule)),),
+                    needs=(stage_name("O", k), "select"), budget_min=_cpu(cfg, name, cfg.budget("N")),
+                    checkpoint_from="train")
     out.update(eval_stages(cfg, out, main_rule, jobs))
     return out
 

@@ -199,13 +199,15 @@ def _ablation_table(results: dict, main: str, other: str) -> list[str]:
 
 def _compute_table(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]:
     res = Path(cfg.results)
-    lines = ["CPU time of every command (its processes and threads), in core-minutes; O's pretraining had a "
-             "wall-clock budget, every later arm a CPU-time one.", "",
-             "The training column also gives the wall time of the training command and the updates it made "
-             "(online iterations or offline steps): the CPU clock charges CPU seconds, not work, so an arm that "
-             "ran on a more loaded machine may have done less per CPU-minute.", "",
-             "| stage | collection | training (wall, updates) | evaluation | total core-hours | budget core-minutes |",
-             "|---|---|---|---|---|---|"]
+    lines = ["CPU time of every command (its processes and threads), in core-minutes. The training column also "
+             "gives the wall time of the training command and the updates it made (online iterations or offline "
+             "steps), and the next one their CPU cost: a CPU-second is not a fixed amount of work. The same "
+             "commands cost 3-6x more CPU time on the machines of the first sittings than on a later one, so "
+             "the first stages' budgets (last column: O's in wall-clock minutes, N's and B's in CPU-minutes) "
+             "gave other seeds, on other machines, other work. Later stages are budgeted in updates, the means "
+             "of what the first seeds made (`ExperimentConfig`), so each seed repeats the others' work.", "",
+             "| stage | collection | training (wall, updates) | CPU-s / update | evaluation | total core-hours | budget |",
+             "|---|---|---|---|---|---|---|"]
     total = 0.0
     for name, st in stages.items():
         if name.startswith("eval:") or not (res / name / "DONE").is_file():
@@ -229,15 +231,29 @@ def _compute_table(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]
         total += s
         updates = _last_step(res / name / "metrics.jsonl")
         work = f" ({train_wall / 60:.1f} wall, {updates} updates)" if updates is not None else ""
-        lines.append(f"| {name} | {parts['collect']:.1f} min | {parts['train']:.1f} min{work} | "
-                     f"{parts['eval']:.1f} min | {s / 60:.2f} | {done.get('budget_core_minutes', 0) or '–'} |")
+        rate = f"{60 * parts['train'] / updates:.2f}" if updates else "–"
+        lines.append(f"| {name} | {parts['collect']:.1f} min | {parts['train']:.1f} min{work} | {rate} | "
+                     f"{parts['eval']:.1f} min | {s / 60:.2f} | {_budget_text(done)} |")
     for extra in ("baselines", "critic"):
         rec = step_record(res / extra / "eval", "final")
         if rec:
             total += charge(rec)
-            lines.append(f"| eval:{extra} | – | – | {charge(rec):.1f} min | {charge(rec) / 60:.2f} | – |")
-    lines.append(f"| **all so far** | | | | **{total / 60:.2f}** | |")
+            lines.append(f"| eval:{extra} | – | – | – | {charge(rec):.1f} min | {charge(rec) / 60:.2f} | – |")
+    lines.append(f"| **all so far** | | | | | **{total / 60:.2f}** | |")
     return lines + _wall_charged(res, stages)
+
+
+def _budget_text(done: dict) -> str:
+    """A stage's budget, from its DONE: the training command's limit (minutes) or its update count."""
+    train = next((c.split() for c in done.get("commands", []) if c.startswith("navol train ")), None)
+    if not train:
+        return "–"
+    if "--time-limit-min" in train:
+        clock = "CPU" if "--time-limit-clock" in train and train[train.index("--time-limit-clock") + 1] == "cpu" else "wall"
+        minutes = done.get("budget_core_minutes") if clock == "CPU" else train[train.index("--time-limit-min") + 1]
+        return f"{float(minutes):g} {clock}-min"
+    flag = "--steps" if "--steps" in train else "--iterations" if "--iterations" in train else None
+    return f"{train[train.index(flag) + 1]} updates" if flag else "–"
 
 
 def _wall_charged(res: Path, stages: dict[str, Stage]) -> list[str]:
@@ -378,8 +394,12 @@ def _projection(res: Path, stages: dict[str, Stage], done: list[str], todo: list
     for n in todo:
         seen = by_kind.get(_kind(n, stages))
         st = stages[n]
-        left += float(np.mean(seen)) if seen else st.budget_min + sum(
-            stage_charged_minutes(stage_dir(res, c)) for c in st.charged_from)  # S: its budget, O's included
+        if seen:
+            left += float(np.mean(seen))
+        elif st.budget_min:  # a CPU budget: S's includes what O was charged
+            left += st.budget_min + sum(stage_charged_minutes(stage_dir(res, c)) for c in st.charged_from)
+        elif st.arm == "S":  # updates that cost what O and N cost
+            left += sum(float(np.mean(by_kind[k])) for k in ("O", "N") if k in by_kind)
     spent = sum(cost.values())
     return (f"Spent so far: {spent / 60:.1f} CPU-core-hours. The {len(todo)} stages still to run would cost about "
             f"{left / 60:.1f} more, at the measured mean cost of finished stages of the same kind (arm, or evaluation "
@@ -435,10 +455,17 @@ def markdown(cfg: ExperimentConfig, stages: dict[str, Stage], main_rule: str | N
         "- O's scene family: mixed procedural styles at size 0.7 and clutter 0.4 (smaller, sparsely furnished",
         "  rooms), scene seeds 100000–100039. The benchmark's family (and the training pool of N, B, S): size 1.0,",
         "  clutter 1.0, scene seeds 0–39. Benchmark scenes come from seeds ≥ 1,000,000.",
-        f"- Budgets: O {cfg.budget('O'):g} wall-clock minutes of pretraining after its collection (one",
-        f"  single-threaded process on a shared machine); N {cfg.budget('N'):g} CPU-minutes; B {cfg.budget('B'):g} CPU-minutes",
-        "  including its data collection; S = O's CPU time + N's. Online arms also pay for their in-training",
-        "  closed-loop validation (16 training-pool episodes every 40 iterations); B does not.",
+        f"- Budgets of the first sittings: O {cfg.prior_min:g} wall-clock minutes of pretraining after its collection",
+        f"  (one single-threaded process on a shared machine); N {cfg.online_min:g} CPU-minutes; B {cfg.online_min:g}",
+        "  CPU-minutes including its data collection. They bought different work on different machines (Compute,",
+        f"  below), so later stages are budgeted in updates: O {cfg.prior_steps} offline steps, N-replay",
+        f"  {cfg.replay_iterations} iterations, N-latest {cfg.latest_iterations}, B {cfg.b_steps} offline steps after its collection",
+        f"  (the means of what the first seeds made), the ablations {cfg.ablation_iterations} iterations (what N made at",
+        f"  seed 0, their reference), S {cfg.s_iterations} iterations (the paper's rule",
+        "  from scratch: its encoder is trained, which the replay rule's cached tokens exclude), which cost what O",
+        "  and the main N cost, at unit costs measured side by side on one machine",
+        "  (`python benchmarks/experiment_unit_costs.py`, results/reproduce/unit_costs.json). Online arms also pay",
+        "  for their in-training closed-loop validation (16 training-pool episodes every 40 iterations); B does not.",
         f"- Seeds: {', '.join(map(str, cfg.seeds))} (O, N, B, S); ablations at seed {cfg.ablation_seeds[0]}.",
         *[f"- {t}" for t in sel_txt], "",
         "## Main table (laid out like the paper's Table 1; SR / SPL in %, means over seeds)", "",
