@@ -129,3 +129,13 @@ def test_failures_are_tabled_by_cause_and_unlabelled_records_named():
     row = next(x for x in lines if x.startswith("| N | 0 |"))
     assert row == "| N | 0 | 3 | 2 (67 %) | 0 (0 %) | 0 (0 %) | 0 (0 %) | 1 (33 %) |"
     assert not any(x.startswith("| O |") for x in lines) and lines[-1].endswith("O/seed-0.")
+
+
+def test_the_compute_table_names_each_stage_budget_from_its_commands():
+    from navol.experiment.report import _budget_text
+    cpu = {"commands": ["navol data collect --out d", "navol train offline --steps 1000000 --time-limit-clock cpu"],
+           "budget_core_minutes": 40.0}
+    assert _budget_text(cpu) == "40 CPU-min"
+    assert _budget_text({"commands": ["navol train offline --steps 1000000 --time-limit-min 25"]}) == "25 wall-min"
+    assert _budget_text({"commands": ["navol train online --iterations 66 --seed 2"]}) == "66 updates"
+    assert _budget_text({"commands": ["navol policy validate a b"]}) == "–"

@@ -248,10 +248,10 @@ def _budget_text(done: dict) -> str:
     train = next((c.split() for c in done.get("commands", []) if c.startswith("navol train ")), None)
     if not train:
         return "–"
+    if "--time-limit-clock" in train and train[train.index("--time-limit-clock") + 1] == "cpu":
+        return f"{float(done.get('budget_core_minutes', 0)):g} CPU-min"  # the runner adds the limit it computes
     if "--time-limit-min" in train:
-        clock = "CPU" if "--time-limit-clock" in train and train[train.index("--time-limit-clock") + 1] == "cpu" else "wall"
-        minutes = done.get("budget_core_minutes") if clock == "CPU" else train[train.index("--time-limit-min") + 1]
-        return f"{float(minutes):g} {clock}-min"
+        return f"{float(train[train.index('--time-limit-min') + 1]):g} wall-min"
     flag = "--steps" if "--steps" in train else "--iterations" if "--iterations" in train else None
     return f"{train[train.index(flag) + 1]} updates" if flag else "–"
 
