@@ -139,3 +139,9 @@ def test_the_compute_table_names_each_stage_budget_from_its_commands():
     assert _budget_text({"commands": ["navol train offline --steps 1000000 --time-limit-min 25"]}) == "25 wall-min"
     assert _budget_text({"commands": ["navol train online --iterations 66 --seed 2"]}) == "66 updates"
     assert _budget_text({"commands": ["navol policy validate a b"]}) == "–"
+
+
+def test_a_difference_that_rounds_to_zero_is_written_as_none():
+    from navol.bench.metrics import Estimate
+    text = words("N", "O", Estimate(-0.00004, -0.018, 0.018, 800, 0.95))
+    assert text.startswith("N − O = +0.0 [-1.8, +1.8]") and "no difference" in text

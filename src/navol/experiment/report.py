@@ -21,7 +21,7 @@ from navol.bench.failures import FAILURE_CAUSES, count_failures
 from navol.bench.records import ResultSet, read_records
 from navol.experiment.ledger import charge, stage_charged_minutes, step_record
 from navol.experiment.plan import ABLATIONS, RULES, ExperimentConfig, Stage, stage_dir, stage_name
-from navol.experiment.statistics import SeedEstimate, arm_estimate, paired_estimate, words
+from navol.experiment.statistics import SeedEstimate, arm_estimate, paired_estimate, points, words
 
 logger = logging.getLogger(__name__)
 
@@ -171,7 +171,7 @@ def _differences(results: dict, main: str, other: str) -> tuple[list[str], dict[
             lines.append(f"- {nb} − {na}: not evaluated yet")
             continue
         found[f"{nb}-{na}"] = est
-        per = ", ".join(f"seed {k}: {100 * e.mean:+.1f} [{100 * e.lo:+.1f}, {100 * e.hi:+.1f}]"
+        per = ", ".join(f"seed {k}: {points(e.mean)} [{points(e.lo)}, {points(e.hi)}]"
                         for k, e in zip(_common_seeds(results, a, b), est.per_seed))
         lines.append(f"- {words(nb, na, est)}. Per seed: {per}.")
     return lines, found
@@ -188,7 +188,7 @@ def _ablation_table(results: dict, main: str, other: str) -> list[str]:
             sr, spl = arm_estimate([s], "success").mean, arm_estimate([s], "spl").mean
             if arm != main and k in results.get(main, {}):
                 d = paired_estimate([results[main][k]], [s], "success")
-                dtxt = f"{100 * d.mean:+.1f} [{100 * d.episodes[0]:+.1f}, {100 * d.episodes[1]:+.1f}]"
+                dtxt = f"{points(d.mean)} [{points(d.episodes[0])}, {points(d.episodes[1])}]"
             else:
                 dtxt = "reference" if arm == main else "–"
             paper = PAPER.get("N" if arm == main else arm)
@@ -350,7 +350,7 @@ def _verdicts(results: dict, diffs: dict[str, SeedEstimate], main: str) -> list[
         every = all(e.lo > 0 for e in d.per_seed)
         ok = d.mean >= 0.15 and every
         out.append(f"- N − O ≥ +15 SR points with a CI above 0 at every seed (the paper: +26.8): "
-                   f"**{'reproduced' if ok else 'not reproduced'}** ({100 * d.mean:+.1f} points over {d.n_seeds} "
+                   f"**{'reproduced' if ok else 'not reproduced'}** ({points(d.mean)} points over {d.n_seeds} "
                    f"seed(s); CI above 0 at {sum(e.lo > 0 for e in d.per_seed)} of {d.n_seeds})")
     for key, text in (("N-B", "N − B > 0 with a CI above 0 (online data beats the same compute offline)"),
                       ("S-O", "S − O > 0 (the paper: from scratch 48.3 > NavDP 42.2)")):
@@ -359,7 +359,7 @@ def _verdicts(results: dict, diffs: dict[str, SeedEstimate], main: str) -> list[
             out.append(f"- {text}: **not evaluated yet**")
         else:
             ok = d.episodes[0] > 0 if key == "N-B" else d.mean > 0
-            out.append(f"- {text}: **{'reproduced' if ok else 'not reproduced'}** ({100 * d.mean:+.1f} points)")
+            out.append(f"- {text}: **{'reproduced' if ok else 'not reproduced'}** ({points(d.mean)} points)")
     n_abl = sum(1 for a in (*ABLATIONS, "critic") if a in results)
     out.append(f"- the ablation ranking: {n_abl} of {len(ABLATIONS) + 1} ablations evaluated"
                + (" (table above)" if n_abl else ""))

@@ -24,7 +24,7 @@ from navol.bench import metrics
 from navol.bench.records import ResultSet, check_same_benchmark
 from navol.errors import InputError
 
-__all__ = ["SeedEstimate", "t_interval", "arm_estimate", "paired_estimate", "words"]
+__all__ = ["SeedEstimate", "t_interval", "arm_estimate", "paired_estimate", "words", "points"]
 
 #: two-sided 97.5 % quantiles of Student's t for 1..30 degrees of freedom
 _T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145,
@@ -103,8 +103,9 @@ def paired_estimate(a: Sequence[ResultSet], b: Sequence[ResultSet], column: str 
     return SeedEstimate(float(np.mean(means)), t_interval(means), (pooled.lo, pooled.hi), per)
 
 
-def _pts(x: float) -> str:
-    return "n/a" if math.isnan(x) else f"{100 * x:+.1f}"
+def points(x: float) -> str:
+    """A fraction in signed percentage points, one decimal (``+7.0``; never ``-0.0``)."""
+    return "n/a" if math.isnan(x) else f"{round(100 * x, 1) + 0.0:+.1f}"  # + 0.0: no "-0.0"
 
 
 def words(name_b: str, name_a: str, est: SeedEstimate | metrics.Estimate, unit: str = "SR points") -> str:
@@ -115,11 +116,11 @@ def words(name_b: str, name_a: str, est: SeedEstimate | metrics.Estimate, unit: 
     """
     if isinstance(est, SeedEstimate):
         lo, hi = est.episodes
-        extra = (f"; over {est.n_seeds} seeds [{_pts(est.seeds[0])}, {_pts(est.seeds[1])}]"
+        extra = (f"; over {est.n_seeds} seeds [{points(est.seeds[0])}, {points(est.seeds[1])}]"
                  if est.n_seeds > 1 else "")
     else:
         lo, hi, extra = est.lo, est.hi, ""
-    mean = est.mean
+    mean = round(100 * est.mean, 1)  # the sign of the value written, not of its last digits
     side = f"{name_b} higher" if mean > 0 else (f"{name_b} lower" if mean < 0 else "no difference")
     sure = "the CI excludes 0" if lo > 0 or hi < 0 else "the CI includes 0: not significant"
-    return f"{name_b} − {name_a} = {_pts(mean)} [{_pts(lo)}, {_pts(hi)}] {unit}{extra}: {side} ({sure})"
+    return f"{name_b} − {name_a} = {points(mean)} [{points(lo)}, {points(hi)}] {unit}{extra}: {side} ({sure})"
