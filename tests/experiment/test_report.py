@@ -145,3 +145,4 @@ def test_a_difference_that_rounds_to_zero_is_written_as_none():
     from navol.bench.metrics import Estimate
     text = words("N", "O", Estimate(-0.00004, -0.018, 0.018, 800, 0.95))
     assert text.startswith("N − O = +0.0 [-1.8, +1.8]") and "no difference" in text
+    assert words("N", "O", Estimate(-0.048, -0.068, -0.026, 800, 0.95)).startswith("N − O = -4.8 [-6.8, -2.6] SR points: N lower")

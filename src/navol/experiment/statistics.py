@@ -120,7 +120,7 @@ def words(name_b: str, name_a: str, est: SeedEstimate | metrics.Estimate, unit: 
                  if est.n_seeds > 1 else "")
     else:
         lo, hi, extra = est.lo, est.hi, ""
-    mean = round(100 * est.mean, 1)  # the sign of the value written, not of its last digits
-    side = f"{name_b} higher" if mean > 0 else (f"{name_b} lower" if mean < 0 else "no difference")
+    mean, shown = est.mean, round(100 * est.mean, 1)  # the sign of the value written, not of its last digits
+    side = f"{name_b} higher" if shown > 0 else (f"{name_b} lower" if shown < 0 else "no difference")
     sure = "the CI excludes 0" if lo > 0 or hi < 0 else "the CI includes 0: not significant"
     return f"{name_b} − {name_a} = {points(mean)} [{points(lo)}, {points(hi)}] {unit}{extra}: {side} ({sure})"
