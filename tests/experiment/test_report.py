@@ -108,12 +108,16 @@ def test_the_status_projects_what_is_left_from_finished_stages_of_the_same_kind(
     text = _projection(res, stages, done, todo)
     # two N stages at the N mean (42), an evaluation with curves at 50, S at its budget (40; O not charged yet)
     left = (2 * 42.0 + 50.0 + 40.0) / 60
-    assert f"Spent so far: {134 / 60:.1f} CPU-core-hours" in text and f"about {left:.1f} more" in text
+    assert f"Spent so far: {134 / 60:.1f} CPU-core-hours" in text and f"about {left:.1f} more at the mean" in text
     assert f"about {(134 / 60 + left):.0f} core-hours" in text
     work = build_stages(cfg.with_overrides(budget_unit="work"), "replay")  # S: what O and N cost
     finish("O/seed-0", 30.0)
     text = _projection(res, work, done + ["O/seed-0"], ["S/seed-1"])
-    assert f"about {(30.0 + 42.0) / 60:.1f} more" in text
+    assert f"about {(30.0 + 42.0) / 60:.1f} more at the mean" in text
+    d = res / "N-latest/seed-0"  # the N stage that finished last sets the latest machine's speed
+    (d / "DONE").write_text(json.dumps({"finished": "2030-01-01T00:00:00"}))
+    text = _projection(res, work, done + ["O/seed-0"], ["S/seed-1"])
+    assert f"latest machine), about {(30.0 + 44.0) / 60:.1f} more" in text
 
 
 def test_failures_are_tabled_by_cause_and_unlabelled_records_named():

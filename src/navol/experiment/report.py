@@ -384,27 +384,37 @@ def _kind(name: str, stages: dict[str, Stage]) -> str:
 
 
 def _projection(res: Path, stages: dict[str, Stage], done: list[str], todo: list[str]) -> str:
-    """Core-hours spent, and the cost of the stages still to run at the measured mean cost of the
-    finished stages of their kind (:func:`_kind`; the stage's budget where none has finished)."""
+    """Core-hours spent, and the cost of the stages still to run, estimated from the finished stages of
+    their kind (:func:`_kind`; the stage's CPU budget where none has finished): at their mean cost, and
+    at the cost of the one that finished last (the latest machine's speed: a CPU-second's work varies)."""
     cost = {n: stage_charged_minutes(stage_dir(res, n)) for n in done}
-    by_kind: dict[str, list[float]] = {}
+    by_kind: dict[str, list[tuple[str, float]]] = {}
     for n in done:
-        by_kind.setdefault(_kind(n, stages), []).append(cost[n])
+        finished = json.loads((stage_dir(res, n) / "DONE").read_text() or "{}").get("finished", "")
+        by_kind.setdefault(_kind(n, stages), []).append((finished, cost[n]))
+    mean = {k: float(np.mean([c for _, c in v])) for k, v in by_kind.items()}
+    latest = {k: max(v)[1] for k, v in by_kind.items()}
+    spent = sum(cost.values())
+    left_mean, left_latest = (_left(res, stages, todo, est) / 60 for est in (mean, latest))
+    return (f"Spent so far: {spent / 60:.1f} CPU-core-hours. The {len(todo)} stages still to run would cost about "
+            f"{left_mean:.1f} more at the mean cost of finished stages of the same kind (arm, or evaluation with / "
+            f"without learning curve), the whole experiment about {spent / 60 + left_mean:.0f} core-hours; at the cost "
+            f"of the latest finished stage of each kind (the latest machine), about {left_latest:.1f} more, "
+            f"{left_latest / 2:.1f} hours on this 2-core machine with two stages side by side.")
+
+
+def _left(res: Path, stages: dict[str, Stage], todo: list[str], est: dict[str, float]) -> float:
+    """Core-minutes the stages ``todo`` would cost at ``est`` (core-minutes by kind)."""
     left = 0.0
     for n in todo:
-        seen = by_kind.get(_kind(n, stages))
         st = stages[n]
-        if seen:
-            left += float(np.mean(seen))
+        if _kind(n, stages) in est:
+            left += est[_kind(n, stages)]
         elif st.budget_min:  # a CPU budget: S's includes what O was charged
             left += st.budget_min + sum(stage_charged_minutes(stage_dir(res, c)) for c in st.charged_from)
         elif st.arm == "S":  # updates that cost what O and N cost
-            left += sum(float(np.mean(by_kind[k])) for k in ("O", "N") if k in by_kind)
-    spent = sum(cost.values())
-    return (f"Spent so far: {spent / 60:.1f} CPU-core-hours. The {len(todo)} stages still to run would cost about "
-            f"{left / 60:.1f} more, at the measured mean cost of finished stages of the same kind (arm, or evaluation "
-            f"with / without learning curve): the whole experiment about {(spent + left) / 60:.0f} core-hours, "
-            f"{(spent + left) / 120:.0f} hours on this 2-core machine with two stages side by side.")
+            left += sum(est[k] for k in ("O", "N") if k in est)
+    return left
 
 
 def _commands(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]:
