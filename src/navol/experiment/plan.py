@@ -82,7 +82,7 @@ class ExperimentConfig:
 
     Budgets are work by default: every arm makes a fixed number of updates, the same on any machine.
     Seeds 0-1 ran with CPU-minute budgets (``budget_unit='cpu'``: ``prior_min``, ``online_min``), and
-    a CPU-minute bought 3-6x more work in a later sitting's machine than in theirs; the work budgets
+    a CPU-minute bought 3-6x more work on a later sitting's machine (docs/results.md, Compute) than in theirs; the work budgets
     are the updates those runs made (their means), so later seeds repeat their work, not their clock.
     """
 

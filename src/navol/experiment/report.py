@@ -202,7 +202,8 @@ def _compute_table(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]
     lines = ["CPU time of every command (its processes and threads), in core-minutes. The training column also "
              "gives the wall time of the training command and the updates it made (online iterations or offline "
              "steps), and the next one their CPU cost: a CPU-second is not a fixed amount of work. The same "
-             "commands cost 3-6x more CPU time on the machines of the first sittings than on a later one, so "
+             f"commands cost more CPU time on the machines of the first sittings than on a later one "
+             f"({_speed_ratios(res, stages)}), so "
              "the first stages' budgets (last column: O's in wall-clock minutes, N's and B's in CPU-minutes) "
              "gave other seeds, on other machines, other work. Later stages are budgeted in updates, the means "
              "of what the first seeds made (`ExperimentConfig`), so each seed repeats the others' work.", "",
@@ -241,6 +242,30 @@ def _compute_table(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]
             lines.append(f"| eval:{extra} | – | – | – | {charge(rec):.1f} min | {charge(rec) / 60:.2f} | – |")
     lines.append(f"| **all so far** | | | | | **{total / 60:.2f}** | |")
     return lines + _wall_charged(res, stages)
+
+
+def _speed_ratios(res: Path, stages: dict[str, Stage]) -> str:
+    """How much more CPU time the same work took under CPU / wall budgets (the first sittings) than
+    under update budgets: per training update of N-replay and B, per collection, per evaluation."""
+    acc: dict[tuple[str, bool], list[float]] = {}
+    for name, st in stages.items():
+        if name.startswith("eval:") or not (res / name / "DONE").is_file():
+            continue
+        work = _budget_text(json.loads((res / name / "DONE").read_text())).endswith("updates")
+        for step in st.steps:
+            rec = step_record(res / name, step.name)
+            updates = _last_step(res / name / "metrics.jsonl")
+            if rec and step.kind == "collect" and name != "heldout":
+                acc.setdefault(("collections", work), []).append(charge(rec))
+            elif rec and st.arm in ("N-replay", "B") and updates:
+                acc.setdefault((f"{st.arm}'s updates", work), []).append(charge(rec) / updates)
+        ev = step_record(res / name / "eval", "final")
+        if ev:
+            acc.setdefault(("evaluations", work), []).append(charge(ev))
+    parts = [f"{k} {np.mean(acc[(k, False)]) / np.mean(acc[(k, True)]):.1f}x"
+             for k in ("N-replay's updates", "B's updates", "collections", "evaluations")
+             if (k, False) in acc and (k, True) in acc]
+    return ", ".join(parts) or "no stage under an update budget finished yet"
 
 
 def _budget_text(done: dict) -> str:
