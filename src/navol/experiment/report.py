@@ -240,6 +240,11 @@ def _compute_table(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]
         if rec:
             total += charge(rec)
             lines.append(f"| eval:{extra} | – | – | – | {charge(rec):.1f} min | {charge(rec) / 60:.2f} | – |")
+    minutes = _unit_cost_minutes(res)
+    if minutes:
+        total += minutes
+        lines.append(f"| unit costs (S's budget; `benchmarks/experiment_unit_costs.py`) | – | {minutes:.1f} min | – | – | "
+                     f"{minutes / 60:.2f} | – |")
     lines.append(f"| **all so far** | | | | | **{total / 60:.2f}** | |")
     return lines + _wall_charged(res, stages)
 
@@ -266,6 +271,12 @@ def _speed_ratios(res: Path, stages: dict[str, Stage]) -> str:
              for k in ("N-replay's updates", "B's updates", "collections", "evaluations")
              if (k, False) in acc and (k, True) in acc]
     return ", ".join(parts) or "no stage under an update budget finished yet"
+
+
+def _unit_cost_minutes(res: Path) -> float:
+    """CPU-minutes of the measurement S's update budget comes from (results/.../unit_costs.json)."""
+    p = res / "unit_costs.json"
+    return sum(r["cpu_s"] for r in json.loads(p.read_text())["runs"]) / 60 if p.is_file() else 0.0
 
 
 def _budget_text(done: dict) -> str:
@@ -419,7 +430,7 @@ def _projection(res: Path, stages: dict[str, Stage], done: list[str], todo: list
         by_kind.setdefault(_kind(n, stages), []).append((finished, cost[n]))
     mean = {k: float(np.mean([c for _, c in v])) for k, v in by_kind.items()}
     latest = {k: max(v)[1] for k, v in by_kind.items()}
-    spent = sum(cost.values())
+    spent = sum(cost.values()) + _unit_cost_minutes(res)
     left_mean, left_latest = (_left(res, stages, todo, est) / 60 for est in (mean, latest))
     return (f"Spent so far: {spent / 60:.1f} CPU-core-hours. The {len(todo)} stages still to run would cost about "
             f"{left_mean:.1f} more at the mean cost of finished stages of the same kind (arm, or evaluation with / "
