@@ -199,42 +199,14 @@ def _ablation_table(results: dict, main: str, other: str) -> list[str]:
 
 def _compute_table(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]:
     res = Path(cfg.results)
-    lines = ["CPU time of every command (its processes and threads), in core-minutes. The training column also "
-             "gives the wall time of the training command and the updates it made (online iterations or offline "
-             "steps), and the next one their CPU cost: a CPU-second is not a fixed amount of work. The same "
-             f"commands cost more CPU time on the machines of the first sittings than on a later one "
-             f"({_speed_ratios(res, stages)}), so "
-             "the first stages' budgets (last column: O's in wall-clock minutes, N's and B's in CPU-minutes) "
-             "gave other seeds, on other machines, other work. Later stages are budgeted in updates, the means "
-             "of what the first seeds made (`ExperimentConfig`), so each seed repeats the others' work.", "",
-             "| stage | collection | training (wall, updates) | CPU-s / update | evaluation | total core-hours | budget |",
-             "|---|---|---|---|---|---|---|"]
-    total = 0.0
-    for name, st in stages.items():
-        if name.startswith("eval:") or not (res / name / "DONE").is_file():
-            continue
-        parts = {"collect": 0.0, "train": 0.0, "eval": 0.0}
-        train_wall = 0.0
-        for step in st.steps:
-            rec = step_record(res / name, step.name)
-            if rec:
-                parts["collect" if step.kind == "collect" else "train"] += charge(rec)
-                if step.kind != "collect":
-                    train_wall += float(rec.get("wall_s", 0.0))  # killed attempts included (ledger)
-        ev = stages.get(f"eval:{name}")
-        if ev is not None:
-            for step in ev.steps:
-                rec = step_record(res / name / "eval", step.name)
-                if rec:
-                    parts["eval"] += charge(rec)
-        done = json.loads((res / name / "DONE").read_text())
-        s = sum(parts.values())
+    rows, lines, total = _stage_costs(res, stages), [], 0.0
+    for r in rows:
+        s = r["collect"] + r["train"] + r["eval"]
         total += s
-        updates = _last_step(res / name / "metrics.jsonl")
-        work = f" ({train_wall / 60:.1f} wall, {updates} updates)" if updates is not None else ""
-        rate = f"{60 * parts['train'] / updates:.2f}" if updates else "–"
-        lines.append(f"| {name} | {parts['collect']:.1f} min | {parts['train']:.1f} min{work} | {rate} | "
-                     f"{parts['eval']:.1f} min | {s / 60:.2f} | {_budget_text(done)} |")
+        work = f" ({r['train_wall'] / 60:.1f} wall, {r['updates']} updates)" if r["updates"] is not None else ""
+        rate = f"{60 * r['train'] / r['updates']:.2f}" if r["updates"] else "–"
+        lines.append(f"| {r['name']} | {r['collect']:.1f} min | {r['train']:.1f} min{work} | {rate} | "
+                     f"{r['eval']:.1f} min | {s / 60:.2f} | {r['budget']} |")
     for extra in ("baselines", "critic"):
         rec = step_record(res / extra / "eval", "final")
         if rec:
@@ -246,27 +218,62 @@ def _compute_table(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]
         lines.append(f"| unit costs (S's budget; `benchmarks/experiment_unit_costs.py`) | – | {minutes:.1f} min | – | – | "
                      f"{minutes / 60:.2f} | – |")
     lines.append(f"| **all so far** | | | | | **{total / 60:.2f}** | |")
-    return lines + _wall_charged(res, stages)
+    head = ["CPU time of every command (its processes and threads), in core-minutes. The training column also "
+            "gives the wall time of the training command and the updates it made (online iterations or offline "
+            "steps), and the next one their CPU cost: a CPU-second is not a fixed amount of work. The same "
+            f"commands cost more CPU time on the machines of the first sittings than on a later one "
+            f"({_speed_ratios(rows)}), so "
+            "the first stages' budgets (last column: O's in wall-clock minutes, N's and B's in CPU-minutes) "
+            "gave other seeds, on other machines, other work. Later stages are budgeted in updates, the means "
+            "of what the first seeds made (`ExperimentConfig`), so each seed repeats the others' work.", "",
+            "| stage | collection | training (wall, updates) | CPU-s / update | evaluation | total core-hours | budget |",
+            "|---|---|---|---|---|---|---|"]
+    return head + lines + _wall_charged(res, stages)
 
 
-def _speed_ratios(res: Path, stages: dict[str, Stage]) -> str:
-    """How much more CPU time the same work took under CPU / wall budgets (the first sittings) than
-    under update budgets: per training update of N-replay and B, per collection, per evaluation."""
-    acc: dict[tuple[str, bool], list[float]] = {}
+def _stage_costs(res: Path, stages: dict[str, Stage]) -> list[dict]:
+    """What every finished training stage was charged, from its step records: core-minutes of its
+    collections (each, and in all), training (and its wall time), evaluation (and its final step),
+    its updates and its budget."""
+    rows = []
     for name, st in stages.items():
         if name.startswith("eval:") or not (res / name / "DONE").is_file():
             continue
-        work = _budget_text(json.loads((res / name / "DONE").read_text())).endswith("updates")
+        r = {"name": name, "arm": st.arm, "collects": [], "train": 0.0, "train_wall": 0.0, "eval": 0.0,
+             "eval_final": None, "updates": _last_step(res / name / "metrics.jsonl"),
+             "budget": _budget_text(json.loads((res / name / "DONE").read_text()))}
         for step in st.steps:
             rec = step_record(res / name, step.name)
-            updates = _last_step(res / name / "metrics.jsonl")
-            if rec and step.kind == "collect" and name != "heldout":
-                acc.setdefault(("collections", work), []).append(charge(rec))
-            elif rec and st.arm in ("N-replay", "B") and updates:
-                acc.setdefault((f"{st.arm}'s updates", work), []).append(charge(rec) / updates)
-        ev = step_record(res / name / "eval", "final")
-        if ev:
-            acc.setdefault(("evaluations", work), []).append(charge(ev))
+            if rec and step.kind == "collect":
+                r["collects"].append(charge(rec))
+            elif rec:
+                r["train"] += charge(rec)
+                r["train_wall"] += float(rec.get("wall_s", 0.0))  # killed attempts included (ledger)
+        ev = stages.get(f"eval:{name}")
+        for step in ev.steps if ev is not None else ():
+            rec = step_record(res / name / "eval", step.name)
+            if rec:
+                r["eval"] += charge(rec)
+                r["eval_final"] = charge(rec) if step.name == "final" else r["eval_final"]
+        r["collect"] = sum(r["collects"])
+        rows.append(r)
+    return rows
+
+
+def _speed_ratios(rows: list[dict]) -> str:
+    """How much more CPU time the same work took under CPU / wall budgets (the first sittings) than
+    under update budgets (rows of :func:`_stage_costs`): per training update of N-replay and B, per
+    collection, per evaluation."""
+    acc: dict[tuple[str, bool], list[float]] = {}
+    for r in rows:
+        work = r["budget"].endswith("updates")
+        if r["name"] != "heldout":
+            for c in r["collects"]:
+                acc.setdefault(("collections", work), []).append(c)
+        if r["arm"] in ("N-replay", "B") and r["updates"]:
+            acc.setdefault((f"{r['arm']}'s updates", work), []).append(r["train"] / r["updates"])
+        if r["eval_final"] is not None:
+            acc.setdefault(("evaluations", work), []).append(r["eval_final"])
     parts = [f"{k} {np.mean(acc[(k, False)]) / np.mean(acc[(k, True)]):.1f}x"
              for k in ("N-replay's updates", "B's updates", "collections", "evaluations")
              if (k, False) in acc and (k, True) in acc]
