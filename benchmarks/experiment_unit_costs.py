@@ -46,32 +46,31 @@ from navol.experiment.unit_costs import s_iterations, unit_costs
 logger = logging.getLogger("experiment_unit_costs")
 
 
-def _probe_argv(argv: tuple[str, ...], flag: str, n: int, run: Path, extra: tuple[str, ...] = ()) -> list[str]:
+def _probe_argv(argv: tuple[str, ...], flag: str, n: int, run: Path) -> list[str]:
     """``argv`` made to run ``n`` updates into run directory ``run`` (``flag``: --steps or --iterations)."""
-    return list(_merge(argv, (flag, str(n), "--run-root", str(run.parent), "--run-name", run.name, *extra)))
+    return list(_merge(argv, (flag, str(n), "--run-root", str(run.parent), "--run-name", run.name)))
 
 
 def _probes(cfg: ExperimentConfig, seed: int, scratch: Path, lengths: dict[str, tuple[int, int]]) -> list[tuple]:
-    """(kind, n, argv) of every probe run."""
+    """(kind, n, argv, output directory) of every probe run."""
     stages = build_stages(cfg, "replay", jobs=2)
     steps = {arm: {s.name: s for s in stages[stage_name(arm, seed)].steps} for arm in ("O", "B", "N-replay", "S")}
     train = {arm: steps[arm]["train"] for arm in ("B", "N-replay", "S")}
-    for need in (Path(cfg.work) / "O" / f"seed-{seed}" / "data", Path(cfg.work) / "B" / f"seed-{seed}" / "data",
-                 Path(cfg.work) / "heldout"):
-        if not (need / "manifest.json").is_file():
-            raise SystemExit(f"{need}: missing; make it first, e.g. `navol reproduce --stage {need.parts[-3] if need.name == 'data' else 'heldout'}"
-                             f"{'/seed-' + str(seed) if need.name == 'data' else ''} --print` shows its command")
-    out = [("collect", 1, list(_merge(steps["O"]["data"].argv, ("--out", str(scratch / "collect-1")))))]
+    for stage, step in ((stage_name("O", seed), steps["O"]["data"]), (stage_name("B", seed), steps["B"]["data"]),
+                        ("heldout", stages["heldout"].steps[0])):
+        if not (Path(step.out) / "manifest.json").is_file():
+            raise SystemExit(f"{step.out}: missing; `navol reproduce --stage {stage} --print` shows its command")
+    collect = scratch / "collect-1"
+    out = [("collect", 1, list(_merge(steps["O"]["data"].argv, ("--out", str(collect)))), collect)]
     for kind, flag, arm in (("offline", "--steps", "B"), ("N", "--iterations", "N-replay"), ("S", "--iterations", "S")):
         for n in lengths[kind]:
-            out.append((kind, n, _probe_argv(train[arm].argv, flag, n, scratch / f"{kind}-{n}")))
+            run = scratch / f"{kind}-{n}"
+            out.append((kind, n, _probe_argv(train[arm].argv, flag, n, run), run))
     return out
 
 
 def _run(probe: tuple, scratch: Path) -> dict:
-    kind, n, argv = probe
-    run = (Path(argv[argv.index("--run-root") + 1]) / argv[argv.index("--run-name") + 1] if "--run-root" in argv
-           else Path(argv[argv.index("--out") + 1]))
+    kind, n, argv, run = probe
     if run.exists():
         shutil.rmtree(run)
     log = scratch / f"{kind}-{n}.log"
@@ -93,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="results/reproduce/unit_costs.json")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
-    cfg = ExperimentConfig(seeds=(args.seed,), s_iterations=1)  # S's own budget is what this measures
+    cfg = ExperimentConfig(seeds=(args.seed,))
     scratch = Path(args.scratch)
     scratch.mkdir(parents=True, exist_ok=True)
     lengths = {"offline": tuple(args.offline), "N": tuple(args.online), "S": tuple(args.online)}

@@ -82,8 +82,9 @@ class ExperimentConfig:
 
     Budgets are work by default: every arm makes a fixed number of updates, the same on any machine.
     Seeds 0-1 ran with CPU-minute budgets (``budget_unit='cpu'``: ``prior_min``, ``online_min``), and
-    a CPU-minute bought 3-6x more work on a later sitting's machine (docs/results.md, Compute) than in theirs; the work budgets
-    are the updates those runs made (their means), so later seeds repeat their work, not their clock.
+    a CPU-minute bought several times more work on a later sitting's machine than on theirs
+    (docs/results.md, Compute); the work budgets are the updates those runs made (their means), so
+    later seeds repeat their work, not their clock.
     """
 
     results: str = "results/reproduce"  # committed artifacts: results/<arm>/seed-<k>/ (DONE, metrics, records)
@@ -97,7 +98,7 @@ class ExperimentConfig:
     ablation_iterations: int = 70  # N's ablations (work): online iterations, those of N at seed 0, their reference
     latest_iterations: int = 105  # N-latest (and its ablations under that rule) (work): online iterations (seed 0: 105)
     b_steps: int = 2658  # B (work): offline steps after its collection (seeds 0-1 made 2734, 2581)
-    s_iterations: int = S_ITERATIONS  # S (work): online iterations after its collection, O's and N's cost (see S_ITERATIONS)
+    s_iterations: int = S_ITERATIONS  # S (work): online iterations from scratch costing what O and N cost (S_ITERATIONS)
     prior_min: float = 25.0  # O ('cpu'): offline pretraining wall minutes (after its data collection)
     online_min: float = 40.0  # N and its ablations ('cpu'): online CPU minutes from O; B the same, collection included
     data_envs: int = 32  # DART collection: envs (O's and B's data)
@@ -242,7 +243,7 @@ def _online(cfg: ExperimentConfig, init: str, seed: int, run: Path, rule: str, r
 
 def _cpu(cfg: ExperimentConfig, arm: str, minutes: float) -> float:
     """``minutes``, the stage's CPU budget, where ``arm`` has one; 0 (none) under a work budget."""
-    return minutes if cfg.updates(arm, "replay") is None else 0.0
+    return minutes if cfg.updates(arm) is None else 0.0
 
 
 def _merge(argv: tuple[str, ...], extra: tuple[str, ...]) -> tuple[str, ...]:
@@ -313,11 +314,11 @@ def build_stages(cfg: ExperimentConfig, main_rule: str | None, jobs: int = 1) ->
         # cached tokens (train.config.OnlineConfig); the same rule as N-latest, whatever the main rule
         fr, keep = curve("S", k)
         s_steps = (_online(cfg, "scratch", k, train_dir("S", k), "latest", None, (), threads, keep, cfg.updates("S")),)
-        own, cpu = "S" in cfg.minutes, cfg.updates("S") is None
+        own = "S" in cfg.minutes
+        budget = _cpu(cfg, "S", cfg.budget("S") if own else cfg.budget("N"))  # not own: O's charge is added
         out[stage_name("S", k)] = Stage(
             stage_name("S", k), "S", k, s_steps, needs=("heldout", "select"), checkpoint_from="train",
-            budget_min=(cfg.budget("S") if own else cfg.budget("N")) if cpu else 0.0,
-            charged_from=() if own or not cpu else (stage_name("O", k),), curve=fr)
+            budget_min=budget, charged_from=(stage_name("O", k),) if budget and not own else (), curve=fr)
     sel = res / "select" / "validation.json"
     out["select"] = Stage("select", "select", k0, (Step("validate", "validate", (
         "policy", "validate", *(str(res / f"N-{r}" / f"seed-{k0}" / "checkpoint") for r in RULES),
