@@ -64,17 +64,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--stage", default="all", help="all | report | export | a stage or stages, comma-separated")
     ap.add_argument("--jobs", type=int, default=1, help="stages side by side, one core each [1]")
     ap.add_argument("--print", action="store_true", help="show the commands, run nothing")
-    ap.add_argument("--prior-min", type=float, default=LeverStudyConfig.prior_min,
-                    help="offline pretraining per lever, CPU minutes")
-    ap.add_argument("--online-min", type=float, default=LeverStudyConfig.online_min,
-                    help="online imitation from the chosen prior, CPU minutes")
+    ap.add_argument("--prior-steps", type=int, default=LeverStudyConfig.prior_steps,
+                    help=f"offline pretraining per lever, optimiser steps [{LeverStudyConfig.prior_steps}]")
+    ap.add_argument("--online-iterations", type=int, default=LeverStudyConfig.online_iterations,
+                    help=f"online imitation from the chosen prior, iterations [{LeverStudyConfig.online_iterations}]")
     ap.add_argument("--results", default=LeverStudyConfig.results)
     ap.add_argument("--work", default=LeverStudyConfig.work)
     ap.add_argument("--docs", default="docs/recipe_v2.md")
     ap.add_argument("--export-to", default="checkpoints/cpu-small-v2")
     args = ap.parse_args(argv)
-    cfg = LeverStudyConfig(results=args.results, work=args.work, prior_min=args.prior_min,
-                           online_min=args.online_min)
+    cfg = LeverStudyConfig(results=args.results, work=args.work, prior_steps=args.prior_steps,
+                           online_iterations=args.online_iterations)
     stages = build_lever_stages(cfg, chosen_lever(cfg), args.jobs)
     if args.stage == "report":
         Path(args.docs).write_text(lever_report(cfg, stages))

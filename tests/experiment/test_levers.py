@@ -37,7 +37,9 @@ def test_levers_differ_only_in_their_lever(tmp_path):
     assert p_base[p_base.index("--data") + 1] == p_rays[p_rays.index("--data") + 1]
     for lever, (data, _) in LEVERS.items():
         st = stages[f"prior/{lever}"]
-        assert st.budget_min == 30.0 and st.needs == ("heldout", f"data/{data}")
+        assert st.budget_min == 0.0 and st.needs == ("heldout", f"data/{data}")  # a work budget, the same for all
+        train = _argv(st)
+        assert train[train.index("--steps") + 1] == "3882"
         ev = _argv(stages[f"eval:prior/{lever}"])
         assert ev[ev.index("--benchmark") + 1] == "benchmarks/navol-val-v1"  # never the benchmark
 
@@ -71,7 +73,8 @@ def test_the_online_stage_continues_the_chosen_prior_with_its_flags(tmp_path):
     assert on[on.index("--init") + 1].endswith("prior/recovery/checkpoint")
     assert on[on.index("--replay-data") + 1].endswith("data/recovery")
     assert on[on.index("--env.sampler.contact-start-prob") + 1] == "0.25"
-    assert stages["online"].budget_min == 90.0 and stages["online"].curve
+    assert stages["online"].budget_min == 0.0 and stages["online"].curve
+    assert on[on.index("--iterations") + 1] == "329"
     v1, v2 = _argv(stages["eval:benchmark/v1"]), _argv(stages["eval:benchmark/v2"])
     assert v1[v1.index("--benchmark") + 1] == v2[v2.index("--benchmark") + 1] == "benchmarks/navol-procedural-v1"
     assert "policy:checkpoints/cpu-small-v1@num_samples=1,rank=false,sampler=ddpm,steps=10" in v1

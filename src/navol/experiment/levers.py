@@ -1,7 +1,7 @@
 """The cpu-small-v2 recipe: levers measured against a baseline prior, the best one continued online.
 
 Every arm is trained here from scratch on the benchmark family's training pool (procedural seeds
-0–39, as cpu-small-v1) with the same CPU budget, and compared with the others **on a validation
+0–39, as cpu-small-v1) with the same number of updates (cpu-small-v1's: ``LeverStudyConfig``), and compared with the others **on a validation
 set** (``benchmarks/navol-val-v1``: 200 episodes on training-range scenes no arm trains on), paired,
 before the benchmark is looked at:
 
@@ -22,7 +22,7 @@ Both datasets carry the clearance rays (an extra field; collecting them draws no
 own data, the recovery flags in the online env when chosen); its checkpoint is cpu-small-v2's
 candidate, evaluated once on all 800 benchmark episodes beside cpu-small-v1 with the same inference.
 
-Stages run on :class:`navol.experiment.runner.StageRunner` (resumable, compute charged in CPU time);
+Stages run on :class:`navol.experiment.runner.StageRunner` (resumable, the CPU time of every command charged);
 ``benchmarks/recipe_cpu_small_v2.py`` is the command line.
 """
 
@@ -55,7 +55,8 @@ CURVE = (1 / 3, 2 / 3)
 
 @dataclass(frozen=True)
 class LeverStudyConfig:
-    """Where the recipe lives, its levers' settings and budgets (CPU core-minutes)."""
+    """Where the recipe lives, its levers' settings and budgets (numbers of updates, so that every lever
+    gets the same work whatever the machine's speed; the CPU time each used is charged and reported)."""
 
     results: str = "results/cpu-small-v2"  # committed artifacts, one directory per stage
     work: str = "runs/cpu-small-v2"  # scratch: datasets and run directories (regenerated from seeds)
@@ -65,8 +66,8 @@ class LeverStudyConfig:
     data_seed: int = 3000  # episode seed of both datasets (the same scene schedule)
     data_envs: int = 32  # DART collection envs
     data_steps: int = 1500  # DART collection steps (32 x 1500 = 48k samples)
-    prior_min: float = 30.0  # offline pretraining per lever, CPU minutes
-    online_min: float = 90.0  # online imitation from the chosen prior, CPU minutes
+    prior_steps: int = 3882  # offline pretraining per lever, optimiser steps (cpu-small-v1's prior made 3882)
+    online_iterations: int = 329  # online imitation from the chosen prior, iterations (v1's two phases: 164 + 165)
     rays: int = 16  # clearance rays per sample (over 180 deg, clipped at 3 m)
     contact_prob: float = 0.25  # recovery: share of episodes that start in a contact state
     max_bearing_deg: float = 100.0  # recovery: label bearing limit
@@ -78,8 +79,8 @@ class LeverStudyConfig:
         check_range(self, "data_seed", 0)
         check_range(self, "data_envs", 1)
         check_range(self, "data_steps", 1)
-        check_range(self, "prior_min", 0.0, lo_open=True)
-        check_range(self, "online_min", 0.0, lo_open=True)
+        check_range(self, "prior_steps", 1)
+        check_range(self, "online_iterations", 1)
         check_range(self, "rays", 1)
         check_range(self, "contact_prob", 0.0, 1.0)
         check_range(self, "max_bearing_deg", 0.0, 180.0, lo_open=True)
@@ -138,11 +139,12 @@ def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1)
         out[f"data/{data}"] = Stage(f"data/{data}", "data", cfg.seed, (step,))
     for lever, (data, aux) in LEVERS.items():
         name = f"prior/{lever}"
-        train = _offline(exp, work / "data" / data, "scratch", cfg.seed, work / "prior" / lever / "train", None)
+        train = _offline(exp, work / "data" / data, "scratch", cfg.seed, work / "prior" / lever / "train", None,
+                         steps=cfg.prior_steps)
         if aux:
             train = _with(train, ("--aux-rays", "true"))
         out[name] = Stage(name, "prior", cfg.seed, (train,), needs=("heldout", f"data/{data}"),
-                          budget_min=cfg.prior_min, checkpoint_from="train")
+                          checkpoint_from="train")
         out[f"eval:{name}"] = _policy_eval(cfg, name, name, cfg.validation, res / name / "checkpoint",
                                            f"v2-prior-{lever}", jobs)
     if chosen is None:
@@ -150,9 +152,9 @@ def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1)
     data, _ = LEVERS[chosen]
     online = _online(exp, str(res / f"prior/{chosen}" / "checkpoint"), cfg.seed, work / "online" / "train",
                      "replay", work / "data" / data, cfg.recovery_flags() if data == "recovery" else (), threads,
-                     keep=100000)
+                     keep=100000, iterations=cfg.online_iterations)
     out["online"] = Stage("online", "online", cfg.seed, (online,), needs=(f"prior/{chosen}",),
-                          budget_min=cfg.online_min, checkpoint_from="train", commit_checkpoint=True, curve=CURVE)
+                          checkpoint_from="train", commit_checkpoint=True, curve=CURVE)
     out["eval:online"] = _policy_eval(cfg, "online", "online", cfg.validation, res / "online" / "checkpoint",
                                       "v2-online", jobs, curve_of="online")
     for version, stage, ck in (("v2", "online", res / "online" / "checkpoint"), ("v1", "", Path(V1_CHECKPOINT))):
@@ -192,7 +194,7 @@ def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage]) -> str:
              f"Levers are compared on `{cfg.validation}` (training-range scenes no arm trains on), paired; the "
              f"benchmark (`{cfg.benchmark}`) is used once, for v2 against v1. Inference everywhere: "
              f"{EVAL_INFERENCE}.", "",
-             "## Levers (offline priors from scratch, the same CPU budget each)", "",
+             f"## Levers (offline priors from scratch, {cfg.prior_steps} optimiser steps each)", "",
              "| lever | data | clearance-ray loss | validation SR [95 % CI] | lever − base (paired, SR points) |"
              f" failures ({' / '.join(FAILURE_CAUSES)}) | core-minutes |",
              "|---|---|---|---|---|---|---|"]
