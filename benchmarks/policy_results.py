@@ -126,7 +126,29 @@ def _difficulty_table(results) -> list[str]:
     return lines
 
 
-def _failures(results) -> list[str]:
+def _labelled(results, root: Path, dirs: list[Path]) -> tuple[list, list[str]]:
+    """Every agent's records for the failure table, as (records, the JSON with their trajectories): those of
+    ``results`` (in ``root/eval``), where they carry no failure labels replaced by a re-evaluation of the same
+    agent in one of ``dirs`` (the cpu-small-v2 recipe's benchmark evaluations), plus the agents only those
+    have. Returns (pairs, notes)."""
+    extra = {r.agent: (r, d / f"{r.agent}.json") for d in dirs for r in (read_records(p) for p in sorted(d.glob("*.csv")))}
+    out, notes = [], [f"`{d}`: not evaluated yet" for d in dirs if not d.is_dir()]
+    for r in results:
+        if r.agent in extra and _unlabelled(r):
+            again, src = extra.pop(r.agent)
+            out.append((again, src))
+            notes.append(f"{r.agent}: its row is a re-evaluation with failure labels (`{src.parent}`), the same episodes")
+        else:
+            out.append((r, root / "eval" / f"{r.agent}.json"))
+    return out + list(extra.values()), notes
+
+
+def _unlabelled(r) -> bool:
+    fails = [x for x in r.records if not x.success]
+    return bool(fails) and all(x.failure == "" for x in fails)
+
+
+def _failures(results, notes: list[str]) -> list[str]:
     """Failures of every agent whose records carry failure labels, counted by cause."""
     modes = FAILURE_CAUSES
     lines = ["Every failure, classified by its last 30 steps (4.5 s, the benchmark's stuck window; "
@@ -139,7 +161,7 @@ def _failures(results) -> list[str]:
     unlabelled = []
     for r in results:
         fails = [x for x in r.records if not x.success]
-        if fails and all(x.failure == "" for x in fails):
+        if _unlabelled(r):
             unlabelled.append(r.agent)
             continue
         counts = count_failures(x.failure for x in fails)
@@ -147,6 +169,8 @@ def _failures(results) -> list[str]:
         t = np.median([x.sim_time for x in fails]) if fails else float("nan")
         cov = np.median([1 - min(x.final_distance / x.geodesic_length, 1) for x in fails]) if fails else float("nan")
         lines.append(f"| {r.agent} | {len(fails)} | " + " | ".join(cells) + f" | {t:.1f} | {100 * cov:.0f} % |")
+    if notes:
+        lines += [""] + [f"- {n}" for n in notes]
     if unlabelled:
         lines += ["", "Records without failure labels (written before failures were classified; rerun `navol bench "
                   f"eval` to label them): {', '.join(unlabelled)}."]
@@ -256,39 +280,45 @@ def _plan_bearing(path: Path, val_dir: Path) -> list[str]:
     return lines
 
 
-def _failure_pictures(root: Path, pol, bench_root: Path, out_dir: Path) -> list[str]:
-    """One top-down picture per failure cause: the first such episode of the shipped policy, its
-    recorded path drawn on the scene's walkable map. Needs ``eval/<policy>.json`` (trajectories)."""
+def _failure_pictures(sources, bench_root: Path, out_dir: Path) -> list[str]:
+    """One top-down picture per failure cause and policy: the first such episode of each of ``sources``
+    ((records, JSON with their trajectories) pairs, labelled), its recorded path drawn on the scene's
+    walkable map."""
     from PIL import Image
 
     from navol.bench.benchmark import Benchmark
     from navol.nav.walkable import WalkableMap
     from navol.viz.topdown import TopdownLayers, topdown_image
 
-    src = root / "eval" / f"{pol.agent}.json"
-    if not src.is_file():
-        return [f"(no pictures: `{src}` with trajectories is missing)"]
-    by_key = {x.key: x for x in read_records(src).records}
-    bench = Benchmark(bench_root)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    lines, maps = [], {}
-    for mode in ("pressed", "oscillating", "turning", "stopped"):
-        rec = next((x for x in pol.records if x.failure == mode and by_key.get(x.key) is not None
-                    and by_key[x.key].trajectory), None)
-        if rec is None:
+    bench, maps, lines = Benchmark(bench_root), {}, []
+    for pol, src in sources:
+        if not src.is_file():
+            lines.append(f"(no pictures of {pol.agent}: `{src}` with trajectories is missing)")
             continue
-        if rec.scene not in maps:
-            m = bench.manifest
-            maps[rec.scene] = WalkableMap.build(bench.scene(rec.scene), 0, m.agent_radius, m.agent_height)
-        traj = np.asarray(by_key[rec.key].trajectory)
-        title = (f"{pol.agent}: {mode} — {rec.scene} #{rec.episode_id}\nstopped after {rec.sim_time:.1f} s, "
-                 f"{rec.final_distance:.1f} m from the goal, {rec.collisions} blocked steps")
-        img = topdown_image(maps[rec.scene], TopdownLayers(executed=traj, start=traj[0],
-                                                           goal=np.array([rec.goal_x, rec.goal_y]), title=title),
-                            size_px=420)
-        name = f"failure-{mode}.png"
-        Image.fromarray(img).save(out_dir / name)
-        lines.append(f"![{mode}]({out_dir.name}/{name})")
+        by_key = {x.key: x for x in read_records(src).records}
+        out_dir.mkdir(parents=True, exist_ok=True)
+        row = []
+        for mode in ("pressed", "oscillating", "turning", "stopped"):
+            rec = next((x for x in pol.records if x.failure == mode and by_key.get(x.key) is not None
+                        and by_key[x.key].trajectory), None)
+            if rec is None:
+                continue
+            if rec.scene not in maps:
+                m = bench.manifest
+                maps[rec.scene] = WalkableMap.build(bench.scene(rec.scene), 0, m.agent_radius, m.agent_height)
+            traj = np.asarray(by_key[rec.key].trajectory)
+            title = (f"{pol.agent}: {mode} — {rec.scene} #{rec.episode_id}\nstopped after {rec.sim_time:.1f} s, "
+                     f"{rec.final_distance:.1f} m from the goal, {rec.collisions} blocked steps")
+            img = topdown_image(maps[rec.scene], TopdownLayers(executed=traj, start=traj[0],
+                                                               goal=np.array([rec.goal_x, rec.goal_y]), title=title),
+                                size_px=420)
+            name = f"failure-{pol.agent}-{mode}.png"
+            Image.fromarray(img).save(out_dir / name)
+            row.append(f"![{pol.agent}: {mode}]({out_dir.name}/{name})")
+        lines += [" ".join(row), ""] if row else []
+    if any(x.startswith("![") for x in lines):
+        lines.insert(0, "The first failure of each cause of each policy: its executed path (orange) from the start "
+                        "(blue dot) to where it stopped; the goal is the gold star.\n")
     return lines
 
 
@@ -419,11 +449,15 @@ def main(argv: list[str] | None = None) -> int:
                     help="records of the policy with and without its plans limited, on the validation set")
     ap.add_argument("--benchmark", default="benchmarks/navol-procedural-v1", help="benchmark of the records "
                     "(its scenes are drawn under the failure pictures)")
+    ap.add_argument("--labelled", default="results/cpu-small-v2/benchmark/v1/eval,results/cpu-small-v2/benchmark/v2/eval",
+                    help="evaluations with failure labels (comma-separated dirs of records): they replace unlabelled "
+                    "records of the same agent in the failure table, and their policies get failure pictures")
     args = ap.parse_args(argv)
     root, out, arms = Path(args.results), Path(args.out), args.arm.split(",")
     res = {r.agent: r for r in (read_records(p) for p in sorted((root / "eval").glob("*.csv")))}
     pol = res[args.policy]
     order = [pol] + [r for k, r in res.items() if k != args.policy]
+    labelled, notes = _labelled(order, root, [Path(d) for d in args.labelled.split(",") if d])
     text = [markdown_report(order, [_summ(r) for r in order], "navol-procedural-v1", 0).replace(
         "# Benchmark", "# Shipped policy `checkpoints/cpu-small-v1` on benchmark", 1)]
     text += ["", "_Generated by `python benchmarks/policy_results.py`; do not edit by hand._", "",
@@ -445,8 +479,9 @@ def main(argv: list[str] | None = None) -> int:
              "tracker executes); heading_err_near [rad]; goal_sensitivity = change of the first-metre heading "
              "[rad] when only the goal is mirrored (0 = ignores the goal); critic_spearman = per-state rank "
              "correlation of critic value and true safety of the label and 4 perturbed candidates.", "",
-             *_diag_section(root), "", "## Failures by cause (same 800 episodes)", "", *_failures(order), "",
-             *_failure_pictures(root, pol, Path(args.benchmark), out.parent / "img"), "",
+             *_diag_section(root), "", "## Failures by cause (same 800 episodes)", "", *_failures([r for r, _ in labelled], notes),
+             "", *_failure_pictures([(r, src) for r, src in labelled if r.agent.startswith("cpu-small")
+                                     and not _unlabelled(r)], Path(args.benchmark), out.parent / "img"), "",
              "### Can the expert itself get away from a wall?", "",
              *_contact_recovery(Path(args.contact_recovery)),
              "", "### Why does it stand still in free space?", "",

@@ -27,6 +27,8 @@ def _argv(stage):
 def test_levers_differ_only_in_their_lever(tmp_path):
     stages = build_lever_stages(_cfg(tmp_path), None)
     assert "online" not in stages and "eval:benchmark/v2" not in stages  # nothing past the choice yet
+    v1 = _argv(stages["eval:benchmark/v1"])  # v1 needs no lever; its paths are kept for the failure pictures
+    assert stages["eval:benchmark/v1"].needs == () and v1[v1.index("--keep-trajectories") + 1] == "true"
     base, rec = _argv(stages["data/base"]), _argv(stages["data/recovery"])
     for argv in (base, rec):  # both datasets carry the rays: base and rays train on the same samples
         assert argv[argv.index("--rays.num-rays") + 1] == "16"

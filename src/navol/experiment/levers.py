@@ -112,11 +112,13 @@ def _with(step: Step, extra: tuple[str, ...]) -> Step:
 
 
 def _policy_eval(cfg: LeverStudyConfig, stage: str, name: str, benchmark: str, ck: Path, label: str, jobs: int,
-                 curve_of: str = "", keep: bool = True) -> Stage:
+                 curve_of: str = "", keep: bool = True, trajectories: bool = False) -> Stage:
     """``eval:<name>`` (records in ``<name>/eval``): checkpoint ``ck`` (and ``curve_of``'s learning-curve
-    checkpoints) on ``benchmark``, after stage ``stage``; ``keep``: the checkpoint stays committed."""
+    checkpoints) on ``benchmark``, after stage ``stage``; ``keep``: the checkpoint stays committed;
+    ``trajectories``: the final evaluation keeps the executed paths (the failure pictures are drawn from them)."""
     exp, res = cfg.experiment(benchmark), Path(cfg.results)
-    steps = [_eval(exp, "final", [(label, f"policy:{ck}@{EVAL_INFERENCE}")], res / name / "eval", jobs)]
+    steps = [_eval(exp, "final", [(label, f"policy:{ck}@{EVAL_INFERENCE}")], res / name / "eval", jobs,
+                   trajectories=trajectories)]
     for i, _ in enumerate(CURVE if curve_of else ()):
         c = res / curve_of / "curve" / f"c{i + 1}"
         steps.append(_eval(exp, f"curve-{i + 1}", [(f"{label}-c{i + 1}", f"policy:{c}@{EVAL_INFERENCE}")],
@@ -126,8 +128,8 @@ def _policy_eval(cfg: LeverStudyConfig, stage: str, name: str, benchmark: str, c
 
 
 def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1) -> dict[str, Stage]:
-    """Every stage of the recipe by name; the online stage and the benchmark evaluations exist once
-    ``chosen`` (the lever picked on validation, :func:`choose_lever`) is known."""
+    """Every stage of the recipe by name; the online stage and v2's evaluations exist once ``chosen`` (the
+    lever picked on validation, :func:`choose_lever`) is known; v1's benchmark evaluation always."""
     work, res = Path(cfg.work), Path(cfg.results)
     threads = ("--env.renderer.num-threads", "1", "--env.walkable.num-threads", "1") if jobs > 1 else ()
     exp = cfg.experiment(cfg.validation)
@@ -147,6 +149,9 @@ def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1)
                           checkpoint_from="train")
         out[f"eval:{name}"] = _policy_eval(cfg, name, name, cfg.validation, res / name / "checkpoint",
                                            f"v2-prior-{lever}", jobs)
+    v1 = _policy_eval(cfg, "", "benchmark/v1", cfg.benchmark, Path(V1_CHECKPOINT), "cpu-small-v1", jobs,
+                      trajectories=True)  # needs no lever: v1's failures are labelled before v2 exists
+    out[v1.name] = v1
     if chosen is None:
         return out
     data, _ = LEVERS[chosen]
@@ -157,9 +162,9 @@ def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1)
                           checkpoint_from="train", commit_checkpoint=True, curve=CURVE)
     out["eval:online"] = _policy_eval(cfg, "online", "online", cfg.validation, res / "online" / "checkpoint",
                                       "v2-online", jobs, curve_of="online")
-    for version, stage, ck in (("v2", "online", res / "online" / "checkpoint"), ("v1", "", Path(V1_CHECKPOINT))):
-        st = _policy_eval(cfg, stage, f"benchmark/{version}", cfg.benchmark, ck, f"cpu-small-{version}", jobs)
-        out[st.name] = st
+    v2 = _policy_eval(cfg, "online", "benchmark/v2", cfg.benchmark, res / "online" / "checkpoint", "cpu-small-v2",
+                      jobs, trajectories=True)
+    out[v2.name] = v2
     return out
 
 

@@ -340,12 +340,13 @@ def build_stages(cfg: ExperimentConfig, main_rule: str | None, jobs: int = 1) ->
 
 
 def _eval(cfg: ExperimentConfig, name: str, agents: list[tuple[str, str]], out: Path, jobs: int,
-          subset: int = 0) -> Step:
-    """A `navol bench eval` step; with ``jobs > 1`` it takes one core (1 worker), else ``eval_workers``."""
+          subset: int = 0, trajectories: bool = False) -> Step:
+    """A `navol bench eval` step; with ``jobs > 1`` it takes one core (1 worker), else ``eval_workers``.
+    ``trajectories``: keep the executed paths (a JSON beside the CSV, ~5 MB for 800 episodes of a policy)."""
     workers = 1 if jobs > 1 else cfg.eval_workers
     argv: list[str] = ["bench", "eval", "--benchmark", cfg.benchmark, "--out", str(out),
                        "--num-envs", str(cfg.eval_envs // (cfg.eval_workers // workers)), "--workers", str(workers),
-                       "--keep-trajectories", "false"]  # the executed paths would cost ~5 MB per evaluation
+                       "--keep-trajectories", "true" if trajectories else "false"]
     if workers == 1 and jobs > 1:  # one core: one renderer thread (torch gets OMP_NUM_THREADS=1 from the runner)
         argv += ["--render-threads", "1"]
     if subset:
