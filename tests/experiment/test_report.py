@@ -150,3 +150,24 @@ def test_a_difference_that_rounds_to_zero_is_written_as_none():
     text = words("N", "O", Estimate(-0.00004, -0.018, 0.018, 800, 0.95))
     assert text.startswith("N − O = +0.0 [-1.8, +1.8]") and "no difference" in text
     assert words("N", "O", Estimate(-0.048, -0.068, -0.026, 800, 0.95)).startswith("N − O = -4.8 [-6.8, -2.6] SR points: N lower")
+
+
+def test_the_ablation_verdict_counts_variants_below_n_and_writes_the_critic_sign(tmp_path):
+    from navol.experiment.plan import ABLATIONS
+    from navol.experiment.report import PAPER_ABLATIONS, _ablation_verdicts
+
+    base = np.arange(200) % 2 == 0  # N solves half the episodes
+    results = {"N-replay": {0: _set("N-replay-seed0", base)},
+               "N-rho1": {0: _set("N-rho1-seed0", np.zeros(200, bool))},  # far below N
+               "N-T16": {0: _set("N-T16-seed0", np.ones(200, bool))},  # far above N
+               "N-nopost": {0: _set("N-nopost-seed0", base)}}  # the same as N
+    lines = _ablation_verdicts(results, "N-replay")
+    assert "**not reproduced** (3 of 7 evaluated" in lines[0]
+    assert "below N with the CI below 0: 1 (rho = 1" in lines[0] and "above N with the CI above 0: 1 (rollout" in lines[0]
+    assert lines[0].index("rho = 1 (no expert execution) -50.0") < lines[0].index("rollout T = 16 (halved) +50.0")
+    assert "critic" in lines[1] and "not evaluated yet" in lines[1]
+    results["critic"] = {0: _set("N-replay-seed0-critic", np.ones(200, bool))}
+    results.update({a: {0: _set(f"{a}-seed0", np.zeros(200, bool))} for a in PAPER_ABLATIONS})
+    lines = _ablation_verdicts(results, "N-replay")
+    assert "**reproduced** (7 of 7" in lines[0] and set(PAPER_ABLATIONS) <= set(ABLATIONS)
+    assert "with − without = +50.0" in lines[1] and "with higher" in lines[1]

@@ -31,9 +31,12 @@ __all__ = ["load_results", "eval_records", "write_report", "PAPER", "markdown"]
 PAPER = {"O": (42.2, 37.7), "N": (69.0, 63.7), "S": (48.3, 45.5), "B": None,
          "N-rho1": (43.9, 41.4), "N-scenes1": (57.8, 53.4), "N-scenes10": (64.8, 60.5),
          "N-T16": None, "N-T64": None, "N-nopost": (64.2, 59.2), "N-nocamrand": (66.0, 59.2),
-         "critic": (67.1, 61.6), "paper-T8": (67.9, None), "paper-T32": (68.5, None)}
+         "critic": (67.1, 61.6),  # the paper's N without its critic at test time
+         "paper-T8": (67.9, None), "paper-T32": (68.5, None)}
 ARM_TEXT = {"O": "O: offline prior, other scene family (NavDP analogue)", "N": "N: NavOL online from O",
             "B": "B: O + offline fine-tuning, same compute as N", "S": "S: online from scratch, compute of O + N"}
+#: the paper's Table 4 rows among the ablations (the others are this project's own)
+PAPER_ABLATIONS = ("N-rho1", "N-scenes1", "N-scenes10", "N-T16", "N-T64", "N-nopost", "N-nocamrand")
 ABLATION_TEXT = {"N-rho1": "rho = 1 (no expert execution)", "N-scenes1": "1 training scene",
                  "N-scenes10": "10 training scenes", "N-T16": "rollout T = 16 (halved)",
                  "N-T64": "rollout T = 64 (doubled)", "N-nopost": "expert without path processing",
@@ -191,8 +194,10 @@ def _ablation_table(results: dict, main: str, other: str) -> list[str]:
                 dtxt = f"{points(d.mean)} [{points(d.episodes[0])}, {points(d.episodes[1])}]"
             else:
                 dtxt = "reference" if arm == main else "–"
-            paper = PAPER.get("N" if arm == main else arm)
+            paper = PAPER.get("N" if arm in (main, "critic") else arm)  # the paper's N ranks with its critic
             ptxt = f"{paper[0]} / {paper[1] if paper[1] is not None else '–'}" if paper else "–"
+            if arm == "critic":
+                ptxt += f" (without the critic {PAPER['critic'][0]} / {PAPER['critic'][1]})"
             lines.append(f"| {label} | {k} | {_pct(sr)} | {_pct(spl)} | {dtxt} | {ptxt} |")
     return lines
 
@@ -403,10 +408,36 @@ def _verdicts(results: dict, diffs: dict[str, SeedEstimate], main: str) -> list[
         else:
             ok = d.episodes[0] > 0 if key == "N-B" else d.mean > 0
             out.append(f"- {text}: **{'reproduced' if ok else 'not reproduced'}** ({points(d.mean)} points)")
-    n_abl = sum(1 for a in (*ABLATIONS, "critic") if a in results)
-    out.append(f"- the ablation ranking: {n_abl} of {len(ABLATIONS) + 1} ablations evaluated"
-               + (" (table above)" if n_abl else ""))
+    return out + _ablation_verdicts(results, main)
+
+
+def _ablation_verdicts(results: dict, main: str) -> list[str]:
+    """The paper's ablations against N (its Table 4: each one below N, rho = 1 lowest) and the critic at
+    test time (the paper: without it below N), paired at the seeds both have."""
+    critic = _pair(results, main, "critic")
+    critic_line = (f"- the critic at test time (the paper: {PAPER['N'][0]} with it, {PAPER['critic'][0]} without): "
+                   + (words("with", "without", critic) if critic is not None else "**not evaluated yet**"))
+    rows = [a for a in PAPER_ABLATIONS if _pair(results, main, a) is not None]
+    if not rows:
+        return [f"- the ablation ranking (the paper: each of its {len(PAPER_ABLATIONS)} ablations below N): "
+                "**not evaluated yet**", critic_line]
+    est = {a: _pair(results, main, a) for a in rows}
+    below = [a for a in rows if est[a].episodes[1] < 0]
+    above = [a for a in rows if est[a].episodes[0] > 0]
+    ranked = ", ".join(f"{ABLATION_TEXT[a]} {points(est[a].mean)}" for a in sorted(rows, key=lambda a: est[a].mean))
+    paper = ", ".join(ABLATION_TEXT[a] for a in sorted((a for a in PAPER_ABLATIONS if PAPER.get(a)),
+                                                       key=lambda a: PAPER[a][0]))
+    ok = len(below) == len(PAPER_ABLATIONS)
+    out = [f"- the ablation ranking (the paper: each of its {len(PAPER_ABLATIONS)} ablations below N): "
+           f"**{'reproduced' if ok else 'not reproduced'}** ({len(rows)} of {len(PAPER_ABLATIONS)} evaluated; "
+           f"below N with the CI below 0: {len(below)}{_names(below)}; above N with the CI above 0: "
+           f"{len(above)}{_names(above)}; the rest indistinguishable from N). Variant − N here, lowest first: "
+           f"{ranked}. The paper's order, lowest first: {paper}", critic_line]
     return out
+
+
+def _names(arms: list[str]) -> str:
+    return f" ({', '.join(ABLATION_TEXT[a] for a in arms)})" if arms else ""
 
 
 def _status(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]:
@@ -533,6 +564,10 @@ def markdown(cfg: ExperimentConfig, stages: dict[str, Stage], main_rule: str | N
         "difference); the interval over seeds (Student t) follows.", "",
         *diff_lines, "",
         "## Ablations of N (laid out like the paper's Table 4)", "",
+        "Every variant is N's run at its seed with one thing changed (its budget, in updates, in the Compute",
+        "table), evaluated as N (1 sample, no ranking); the critic row is N's checkpoint with 8 samples ranked by",
+        "its critic. The paper's N ranks its samples with the critic, so its 'without the critic' figure is the",
+        "one to read beside our N.", "",
         *_ablation_table(results, main, other), "",
         "## Compute (laid out like the paper's Table 5, in CPU-core-hours)", "",
         *_compute_table(cfg, stages), "",
