@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from navol.bench import metrics
-from navol.bench.failures import FAILURE_CAUSES, count_failures
+from navol.bench.failures import FAILURE_CAUSES, count_failures, failure_cells
 from navol.bench.records import read_records
 from navol.bench.report import markdown_report
 
@@ -131,7 +131,8 @@ def _labelled(results, root: Path, dirs: list[Path]) -> tuple[list, list[str]]:
     ``results`` (in ``root/eval``), where they carry no failure labels replaced by a re-evaluation of the same
     agent in one of ``dirs`` (the cpu-small-v2 recipe's benchmark evaluations), plus the agents only those
     have. Returns (pairs, notes)."""
-    extra = {r.agent: (r, d / f"{r.agent}.json") for d in dirs for r in (read_records(p) for p in sorted(d.glob("*.csv")))}
+    extra = {r.agent: (r, d / f"{r.agent}.json")
+             for d in dirs for r in (read_records(p) for p in sorted(d.glob("*.csv")))}
     out, notes = [], [f"`{d}`: not evaluated yet" for d in dirs if not d.is_dir()]
     for r in results:
         if r.agent in extra and _unlabelled(r):
@@ -144,8 +145,7 @@ def _labelled(results, root: Path, dirs: list[Path]) -> tuple[list, list[str]]:
 
 
 def _unlabelled(r) -> bool:
-    fails = [x for x in r.records if not x.success]
-    return bool(fails) and all(x.failure == "" for x in fails)
+    return failure_cells(r.records) is None
 
 
 def _failures(results, notes: list[str]) -> list[str]:
@@ -160,15 +160,13 @@ def _failures(results, notes: list[str]) -> list[str]:
              "|---|---|" + "---|" * len(modes) + "---|---|"]
     unlabelled = []
     for r in results:
-        fails = [x for x in r.records if not x.success]
-        if _unlabelled(r):
+        fails, cells = [x for x in r.records if not x.success], failure_cells(r.records)
+        if cells is None:
             unlabelled.append(r.agent)
             continue
-        counts = count_failures(x.failure for x in fails)
-        cells = [f"{counts[m]} ({100 * counts[m] / len(fails):.0f} %)" if fails else "0" for m in modes]
         t = np.median([x.sim_time for x in fails]) if fails else float("nan")
         cov = np.median([1 - min(x.final_distance / x.geodesic_length, 1) for x in fails]) if fails else float("nan")
-        lines.append(f"| {r.agent} | {len(fails)} | " + " | ".join(cells) + f" | {t:.1f} | {100 * cov:.0f} % |")
+        lines.append(f"| {r.agent} | " + " | ".join(cells) + f" | {t:.1f} | {100 * cov:.0f} % |")
     if notes:
         lines += [""] + [f"- {n}" for n in notes]
     if unlabelled:
@@ -479,7 +477,8 @@ def main(argv: list[str] | None = None) -> int:
              "tracker executes); heading_err_near [rad]; goal_sensitivity = change of the first-metre heading "
              "[rad] when only the goal is mirrored (0 = ignores the goal); critic_spearman = per-state rank "
              "correlation of critic value and true safety of the label and 4 perturbed candidates.", "",
-             *_diag_section(root), "", "## Failures by cause (same 800 episodes)", "", *_failures([r for r, _ in labelled], notes),
+             *_diag_section(root), "", "## Failures by cause (same 800 episodes)", "",
+             *_failures([r for r, _ in labelled], notes),
              "", *_failure_pictures([(r, src) for r, src in labelled if r.agent.startswith("cpu-small")
                                      and not _unlabelled(r)], Path(args.benchmark), out.parent / "img"), "",
              "### Can the expert itself get away from a wall?", "",

@@ -12,7 +12,7 @@ from navol.bench.benchmark import Benchmark
 from navol.bench.build import SceneSource, build_benchmark
 from navol.bench.evaluator import EvalConfig, evaluate
 from navol.bench.failures import (FAILURE_CAUSES, FailureConfig, FailureWindow, classify_failure, count_failures,
-                                  window_stats)
+                                  failure_cells, window_stats)
 from navol.errors import InputError
 from navol.bench.records import read_records, write_records
 from navol.errors import ConfigError, InputError
@@ -64,6 +64,16 @@ def test_failures_are_counted_by_cause_in_table_order():
     assert counts == {"pressed": 1, "oscillating": 0, "turning": 0, "stopped": 2, "timeout": 1}
     with pytest.raises(InputError, match="stuck"):
         count_failures(["stuck"])  # a termination, not a failure label
+
+
+def test_a_failure_row_gives_counts_with_shares_and_none_for_unlabelled_records():
+    from types import SimpleNamespace as R
+
+    rows = [R(success=True, failure=""), R(success=False, failure="pressed"), R(success=False, failure="pressed"),
+            R(success=False, failure="stopped"), R(success=False, failure="timeout")]
+    assert failure_cells(rows) == ["4", "2 (50 %)", "0 (0 %)", "0 (0 %)", "1 (25 %)", "1 (25 %)"]
+    assert failure_cells(rows[:1]) == ["0", "0", "0", "0", "0", "0"]  # no failure: nothing to share
+    assert failure_cells([R(success=False, failure=""), rows[0]]) is None  # written before labels existed
 
 
 def test_the_window_keeps_the_last_steps_only():

@@ -163,7 +163,8 @@ def test_the_ablation_verdict_counts_variants_below_n_and_writes_the_critic_sign
                "N-nopost": {0: _set("N-nopost-seed0", base)}}  # the same as N
     lines = _ablation_verdicts(results, "N-replay")
     assert "**not reproduced** (3 of 7 evaluated" in lines[0]
-    assert "below N with the CI below 0: 1 (rho = 1" in lines[0] and "above N with the CI above 0: 1 (rollout" in lines[0]
+    assert "below N with the CI below 0: 1 (rho = 1" in lines[0]
+    assert "above N with the CI above 0: 1 (rollout" in lines[0]
     assert lines[0].index("rho = 1 (no expert execution) -50.0") < lines[0].index("rollout T = 16 (halved) +50.0")
     assert "critic" in lines[1] and "not evaluated yet" in lines[1]
     results["critic"] = {0: _set("N-replay-seed0-critic", np.ones(200, bool))}

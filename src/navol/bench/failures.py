@@ -30,6 +30,7 @@ from navol.config import check_range
 from navol.errors import InputError
 
 __all__ = ["FAILURE_MODES", "FAILURE_CAUSES", "FailureConfig", "FailureWindow", "classify_failure", "count_failures",
+           "failure_cells",
            "window_stats"]
 
 #: Failure labels of stuck episodes, in the order they are tested.
@@ -102,6 +103,18 @@ def count_failures(labels) -> dict[str, int]:
     if unknown:
         raise InputError(f"unknown failure labels {unknown}; expected {FAILURE_CAUSES}")
     return {c: labels.count(c) for c in FAILURE_CAUSES}
+
+
+def failure_cells(records) -> list[str] | None:
+    """The cells of one row of a failure table: the number of failures of ``records`` (objects with
+    ``success`` and ``failure``, e.g. :class:`navol.bench.records.EpisodeRecord`), then the count of each
+    cause of :data:`FAILURE_CAUSES` with its share of the failures (``"12 (40 %)"``). None where the
+    failures carry no labels (records written before failures were classified)."""
+    fails = [x.failure for x in records if not x.success]
+    if fails and all(f == "" for f in fails):
+        return None
+    counts = count_failures(fails)
+    return [str(len(fails))] + [f"{c} ({100 * c / len(fails):.0f} %)" if fails else "0" for c in counts.values()]
 
 
 class FailureWindow:

@@ -1,9 +1,9 @@
 """The cpu-small-v2 recipe: levers measured against a baseline prior, the best one continued online.
 
 Every arm is trained here from scratch on the benchmark family's training pool (procedural seeds
-0–39, as cpu-small-v1) with the same number of updates (cpu-small-v1's: ``LeverStudyConfig``), and compared with the others **on a validation
-set** (``benchmarks/navol-val-v1``: 200 episodes on training-range scenes no arm trains on), paired,
-before the benchmark is looked at:
+0–39, as cpu-small-v1) with the same number of updates (cpu-small-v1's: ``LeverStudyConfig``), and
+compared with the others **on a validation set** (``benchmarks/navol-val-v1``: 200 episodes on
+training-range scenes no arm trains on), paired, before the benchmark is looked at:
 
 - ``base`` — the cpu-small-v1 recipe's prior: DART expert data (32 envs × 1500 steps, ±45° heading
   noise, 40 s episodes, start yaw ±90°), offline pretraining with the encoder trained;

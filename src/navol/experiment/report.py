@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from navol.atomic import write_atomic
-from navol.bench.failures import FAILURE_CAUSES, count_failures
+from navol.bench.failures import FAILURE_CAUSES, failure_cells
 from navol.bench.records import ResultSet, read_records
 from navol.experiment.ledger import charge, stage_charged_minutes, step_record
 from navol.experiment.plan import ABLATIONS, RULES, ExperimentConfig, Stage, stage_dir, stage_name
@@ -129,7 +129,7 @@ def _seed_table(results: dict, arms: list[tuple[str, str]]) -> list[str]:
 
 
 def _failure_table(results: dict, arms: list[tuple[str, str]]) -> list[str]:
-    """Failures of every evaluated arm and seed by cause (:func:`navol.bench.failures.count_failures`)."""
+    """Failures of every evaluated arm and seed by cause (:func:`navol.bench.failures.failure_cells`)."""
     lines = ["Every failure, classified by its last 4.5 s (the benchmark's stuck window;",
              "`navol.bench.failures.classify_failure`): **pressed** = against an obstacle, **oscillating** /",
              "**turning** = turning in place back and forth / one way, **stopped** = standing in free space,",
@@ -138,13 +138,11 @@ def _failure_table(results: dict, arms: list[tuple[str, str]]) -> list[str]:
     unlabelled = []
     for arm, label in arms:
         for k in sorted(results.get(arm, {})):
-            fails = [x.failure for x in results[arm][k].records if not x.success]
-            if fails and all(f == "" for f in fails):
+            cells = failure_cells(results[arm][k].records)
+            if cells is None:
                 unlabelled.append(f"{arm}/seed-{k}")
                 continue
-            n = count_failures(fails)
-            cells = [f"{c} ({100 * c / len(fails):.0f} %)" if fails else "0" for c in n.values()]
-            lines.append(f"| {label} | {k} | {len(fails)} | " + " | ".join(cells) + " |")
+            lines.append(f"| {label} | {k} | " + " | ".join(cells) + " |")
     if unlabelled:
         lines += ["", f"Records without failure labels (evaluated before failures were classified): "
                   f"{', '.join(unlabelled)}."]
