@@ -175,3 +175,7 @@ def test_the_ablation_verdict_counts_variants_below_n_and_writes_the_critic_sign
     lines = _ablation_verdicts(results, "N-replay")
     assert "**reproduced** (7 of 7" in lines[0] and set(PAPER_ABLATIONS) <= set(ABLATIONS)
     assert "with − without = +50.0" in lines[1] and "with higher" in lines[1]
+    assert "training-run noise" not in lines[0]  # one seed of N: no spread to compare with
+    results["N-replay"][1] = _set("N-replay-seed1", np.arange(200) % 4 == 0)  # N's seeds 25 points apart
+    line = _ablation_verdicts(results, "N-replay")[0]
+    assert "N's own 2 seeds lie 25.0 points apart" in line and "less far apart than the largest difference here (50.0)" in line

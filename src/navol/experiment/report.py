@@ -430,8 +430,22 @@ def _ablation_verdicts(results: dict, main: str) -> list[str]:
            f"**{'reproduced' if ok else 'not reproduced'}** ({len(rows)} of {len(PAPER_ABLATIONS)} evaluated; "
            f"below N with the CI below 0: {len(below)}{_names(below)}; above N with the CI above 0: "
            f"{len(above)}{_names(above)}; the rest indistinguishable from N). Variant − N here, lowest first: "
-           f"{ranked}. The paper's order, lowest first: {paper}", critic_line]
+           f"{ranked}. The paper's order, lowest first: {paper}.{_seed_spread(results, main, max(abs(e.mean) for e in est.values()))}",
+           critic_line]
     return out
+
+
+def _seed_spread(results: dict, main: str, largest: float) -> str:
+    """How far N's own training seeds lie apart, against ``largest`` (the largest |variant − N|): the
+    scale of training-run noise, which the episode CIs of one-seed ablations do not cover."""
+    sr = [arm_estimate([s], "success").mean for _, s in sorted(results.get(main, {}).items())]
+    if len(sr) < 2:
+        return ""
+    spread = max(sr) - min(sr)
+    than = "at least as far apart as" if spread >= largest else "less far apart than"
+    return (f" Each ablation is one training run, and its episode CI does not cover training-run noise: N's own "
+            f"{len(sr)} seeds lie {100 * spread:.1f} points apart (SD {100 * float(np.std(sr, ddof=1)):.1f}), "
+            f"{than} the largest difference here ({100 * largest:.1f})")
 
 
 def _names(arms: list[str]) -> str:
