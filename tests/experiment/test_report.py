@@ -121,6 +121,8 @@ def test_the_status_projects_what_is_left_from_finished_stages_of_the_same_kind(
     full = float(text.split("its kind: about ")[1].split(" core-hours")[0])  # every stage again, from nothing
     n_online = sum(1 for n in work if not n.startswith("eval:") and work[n].arm.startswith("N-"))
     assert full >= (n_online * 44.0 + 30.0 * len(cfg.seeds)) / 60 - 0.05
+    text = _projection(res, work, done + ["O/seed-0"], [])
+    assert text.startswith(f"Spent: {(134 + 30) / 60:.1f} CPU-core-hours, every stage done.") and "from nothing" in text
 
 
 def test_failures_are_tabled_by_cause_and_unlabelled_records_named():

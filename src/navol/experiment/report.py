@@ -483,13 +483,15 @@ def _projection(res: Path, stages: dict[str, Stage], done: list[str], todo: list
     spent = sum(cost.values()) + _unit_cost_minutes(res)
     left_mean, left_latest = (_left(res, stages, todo, est) / 60 for est in (mean, latest))
     full = _left(res, stages, list(stages), latest) / 60
-    return (f"Spent so far: {spent / 60:.1f} CPU-core-hours. The {len(todo)} stages still to run would cost about "
+    again = (f"The whole experiment from nothing (no committed results), every stage at the latest machine's cost "
+             f"of its kind: about {full:.1f} core-hours, {full / 2:.1f} hours with two stages side by side.")
+    if not todo:
+        return f"Spent: {spent / 60:.1f} CPU-core-hours, every stage done. {again}"
+    return (f"Spent so far: {spent / 60:.1f} CPU-core-hours. The {len(todo)} stage(s) still to run would cost about "
             f"{left_mean:.1f} more at the mean cost of finished stages of the same kind (arm, or evaluation with / "
             f"without learning curve), the whole experiment about {spent / 60 + left_mean:.0f} core-hours; at the cost "
             f"of the latest finished stage of each kind (the latest machine), about {left_latest:.1f} more, "
-            f"{left_latest / 2:.1f} hours on this 2-core machine with two stages side by side. The whole experiment "
-            f"from nothing (no committed results), every stage at the latest machine's cost of its kind: about {full:.1f} core-hours, "
-            f"{full / 2:.1f} hours with two stages side by side.")
+            f"{left_latest / 2:.1f} hours on this 2-core machine with two stages side by side. {again}")
 
 
 def _left(res: Path, stages: dict[str, Stage], todo: list[str], est: dict[str, float]) -> float:
