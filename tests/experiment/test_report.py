@@ -121,6 +121,8 @@ def test_the_status_projects_what_is_left_from_finished_stages_of_the_same_kind(
     full = float(text.split("its kind: about ")[1].split(" core-hours")[0])  # every stage again, from nothing
     n_online = sum(1 for n in work if not n.startswith("eval:") and work[n].arm.startswith("N-"))
     assert full >= (n_online * 44.0 + 30.0 * len(cfg.seeds)) / 60 - 0.05
+    from navol.experiment.report import _kind
+    assert _kind("eval:critic", work) != _kind("eval:N-rho1/seed-0", work)  # 8 samples a step: its own cost
     text = _projection(res, work, done + ["O/seed-0"], [])
     assert text.startswith(f"Spent: {(134 + 30) / 60:.1f} CPU-core-hours, every stage done.") and "from nothing" in text
 
@@ -176,7 +178,7 @@ def test_the_ablation_verdict_counts_variants_below_n_and_writes_the_critic_sign
     results.update({a: {0: _set(f"{a}-seed0", np.zeros(200, bool))} for a in PAPER_ABLATIONS})
     lines = _ablation_verdicts(results, "N-replay")
     assert "**reproduced** (7 of 7" in lines[0] and set(PAPER_ABLATIONS) <= set(ABLATIONS)
-    assert "with − without = +50.0" in lines[1] and "with higher" in lines[1]
+    assert "**reproduced** (with − without = +50.0" in lines[1] and "with higher" in lines[1]
     assert "training-run noise" not in lines[0]  # one seed of N: no spread to compare with
     results["N-replay"][1] = _set("N-replay-seed1", np.arange(200) % 4 == 0)  # N's seeds 25 points apart
     line = _ablation_verdicts(results, "N-replay")[0]

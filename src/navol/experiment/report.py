@@ -414,7 +414,8 @@ def _ablation_verdicts(results: dict, main: str) -> list[str]:
     test time (the paper: without it below N), paired at the seeds both have."""
     critic = _pair(results, main, "critic")
     critic_line = (f"- the critic at test time (the paper: {PAPER['N'][0]} with it, {PAPER['critic'][0]} without): "
-                   + (words("with", "without", critic) if critic is not None else "**not evaluated yet**"))
+                   + (f"**{'reproduced' if critic.episodes[0] > 0 else 'not reproduced'}** ("
+                      f"{words('with', 'without', critic)})" if critic is not None else "**not evaluated yet**"))
     rows = [a for a in PAPER_ABLATIONS if _pair(results, main, a) is not None]
     if not rows:
         return [f"- the ablation ranking (the paper: each of its {len(PAPER_ABLATIONS)} ablations below N): "
@@ -462,7 +463,9 @@ def _status(cfg: ExperimentConfig, stages: dict[str, Stage]) -> list[str]:
 
 def _kind(name: str, stages: dict[str, Stage]) -> str:
     """What a stage's cost is estimated from: its arm (N's ablations: N's online arms), or for an
-    evaluation whether it also evaluates learning-curve checkpoints."""
+    evaluation whether it also evaluates learning-curve checkpoints (the critic row, 8 samples a step, is its own)."""
+    if name == "eval:critic":
+        return name
     if name.startswith("eval:"):
         return "eval+curve" if len(stages[name].steps) > 1 else "eval"
     arm = stages[name].arm
