@@ -138,7 +138,9 @@ def _labelled(results, root: Path, dirs: list[Path]) -> tuple[list, list[str]]:
         if r.agent in extra and _unlabelled(r):
             again, src = extra.pop(r.agent)
             out.append((again, src))
-            notes.append(f"{r.agent}: its row is a re-evaluation with failure labels (`{src.parent}`), the same episodes")
+            n_old, n_new = (sum(not x.success for x in s.records) for s in (r, again))
+            notes.append(f"{r.agent}: its row is a re-evaluation with failure labels (`{src.parent}`) on the same "
+                         f"episodes, new draws of the policy: {n_new} failures, against {n_old} in the records above")
         else:
             out.append((r, root / "eval" / f"{r.agent}.json"))
     return out + list(extra.values()), notes
