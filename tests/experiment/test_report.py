@@ -90,7 +90,7 @@ def test_compute_table_counts_killed_attempts_once_and_names_wall_charges(tmp_pa
 
 def test_the_status_projects_what_is_left_from_finished_stages_of_the_same_kind(tmp_path):
     from navol.experiment.ledger import write_step_record
-    from navol.experiment.report import _projection
+    from navol.experiment.compute import _projection
     cfg = ExperimentConfig(results=str(tmp_path / "res"), work=str(tmp_path / "work"), seeds=(0, 1), budget_unit="cpu")
     stages = build_stages(cfg, "replay")
     res = Path(cfg.results)
@@ -121,7 +121,7 @@ def test_the_status_projects_what_is_left_from_finished_stages_of_the_same_kind(
     full = float(text.split("its kind: about ")[1].split(" core-hours")[0])  # every stage again, from nothing
     n_online = sum(1 for n in work if not n.startswith("eval:") and work[n].arm.startswith("N-"))
     assert full >= (n_online * 44.0 + 30.0 * len(cfg.seeds)) / 60 - 0.05
-    from navol.experiment.report import _kind
+    from navol.experiment.compute import _kind
     assert _kind("eval:critic", work) != _kind("eval:N-rho1/seed-0", work)  # 8 samples a step: its own cost
     text = _projection(res, work, done + ["O/seed-0"], [])
     assert text.startswith(f"Spent: {(134 + 30) / 60:.1f} CPU-core-hours, every stage done.") and "from nothing" in text
@@ -143,7 +143,7 @@ def test_failures_are_tabled_by_cause_and_unlabelled_records_named():
 
 
 def test_the_compute_table_names_each_stage_budget_from_its_commands():
-    from navol.experiment.report import _budget_text
+    from navol.experiment.compute import _budget_text
     cpu = {"commands": ["navol data collect --out d", "navol train offline --steps 1000000 --time-limit-clock cpu"],
            "budget_core_minutes": 40.0}
     assert _budget_text(cpu) == "40 CPU-min"
