@@ -30,8 +30,7 @@ from navol.config import check_range
 from navol.errors import InputError
 
 __all__ = ["FAILURE_MODES", "FAILURE_CAUSES", "FailureConfig", "FailureWindow", "classify_failure", "count_failures",
-           "failure_cells",
-           "window_stats"]
+           "failure_cells", "window_stats"]
 
 #: Failure labels of stuck episodes, in the order they are tested.
 FAILURE_MODES = ("pressed", "oscillating", "turning", "stopped")

@@ -286,23 +286,23 @@ def _ablation_verdicts(results: dict, main: str) -> list[str]:
     critic_line = (f"- the critic at test time (the paper: {PAPER['N'][0]} with it, {PAPER['critic'][0]} without): "
                    + (f"**{'reproduced' if critic.episodes[0] > 0 else 'not reproduced'}** ("
                       f"{words('with', 'without', critic)})" if critic is not None else "**not evaluated yet**"))
-    rows = [a for a in PAPER_ABLATIONS if _pair(results, main, a) is not None]
+    est = {a: e for a in PAPER_ABLATIONS if (e := _pair(results, main, a)) is not None}  # one bootstrap each
+    rows = list(est)
     if not rows:
         return [f"- the ablation ranking (the paper: each of its {len(PAPER_ABLATIONS)} ablations below N): "
                 "**not evaluated yet**", critic_line]
-    est = {a: _pair(results, main, a) for a in rows}
     below = [a for a in rows if est[a].episodes[1] < 0]
     above = [a for a in rows if est[a].episodes[0] > 0]
     ranked = ", ".join(f"{ABLATION_TEXT[a]} {points(est[a].mean)}" for a in sorted(rows, key=lambda a: est[a].mean))
     paper = ", ".join(ABLATION_TEXT[a] for a in sorted((a for a in PAPER_ABLATIONS if PAPER.get(a)),
                                                        key=lambda a: PAPER[a][0]))
     ok = len(below) == len(PAPER_ABLATIONS)
+    spread = _seed_spread(results, main, max(abs(e.mean) for e in est.values()))
     out = [f"- the ablation ranking (the paper: each of its {len(PAPER_ABLATIONS)} ablations below N): "
            f"**{'reproduced' if ok else 'not reproduced'}** ({len(rows)} of {len(PAPER_ABLATIONS)} evaluated; "
            f"below N with the CI below 0: {len(below)}{_names(below)}; above N with the CI above 0: "
            f"{len(above)}{_names(above)}; the rest indistinguishable from N). Variant − N here, lowest first: "
-           f"{ranked}. The paper's order, lowest first: {paper}.{_seed_spread(results, main, max(abs(e.mean) for e in est.values()))}",
-           critic_line]
+           f"{ranked}. The paper's order, lowest first: {paper}.{spread}", critic_line]
     return out
 
 
