@@ -10,7 +10,8 @@ What the stages are: ``navol.experiment.levers`` (levers ``base``, ``recovery``,
 runner as ``navol reproduce``: a finished stage is skipped, a killed one continues, every command's
 CPU time is charged, and the artifacts (records, metrics, commands, the checkpoints a fresh clone
 needs) go to ``results/cpu-small-v2/`` for committing. The online stage and the benchmark
-evaluations appear once every prior is evaluated (the choice is made from their records).
+runs appear once every prior is evaluated (the choice is made from their records), v2's benchmark
+evaluation once every online run is evaluated on validation.
 Exporting the result to ``checkpoints/cpu-small-v2`` is ``--stage export``, once v2 − v1 is measured.
 """
 
@@ -22,13 +23,15 @@ import shutil
 import sys
 from pathlib import Path
 
-from navol.experiment.levers import LEVERS, LeverStudyConfig, build_lever_stages, chosen_lever, lever_report
+from navol.experiment.levers import (LEVERS, ONLINE, LeverStudyConfig, build_lever_stages, chosen_lever, chosen_online,
+                                     lever_report)
 from navol.experiment.orchestra import with_needs
 from navol.experiment.runner import StageRunner
 
 #: the order in which ``all`` works through the stages (training first, the benchmark last)
 ORDER = ("heldout", "data/base", "data/recovery", *(f"prior/{lv}" for lv in LEVERS),
-         *(f"eval:prior/{lv}" for lv in LEVERS), "online", "eval:online", "eval:benchmark/v2", "eval:benchmark/v1")
+         *(f"eval:prior/{lv}" for lv in LEVERS), *ONLINE, *(f"eval:{name}" for name in ONLINE), "eval:benchmark/v2",
+         "eval:benchmark/v1")
 
 
 def _resolve(request: str, stages: dict) -> list[str]:
@@ -51,12 +54,14 @@ def _export(cfg: LeverStudyConfig, out: Path) -> None:
         raise SystemExit("export: evaluate v2 on the benchmark first (--stage eval:benchmark/v2)")
     if out.exists():
         shutil.rmtree(out)
-    shutil.copytree(res / "online" / "checkpoint", out)
-    stages = ["heldout", "data/base", "data/recovery", f"prior/{chosen_lever(cfg)}", "online"]
+    online = chosen_online(cfg)
+    shutil.copytree(res / online / "checkpoint", out)
+    stages = ["heldout", "data/base", "data/recovery", f"prior/{chosen_lever(cfg)}", online]
     facts = {name: json.loads((res / name / "DONE").read_text()) for name in stages if (res / name / "DONE").is_file()}
     (out / "training.json").write_text(json.dumps({"recipe": "benchmarks/recipe_cpu_small_v2.py",
-                                                   "lever": chosen_lever(cfg), "stages": facts}, indent=2) + "\n")
-    print(f"exported {res / 'online' / 'checkpoint'} -> {out}")
+                                                   "lever": chosen_lever(cfg), "online": online, "stages": facts},
+                                                  indent=2) + "\n")
+    print(f"exported {res / online / 'checkpoint'} -> {out}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -75,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     cfg = LeverStudyConfig(results=args.results, work=args.work, prior_steps=args.prior_steps,
                            online_iterations=args.online_iterations)
-    stages = build_lever_stages(cfg, chosen_lever(cfg), args.jobs)
+    stages = build_lever_stages(cfg, chosen_lever(cfg), args.jobs, chosen_online(cfg))
     if args.stage == "report":
         Path(args.docs).write_text(lever_report(cfg, stages))
         print(f"report written to {args.docs}")
@@ -86,8 +91,11 @@ def main(argv: list[str] | None = None) -> int:
     runner = StageRunner(stages, cfg.results, cfg.work, dry=args.print, echo=lambda s: print(s, flush=True))
     names = _resolve(args.stage, stages)
     runner.run(names, args.jobs)
-    if args.stage == "all" and not args.print:  # the online stage exists once the levers are evaluated
-        stages = build_lever_stages(cfg, chosen_lever(cfg), args.jobs)
+    while args.stage == "all" and not args.print:  # later stages exist once the choices before them are made
+        more = build_lever_stages(cfg, chosen_lever(cfg), args.jobs, chosen_online(cfg))
+        if more.keys() == stages.keys():
+            break
+        stages = more
         runner = StageRunner(stages, cfg.results, cfg.work, echo=lambda s: print(s, flush=True))
         runner.run(_resolve("all", stages), args.jobs)
     return 0

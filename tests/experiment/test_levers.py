@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from navol.bench.records import write_records
-from navol.experiment.levers import (LEVERS, LeverStudyConfig, build_lever_stages, choose_lever, chosen_lever,
-                                     lever_report)
+from navol.experiment.levers import (LEVERS, ONLINE, LeverStudyConfig, build_lever_stages, choose_lever,
+                                     choose_online, chosen_lever, chosen_online, lever_report)
 from tests.experiment.test_report import _set
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -51,17 +51,22 @@ def test_choice_goes_to_the_best_and_ties_to_the_simpler():
     assert choose_lever({"base": 0.5, "rays": 0.5}) == "base"
     with pytest.raises(ValueError):
         choose_lever({})
+    assert choose_online({"online": 0.6, "online-fixed": 0.6}) == "online"
+    assert choose_online({"online": 0.6, "online-fixed": 0.65}) == "online-fixed"
 
 
-def _evaluated(cfg, rates):
+def _evaluated(cfg, rates, kind="prior"):
     rng = np.random.default_rng(1)
     res = Path(cfg.results)
-    for lever, p in rates.items():
-        d = res / f"prior/{lever}"
+    for name, p in rates.items():
+        stage, label = (f"prior/{name}", f"v2-prior-{name}") if kind == "prior" else (name, f"v2-{name}")
+        d = res / stage
         (d / "eval").mkdir(parents=True)
-        (d / "DONE").write_text(json.dumps({"commands": [f"navol train offline {lever}"], "core_minutes": 39.5}))
-        (d / "eval" / "DONE").write_text(json.dumps({"commands": [f"navol bench eval {lever}"]}))
-        write_records(d / "eval" / f"v2-prior-{lever}.csv", _set(f"v2-prior-{lever}", rng.random(60) < p))
+        (d / "DONE").write_text(json.dumps({"commands": [f"navol train {kind} {name}"], "core_minutes": 39.5}))
+        (d / "metrics.jsonl").write_text(json.dumps({"diag/ade_near": 0.3}) + "\n"
+                                         + json.dumps({"diag/ade_near": 0.2125, "step": 9}) + "\n")
+        (d / "eval" / "DONE").write_text(json.dumps({"commands": [f"navol bench eval {name}"]}))
+        write_records(d / "eval" / f"{label}.csv", _set(label, rng.random(60) < p))
 
 
 def test_the_online_stage_continues_the_chosen_prior_with_its_flags(tmp_path):
@@ -71,21 +76,34 @@ def test_the_online_stage_continues_the_chosen_prior_with_its_flags(tmp_path):
     _evaluated(cfg, {"recovery-rays": 0.25})
     assert chosen_lever(cfg) == "recovery"
     stages = build_lever_stages(cfg, "recovery")
-    on = _argv(stages["online"])
+    assert "eval:benchmark/v2" not in stages  # the online runs are not compared yet
+    on, fixed = _argv(stages["online"]), _argv(stages["online-fixed"])
     assert on[on.index("--init") + 1].endswith("prior/recovery/checkpoint")
     assert on[on.index("--replay-data") + 1].endswith("data/recovery")
     assert on[on.index("--env.sampler.contact-start-prob") + 1] == "0.25"
     assert stages["online"].budget_min == 0.0 and stages["online"].curve
     assert on[on.index("--iterations") + 1] == "329"
-    v1, v2 = _argv(stages["eval:benchmark/v1"]), _argv(stages["eval:benchmark/v2"])
-    assert v1[v1.index("--benchmark") + 1] == v2[v2.index("--benchmark") + 1] == "benchmarks/navol-procedural-v1"
-    assert "policy:checkpoints/cpu-small-v1@num_samples=1,rank=false,sampler=ddpm,steps=10" in v1
+    # the two online runs differ only in the embodiment (and where they write)
+    assert [a.replace("work/online-fixed", "work/online") for a in fixed] == on + list(ONLINE["online-fixed"])
+    for flag in ("--env.randomize.agent-size", "--env.randomize.camera-height", "--env.randomize.camera-pitch"):
+        assert fixed[fixed.index(flag) + 1] == "false" and flag not in on
     text = lever_report(cfg, stages)
     assert "Chosen (highest validation SR, ties to the simpler): **recovery**" in text
     row = next(x for x in text.splitlines() if x.startswith("| recovery |"))
     assert "recovery − base = +" in row and "recovery higher" in row and "| 39.5 |" in row
-    assert row.count(" / ") == 4  # failures by cause
-    assert "navol train offline base" in text  # the commands, from DONE
+    assert row.count(" / ") == 4 and "| 0.212 |" in row  # failures by cause; the last held-out ade_near
+    assert "navol train prior base" in text  # the commands, from DONE
+    _evaluated(cfg, {"online": 0.5, "online-fixed": 0.95}, kind="online")
+    assert chosen_online(cfg) == "online-fixed"
+    stages = build_lever_stages(cfg, "recovery", online=chosen_online(cfg))
+    v1, v2 = _argv(stages["eval:benchmark/v1"]), _argv(stages["eval:benchmark/v2"])
+    assert v1[v1.index("--benchmark") + 1] == v2[v2.index("--benchmark") + 1] == "benchmarks/navol-procedural-v1"
+    assert "policy:checkpoints/cpu-small-v1@num_samples=1,rank=false,sampler=ddpm,steps=10" in v1
+    assert any("online-fixed/checkpoint@" in a for a in v2) and stages["eval:benchmark/v2"].needs == ("online-fixed",)
+    text = lever_report(cfg, stages)
+    assert "online-fixed − online = +" in text and "**online-fixed**" in text
+    row = next(x for x in text.splitlines() if x.startswith("| online-fixed |"))
+    assert "benchmark's robot and camera" in row and "online-fixed − prior recovery = +" in row
 
 
 def test_the_script_prints_its_commands_and_runs_nothing(tmp_path):

@@ -19,7 +19,15 @@ training-range scenes no arm trains on), paired, before the benchmark is looked 
 Both datasets carry the clearance rays (an extra field; collecting them draws no random number), so
 ``base`` and ``rays`` train on the same samples. The lever with the highest validation SR
 (``choose_lever``; ties go to the simpler) is continued online (the v1 recipe's replay rule on its
-own data, the recovery flags in the online env when chosen); its checkpoint is cpu-small-v2's
+own data, the recovery flags in the online env when chosen) in two embodiments (``ONLINE``):
+
+- ``online`` — the training envs' randomised robot and camera (agent radius 0.15–0.3 m, camera
+  height 0.25–1.25 m and pitch −30–0°), as the data and the experiment's N;
+- ``online-fixed`` — the benchmark's robot and camera (radius 0.25 m, camera 0.3 m, pitch 0°), as
+  cpu-small-v1's last phase (``online-replay-2-fixed``). A policy does not know its radius: labels
+  planned for a 0.15 m robot pass closer to walls than the benchmark's robot can.
+
+The online run with the higher validation SR (``choose_online``; ties to ``online``) is cpu-small-v2's
 candidate, evaluated once on all 800 benchmark episodes beside cpu-small-v1 with the same inference.
 
 Stages run on :class:`navol.experiment.runner.StageRunner` (resumable, the CPU time of every command charged);
@@ -33,6 +41,9 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
+from navol.bench import metrics
 from navol.bench.failures import FAILURE_CAUSES, count_failures
 from navol.bench.records import ResultSet
 from navol.config import check_range
@@ -41,12 +52,18 @@ from navol.experiment.plan import (EVAL_INFERENCE, TARGET_POOL, ExperimentConfig
 from navol.experiment.report import eval_records
 from navol.experiment.statistics import arm_estimate, paired_estimate, words
 
-__all__ = ["LeverStudyConfig", "LEVERS", "build_lever_stages", "choose_lever", "chosen_lever", "lever_report",
-           "V1_CHECKPOINT"]
+__all__ = ["LeverStudyConfig", "LEVERS", "ONLINE", "build_lever_stages", "choose_lever", "choose_online",
+           "chosen_lever", "chosen_online", "lever_report", "V1_CHECKPOINT"]
 
 #: lever -> (dataset, auxiliary clearance-ray loss)
 LEVERS: dict[str, tuple[str, bool]] = {"base": ("base", False), "recovery": ("recovery", False),
                                        "rays": ("base", True), "recovery-rays": ("recovery", True)}
+#: online run -> its env flags beside the chosen lever's (the benchmark's embodiment: navol-procedural-v1's
+#: manifest, agent radius 0.25 m, camera 0.3 m high, pitch 0 deg, which the env's defaults are)
+ONLINE: dict[str, tuple[str, ...]] = {
+    "online": (),
+    "online-fixed": ("--env.randomize.agent-size", "false", "--env.randomize.camera-height", "false",
+                     "--env.randomize.camera-pitch", "false")}
 #: the shipped policy v2 is compared with
 V1_CHECKPOINT = "checkpoints/cpu-small-v1"
 #: learning-curve points of the online stage (fractions of its training time), evaluated on validation
@@ -99,12 +116,21 @@ class LeverStudyConfig:
                 "--env.expert.max-bearing-deg", f"{self.max_bearing_deg:g}")
 
 
+def _best(val_sr: dict[str, float], listed: dict, what: str) -> str:
+    order = [k for k in listed if k in val_sr]
+    if not order:
+        raise ValueError(f"{what}: no candidate has a validation result")
+    return max(order, key=lambda k: (val_sr[k], -order.index(k)))
+
+
 def choose_lever(val_sr: dict[str, float]) -> str:
     """The lever with the highest validation SR; a tie goes to the one listed first in LEVERS (simpler)."""
-    order = [k for k in LEVERS if k in val_sr]
-    if not order:
-        raise ValueError("choose_lever: no lever has a validation result")
-    return max(order, key=lambda k: (val_sr[k], -order.index(k)))
+    return _best(val_sr, LEVERS, "choose_lever")
+
+
+def choose_online(val_sr: dict[str, float]) -> str:
+    """The online run with the highest validation SR; a tie goes to the one listed first in ONLINE."""
+    return _best(val_sr, ONLINE, "choose_online")
 
 
 def _with(step: Step, extra: tuple[str, ...]) -> Step:
@@ -127,9 +153,11 @@ def _policy_eval(cfg: LeverStudyConfig, stage: str, name: str, benchmark: str, c
                  commit_checkpoint=keep)
 
 
-def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1) -> dict[str, Stage]:
-    """Every stage of the recipe by name; the online stage and v2's evaluations exist once ``chosen`` (the
-    lever picked on validation, :func:`choose_lever`) is known; v1's benchmark evaluation always."""
+def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1,
+                       online: str | None = None) -> dict[str, Stage]:
+    """Every stage of the recipe by name; the online runs and their evaluations exist once ``chosen`` (the
+    lever picked on validation, :func:`choose_lever`) is known, v2's benchmark evaluation once ``online``
+    (the online run picked on validation, :func:`choose_online`) is; v1's benchmark evaluation always."""
     work, res = Path(cfg.work), Path(cfg.results)
     threads = ("--env.renderer.num-threads", "1", "--env.walkable.num-threads", "1") if jobs > 1 else ()
     exp = cfg.experiment(cfg.validation)
@@ -155,14 +183,18 @@ def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1)
     if chosen is None:
         return out
     data, _ = LEVERS[chosen]
-    online = _online(exp, str(res / f"prior/{chosen}" / "checkpoint"), cfg.seed, work / "online" / "train",
-                     "replay", work / "data" / data, cfg.recovery_flags() if data == "recovery" else (), threads,
-                     keep=100000, iterations=cfg.online_iterations)
-    out["online"] = Stage("online", "online", cfg.seed, (online,), needs=(f"prior/{chosen}",),
-                          checkpoint_from="train", commit_checkpoint=True, curve=CURVE)
-    out["eval:online"] = _policy_eval(cfg, "online", "online", cfg.validation, res / "online" / "checkpoint",
-                                      "v2-online", jobs, curve_of="online")
-    v2 = _policy_eval(cfg, "online", "benchmark/v2", cfg.benchmark, res / "online" / "checkpoint", "cpu-small-v2",
+    env = cfg.recovery_flags() if data == "recovery" else ()
+    for name, flags in ONLINE.items():
+        step = _online(exp, str(res / f"prior/{chosen}" / "checkpoint"), cfg.seed, work / name / "train",
+                       "replay", work / "data" / data, env + flags, threads, keep=100000,
+                       iterations=cfg.online_iterations)
+        out[name] = Stage(name, "online", cfg.seed, (step,), needs=(f"prior/{chosen}",), checkpoint_from="train",
+                          commit_checkpoint=True, curve=CURVE)
+        out[f"eval:{name}"] = _policy_eval(cfg, name, name, cfg.validation, res / name / "checkpoint",
+                                           f"v2-{name}", jobs, curve_of=name)
+    if online is None:
+        return out
+    v2 = _policy_eval(cfg, online, "benchmark/v2", cfg.benchmark, res / online / "checkpoint", "cpu-small-v2",
                       jobs, trajectories=True)
     out[v2.name] = v2
     return out
@@ -181,6 +213,19 @@ def chosen_lever(cfg: LeverStudyConfig) -> str | None:
     return choose_lever({k: arm_estimate([r]).mean for k, r in recs.items()})
 
 
+def _online_records(cfg: LeverStudyConfig) -> dict[str, ResultSet]:
+    out = {name: eval_records(Path(cfg.results), name, f"v2-{name}") for name in ONLINE}
+    return {k: v for k, v in out.items() if v is not None}
+
+
+def chosen_online(cfg: LeverStudyConfig) -> str | None:
+    """The online run :func:`choose_online` picks once every one is evaluated on validation (else None)."""
+    recs = _online_records(cfg)
+    if len(recs) < len(ONLINE):
+        return None
+    return choose_online({k: arm_estimate([r]).mean for k, r in recs.items()})
+
+
 def _pct(x: float) -> str:
     return f"{100 * x:.1f}"
 
@@ -190,51 +235,104 @@ def _failures(r: ResultSet) -> str:
     return " / ".join(str(n) for n in count_failures(x.failure for x in r.records).values())
 
 
+def _ade_near(res: Path, stage: str) -> str:
+    """The stage's last held-out ``diag/ade_near`` [m] (its committed metrics), '–' without one."""
+    path = stage_dir(res, stage) / "metrics.jsonl"
+    rows = [json.loads(x) for x in path.read_text().splitlines() if x.strip()] if path.is_file() else []
+    vals = [r["diag/ade_near"] for r in rows if "diag/ade_near" in r]
+    return f"{vals[-1]:.3f}" if vals else "–"
+
+
+def _minutes(res: Path, stage: str) -> str:
+    done = stage_dir(res, stage) / "DONE"
+    return str(json.loads(done.read_text()).get("core_minutes", "–")) if done.is_file() else "–"
+
+
+def _ci(r: ResultSet) -> str:
+    est = arm_estimate([r])
+    return f"{_pct(est.mean)} [{_pct(est.episodes[0])}, {_pct(est.episodes[1])}]"
+
+
+def _lever_rows(cfg: LeverStudyConfig, recs: dict[str, ResultSet]) -> list[str]:
+    res, base = Path(cfg.results), recs.get("base")
+    lines = [f"## Levers (offline priors from scratch, {cfg.prior_steps} optimiser steps each)", "",
+             "| lever | data | clearance-ray loss | validation SR [95 % CI] | lever − base (paired, SR points) |"
+             f" failures ({' / '.join(FAILURE_CAUSES)}) | ade_near [m] | core-minutes |",
+             "|---|---|---|---|---|---|---|---|"]
+    for lever, (data, aux) in LEVERS.items():
+        r, head = recs.get(lever), f"| {lever} | {data} | {'yes' if aux else 'no'} |"
+        if r is None:
+            lines.append(f"{head} not evaluated yet | – | – | – | – |")
+            continue
+        diff = words(lever, "base", paired_estimate([base], [r])) if base is not None and lever != "base" else (
+            "reference" if lever == "base" else "–")
+        lines.append(f"{head} {_ci(r)} | {diff} | {_failures(r)} | {_ade_near(res, f'prior/{lever}')} | "
+                     f"{_minutes(res, f'prior/{lever}')} |")
+    return lines
+
+
+def _online_rows(cfg: LeverStudyConfig, prior: ResultSet | None, chosen: str) -> list[str]:
+    res, recs = Path(cfg.results), _online_records(cfg)
+    if not recs:
+        return []
+    lines = ["", f"## Online imitation from the chosen prior ({cfg.online_iterations} iterations each)", "",
+             "| online run | embodiment | validation SR [95 % CI] | curve (1/3, 2/3 of the run) | run − prior "
+             f"(paired, SR points) | failures ({' / '.join(FAILURE_CAUSES)}) | ade_near [m] | core-minutes |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, flags in ONLINE.items():
+        r = recs.get(name)
+        body = "benchmark's robot and camera" if flags else "randomised robot and camera"
+        if r is None:
+            lines.append(f"| {name} | {body} | not evaluated yet | – | – | – | – | – |")
+            continue
+        curve = [_pct(arm_estimate([c]).mean) for i in range(len(CURVE))
+                 if (c := eval_records(res, name, f"v2-{name}-c{i + 1}", "curve")) is not None]
+        diff = words(name, f"prior {chosen}", paired_estimate([prior], [r])) if prior is not None else "–"
+        lines.append(f"| {name} | {body} | {_ci(r)} | {', '.join(curve) or '–'} | {diff} | {_failures(r)} | "
+                     f"{_ade_near(res, name)} | {_minutes(res, name)} |")
+    if len(recs) == len(ONLINE):
+        a, b = list(ONLINE)[:2]
+        lines += ["", "- " + words(b, a, paired_estimate([recs[a]], [recs[b]])),
+                  f"- Chosen (highest validation SR, ties to `{a}`): **{chosen_online(cfg)}**"]
+    return lines
+
+
+def _benchmark_rows(v1: ResultSet, v2: ResultSet) -> list[str]:
+    """v1 and v2 on the same benchmark episodes: SR, SPL, collisions, hard episodes, paired differences."""
+    lines = ["", "## cpu-small-v2 against cpu-small-v1 (all benchmark episodes)", "",
+             "| policy | SR [95 % CI] | SPL | collisions / episode | hard episodes SR |", "|---|---|---|---|---|"]
+    for name, r in (("cpu-small-v1", v1), ("cpu-small-v2", v2)):
+        hard = [x.success for x in r.records if x.difficulty == "hard"]
+        lines.append(f"| {name} | {_ci(r)} | {_pct(arm_estimate([r], 'spl').mean)} | "
+                     f"{np.mean([x.collisions for x in r.records]):.2f} | "
+                     f"{_pct(float(np.mean(hard))) if hard else '–'} ({len(hard)}) |")
+    coll = metrics.paired_difference(v1.keys, v1.column("collisions").astype(float), v2.keys,
+                                     v2.column("collisions").astype(float))
+    lines += ["", "- " + words("v2", "v1", paired_estimate([v1], [v2])),
+              f"- collisions / episode: v2 − v1 = {coll.mean:+.2f} [{coll.lo:+.2f}, {coll.hi:+.2f}] "
+              f"({'v2 fewer' if coll.hi < 0 else 'v2 more' if coll.lo > 0 else 'the CI includes 0'})"]
+    return lines
+
+
 def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage]) -> str:
     """Markdown: every lever's validation SR, its paired difference to ``base``, the choice, the online
-    stage's curve and final validation SR, v2 against v1 on the benchmark; from committed records only."""
+    runs' curves and final validation SR, v2 against v1 on the benchmark; from committed records only."""
     res = Path(cfg.results)
     lines = ["# cpu-small-v2: the recipe's levers, measured", "",
              f"Generated by `python benchmarks/recipe_cpu_small_v2.py --stage report` from `{cfg.results}/`. "
              f"Levers are compared on `{cfg.validation}` (training-range scenes no arm trains on), paired; the "
              f"benchmark (`{cfg.benchmark}`) is used once, for v2 against v1. Inference everywhere: "
-             f"{EVAL_INFERENCE}.", "",
-             f"## Levers (offline priors from scratch, {cfg.prior_steps} optimiser steps each)", "",
-             "| lever | data | clearance-ray loss | validation SR [95 % CI] | lever − base (paired, SR points) |"
-             f" failures ({' / '.join(FAILURE_CAUSES)}) | core-minutes |",
-             "|---|---|---|---|---|---|---|"]
+             f"{EVAL_INFERENCE}. ade_near: the last held-out open-loop error of the plan's first metre "
+             "(`diag/ade_near` of the training run).", ""]
     recs = _prior_records(cfg)
-    base = recs.get("base")
-    for lever, (data, aux) in LEVERS.items():
-        r = recs.get(lever)
-        if r is None:
-            lines.append(f"| {lever} | {data} | {'yes' if aux else 'no'} | not evaluated yet | – | – | – |")
-            continue
-        est = arm_estimate([r])
-        diff = words(lever, "base", paired_estimate([base], [r])) if base is not None and lever != "base" else (
-            "reference" if lever == "base" else "–")
-        done = stage_dir(res, f"prior/{lever}") / "DONE"
-        minutes = json.loads(done.read_text()).get("core_minutes", "–") if done.is_file() else "–"
-        lines.append(f"| {lever} | {data} | {'yes' if aux else 'no'} | {_pct(est.mean)} "
-                     f"[{_pct(est.episodes[0])}, {_pct(est.episodes[1])}] | {diff} | {_failures(r)} | {minutes} |")
+    lines += _lever_rows(cfg, recs)
     chosen = chosen_lever(cfg)
     lines += ["", f"Chosen (highest validation SR, ties to the simpler): **{chosen or 'not yet'}**."]
-    online = eval_records(res, "online", "v2-online")
-    if online is not None:
-        lines += ["", "## Online imitation from the chosen prior", ""]
-        curve = [(f"c{i + 1}", r) for i in range(len(CURVE))
-                 if (r := eval_records(res, "online", f"v2-online-c{i + 1}", "curve")) is not None]
-        pts = [f"{name}: {_pct(arm_estimate([r]).mean)}" for name, r in curve]
-        lines.append(f"- validation SR {_pct(arm_estimate([online]).mean)} (curve: {', '.join(pts) or '–'})")
-        if chosen and chosen in recs:
-            lines.append("- " + words("online", f"prior {chosen}", paired_estimate([recs[chosen]], [online])))
+    if chosen:
+        lines += _online_rows(cfg, recs.get(chosen), chosen)
     v1, v2 = eval_records(res, "benchmark/v1", "cpu-small-v1"), eval_records(res, "benchmark/v2", "cpu-small-v2")
     if v1 is not None and v2 is not None:
-        e1, e2 = arm_estimate([v1]), arm_estimate([v2])
-        lines += ["", "## cpu-small-v2 against cpu-small-v1 (all benchmark episodes)", "",
-                  f"- v1 {_pct(e1.mean)} [{_pct(e1.episodes[0])}, {_pct(e1.episodes[1])}] SR, "
-                  f"v2 {_pct(e2.mean)} [{_pct(e2.episodes[0])}, {_pct(e2.episodes[1])}] SR",
-                  "- " + words("v2", "v1", paired_estimate([v1], [v2]))]
+        lines += _benchmark_rows(v1, v2)
     lines += ["", "## Commands", "", "```"]
     for name in stages:
         done = stage_dir(res, name) / "DONE"
