@@ -104,6 +104,20 @@ def test_the_online_stage_continues_the_chosen_prior_with_its_flags(tmp_path):
     assert "online-fixed − online = +" in text and "**online-fixed**" in text
     row = next(x for x in text.splitlines() if x.startswith("| online-fixed |"))
     assert "benchmark's robot and camera" in row and "online-fixed − prior recovery = +" in row
+    assert "## Training cost" not in text  # the path's datasets have no DONE here yet
+    res = Path(cfg.results)
+    for name, minutes in (("heldout", 0.5), ("data/recovery", 2.0)):
+        (res / name).mkdir(parents=True)
+        (res / name / "DONE").write_text(json.dumps({"core_minutes": minutes}))
+    run = {"core_minutes": 60.0, "train_seconds": 3000.0, "checkpoint": "iter-000329",
+           "curve": [{"name": "c1", "checkpoint": "iter-000110", "train_seconds": 1000.0}]}
+    (res / "online-fixed" / "DONE").write_text(json.dumps(run))
+    text = lever_report(cfg, stages)
+    rows = {x.split(" |")[0]: x for x in text.splitlines() if x.startswith("| prior |") or "iter-000" in x}
+    assert "| 0.70 |" in rows["| prior"]  # 0.5 + 2.0 + 39.5 core-minutes
+    assert "| 1.03 | not evaluated yet |" in rows["| online-fixed c1 (iter-000110)"]  # 42 + 60 / 3
+    assert "| 1.70 |" in rows["| online-fixed (iter-000329)"]
+    assert "v2's training path: 1.70 CPU-core-hours" in text
 
 
 def test_the_script_prints_its_commands_and_runs_nothing(tmp_path):

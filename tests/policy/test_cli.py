@@ -1,4 +1,5 @@
 import argparse
+import dataclasses
 import os
 import stat
 
@@ -6,7 +7,9 @@ import torch
 from safetensors.torch import save_file
 
 from navol.cli import policy as cli
-from navol.policy.checkpoint import load_checkpoint
+from navol.policy.checkpoint import load_checkpoint, save_checkpoint
+from navol.policy.policy import NavPolicy
+from navol.policy.presets import policy_config
 
 from .test_navdp_import import navdp_state_dict
 
@@ -69,3 +72,13 @@ def test_every_policy_config_field_is_documented():
             if dataclasses.is_dataclass(hints[f.name]):
                 walk(hints[f.name])
     walk(NavPolicyConfig)
+
+
+def test_bench_cli_times_each_checkpoint_in_one_run(tmp_path, capsys):
+    cfg = dataclasses.replace(policy_config("cpu-small"), d_model=32)
+    for name in ("a", "b"):
+        save_checkpoint(tmp_path / name, NavPolicy(cfg))
+    assert _run(["policy", "bench", "--checkpoint", str(tmp_path / "a"), str(tmp_path / "b"), "--num-envs", "2",
+                 "--repeats", "1", "--samples", "2", "--steps", "2", "--train-batch", "0"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("rollout") == 2 and f"checkpoint {tmp_path / 'a'}, 2 envs" in out and str(tmp_path / "b") in out

@@ -32,6 +32,8 @@ def register(subparsers) -> None:
 
     bench = sub.add_parser("bench", help="latency per stage on synthetic observations")
     bench.add_argument("--preset", default="cpu-small")
+    bench.add_argument("--checkpoint", nargs="+", default=None,
+                       help="checkpoint directories instead of a preset, timed one after another in this process")
     bench.add_argument("--num-envs", type=positive_int, default=64)
     bench.add_argument("--samples", type=positive_int, default=None, help="S (default: the preset's)")
     bench.add_argument("--sampler", choices=("ddpm", "ddim"), default=None, help="ddpm | ddim")
@@ -98,22 +100,35 @@ def cmd_info(args) -> int:
 def cmd_bench(args) -> int:
     import torch
 
-    from navol.policy.latency import measure_latency, measure_train_step
+    from navol.policy.checkpoint import load_checkpoint
 
     if args.threads:
         torch.set_num_threads(args.threads)
-    pol = _policy(args).eval()
+    if args.checkpoint:
+        policies = [(f"checkpoint {c}", load_checkpoint(c)[0]) for c in args.checkpoint]
+    else:
+        pol = _policy(args)
+        policies = [(f"preset {pol.cfg.name}", pol)]
+    for label, pol in policies:
+        _bench_one(args, label, pol.eval())
+    return 0
+
+
+def _bench_one(args, label: str, pol) -> None:
+    import torch
+
+    from navol.policy.latency import measure_latency, measure_train_step
+
     s = args.samples if args.samples is not None else pol.cfg.inference.num_samples
     lat = measure_latency(pol, args.num_envs, s, args.repeats, args.sampler, args.steps)
     steps = args.steps if args.steps is not None else pol.cfg.inference.steps
-    print(f"preset {pol.cfg.name}, {args.num_envs} envs, S={s}, {args.sampler or pol.cfg.inference.sampler} "
+    print(f"{label}, {args.num_envs} envs, S={s}, {args.sampler or pol.cfg.inference.sampler} "
           f"{steps} steps, torch threads {torch.get_num_threads()} (median of {args.repeats}):")
     for k, v in lat.items():
         print(f"  {k:<8} {v * 1e3:9.1f} ms")
     if args.train_batch > 0:
         rate = measure_train_step(pol, args.train_batch, max(2, args.repeats // 2))
         print(f"  train    {rate:9.0f} samples/s (cached tokens, batch {args.train_batch})")
-    return 0
 
 
 def cmd_import(args) -> int:

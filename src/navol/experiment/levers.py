@@ -314,6 +314,41 @@ def _benchmark_rows(v1: ResultSet, v2: ResultSet) -> list[str]:
     return lines
 
 
+def _done(res: Path, stage: str) -> dict:
+    path = stage_dir(res, stage) / "DONE"
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def _cost_rows(cfg: LeverStudyConfig, stages: dict[str, Stage], chosen: str, online: str) -> list[str]:
+    """v2's training path in CPU-core-hours (datasets included), its validation SR against them (the online
+    run's curve checkpoints charged their share of its CPU time), and the whole recipe as run."""
+    res = Path(cfg.results)
+    lever_data = LEVERS[chosen][0]
+    path = ["heldout", f"data/{lever_data}", f"prior/{chosen}", online]
+    facts = {name: _done(res, name) for name in path}
+    if not all(facts.values()):
+        return []
+    before = sum(facts[n]["core_minutes"] for n in path[:3])
+    run = facts[online]
+    points = [("prior", before, eval_records(res, f"prior/{chosen}", f"v2-prior-{chosen}"))]
+    for c in run.get("curve", []):
+        share = run["core_minutes"] * c["train_seconds"] / run["train_seconds"]
+        points.append((f"{online} {c['name']} ({c['checkpoint']})", before + share,
+                       eval_records(res, online, f"v2-{online}-{c['name']}", "curve")))
+    points.append((f"{online} ({run['checkpoint']})", before + run["core_minutes"],
+                   eval_records(res, online, f"v2-{online}")))
+    lines = ["", "## Training cost and SR against it (v2's path)", "",
+             f"v2's path: {', '.join(f'`{n}`' for n in path)}; CPU time of every command, charged by the runner.",
+             "", "| checkpoint | CPU-core-hours (datasets included) | validation SR [95 % CI] |", "|---|---|---|"]
+    lines += [f"| {name} | {minutes / 60:.2f} | {_ci(r) if r is not None else 'not evaluated yet'} |"
+              for name, minutes, r in points]
+    every = sum(_done(res, n).get("core_minutes", 0.0) for n in stages)
+    lines += ["", f"- v2's training path: {(before + run['core_minutes']) / 60:.2f} CPU-core-hours; the whole "
+              f"recipe as run (every lever, both online runs, every evaluation, v1's benchmark evaluation "
+              f"included): {every / 60:.2f} CPU-core-hours"]
+    return lines
+
+
 def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage]) -> str:
     """Markdown: every lever's validation SR, its paired difference to ``base``, the choice, the online
     runs' curves and final validation SR, v2 against v1 on the benchmark; from committed records only."""
@@ -333,6 +368,9 @@ def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage]) -> str:
     v1, v2 = eval_records(res, "benchmark/v1", "cpu-small-v1"), eval_records(res, "benchmark/v2", "cpu-small-v2")
     if v1 is not None and v2 is not None:
         lines += _benchmark_rows(v1, v2)
+    online = chosen_online(cfg)
+    if chosen and online:
+        lines += _cost_rows(cfg, stages, chosen, online)
     lines += ["", "## Commands", "", "```"]
     for name in stages:
         done = stage_dir(res, name) / "DONE"
