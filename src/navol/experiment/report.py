@@ -211,7 +211,7 @@ def _curve_points(cfg: ExperimentConfig, stages: dict[str, Stage], results: dict
         return []
     done = json.loads(done_p.read_text())
     st = stages[name]
-    base = 0.0 if arm == "S" else _charged(res / stage_name("O", k0))
+    base = 0.0 if arm == "S" else stage_charged_minutes(res / stage_name("O", k0))
     base += sum(charge(step_record(res / name, s.name)) for s in st.steps
                 if s.kind == "collect" and step_record(res / name, s.name))
     pts: list[tuple[float, float]] = []
@@ -227,12 +227,8 @@ def _curve_points(cfg: ExperimentConfig, stages: dict[str, Stage], results: dict
         pts.append(((base + done.get("train_seconds", 0.0) / 60) / 60, float(np.mean(s))))
     o = results.get("O", {}).get(k0)
     if arm != "S" and o is not None and subset:
-        pts.insert(0, (_charged(res / stage_name("O", k0)) / 60, float(np.mean([r.success for r in o.records if r.key in subset]))))
+        pts.insert(0, (stage_charged_minutes(res / stage_name("O", k0)) / 60, float(np.mean([r.success for r in o.records if r.key in subset]))))
     return pts
-
-
-def _charged(stage_dir: Path) -> float:
-    return stage_charged_minutes(stage_dir)
 
 
 def _plot_curves(curves: dict[str, list[tuple[float, float]]], path: Path) -> Path | None:
