@@ -5,7 +5,7 @@ import json
 import pytest
 
 from navol.cli import main
-from navol.cli.demo import DemoConfig
+from navol.cli.demo import SHIPPED, DemoConfig
 from navol.errors import ConfigError
 
 
@@ -24,7 +24,7 @@ def test_tiny_demo_end_to_end(tmp_path):
     summary = json.loads((out / "demo.json").read_text())
     assert set(summary["seconds"]) >= {"scenes", "plan", "data", "offline", "online", "evaluate", "report"}
     for f in ("scenes/home-0.png", "plan.png", "report/report.md", "eval/oracle.csv", "eval/navol-online.csv",
-              "eval/shipped-cpu-small-v1.csv"):
+              f"eval/shipped-{SHIPPED}.csv"):
         assert (out / f).exists(), f
     report = (out / "report" / "report.md").read_text()
-    assert "navol-online" in report and "shipped-cpu-small-v1" in report  # the trained checkpoint is evaluated too
+    assert "navol-online" in report and f"shipped-{SHIPPED}" in report  # the trained checkpoint is evaluated too

@@ -9,7 +9,7 @@ and logs each command line so the run doubles as a recipe:
 4. offline   — ``navol train offline``: the NavDP-style prior on that data;
 5. online    — ``navol train online --init PRIOR``: NavOL online imitation iterations;
 6. evaluate  — ``navol bench eval`` of baselines, both policies and the shipped trained
-               policy ``checkpoints/cpu-small-v1`` on the first episodes of each scene of
+               policy ``checkpoints/<SHIPPED>`` on the first episodes of each scene of
                the shipped held-out benchmark ``navol-procedural-v1``;
 7. report    — ``navol bench report``: the paper-style table, CSV and plots.
 
@@ -33,6 +33,8 @@ from pathlib import Path
 from navol.config import add_config_args, check_range, config_from_args
 
 log = logging.getLogger("navol.demo")
+#: the trained checkpoint the demo evaluates beside its own tiny-budget policies (checkpoints/<this>)
+SHIPPED = "cpu-small-v1"
 
 
 
@@ -72,7 +74,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "./benchmarks/navol-procedural-v1, or the source checkout's]")
     p.add_argument("--shipped-policy", default=None,
                    help="trained checkpoint evaluated beside the demo's own tiny-budget policies "
-                        "[default: checkpoints/cpu-small-v1 of the repository holding the benchmark; 'none' = skip]")
+                        f"[default: checkpoints/{SHIPPED} of the repository holding the benchmark; 'none' = skip]")
     add_config_args(p, DemoConfig)
     p.set_defaults(func=run)
 
@@ -150,7 +152,7 @@ def _shipped_policy(explicit: str | None, bench: Path) -> Path | None:
     """The shipped trained checkpoint to evaluate, or None ('none', or not found: logged)."""
     if explicit == "none":
         return None
-    path = Path(explicit) if explicit else Path(bench).resolve().parents[1] / "checkpoints" / "cpu-small-v1"
+    path = Path(explicit) if explicit else Path(bench).resolve().parents[1] / "checkpoints" / SHIPPED
     if not (path / "config.json").is_file():
         if explicit:
             from navol.errors import InputError
@@ -179,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
     agents.update({"offline-prior": f"policy:{prior}", "navol-online": f"policy:{online}"})
     shipped = _shipped_policy(args.shipped_policy, bench)
     if shipped is not None:
-        agents["shipped-cpu-small-v1"] = f"policy:{shipped}"
+        agents[f"shipped-{shipped.name}"] = f"policy:{shipped}"
     results = _evaluate(cfg, out, agents, bench, t)
     _navol(["bench", "report", *map(str, results), "--out", str(out / "report"), "--benchmark", str(bench)],
            "report", t)
@@ -192,5 +194,6 @@ def run(args: argparse.Namespace) -> int:
         print(table.read_text())
     print(f"demo finished in {t['total']:.0f} s; outputs in {out} (report: {out / 'report'})")
     print("note: the demo's own training budgets are tiny: its offline-prior / navol-online rows are a smoke "
-          "test; the trained policy is the shipped-cpu-small-v1 row (full results: docs/policy_results.md).")
+          f"test; the trained policy is the shipped-{shipped.name if shipped else SHIPPED} row (full results: "
+          "docs/policy_results.md).")
     return 0
