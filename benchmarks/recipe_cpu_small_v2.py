@@ -23,7 +23,7 @@ import shutil
 import sys
 from pathlib import Path
 
-from navol.experiment.levers import (LEVERS, ONLINE, LeverStudyConfig, build_lever_stages, chosen_lever, chosen_online,
+from navol.experiment.levers import (LEVERS, ONLINE, ROUND2, LeverStudyConfig, build_lever_stages, chosen_lever, chosen_online,
                                      lever_report)
 from navol.experiment.orchestra import with_needs
 from navol.experiment.runner import StageRunner
@@ -31,7 +31,8 @@ from navol.experiment.runner import StageRunner
 #: the order in which ``all`` works through the stages (training first, the benchmark last)
 ORDER = ("heldout", "data/base", "data/recovery", *(f"prior/{lv}" for lv in LEVERS),
          *(f"eval:prior/{lv}" for lv in LEVERS), *ONLINE, *(f"eval:{name}" for name in ONLINE), "eval:benchmark/v2",
-         "eval:benchmark/v1")
+         "eval:benchmark/v1", *(f"data/{d}" for d, _ in ROUND2.values()), *(f"prior/{lv}" for lv in ROUND2),
+         *(f"eval:prior/{lv}" for lv in ROUND2))
 
 
 def _resolve(request: str, stages: dict) -> list[str]:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from navol.bench.records import write_records
-from navol.experiment.levers import (LEVERS, ONLINE, LeverStudyConfig, build_lever_stages, choose_lever,
+from navol.experiment.levers import (FIXED, LEVERS, ONLINE, ROUND2, LeverStudyConfig, build_lever_stages, choose_lever,
                                      choose_online, chosen_lever, chosen_online, lever_report)
 from tests.experiment.test_report import _set
 
@@ -44,6 +44,19 @@ def test_levers_differ_only_in_their_lever(tmp_path):
         assert train[train.index("--steps") + 1] == "3882"
         ev = _argv(stages[f"eval:prior/{lever}"])
         assert ev[ev.index("--benchmark") + 1] == "benchmarks/navol-val-v1"  # never the benchmark
+
+
+def test_round_two_varies_the_chosen_lever_one_factor_at_a_time(tmp_path):
+    stages = build_lever_stages(_cfg(tmp_path), None)
+    rec, fixed, big = (_argv(stages[f"data/{d}"]) for d in ("recovery", "recovery-fixed", "recovery-2x"))
+    assert fixed == [a.replace("data/recovery", "data/recovery-fixed") for a in rec] + list(FIXED)
+    assert [a.replace("data/recovery-2x", "data/recovery") for a in big] == [
+        "3000" if a == "1500" else a for a in rec]  # twice the collection steps, else the same
+    p_rec, p_big = _argv(stages["prior/recovery"]), _argv(stages["prior/recovery-2x"])
+    assert [a.replace("recovery-2x", "recovery") for a in p_big] == ["7764" if a == "3882" else a for a in p_rec]
+    for lever, (data, _) in ROUND2.items():
+        assert stages[f"prior/{lever}"].needs == ("heldout", f"data/{data}")
+    assert chosen_lever(_cfg(tmp_path)) is None  # round 2 is not part of round 1's choice
 
 
 def test_choice_goes_to_the_best_and_ties_to_the_simpler():
@@ -118,6 +131,11 @@ def test_the_online_stage_continues_the_chosen_prior_with_its_flags(tmp_path):
     assert "| 1.03 | not evaluated yet |" in rows["| online-fixed c1 (iter-000110)"]  # 42 + 60 / 3
     assert "| 1.70 |" in rows["| online-fixed (iter-000329)"]
     assert "v2's training path: 1.70 CPU-core-hours" in text
+    assert "| recovery-fixed | recovery-fixed | 3882 | not evaluated yet |" in text
+    _evaluated(cfg, {"recovery-fixed": 0.99})
+    assert chosen_lever(cfg) == "recovery"  # round 2 does not move round 1's choice
+    row = next(x for x in lever_report(cfg, stages).splitlines() if x.startswith("| recovery-fixed |"))
+    assert "recovery-fixed − recovery = +" in row and "| 39.5 |" in row
 
 
 def test_the_script_prints_its_commands_and_runs_nothing(tmp_path):

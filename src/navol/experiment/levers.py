@@ -30,6 +30,10 @@ own data, the recovery flags in the online env when chosen) in two embodiments (
 The online run with the higher validation SR (``choose_online``; ties to ``online``) is cpu-small-v2's
 candidate, evaluated once on all 800 benchmark episodes beside cpu-small-v1 with the same inference.
 
+Round 2 (``ROUND2``) measures variants of round 1's choice against it on validation: ``recovery-fixed``
+(its data collected in the benchmark's robot and camera) and ``recovery-2x`` (twice the data and the
+updates: scale); they do not change round 1's choice or its online runs.
+
 Stages run on :class:`navol.experiment.runner.StageRunner` (resumable, the CPU time of every command charged);
 ``benchmarks/recipe_cpu_small_v2.py`` is the command line.
 """
@@ -52,18 +56,21 @@ from navol.experiment.plan import (EVAL_INFERENCE, TARGET_POOL, ExperimentConfig
 from navol.experiment.report import eval_records
 from navol.experiment.statistics import arm_estimate, paired_estimate, words
 
-__all__ = ["LeverStudyConfig", "LEVERS", "ONLINE", "build_lever_stages", "choose_lever", "choose_online",
+__all__ = ["LeverStudyConfig", "LEVERS", "ONLINE", "ROUND2", "FIXED", "build_lever_stages", "choose_lever", "choose_online",
            "chosen_lever", "chosen_online", "lever_report", "V1_CHECKPOINT"]
 
 #: lever -> (dataset, auxiliary clearance-ray loss)
 LEVERS: dict[str, tuple[str, bool]] = {"base": ("base", False), "recovery": ("recovery", False),
                                        "rays": ("base", True), "recovery-rays": ("recovery", True)}
-#: online run -> its env flags beside the chosen lever's (the benchmark's embodiment: navol-procedural-v1's
-#: manifest, agent radius 0.25 m, camera 0.3 m high, pitch 0 deg, which the env's defaults are)
-ONLINE: dict[str, tuple[str, ...]] = {
-    "online": (),
-    "online-fixed": ("--env.randomize.agent-size", "false", "--env.randomize.camera-height", "false",
-                     "--env.randomize.camera-pitch", "false")}
+#: the benchmark's embodiment (navol-procedural-v1's manifest: agent radius 0.25 m, camera 0.3 m high,
+#: pitch 0 deg, which the env's defaults are) instead of the training envs' randomised robot and camera
+FIXED = ("--env.randomize.agent-size", "false", "--env.randomize.camera-height", "false",
+         "--env.randomize.camera-pitch", "false")
+#: online run -> its env flags beside the chosen lever's
+ONLINE: dict[str, tuple[str, ...]] = {"online": (), "online-fixed": FIXED}
+#: round 2, variants of round 1's choice (recovery) measured against it: lever -> (dataset, prior updates
+#: and dataset size as multiples of round 1's)
+ROUND2: dict[str, tuple[str, int]] = {"recovery-fixed": ("recovery-fixed", 1), "recovery-2x": ("recovery-2x", 2)}
 #: the shipped policy v2 is compared with
 V1_CHECKPOINT = "checkpoints/cpu-small-v1"
 #: learning-curve points of the online stage (fractions of its training time), evaluated on validation
@@ -115,6 +122,12 @@ class LeverStudyConfig:
         return ("--env.sampler.contact-start-prob", f"{self.contact_prob:g}",
                 "--env.expert.max-bearing-deg", f"{self.max_bearing_deg:g}")
 
+    def dataset(self, name: str) -> tuple[tuple[str, ...], int]:
+        """A dataset's collection flags beside the common ones, and its number of collection steps."""
+        flags = {"base": (), "recovery": self.recovery_flags(), "recovery-fixed": self.recovery_flags() + FIXED,
+                 "recovery-2x": self.recovery_flags()}[name]
+        return flags, self.data_steps * (2 if name == "recovery-2x" else 1)
+
 
 def _best(val_sr: dict[str, float], listed: dict, what: str) -> str:
     order = [k for k in listed if k in val_sr]
@@ -163,14 +176,16 @@ def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1,
     exp = cfg.experiment(cfg.validation)
     rays = ("--rays.num-rays", str(cfg.rays))
     out: dict[str, Stage] = {"heldout": heldout_stage(work, threads)}
-    for data in ("base", "recovery"):
-        extra = rays + (cfg.recovery_flags() if data == "recovery" else ())
-        step = _with(_collect(exp, work / "data" / data, cfg.data_seed, TARGET_POOL, threads), extra)
+    for data in ("base", "recovery", *(d for d, _ in ROUND2.values())):
+        flags, steps = cfg.dataset(data)
+        step = _with(_collect(exp, work / "data" / data, cfg.data_seed, TARGET_POOL, threads),
+                     rays + flags + ("--num-steps", str(steps)))
         out[f"data/{data}"] = Stage(f"data/{data}", "data", cfg.seed, (step,))
-    for lever, (data, aux) in LEVERS.items():
+    levers = {**LEVERS, **{lv: (data, False) for lv, (data, _) in ROUND2.items()}}
+    for lever, (data, aux) in levers.items():
         name = f"prior/{lever}"
         train = _offline(exp, work / "data" / data, "scratch", cfg.seed, work / "prior" / lever / "train", None,
-                         steps=cfg.prior_steps)
+                         steps=cfg.prior_steps * ROUND2.get(lever, (data, 1))[1])
         if aux:
             train = _with(train, ("--aux-rays", "true"))
         out[name] = Stage(name, "prior", cfg.seed, (train,), needs=("heldout", f"data/{data}"),
@@ -243,9 +258,13 @@ def _ade_near(res: Path, stage: str) -> str:
     return f"{vals[-1]:.3f}" if vals else "–"
 
 
+def _done(res: Path, stage: str) -> dict:
+    path = stage_dir(res, stage) / "DONE"
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
 def _minutes(res: Path, stage: str) -> str:
-    done = stage_dir(res, stage) / "DONE"
-    return str(json.loads(done.read_text()).get("core_minutes", "–")) if done.is_file() else "–"
+    return str(_done(res, stage).get("core_minutes", "–"))
 
 
 def _ci(r: ResultSet) -> str:
@@ -268,6 +287,28 @@ def _lever_rows(cfg: LeverStudyConfig, recs: dict[str, ResultSet]) -> list[str]:
             "reference" if lever == "base" else "–")
         lines.append(f"{head} {_ci(r)} | {diff} | {_failures(r)} | {_ade_near(res, f'prior/{lever}')} | "
                      f"{_minutes(res, f'prior/{lever}')} |")
+    return lines
+
+
+def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
+    """Round 2: each variant of ``recovery`` against it on validation, paired."""
+    res = Path(cfg.results)
+    lines = ["", "## Round 2: variants of the chosen lever, against it", "",
+             "`recovery-fixed`: recovery's data collected in the benchmark's robot and camera; `recovery-2x`: twice "
+             "the data and twice the updates (scale).", "",
+             "| lever | dataset | updates | validation SR [95 % CI] | lever − recovery (paired, SR points) | "
+             f"failures ({' / '.join(FAILURE_CAUSES)}) | ade_near [m] | core-minutes (data + prior) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for lever, (data, scale) in ROUND2.items():
+        r = eval_records(res, f"prior/{lever}", f"v2-prior-{lever}")
+        head = f"| {lever} | {data} | {cfg.prior_steps * scale} |"
+        if r is None:
+            lines.append(f"{head} not evaluated yet | – | – | – | – |")
+            continue
+        diff = words(lever, "recovery", paired_estimate([ref], [r])) if ref is not None else "–"
+        cost = [_done(res, n).get("core_minutes") for n in (f"data/{data}", f"prior/{lever}")]
+        lines.append(f"{head} {_ci(r)} | {diff} | {_failures(r)} | {_ade_near(res, f'prior/{lever}')} | "
+                     f"{' + '.join(str(c) for c in cost if c is not None) or '–'} |")
     return lines
 
 
@@ -312,11 +353,6 @@ def _benchmark_rows(v1: ResultSet, v2: ResultSet) -> list[str]:
               f"- collisions / episode: v2 − v1 = {coll.mean:+.2f} [{coll.lo:+.2f}, {coll.hi:+.2f}] "
               f"({'v2 fewer' if coll.hi < 0 else 'v2 more' if coll.lo > 0 else 'the CI includes 0'})"]
     return lines
-
-
-def _done(res: Path, stage: str) -> dict:
-    path = stage_dir(res, stage) / "DONE"
-    return json.loads(path.read_text()) if path.is_file() else {}
 
 
 def _cost_rows(cfg: LeverStudyConfig, stages: dict[str, Stage], chosen: str, online: str) -> list[str]:
@@ -365,6 +401,7 @@ def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage]) -> str:
     lines += ["", f"Chosen (highest validation SR, ties to the simpler): **{chosen or 'not yet'}**."]
     if chosen:
         lines += _online_rows(cfg, recs.get(chosen), chosen)
+    lines += _round2_rows(cfg, recs.get("recovery"))
     v1, v2 = eval_records(res, "benchmark/v1", "cpu-small-v1"), eval_records(res, "benchmark/v2", "cpu-small-v2")
     if v1 is not None and v2 is not None:
         lines += _benchmark_rows(v1, v2)
