@@ -215,30 +215,34 @@ def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1,
     return out
 
 
-def _prior_records(cfg: LeverStudyConfig) -> dict[str, ResultSet]:
-    out = {lv: eval_records(Path(cfg.results), f"prior/{lv}", f"v2-prior-{lv}") for lv in LEVERS}
+def _validation_records(cfg: LeverStudyConfig, stages: dict[str, str]) -> dict[str, ResultSet]:
+    """Validation records of each candidate, by name (``stages``: name -> its stage), where evaluated."""
+    out = {k: eval_records(Path(cfg.results), st, f"v2-{st.replace('/', '-')}") for k, st in stages.items()}
     return {k: v for k, v in out.items() if v is not None}
+
+
+def _prior_records(cfg: LeverStudyConfig) -> dict[str, ResultSet]:
+    return _validation_records(cfg, {lv: f"prior/{lv}" for lv in LEVERS})
+
+
+def _online_records(cfg: LeverStudyConfig) -> dict[str, ResultSet]:
+    return _validation_records(cfg, {name: name for name in ONLINE})
+
+
+def _choice(recs: dict[str, ResultSet], listed: dict, choose) -> str | None:
+    if len(recs) < len(listed):
+        return None
+    return choose({k: arm_estimate([r]).mean for k, r in recs.items()})
 
 
 def chosen_lever(cfg: LeverStudyConfig) -> str | None:
     """The lever :func:`choose_lever` picks once every prior is evaluated on validation (else None)."""
-    recs = _prior_records(cfg)
-    if len(recs) < len(LEVERS):
-        return None
-    return choose_lever({k: arm_estimate([r]).mean for k, r in recs.items()})
-
-
-def _online_records(cfg: LeverStudyConfig) -> dict[str, ResultSet]:
-    out = {name: eval_records(Path(cfg.results), name, f"v2-{name}") for name in ONLINE}
-    return {k: v for k, v in out.items() if v is not None}
+    return _choice(_prior_records(cfg), LEVERS, choose_lever)
 
 
 def chosen_online(cfg: LeverStudyConfig) -> str | None:
     """The online run :func:`choose_online` picks once every one is evaluated on validation (else None)."""
-    recs = _online_records(cfg)
-    if len(recs) < len(ONLINE):
-        return None
-    return choose_online({k: arm_estimate([r]).mean for k, r in recs.items()})
+    return _choice(_online_records(cfg), ONLINE, choose_online)
 
 
 def _pct(x: float) -> str:
@@ -300,7 +304,7 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
              f"failures ({' / '.join(FAILURE_CAUSES)}) | ade_near [m] | core-minutes (data + prior) |",
              "|---|---|---|---|---|---|---|---|"]
     for lever, (data, scale) in ROUND2.items():
-        r = eval_records(res, f"prior/{lever}", f"v2-prior-{lever}")
+        r = _validation_records(cfg, {lever: f"prior/{lever}"}).get(lever)
         head = f"| {lever} | {data} | {cfg.prior_steps * scale} |"
         if r is None:
             lines.append(f"{head} not evaluated yet | – | – | – | – |")
