@@ -11,7 +11,8 @@ runner as ``navol reproduce``: a finished stage is skipped, a killed one continu
 CPU time is charged, and the artifacts (records, metrics, commands, the checkpoints a fresh clone
 needs) go to ``results/cpu-small-v2/`` for committing. The online stage and the benchmark
 runs appear once every prior is evaluated (the choice is made from their records), v2's benchmark
-evaluation once every online run is evaluated on validation.
+evaluation once every online run is evaluated on validation (v2 is the best of the prior and the online
+runs there).
 Exporting the result to ``checkpoints/cpu-small-v2`` is ``--stage export``, once v2 − v1 is measured.
 """
 
@@ -23,8 +24,8 @@ import shutil
 import sys
 from pathlib import Path
 
-from navol.experiment.levers import (LEVERS, ONLINE, ROUND2, LeverStudyConfig, build_lever_stages, chosen_lever, chosen_online,
-                                     lever_report)
+from navol.experiment.levers import (LEVERS, ONLINE, ROUND2, LeverStudyConfig, build_lever_stages, chosen_lever,
+                                     chosen_v2, lever_report)
 from navol.experiment.orchestra import with_needs
 from navol.experiment.runner import StageRunner
 
@@ -55,14 +56,18 @@ def _export(cfg: LeverStudyConfig, out: Path) -> None:
         raise SystemExit("export: evaluate v2 on the benchmark first (--stage eval:benchmark/v2)")
     if out.exists():
         shutil.rmtree(out)
-    online = chosen_online(cfg)
-    shutil.copytree(res / online / "checkpoint", out)
-    stages = ["heldout", "data/base", "data/recovery", f"prior/{chosen_lever(cfg)}", online]
+    v2 = chosen_v2(cfg)
+    shutil.copytree(res / v2 / "checkpoint", out)
+    lever = chosen_lever(cfg)
+    stages = ["heldout", f"data/{LEVERS[lever][0]}", f"prior/{lever}"] + ([v2] if v2 in ONLINE else [])
     facts = {name: json.loads((res / name / "DONE").read_text()) for name in stages if (res / name / "DONE").is_file()}
     (out / "training.json").write_text(json.dumps({"recipe": "benchmarks/recipe_cpu_small_v2.py",
-                                                   "lever": chosen_lever(cfg), "online": online, "stages": facts},
+                                                   "command": "python benchmarks/recipe_cpu_small_v2.py --stage all "
+                                                   "--jobs 2", "lever": lever, "checkpoint_of": v2,
+                                                   "core_hours": round(sum(f["core_minutes"] for f in facts.values())
+                                                                       / 60, 2), "stages": facts},
                                                   indent=2) + "\n")
-    print(f"exported {res / online / 'checkpoint'} -> {out}")
+    print(f"exported {res / v2 / 'checkpoint'} -> {out}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -81,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     cfg = LeverStudyConfig(results=args.results, work=args.work, prior_steps=args.prior_steps,
                            online_iterations=args.online_iterations)
-    stages = build_lever_stages(cfg, chosen_lever(cfg), args.jobs, chosen_online(cfg))
+    stages = build_lever_stages(cfg, chosen_lever(cfg), args.jobs, chosen_v2(cfg))
     if args.stage == "report":
         Path(args.docs).write_text(lever_report(cfg, stages))
         print(f"report written to {args.docs}")
@@ -93,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     names = _resolve(args.stage, stages)
     runner.run(names, args.jobs)
     while args.stage == "all" and not args.print:  # later stages exist once the choices before them are made
-        more = build_lever_stages(cfg, chosen_lever(cfg), args.jobs, chosen_online(cfg))
+        more = build_lever_stages(cfg, chosen_lever(cfg), args.jobs, chosen_v2(cfg))
         if more.keys() == stages.keys():
             break
         stages = more

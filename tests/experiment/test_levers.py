@@ -10,7 +10,7 @@ import pytest
 
 from navol.bench.records import write_records
 from navol.experiment.levers import (FIXED, LEVERS, ONLINE, ROUND2, LeverStudyConfig, build_lever_stages, choose_lever,
-                                     choose_online, chosen_lever, chosen_online, lever_report)
+                                     choose_v2, chosen_lever, chosen_v2, lever_report)
 from tests.experiment.test_report import _set
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -64,8 +64,9 @@ def test_choice_goes_to_the_best_and_ties_to_the_simpler():
     assert choose_lever({"base": 0.5, "rays": 0.5}) == "base"
     with pytest.raises(ValueError):
         choose_lever({})
-    assert choose_online({"online": 0.6, "online-fixed": 0.6}) == "online"
-    assert choose_online({"online": 0.6, "online-fixed": 0.65}) == "online-fixed"
+    assert choose_v2({"online": 0.6, "online-fixed": 0.6, "prior/recovery": 0.6}) == "prior/recovery"
+    assert choose_v2({"online": 0.6, "online-fixed": 0.6, "prior/recovery": 0.5}) == "online"
+    assert choose_v2({"online": 0.6, "online-fixed": 0.65, "prior/recovery": 0.5}) == "online-fixed"
 
 
 def _evaluated(cfg, rates, kind="prior"):
@@ -107,8 +108,8 @@ def test_the_online_stage_continues_the_chosen_prior_with_its_flags(tmp_path):
     assert row.count(" / ") == 4 and "| 0.212 |" in row  # failures by cause; the last held-out ade_near
     assert "navol train prior base" in text  # the commands, from DONE
     _evaluated(cfg, {"online": 0.5, "online-fixed": 0.95}, kind="online")
-    assert chosen_online(cfg) == "online-fixed"
-    stages = build_lever_stages(cfg, "recovery", online=chosen_online(cfg))
+    assert chosen_v2(cfg) == "online-fixed"
+    stages = build_lever_stages(cfg, "recovery", v2=chosen_v2(cfg))
     v1, v2 = _argv(stages["eval:benchmark/v1"]), _argv(stages["eval:benchmark/v2"])
     assert v1[v1.index("--benchmark") + 1] == v2[v2.index("--benchmark") + 1] == "benchmarks/navol-procedural-v1"
     assert "policy:checkpoints/cpu-small-v1@num_samples=1,rank=false,sampler=ddpm,steps=10" in v1
@@ -126,11 +127,19 @@ def test_the_online_stage_continues_the_chosen_prior_with_its_flags(tmp_path):
            "curve": [{"name": "c1", "checkpoint": "iter-000110", "train_seconds": 1000.0}]}
     (res / "online-fixed" / "DONE").write_text(json.dumps(run))
     text = lever_report(cfg, stages)
-    rows = {x.split(" |")[0]: x for x in text.splitlines() if x.startswith("| prior |") or "iter-000" in x}
-    assert "| 0.70 |" in rows["| prior"]  # 0.5 + 2.0 + 39.5 core-minutes
+    rows = {x.split(" |")[0]: x for x in text.splitlines() if x.startswith("| prior/recovery |") or "iter-000" in x}
+    assert "| 0.70 |" in rows["| prior/recovery"]  # 0.5 + 2.0 + 39.5 core-minutes
     assert "| 1.03 | not evaluated yet |" in rows["| online-fixed c1 (iter-000110)"]  # 42 + 60 / 3
-    assert "| 1.70 |" in rows["| online-fixed (iter-000329)"]
+    assert "| 1.70 |" in rows["| **v2**: online-fixed (iter-000329)"]
     assert "v2's training path: 1.70 CPU-core-hours" in text
+    # an online run below the prior on validation: v2 is the prior itself
+    for name in ONLINE:
+        write_records(res / name / "eval" / f"v2-{name}.csv", _set(f"v2-{name}", np.arange(60) < 3))
+    assert chosen_v2(cfg) == "prior/recovery"
+    stages = build_lever_stages(cfg, "recovery", v2=chosen_v2(cfg))
+    assert any("prior/recovery/checkpoint@" in a for a in _argv(stages["eval:benchmark/v2"]))
+    text = lever_report(cfg, stages)
+    assert "| **v2**: prior/recovery | 0.70 |" in text and "v2's training path: 0.70 CPU-core-hours" in text
     assert "| recovery-fixed | recovery-fixed | 3882 | not evaluated yet |" in text
     _evaluated(cfg, {"recovery-fixed": 0.99})
     assert chosen_lever(cfg) == "recovery"  # round 2 does not move round 1's choice

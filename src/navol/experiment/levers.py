@@ -27,8 +27,10 @@ own data, the recovery flags in the online env when chosen) in two embodiments (
   cpu-small-v1's last phase (``online-replay-2-fixed``). A policy does not know its radius: labels
   planned for a 0.15 m robot pass closer to walls than the benchmark's robot can.
 
-The online run with the higher validation SR (``choose_online``; ties to ``online``) is cpu-small-v2's
-candidate, evaluated once on all 800 benchmark episodes beside cpu-small-v1 with the same inference.
+cpu-small-v2 is the checkpoint with the highest validation SR among the chosen prior (no online phase)
+and the online runs (``choose_v2``; ties to the prior, then to ``online``), evaluated once on all 800
+benchmark episodes beside cpu-small-v1 with the same inference. (The prior became a candidate after both
+online runs had scored below it on validation; the benchmark had not been run for any of them.)
 
 Round 2 (``ROUND2``) measures variants of round 1's choice against it on validation: ``recovery-fixed``
 (its data collected in the benchmark's robot and camera) and ``recovery-2x`` (twice the data and the
@@ -56,8 +58,8 @@ from navol.experiment.plan import (EVAL_INFERENCE, TARGET_POOL, ExperimentConfig
 from navol.experiment.report import eval_records
 from navol.experiment.statistics import arm_estimate, paired_estimate, words
 
-__all__ = ["LeverStudyConfig", "LEVERS", "ONLINE", "ROUND2", "FIXED", "build_lever_stages", "choose_lever", "choose_online",
-           "chosen_lever", "chosen_online", "lever_report", "V1_CHECKPOINT"]
+__all__ = ["LeverStudyConfig", "LEVERS", "ONLINE", "ROUND2", "FIXED", "build_lever_stages", "choose_lever", "choose_v2",
+           "chosen_lever", "chosen_v2", "lever_report", "V1_CHECKPOINT"]
 
 #: lever -> (dataset, auxiliary clearance-ray loss)
 LEVERS: dict[str, tuple[str, bool]] = {"base": ("base", False), "recovery": ("recovery", False),
@@ -141,9 +143,10 @@ def choose_lever(val_sr: dict[str, float]) -> str:
     return _best(val_sr, LEVERS, "choose_lever")
 
 
-def choose_online(val_sr: dict[str, float]) -> str:
-    """The online run with the highest validation SR; a tie goes to the one listed first in ONLINE."""
-    return _best(val_sr, ONLINE, "choose_online")
+def choose_v2(val_sr: dict[str, float]) -> str:
+    """cpu-small-v2's stage: the highest validation SR among the chosen prior (``prior/<lever>``, no online
+    phase) and the online runs; a tie goes to the prior, then to the run listed first in ONLINE."""
+    return _best(val_sr, [k for k in val_sr if k.startswith("prior/")] + list(ONLINE), "choose_v2")
 
 
 def _with(step: Step, extra: tuple[str, ...]) -> Step:
@@ -167,10 +170,11 @@ def _policy_eval(cfg: LeverStudyConfig, stage: str, name: str, benchmark: str, c
 
 
 def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1,
-                       online: str | None = None) -> dict[str, Stage]:
+                       v2: str | None = None) -> dict[str, Stage]:
     """Every stage of the recipe by name; the online runs and their evaluations exist once ``chosen`` (the
-    lever picked on validation, :func:`choose_lever`) is known, v2's benchmark evaluation once ``online``
-    (the online run picked on validation, :func:`choose_online`) is; v1's benchmark evaluation always."""
+    lever picked on validation, :func:`choose_lever`) is known, v2's benchmark evaluation once ``v2`` (the
+    stage whose checkpoint is v2, picked on validation, :func:`choose_v2`) is; v1's benchmark evaluation
+    always."""
     work, res = Path(cfg.work), Path(cfg.results)
     threads = ("--env.renderer.num-threads", "1", "--env.walkable.num-threads", "1") if jobs > 1 else ()
     exp = cfg.experiment(cfg.validation)
@@ -207,11 +211,11 @@ def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1,
                           commit_checkpoint=True, curve=CURVE)
         out[f"eval:{name}"] = _policy_eval(cfg, name, name, cfg.validation, res / name / "checkpoint",
                                            f"v2-{name}", jobs, curve_of=name)
-    if online is None:
+    if v2 is None:
         return out
-    v2 = _policy_eval(cfg, online, "benchmark/v2", cfg.benchmark, res / online / "checkpoint", "cpu-small-v2",
-                      jobs, trajectories=True)
-    out[v2.name] = v2
+    ev = _policy_eval(cfg, v2, "benchmark/v2", cfg.benchmark, res / v2 / "checkpoint", "cpu-small-v2", jobs,
+                      trajectories=True)
+    out[ev.name] = ev
     return out
 
 
@@ -240,9 +244,18 @@ def chosen_lever(cfg: LeverStudyConfig) -> str | None:
     return _choice(_prior_records(cfg), LEVERS, choose_lever)
 
 
-def chosen_online(cfg: LeverStudyConfig) -> str | None:
-    """The online run :func:`choose_online` picks once every one is evaluated on validation (else None)."""
-    return _choice(_online_records(cfg), ONLINE, choose_online)
+def _v2_candidates(chosen: str) -> dict[str, str]:
+    return {f"prior/{chosen}": f"prior/{chosen}", **{name: name for name in ONLINE}}
+
+
+def chosen_v2(cfg: LeverStudyConfig) -> str | None:
+    """The stage :func:`choose_v2` picks once the chosen prior and every online run are evaluated on
+    validation (else None)."""
+    chosen = chosen_lever(cfg)
+    if chosen is None:
+        return None
+    cands = _v2_candidates(chosen)
+    return _choice(_validation_records(cfg, cands), cands, choose_v2)
 
 
 def _pct(x: float) -> str:
@@ -338,7 +351,8 @@ def _online_rows(cfg: LeverStudyConfig, prior: ResultSet | None, chosen: str) ->
     if len(recs) == len(ONLINE):
         a, b = list(ONLINE)[:2]
         lines += ["", "- " + words(b, a, paired_estimate([recs[a]], [recs[b]])),
-                  f"- Chosen (highest validation SR, ties to `{a}`): **{chosen_online(cfg)}**"]
+                  f"- cpu-small-v2's checkpoint (highest validation SR among the prior `prior/{chosen}`, no online "
+                  f"phase, and the online runs; ties to the prior): **{chosen_v2(cfg)}**"]
     return lines
 
 
@@ -359,33 +373,37 @@ def _benchmark_rows(v1: ResultSet, v2: ResultSet) -> list[str]:
     return lines
 
 
-def _cost_rows(cfg: LeverStudyConfig, stages: dict[str, Stage], chosen: str, online: str) -> list[str]:
-    """v2's training path in CPU-core-hours (datasets included), its validation SR against them (the online
-    run's curve checkpoints charged their share of its CPU time), and the whole recipe as run."""
+def _cost_rows(cfg: LeverStudyConfig, stages: dict[str, Stage], chosen: str, v2: str) -> list[str]:
+    """v2's training path in CPU-core-hours (datasets included); validation SR against CPU-core-hours at the
+    prior and along every online run from it (curve checkpoints charged their share of the run's CPU time);
+    the whole recipe as run."""
     res = Path(cfg.results)
-    lever_data = LEVERS[chosen][0]
-    path = ["heldout", f"data/{lever_data}", f"prior/{chosen}", online]
-    facts = {name: _done(res, name) for name in path}
-    if not all(facts.values()):
+    path = ["heldout", f"data/{LEVERS[chosen][0]}", f"prior/{chosen}"] + ([v2] if v2 in ONLINE else [])
+    if not all(_done(res, n) for n in path):
         return []
-    before = sum(facts[n]["core_minutes"] for n in path[:3])
-    run = facts[online]
-    points = [("prior", before, eval_records(res, f"prior/{chosen}", f"v2-prior-{chosen}"))]
-    for c in run.get("curve", []):
-        share = run["core_minutes"] * c["train_seconds"] / run["train_seconds"]
-        points.append((f"{online} {c['name']} ({c['checkpoint']})", before + share,
-                       eval_records(res, online, f"v2-{online}-{c['name']}", "curve")))
-    points.append((f"{online} ({run['checkpoint']})", before + run["core_minutes"],
-                   eval_records(res, online, f"v2-{online}")))
-    lines = ["", "## Training cost and SR against it (v2's path)", "",
-             f"v2's path: {', '.join(f'`{n}`' for n in path)}; CPU time of every command, charged by the runner.",
-             "", "| checkpoint | CPU-core-hours (datasets included) | validation SR [95 % CI] |", "|---|---|---|"]
-    lines += [f"| {name} | {minutes / 60:.2f} | {_ci(r) if r is not None else 'not evaluated yet'} |"
-              for name, minutes, r in points]
+    prior = sum(_done(res, n)["core_minutes"] for n in path[:3])
+    points = [(f"prior/{chosen}", prior, eval_records(res, f"prior/{chosen}", f"v2-prior-{chosen}"),
+               v2 == f"prior/{chosen}")]
+    for name in ONLINE:
+        run = _done(res, name)
+        for c in run.get("curve", []):
+            points.append((f"{name} {c['name']} ({c['checkpoint']})",
+                           prior + run["core_minutes"] * c["train_seconds"] / run["train_seconds"],
+                           eval_records(res, name, f"v2-{name}-{c['name']}", "curve"), False))
+        if run:
+            points.append((f"{name} ({run.get('checkpoint', 'end')})", prior + run["core_minutes"],
+                           eval_records(res, name, f"v2-{name}"), name == v2))
+    lines = ["", "## Training cost and SR against it", "",
+             f"v2's path: {', '.join(f'`{n}`' for n in path)}; the online runs start from the prior. CPU time of "
+             "every command, charged by the runner.", "",
+             "| checkpoint | CPU-core-hours (datasets included) | validation SR [95 % CI] |", "|---|---|---|"]
+    lines += [f"| {'**v2**: ' if mine else ''}{name} | {minutes / 60:.2f} | "
+              f"{_ci(r) if r is not None else 'not evaluated yet'} |" for name, minutes, r, mine in points]
+    total = sum(_done(res, n)["core_minutes"] for n in path)
     every = sum(_done(res, n).get("core_minutes", 0.0) for n in stages)
-    lines += ["", f"- v2's training path: {(before + run['core_minutes']) / 60:.2f} CPU-core-hours; the whole "
-              f"recipe as run (every lever, both online runs, every evaluation, v1's benchmark evaluation "
-              f"included): {every / 60:.2f} CPU-core-hours"]
+    lines += ["", f"- v2's training path: {total / 60:.2f} CPU-core-hours; the whole recipe as run (every lever, "
+              f"every online run, every evaluation, v1's benchmark evaluation included): {every / 60:.2f} "
+              "CPU-core-hours"]
     return lines
 
 
@@ -409,9 +427,9 @@ def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage]) -> str:
     v1, v2 = eval_records(res, "benchmark/v1", "cpu-small-v1"), eval_records(res, "benchmark/v2", "cpu-small-v2")
     if v1 is not None and v2 is not None:
         lines += _benchmark_rows(v1, v2)
-    online = chosen_online(cfg)
-    if chosen and online:
-        lines += _cost_rows(cfg, stages, chosen, online)
+    v2 = chosen_v2(cfg)
+    if chosen and v2:
+        lines += _cost_rows(cfg, stages, chosen, v2)
     lines += ["", "## Commands", "", "```"]
     for name in stages:
         done = stage_dir(res, name) / "DONE"
