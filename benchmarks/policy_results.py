@@ -143,7 +143,18 @@ def _labelled(results, root: Path, dirs: list[Path]) -> tuple[list, list[str]]:
                          f"episodes, new draws of the policy: {n_new} failures, against {n_old} in the records above")
         else:
             out.append((r, root / "eval" / f"{r.agent}.json"))
+    for agent, (_, src) in extra.items():
+        notes.append(f"{agent}: records in `{src.parent}`, agent `{_agent_spec(src.parent)}` (the cpu-small-v2 "
+                     "recipe's evaluation: docs/recipe_v2.md)")
     return out + list(extra.values()), notes
+
+
+def _agent_spec(d: Path) -> str:
+    """The ``--agent`` of the evaluation command in ``d``'s DONE marker ('?' without one)."""
+    done = d / "DONE"
+    cmds = json.loads(done.read_text()).get("commands", []) if done.is_file() else []
+    argv = cmds[0].split() if cmds else []
+    return argv[argv.index("--agent") + 1] if "--agent" in argv else "?"
 
 
 def _unlabelled(r) -> bool:
