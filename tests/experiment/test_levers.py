@@ -54,6 +54,8 @@ def test_round_two_varies_the_chosen_lever_one_factor_at_a_time(tmp_path):
         "3000" if a == "1500" else a for a in rec]  # twice the collection steps, else the same
     p_rec, p_big = _argv(stages["prior/recovery"]), _argv(stages["prior/recovery-2x"])
     assert [a.replace("recovery-2x", "recovery") for a in p_big] == ["7764" if a == "3882" else a for a in p_rec]
+    big4 = _argv(stages["data/recovery-4x"])
+    assert big4[big4.index("--num-steps") + 1] == "6000" and "--env.sampler.contact-start-prob" in big4
     for lever, (data, _) in ROUND2.items():
         assert stages[f"prior/{lever}"].needs == ("heldout", f"data/{data}")
     assert chosen_lever(_cfg(tmp_path)) is None  # round 2 is not part of round 1's choice

@@ -33,8 +33,8 @@ benchmark episodes beside cpu-small-v1 with the same inference. (The prior becam
 online runs had scored below it on validation; the benchmark had not been run for any of them.)
 
 Round 2 (``ROUND2``) measures variants of round 1's choice against it on validation: ``recovery-fixed``
-(its data collected in the benchmark's robot and camera) and ``recovery-2x`` (twice the data and the
-updates: scale); they do not change round 1's choice or its online runs.
+(its data collected in the benchmark's robot and camera), ``recovery-2x`` and ``recovery-4x`` (twice and
+four times the data and the updates: scale); they do not change round 1's choice or its online runs.
 
 Stages run on :class:`navol.experiment.runner.StageRunner` (resumable, the CPU time of every command charged);
 ``benchmarks/recipe_cpu_small_v2.py`` is the command line.
@@ -72,7 +72,8 @@ FIXED = ("--env.randomize.agent-size", "false", "--env.randomize.camera-height",
 ONLINE: dict[str, tuple[str, ...]] = {"online": (), "online-fixed": FIXED}
 #: round 2, variants of round 1's choice (recovery) measured against it: lever -> (dataset, prior updates
 #: and dataset size as multiples of round 1's)
-ROUND2: dict[str, tuple[str, int]] = {"recovery-fixed": ("recovery-fixed", 1), "recovery-2x": ("recovery-2x", 2)}
+ROUND2: dict[str, tuple[str, int]] = {"recovery-fixed": ("recovery-fixed", 1), "recovery-2x": ("recovery-2x", 2),
+                                       "recovery-4x": ("recovery-4x", 4)}
 #: the shipped policy v2 is compared with
 V1_CHECKPOINT = "checkpoints/cpu-small-v1"
 #: learning-curve points of the online stage (fractions of its training time), evaluated on validation
@@ -127,8 +128,9 @@ class LeverStudyConfig:
     def dataset(self, name: str) -> tuple[tuple[str, ...], int]:
         """A dataset's collection flags beside the common ones, and its number of collection steps."""
         flags = {"base": (), "recovery": self.recovery_flags(), "recovery-fixed": self.recovery_flags() + FIXED,
-                 "recovery-2x": self.recovery_flags()}[name]
-        return flags, self.data_steps * (2 if name == "recovery-2x" else 1)
+                 "recovery-2x": self.recovery_flags(), "recovery-4x": self.recovery_flags()}[name]
+        scale = next((k for lv, (d, k) in ROUND2.items() if d == name), 1)
+        return flags, self.data_steps * scale
 
 
 def _best(val_sr: dict[str, float], listed: dict, what: str) -> str:
@@ -311,8 +313,8 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
     """Round 2: each variant of ``recovery`` against it on validation, paired."""
     res = Path(cfg.results)
     lines = ["", "## Round 2: variants of the chosen lever, against it", "",
-             "`recovery-fixed`: recovery's data collected in the benchmark's robot and camera; `recovery-2x`: twice "
-             "the data and twice the updates (scale).", "",
+             "`recovery-fixed`: recovery's data collected in the benchmark's robot and camera; `recovery-2x`, "
+             "`recovery-4x`: twice and four times the data and the updates (scale).", "",
              "| lever | dataset | updates | validation SR [95 % CI] | lever − recovery (paired, SR points) | "
              f"failures ({' / '.join(FAILURE_CAUSES)}) | ade_near [m] | core-minutes (data + prior) |",
              "|---|---|---|---|---|---|---|---|"]
