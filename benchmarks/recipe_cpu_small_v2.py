@@ -19,14 +19,20 @@ Exporting the result to ``checkpoints/cpu-small-v2`` is ``--stage export``, once
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shutil
 import sys
 from pathlib import Path
 
+from navol.bench.registry import inference_overrides
 from navol.experiment.levers import (LEVERS, ONLINE, ROUND2, LeverStudyConfig, build_lever_stages, chosen_lever,
                                      chosen_v2, lever_report)
 from navol.experiment.orchestra import with_needs
+from navol.experiment.plan import EVAL_INFERENCE
+from navol.experiment.report import eval_records
+from navol.experiment.statistics import paired_estimate, words
+from navol.policy.checkpoint import load_checkpoint
 from navol.experiment.runner import StageRunner
 
 #: the order in which ``all`` works through the stages (training first, the benchmark last)
@@ -50,24 +56,33 @@ def _resolve(request: str, stages: dict) -> list[str]:
 
 
 def _export(cfg: LeverStudyConfig, out: Path) -> None:
+    """Copy v2's checkpoint to ``out`` with the evaluation's inference as its defaults (one sample, no
+    ranking: what the benchmark measured) and ``training.json``; refused unless v2 − v1 on the benchmark
+    has a paired 95 % CI above 0."""
     res = Path(cfg.results)
-    done = res / "benchmark" / "v2" / "eval" / "DONE"
-    if not done.is_file():
-        raise SystemExit("export: evaluate v2 on the benchmark first (--stage eval:benchmark/v2)")
+    v1, v2 = (eval_records(res, f"benchmark/{k}", name) for k, name in (("v1", "cpu-small-v1"), ("v2", "cpu-small-v2")))
+    if v1 is None or v2 is None:
+        raise SystemExit("export: evaluate v1 and v2 on the benchmark first (--stage eval:benchmark/v2)")
+    diff = paired_estimate([v1], [v2])
+    if diff.episodes[0] <= 0:
+        raise SystemExit(f"export: refused, v2 does not beat v1 ({words('v2', 'v1', diff)})")
+    stage, lever = chosen_v2(cfg), chosen_lever(cfg)
     if out.exists():
         shutil.rmtree(out)
-    v2 = chosen_v2(cfg)
-    shutil.copytree(res / v2 / "checkpoint", out)
-    lever = chosen_lever(cfg)
-    stages = ["heldout", f"data/{LEVERS[lever][0]}", f"prior/{lever}"] + ([v2] if v2 in ONLINE else [])
-    facts = {name: json.loads((res / name / "DONE").read_text()) for name in stages if (res / name / "DONE").is_file()}
-    (out / "training.json").write_text(json.dumps({"recipe": "benchmarks/recipe_cpu_small_v2.py",
-                                                   "command": "python benchmarks/recipe_cpu_small_v2.py --stage all "
-                                                   "--jobs 2", "lever": lever, "checkpoint_of": v2,
-                                                   "core_hours": round(sum(f["core_minutes"] for f in facts.values())
-                                                                       / 60, 2), "stages": facts},
-                                                  indent=2) + "\n")
-    print(f"exported {res / v2 / 'checkpoint'} -> {out}")
+    shutil.copytree(res / stage / "checkpoint", out)
+    policy, _ = load_checkpoint(out)  # strict
+    meta = json.loads((out / "config.json").read_text())
+    meta["config"]["inference"] = dataclasses.asdict(inference_overrides(policy.cfg.inference, EVAL_INFERENCE))
+    (out / "config.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
+    load_checkpoint(out)
+    stages = ["heldout", f"data/{LEVERS[lever][0]}", f"prior/{lever}"] + ([stage] if stage in ONLINE else [])
+    facts = {name: json.loads((res / name / "DONE").read_text()) for name in stages}
+    (out / "training.json").write_text(json.dumps({
+        "recipe": "benchmarks/recipe_cpu_small_v2.py", "command": "python benchmarks/recipe_cpu_small_v2.py "
+        "--stage all --jobs 2", "lever": lever, "checkpoint_of": stage, "inference": EVAL_INFERENCE,
+        "core_hours": round(sum(f["core_minutes"] for f in facts.values()) / 60, 2),
+        "benchmark": words("v2", "v1", diff), "stages": facts}, indent=2) + "\n")
+    print(f"exported {res / stage / 'checkpoint'} -> {out} (inference {EVAL_INFERENCE})")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,6 +1,7 @@
 """The cpu-small-v2 lever study: its stages, the choice on validation records, and its report."""
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -9,6 +10,7 @@ import numpy as np
 import pytest
 
 from navol.bench.records import write_records
+from navol.policy.checkpoint import load_checkpoint
 from navol.experiment.levers import (FIXED, LEVERS, ONLINE, ROUND2, LeverStudyConfig, build_lever_stages, choose_lever,
                                      choose_v2, chosen_lever, chosen_v2, lever_report)
 from tests.experiment.test_report import _set
@@ -156,3 +158,38 @@ def test_the_script_prints_its_commands_and_runs_nothing(tmp_path):
     assert out.returncode == 0, out.stderr
     assert "[prior/recovery-rays] navol train offline" in out.stdout and "--aux-rays true" in out.stdout
     assert not (tmp_path / "r").exists() and not (tmp_path / "w").exists()
+
+
+def _bench(cfg, rates):
+    res = Path(cfg.results)
+    for key, (name, p) in rates.items():
+        d = res / "benchmark" / key / "eval"
+        d.mkdir(parents=True, exist_ok=True)
+        (d / "DONE").write_text("{}")
+        write_records(d / f"{name}.csv", _set(name, np.arange(60) < p * 60))
+
+
+def test_export_writes_the_evaluated_inference_and_refuses_a_v2_that_does_not_beat_v1(tmp_path):
+    cfg = _cfg(tmp_path)
+    _evaluated(cfg, {"base": 0.2, "recovery": 0.9, "rays": 0.3, "recovery-rays": 0.25})
+    _evaluated(cfg, {"online": 0.1, "online-fixed": 0.2}, kind="online")
+    res = Path(cfg.results)
+    for name in ("heldout", "data/recovery"):
+        (res / name).mkdir(parents=True)
+        (res / name / "DONE").write_text(json.dumps({"core_minutes": 1.5}))
+    shutil.copytree(ROOT / "checkpoints" / "cpu-small-v1", res / "prior" / "recovery" / "checkpoint")
+    cmd = [sys.executable, str(ROOT / "benchmarks/recipe_cpu_small_v2.py"), "--stage", "export", "--results",
+           str(res), "--work", str(tmp_path / "w"), "--export-to", str(tmp_path / "v2")]
+    _bench(cfg, {"v1": ("cpu-small-v1", 0.5), "v2": ("cpu-small-v2", 0.5)})
+    out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert out.returncode != 0 and "refused, v2 does not beat v1" in out.stderr and not (tmp_path / "v2").exists()
+    _bench(cfg, {"v2": ("cpu-small-v2", 0.9)})
+    out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert out.returncode == 0, out.stderr
+    meta = json.loads((tmp_path / "v2" / "config.json").read_text())
+    assert meta["config"]["inference"]["num_samples"] == 1 and meta["config"]["inference"]["rank"] is False
+    facts = json.loads((tmp_path / "v2" / "training.json").read_text())
+    assert facts["checkpoint_of"] == "prior/recovery" and facts["core_hours"] == round((1.5 + 1.5 + 39.5) / 60, 2)
+    assert "v2 higher" in facts["benchmark"]
+    policy, state = load_checkpoint(tmp_path / "v2")
+    assert state is None and policy.cfg.inference.num_samples == 1
