@@ -286,6 +286,10 @@ def _minutes(res: Path, stage: str) -> str:
     return str(_done(res, stage).get("core_minutes", "–"))
 
 
+def _coll(r: ResultSet) -> str:
+    return f"{np.mean([x.collisions for x in r.records]):.2f}"
+
+
 def _ci(r: ResultSet) -> str:
     est = arm_estimate([r])
     return f"{_pct(est.mean)} [{_pct(est.episodes[0])}, {_pct(est.episodes[1])}]"
@@ -295,16 +299,16 @@ def _lever_rows(cfg: LeverStudyConfig, recs: dict[str, ResultSet]) -> list[str]:
     res, base = Path(cfg.results), recs.get("base")
     lines = [f"## Levers (offline priors from scratch, {cfg.prior_steps} optimiser steps each)", "",
              "| lever | data | clearance-ray loss | validation SR [95 % CI] | lever − base (paired, SR points) |"
-             f" failures ({' / '.join(FAILURE_CAUSES)}) | ade_near [m] | core-minutes |",
-             "|---|---|---|---|---|---|---|---|"]
+             f" failures ({' / '.join(FAILURE_CAUSES)}) | collisions / episode | ade_near [m] | core-minutes |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for lever, (data, aux) in LEVERS.items():
         r, head = recs.get(lever), f"| {lever} | {data} | {'yes' if aux else 'no'} |"
         if r is None:
-            lines.append(f"{head} not evaluated yet | – | – | – | – |")
+            lines.append(f"{head} not evaluated yet | – | – | – | – | – |")
             continue
         diff = words(lever, "base", paired_estimate([base], [r])) if base is not None and lever != "base" else (
             "reference" if lever == "base" else "–")
-        lines.append(f"{head} {_ci(r)} | {diff} | {_failures(r)} | {_ade_near(res, f'prior/{lever}')} | "
+        lines.append(f"{head} {_ci(r)} | {diff} | {_failures(r)} | {_coll(r)} | {_ade_near(res, f'prior/{lever}')} | "
                      f"{_minutes(res, f'prior/{lever}')} |")
     return lines
 
@@ -316,18 +320,18 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
              "`recovery-fixed`: recovery's data collected in the benchmark's robot and camera; `recovery-2x`, "
              "`recovery-4x`: twice and four times the data and the updates (scale).", "",
              "| lever | dataset | updates | validation SR [95 % CI] | lever − recovery (paired, SR points) | "
-             f"failures ({' / '.join(FAILURE_CAUSES)}) | ade_near [m] | core-minutes (data + prior) |",
-             "|---|---|---|---|---|---|---|---|"]
+             f"failures ({' / '.join(FAILURE_CAUSES)}) | collisions / episode | ade_near [m] | "
+             "core-minutes (data + prior) |", "|---|---|---|---|---|---|---|---|---|"]
     for lever, (data, scale) in ROUND2.items():
         r = _validation_records(cfg, {lever: f"prior/{lever}"}).get(lever)
         head = f"| {lever} | {data} | {cfg.prior_steps * scale} |"
         if r is None:
-            lines.append(f"{head} not evaluated yet | – | – | – | – |")
+            lines.append(f"{head} not evaluated yet | – | – | – | – | – |")
             continue
         diff = words(lever, "recovery", paired_estimate([ref], [r])) if ref is not None else "–"
         cost = [_done(res, n).get("core_minutes") for n in (f"data/{data}", f"prior/{lever}")]
-        lines.append(f"{head} {_ci(r)} | {diff} | {_failures(r)} | {_ade_near(res, f'prior/{lever}')} | "
-                     f"{' + '.join(str(c) for c in cost if c is not None) or '–'} |")
+        lines.append(f"{head} {_ci(r)} | {diff} | {_failures(r)} | {_coll(r)} | {_ade_near(res, f'prior/{lever}')} "
+                     f"| {' + '.join(str(c) for c in cost if c is not None) or '–'} |")
     return lines
 
 
@@ -337,19 +341,19 @@ def _online_rows(cfg: LeverStudyConfig, prior: ResultSet | None, chosen: str) ->
         return []
     lines = ["", f"## Online imitation from the chosen prior ({cfg.online_iterations} iterations each)", "",
              "| online run | embodiment | validation SR [95 % CI] | curve (1/3, 2/3 of the run) | run − prior "
-             f"(paired, SR points) | failures ({' / '.join(FAILURE_CAUSES)}) | ade_near [m] | core-minutes |",
-             "|---|---|---|---|---|---|---|---|"]
+             f"(paired, SR points) | failures ({' / '.join(FAILURE_CAUSES)}) | collisions / episode | ade_near [m] "
+             "| core-minutes |", "|---|---|---|---|---|---|---|---|---|"]
     for name, flags in ONLINE.items():
         r = recs.get(name)
         body = "benchmark's robot and camera" if flags else "randomised robot and camera"
         if r is None:
-            lines.append(f"| {name} | {body} | not evaluated yet | – | – | – | – | – |")
+            lines.append(f"| {name} | {body} | not evaluated yet | – | – | – | – | – | – |")
             continue
         curve = [_pct(arm_estimate([c]).mean) for i in range(len(CURVE))
                  if (c := eval_records(res, name, f"v2-{name}-c{i + 1}", "curve")) is not None]
         diff = words(name, f"prior {chosen}", paired_estimate([prior], [r])) if prior is not None else "–"
         lines.append(f"| {name} | {body} | {_ci(r)} | {', '.join(curve) or '–'} | {diff} | {_failures(r)} | "
-                     f"{_ade_near(res, name)} | {_minutes(res, name)} |")
+                     f"{_coll(r)} | {_ade_near(res, name)} | {_minutes(res, name)} |")
     if len(recs) == len(ONLINE):
         a, b = list(ONLINE)[:2]
         lines += ["", "- " + words(b, a, paired_estimate([recs[a]], [recs[b]])),
