@@ -1,4 +1,5 @@
-"""The shipped checkpoint checkpoints/cpu-small-v1 loads strictly and acts (no data needed: it is in the repo)."""
+"""The shipped checkpoint checkpoints/cpu-small-v1 and the cpu-small-v2 recipe's candidate (committed in
+results/cpu-small-v2) load strictly and act (no data needed: they are in the repo)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 
 from navol.policy import load_checkpoint
@@ -15,13 +17,20 @@ ROOT = Path(__file__).resolve().parents[2]
 CKPT = ROOT / "checkpoints" / "cpu-small-v1"
 
 
-def test_shipped_checkpoint_loads_strictly_and_acts_on_a_fixture_observation():
-    policy, state = load_checkpoint(CKPT)  # strict: every key and shape must match its config
+def test_shipped_checkpoint_carries_its_recipe():
+    policy, state = load_checkpoint(CKPT)
     assert state is None  # shipped without optimizer state
-    assert policy.cfg.name == "cpu-small" and policy.cfg.compressor.kind == "grid"
-    assert (CKPT / "model.safetensors").stat().st_size < 20e6
+    assert policy.cfg.inference.num_samples == 1 and policy.cfg.inference.rank is False  # what the benchmark measured
     meta = json.loads((CKPT / "training.json").read_text())
     assert meta["command"].startswith("python benchmarks/recipe_cpu_small_v1.py") and meta["wall_minutes"] > 0
+
+
+@pytest.mark.parametrize("ckpt", [CKPT, ROOT / "results" / "cpu-small-v2" / "prior" / "recovery" / "checkpoint"],
+                         ids=["cpu-small-v1", "v2-candidate"])
+def test_checkpoint_loads_strictly_and_acts_on_a_fixture_observation(ckpt):
+    policy, _ = load_checkpoint(ckpt)  # strict: every key and shape must match its config
+    assert policy.cfg.name == "cpu-small" and policy.cfg.compressor.kind == "grid"
+    assert (ckpt / "model.safetensors").stat().st_size < 20e6
     rng = np.random.default_rng(0)
     cam = CameraConfig(width=96, height=96)  # the benchmark's camera
     obs = {"rgb": rng.integers(0, 256, (2, cam.height, cam.width, 3), dtype=np.uint8),
