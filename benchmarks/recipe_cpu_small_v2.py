@@ -26,7 +26,7 @@ import sys
 from pathlib import Path
 
 from navol.bench.registry import inference_overrides
-from navol.experiment.levers import (LEVERS, ONLINE, ROUND2, LeverStudyConfig, build_lever_stages, chosen_lever,
+from navol.experiment.levers import (LEVERS, ONLINE, ROUND2, SEEDS, LeverStudyConfig, build_lever_stages, chosen_lever,
                                      chosen_v2, lever_report)
 from navol.experiment.orchestra import with_needs
 from navol.experiment.plan import EVAL_INFERENCE
@@ -39,7 +39,8 @@ from navol.experiment.runner import StageRunner
 ORDER = ("heldout", "data/base", "data/recovery", *(f"prior/{lv}" for lv in LEVERS),
          *(f"eval:prior/{lv}" for lv in LEVERS), *ONLINE, *(f"eval:{name}" for name in ONLINE), "eval:benchmark/v2",
          "eval:benchmark/v1", *(f"data/{d}" for d, _ in ROUND2.values()), *(f"prior/{lv}" for lv in ROUND2),
-         *(f"eval:prior/{lv}" for lv in ROUND2))
+         *(f"eval:prior/{lv}" for lv in ROUND2), *(f"prior/{lv}" for lv in SEEDS),
+         *(f"eval:prior/{lv}" for lv in SEEDS))
 
 
 def _resolve(request: str, stages: dict) -> list[str]:

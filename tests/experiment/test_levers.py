@@ -11,7 +11,7 @@ import pytest
 
 from navol.bench.records import write_records
 from navol.policy.checkpoint import load_checkpoint
-from navol.experiment.levers import (FIXED, LEVERS, ONLINE, ROUND2, LeverStudyConfig, build_lever_stages, choose_lever,
+from navol.experiment.levers import (FIXED, LEVERS, ONLINE, ROUND2, SEEDS, LeverStudyConfig, build_lever_stages, choose_lever,
                                      choose_v2, chosen_lever, chosen_v2, lever_report)
 from tests.experiment.test_report import _set
 
@@ -61,6 +61,10 @@ def test_round_two_varies_the_chosen_lever_one_factor_at_a_time(tmp_path):
     for lever, (data, _) in ROUND2.items():
         assert stages[f"prior/{lever}"].needs == ("heldout", f"data/{data}")
     assert chosen_lever(_cfg(tmp_path)) is None  # round 2 is not part of round 1's choice
+    for name, (lever, seed) in SEEDS.items():  # the same lever's prior, another training seed
+        again, first = _argv(stages[f"prior/{name}"]), _argv(stages[f"prior/{lever}"])
+        assert [a.replace(f"prior/{name}", f"prior/{lever}") for a in again] == [
+            str(seed) if i == first.index("--seed") + 1 else a for i, a in enumerate(first)]
 
 
 def test_choice_goes_to_the_best_and_ties_to_the_simpler():
@@ -149,6 +153,10 @@ def test_the_online_stage_continues_the_chosen_prior_with_its_flags(tmp_path):
     assert chosen_lever(cfg) == "recovery"  # round 2 does not move round 1's choice
     row = next(x for x in lever_report(cfg, stages).splitlines() if x.startswith("| recovery-fixed |"))
     assert "recovery-fixed − recovery = +" in row and "| 39.5 |" in row
+    _evaluated(cfg, {"base-seed1": 0.3, "recovery-seed1": 0.8})
+    text = lever_report(cfg, stages)
+    assert "| recovery, seed 1 |" in text and "recovery seed 1 − seed 0 = " in text
+    assert "over both seeds: recovery − base = +" in text and "over 2 seeds [" in text
 
 
 def test_the_script_prints_its_commands_and_runs_nothing(tmp_path):

@@ -58,8 +58,8 @@ from navol.experiment.plan import (EVAL_INFERENCE, TARGET_POOL, ExperimentConfig
 from navol.experiment.report import eval_records
 from navol.experiment.statistics import arm_estimate, paired_estimate, words
 
-__all__ = ["LeverStudyConfig", "LEVERS", "ONLINE", "ROUND2", "FIXED", "build_lever_stages", "choose_lever", "choose_v2",
-           "chosen_lever", "chosen_v2", "lever_report", "V1_CHECKPOINT"]
+__all__ = ["LeverStudyConfig", "LEVERS", "ONLINE", "ROUND2", "SEEDS", "FIXED", "build_lever_stages", "choose_lever",
+           "choose_v2", "chosen_lever", "chosen_v2", "lever_report", "V1_CHECKPOINT"]
 
 #: lever -> (dataset, auxiliary clearance-ray loss)
 LEVERS: dict[str, tuple[str, bool]] = {"base": ("base", False), "recovery": ("recovery", False),
@@ -74,6 +74,8 @@ ONLINE: dict[str, tuple[str, ...]] = {"online": (), "online-fixed": FIXED}
 #: and dataset size as multiples of round 1's)
 ROUND2: dict[str, tuple[str, int]] = {"recovery-fixed": ("recovery-fixed", 1), "recovery-2x": ("recovery-2x", 2),
                                        "recovery-4x": ("recovery-4x", 4)}
+#: training-seed spread: a round-1 lever's prior again with another training seed (same data) -> (lever, seed)
+SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1": ("recovery", 1)}
 #: the shipped policy v2 is compared with
 V1_CHECKPOINT = "checkpoints/cpu-small-v1"
 #: learning-curve points of the online stage (fractions of its training time), evaluated on validation
@@ -187,15 +189,15 @@ def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1,
         step = _with(_collect(exp, work / "data" / data, cfg.data_seed, TARGET_POOL, threads),
                      rays + flags + ("--num-steps", str(steps)))
         out[f"data/{data}"] = Stage(f"data/{data}", "data", cfg.seed, (step,))
-    levers = {**LEVERS, **{lv: (data, False) for lv, (data, _) in ROUND2.items()}}
+    levers = {**LEVERS, **{lv: (data, False) for lv, (data, _) in ROUND2.items()},
+              **{name: LEVERS[lv] for name, (lv, _) in SEEDS.items()}}
     for lever, (data, aux) in levers.items():
-        name = f"prior/{lever}"
-        train = _offline(exp, work / "data" / data, "scratch", cfg.seed, work / "prior" / lever / "train", None,
+        name, seed = f"prior/{lever}", SEEDS.get(lever, ("", cfg.seed))[1]
+        train = _offline(exp, work / "data" / data, "scratch", seed, work / "prior" / lever / "train", None,
                          steps=cfg.prior_steps * ROUND2.get(lever, (data, 1))[1])
         if aux:
             train = _with(train, ("--aux-rays", "true"))
-        out[name] = Stage(name, "prior", cfg.seed, (train,), needs=("heldout", f"data/{data}"),
-                          checkpoint_from="train")
+        out[name] = Stage(name, "prior", seed, (train,), needs=("heldout", f"data/{data}"), checkpoint_from="train")
         out[f"eval:{name}"] = _policy_eval(cfg, name, name, cfg.validation, res / name / "checkpoint",
                                            f"v2-prior-{lever}", jobs)
     v1 = _policy_eval(cfg, "", "benchmark/v1", cfg.benchmark, Path(V1_CHECKPOINT), "cpu-small-v1", jobs,
@@ -335,6 +337,29 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
     return lines
 
 
+def _seed_rows(cfg: LeverStudyConfig, recs: dict[str, ResultSet]) -> list[str]:
+    """Training-seed spread: each lever's prior at another training seed against its seed-0 prior, and the
+    recovery − base difference over both seeds, where both are evaluated."""
+    again = _validation_records(cfg, {name: f"prior/{name}" for name in SEEDS})
+    if not again:
+        return []
+    lines = ["", "## Training-seed spread (the same data, another training seed)", "",
+             "| prior | validation SR [95 % CI] | seed 1 − seed 0 (paired, SR points) | collisions / episode |",
+             "|---|---|---|---|"]
+    for name, (lever, seed) in SEEDS.items():
+        r, r0 = again.get(name), recs.get(lever)
+        if r is None or r0 is None:
+            lines.append(f"| {lever}, seed {seed} | not evaluated yet | – | – |")
+            continue
+        diff = words(f"{lever} seed {seed}", "seed 0", paired_estimate([r0], [r]))
+        lines.append(f"| {lever}, seed {seed} | {_ci(r)} | {diff} | {_coll(r)} |")
+    pairs = {lv: [recs.get(lv), again.get(n)] for n, (lv, _) in SEEDS.items()}
+    if all(x is not None for lv in ("base", "recovery") for x in pairs.get(lv, [None])):
+        est = paired_estimate(pairs["base"], pairs["recovery"])
+        lines += ["", "- over both seeds: " + words("recovery", "base", est)]
+    return lines
+
+
 def _online_rows(cfg: LeverStudyConfig, prior: ResultSet | None, chosen: str) -> list[str]:
     res, recs = Path(cfg.results), _online_records(cfg)
     if not recs:
@@ -430,6 +455,7 @@ def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage]) -> str:
     if chosen:
         lines += _online_rows(cfg, recs.get(chosen), chosen)
     lines += _round2_rows(cfg, recs.get("recovery"))
+    lines += _seed_rows(cfg, recs)
     v1, v2 = eval_records(res, "benchmark/v1", "cpu-small-v1"), eval_records(res, "benchmark/v2", "cpu-small-v2")
     if v1 is not None and v2 is not None:
         lines += _benchmark_rows(v1, v2)
