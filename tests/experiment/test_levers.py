@@ -153,6 +153,9 @@ def test_the_online_stage_continues_the_chosen_prior_with_its_flags(tmp_path):
     assert chosen_lever(cfg) == "recovery"  # round 2 does not move round 1's choice
     row = next(x for x in lever_report(cfg, stages).splitlines() if x.startswith("| recovery-fixed |"))
     assert "recovery-fixed − recovery = +" in row and "| 39.5 |" in row
+    (res / "data" / "recovery-fixed").mkdir(parents=True)
+    (res / "data" / "recovery-fixed" / "DONE").write_text(json.dumps({"core_minutes": 2.0}))
+    assert "| prior/recovery-fixed | 0.70 |" in lever_report(cfg, stages)  # on the cost curve: its own data
     _evaluated(cfg, {"base-seed1": 0.3, "recovery-seed1": 0.8})
     text = lever_report(cfg, stages)
     assert "| recovery, seed 1 |" in text and "recovery seed 1 − seed 0 = " in text

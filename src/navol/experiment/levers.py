@@ -389,7 +389,7 @@ def _online_rows(cfg: LeverStudyConfig, prior: ResultSet | None, chosen: str) ->
 
 def _benchmark_rows(v1: ResultSet, v2: ResultSet) -> list[str]:
     """v1 and v2 on the same benchmark episodes: SR, SPL, collisions, hard episodes, paired differences."""
-    lines = ["", "## cpu-small-v2 against cpu-small-v1 (all benchmark episodes)", "",
+    lines = ["", "## The v2 candidate against cpu-small-v1 (all benchmark episodes)", "",
              "| policy | SR [95 % CI] | SPL | collisions / episode | hard episodes SR |", "|---|---|---|---|---|"]
     for name, r in (("cpu-small-v1", v1), ("cpu-small-v2", v2)):
         hard = [x.success for x in r.records if x.difficulty == "hard"]
@@ -424,9 +424,15 @@ def _cost_rows(cfg: LeverStudyConfig, stages: dict[str, Stage], chosen: str, v2:
         if run:
             points.append((f"{name} ({run.get('checkpoint', 'end')})", prior + run["core_minutes"],
                            eval_records(res, name, f"v2-{name}"), name == v2))
+    for lever, (data, _) in ROUND2.items():  # the offline scale curve: priors on more data, more updates
+        own = [_done(res, n) for n in ("heldout", f"data/{data}", f"prior/{lever}")]
+        if all(own):
+            points.append((f"prior/{lever}", sum(d["core_minutes"] for d in own),
+                           eval_records(res, f"prior/{lever}", f"v2-prior-{lever}"), False))
     lines = ["", "## Training cost and SR against it", "",
-             f"v2's path: {', '.join(f'`{n}`' for n in path)}; the online runs start from the prior. CPU time of "
-             "every command, charged by the runner.", "",
+             f"v2's path: {', '.join(f'`{n}`' for n in path)}; the online runs start from the prior; round 2's "
+             "priors are trained from scratch on their own data. CPU time of every command, charged by the runner.",
+             "",
              "| checkpoint | CPU-core-hours (datasets included) | validation SR [95 % CI] |", "|---|---|---|"]
     lines += [f"| {'**v2**: ' if mine else ''}{name} | {minutes / 60:.2f} | "
               f"{_ci(r) if r is not None else 'not evaluated yet'} |" for name, minutes, r, mine in points]
