@@ -26,13 +26,11 @@ import sys
 from pathlib import Path
 
 from navol.bench.registry import inference_overrides
-from navol.experiment.levers import (LEVERS, ONLINE, ROUND2, SEEDS, LeverStudyConfig, build_lever_stages, chosen_lever,
-                                     chosen_v2, lever_report)
+from navol.experiment.levers import (LEVERS, ONLINE, ROUND2, SEEDS, LeverStudyConfig, benchmark_records,
+                                     build_lever_stages, chosen_lever, chosen_v2, lever_report)
 from navol.experiment.orchestra import with_needs
 from navol.experiment.plan import EVAL_INFERENCE
-from navol.experiment.report import eval_records
 from navol.experiment.statistics import paired_estimate, words
-from navol.policy.checkpoint import load_checkpoint
 from navol.experiment.runner import StageRunner
 
 #: the order in which ``all`` works through the stages (training first, the benchmark last)
@@ -60,8 +58,10 @@ def _export(cfg: LeverStudyConfig, out: Path) -> None:
     """Copy v2's checkpoint to ``out`` with the evaluation's inference as its defaults (one sample, no
     ranking: what the benchmark measured) and ``training.json``; refused unless v2 − v1 on the benchmark
     has a paired 95 % CI above 0."""
+    from navol.policy.checkpoint import load_checkpoint  # torch: only the export needs it
+
     res = Path(cfg.results)
-    v1, v2 = (eval_records(res, f"benchmark/{k}", name) for k, name in (("v1", "cpu-small-v1"), ("v2", "cpu-small-v2")))
+    v1, v2 = benchmark_records(cfg)
     if v1 is None or v2 is None:
         raise SystemExit("export: evaluate v1 and v2 on the benchmark first (--stage eval:benchmark/v2)")
     diff = paired_estimate([v1], [v2])

@@ -59,7 +59,7 @@ from navol.experiment.report import eval_records
 from navol.experiment.statistics import arm_estimate, paired_estimate, words
 
 __all__ = ["LeverStudyConfig", "LEVERS", "ONLINE", "ROUND2", "SEEDS", "FIXED", "build_lever_stages", "choose_lever",
-           "choose_v2", "chosen_lever", "chosen_v2", "lever_report", "V1_CHECKPOINT"]
+           "choose_v2", "chosen_lever", "chosen_v2", "benchmark_records", "lever_report", "V1_CHECKPOINT"]
 
 #: lever -> (dataset, auxiliary clearance-ray loss)
 LEVERS: dict[str, tuple[str, bool]] = {"base": ("base", False), "recovery": ("recovery", False),
@@ -262,6 +262,12 @@ def chosen_v2(cfg: LeverStudyConfig) -> str | None:
     return _choice(_validation_records(cfg, cands), cands, choose_v2)
 
 
+def benchmark_records(cfg: LeverStudyConfig) -> tuple[ResultSet | None, ResultSet | None]:
+    """cpu-small-v1's and the v2 candidate's records on the benchmark (None where not evaluated yet)."""
+    res = Path(cfg.results)
+    return eval_records(res, "benchmark/v1", "cpu-small-v1"), eval_records(res, "benchmark/v2", "cpu-small-v2")
+
+
 def _pct(x: float) -> str:
     return f"{100 * x:.1f}"
 
@@ -360,7 +366,7 @@ def _seed_rows(cfg: LeverStudyConfig, recs: dict[str, ResultSet]) -> list[str]:
     return lines
 
 
-def _online_rows(cfg: LeverStudyConfig, prior: ResultSet | None, chosen: str) -> list[str]:
+def _online_rows(cfg: LeverStudyConfig, prior: ResultSet | None, chosen: str, v2: str | None) -> list[str]:
     res, recs = Path(cfg.results), _online_records(cfg)
     if not recs:
         return []
@@ -383,7 +389,7 @@ def _online_rows(cfg: LeverStudyConfig, prior: ResultSet | None, chosen: str) ->
         a, b = list(ONLINE)[:2]
         lines += ["", "- " + words(b, a, paired_estimate([recs[a]], [recs[b]])),
                   f"- cpu-small-v2's checkpoint (highest validation SR among the prior `prior/{chosen}`, no online "
-                  f"phase, and the online runs; ties to the prior): **{chosen_v2(cfg)}**"]
+                  f"phase, and the online runs; ties to the prior): **{v2}**"]
     return lines
 
 
@@ -393,8 +399,7 @@ def _benchmark_rows(v1: ResultSet, v2: ResultSet) -> list[str]:
              "| policy | SR [95 % CI] | SPL | collisions / episode | hard episodes SR |", "|---|---|---|---|---|"]
     for name, r in (("cpu-small-v1", v1), ("cpu-small-v2", v2)):
         hard = [x.success for x in r.records if x.difficulty == "hard"]
-        lines.append(f"| {name} | {_ci(r)} | {_pct(arm_estimate([r], 'spl').mean)} | "
-                     f"{np.mean([x.collisions for x in r.records]):.2f} | "
+        lines.append(f"| {name} | {_ci(r)} | {_pct(arm_estimate([r], 'spl').mean)} | {_coll(r)} | "
                      f"{_pct(float(np.mean(hard))) if hard else '–'} ({len(hard)}) |")
     coll = metrics.paired_difference(v1.keys, v1.column("collisions").astype(float), v2.keys,
                                      v2.column("collisions").astype(float))
@@ -410,9 +415,10 @@ def _cost_rows(cfg: LeverStudyConfig, stages: dict[str, Stage], chosen: str, v2:
     the whole recipe as run."""
     res = Path(cfg.results)
     path = ["heldout", f"data/{LEVERS[chosen][0]}", f"prior/{chosen}"] + ([v2] if v2 in ONLINE else [])
-    if not all(_done(res, n) for n in path):
+    facts = {n: _done(res, n) for n in path}
+    if not all(facts.values()):
         return []
-    prior = sum(_done(res, n)["core_minutes"] for n in path[:3])
+    prior = sum(facts[n]["core_minutes"] for n in path[:3])
     points = [(f"prior/{chosen}", prior, eval_records(res, f"prior/{chosen}", f"v2-prior-{chosen}"),
                v2 == f"prior/{chosen}")]
     for name in ONLINE:
@@ -436,7 +442,7 @@ def _cost_rows(cfg: LeverStudyConfig, stages: dict[str, Stage], chosen: str, v2:
              "| checkpoint | CPU-core-hours (datasets included) | validation SR [95 % CI] |", "|---|---|---|"]
     lines += [f"| {'**v2**: ' if mine else ''}{name} | {minutes / 60:.2f} | "
               f"{_ci(r) if r is not None else 'not evaluated yet'} |" for name, minutes, r, mine in points]
-    total = sum(_done(res, n)["core_minutes"] for n in path)
+    total = sum(f["core_minutes"] for f in facts.values())
     every = sum(_done(res, n).get("core_minutes", 0.0) for n in stages)
     lines += ["", f"- v2's training path: {total / 60:.2f} CPU-core-hours; the whole recipe as run (every lever, "
               f"every online run, every evaluation, v1's benchmark evaluation included): {every / 60:.2f} "
@@ -456,22 +462,19 @@ def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage]) -> str:
              "(`diag/ade_near` of the training run).", ""]
     recs = _prior_records(cfg)
     lines += _lever_rows(cfg, recs)
-    chosen = chosen_lever(cfg)
+    chosen, v2 = chosen_lever(cfg), chosen_v2(cfg)
     lines += ["", f"Chosen (highest validation SR, ties to the simpler): **{chosen or 'not yet'}**."]
     if chosen:
-        lines += _online_rows(cfg, recs.get(chosen), chosen)
+        lines += _online_rows(cfg, recs.get(chosen), chosen, v2)
     lines += _round2_rows(cfg, recs.get("recovery"))
     lines += _seed_rows(cfg, recs)
-    v1, v2 = eval_records(res, "benchmark/v1", "cpu-small-v1"), eval_records(res, "benchmark/v2", "cpu-small-v2")
-    if v1 is not None and v2 is not None:
-        lines += _benchmark_rows(v1, v2)
-    v2 = chosen_v2(cfg)
+    v1_recs, v2_recs = benchmark_records(cfg)
+    if v1_recs is not None and v2_recs is not None:
+        lines += _benchmark_rows(v1_recs, v2_recs)
     if chosen and v2:
         lines += _cost_rows(cfg, stages, chosen, v2)
     lines += ["", "## Commands", "", "```"]
     for name in stages:
-        done = stage_dir(res, name) / "DONE"
-        if done.is_file():
-            lines += json.loads(done.read_text()).get("commands", [])
+        lines += _done(res, name).get("commands", [])
     lines += ["```", ""]
     return "\n".join(lines)
