@@ -6,7 +6,8 @@
     python benchmarks/recipe_cpu_small_v2.py --stage report          # docs/recipe_v2.md
 
 What the stages are: ``navol.experiment.levers`` (levers ``base``, ``recovery``, ``rays``,
-``recovery-rays``; validation on ``benchmarks/navol-val-v1``). They run on the same resumable
+``recovery-rays``; validation on ``benchmarks/navol-val-v1``) and ``navol.experiment.sampling_levers``
+(round 3: the same checkpoints with other inference). They run on the same resumable
 runner as ``navol reproduce``: a finished stage is skipped, a killed one continues, every command's
 CPU time is charged, and the artifacts (records, metrics, commands, the checkpoints a fresh clone
 needs) go to ``results/cpu-small-v2/`` for committing. The online stage and the benchmark
@@ -32,13 +33,15 @@ from navol.experiment.orchestra import with_needs
 from navol.experiment.plan import EVAL_INFERENCE
 from navol.experiment.statistics import paired_estimate, words
 from navol.experiment.runner import StageRunner
+from navol.experiment.sampling_levers import SAMPLED, SAMPLING, build_sampling_stages, sampling_rows
 
 #: the order in which ``all`` works through the stages (training first, the benchmark last)
 ORDER = ("heldout", "data/base", "data/recovery", *(f"prior/{lv}" for lv in LEVERS),
          *(f"eval:prior/{lv}" for lv in LEVERS), *ONLINE, *(f"eval:{name}" for name in ONLINE), "eval:benchmark/v2",
          "eval:benchmark/v1", *(f"data/{d}" for d, _ in ROUND2.values()), *(f"prior/{lv}" for lv in ROUND2),
          *(f"eval:prior/{lv}" for lv in ROUND2), *(f"prior/{lv}" for lv in SEEDS),
-         *(f"eval:prior/{lv}" for lv in SEEDS))
+         *(f"eval:prior/{lv}" for lv in SEEDS),
+         *(f"eval:sampling/{v}/{ck.replace('/', '-')}" for ck in SAMPLED for v in SAMPLING))
 
 
 def _resolve(request: str, stages: dict) -> list[str]:
@@ -86,6 +89,11 @@ def _export(cfg: LeverStudyConfig, out: Path) -> None:
     print(f"exported {res / stage / 'checkpoint'} -> {out} (inference {EVAL_INFERENCE})")
 
 
+def _stages(cfg: LeverStudyConfig, jobs: int) -> dict:
+    """Every stage known now: the levers' (later ones once the choices before them are made) and round 3's."""
+    return {**build_lever_stages(cfg, chosen_lever(cfg), jobs, chosen_v2(cfg)), **build_sampling_stages(cfg, jobs)}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--stage", default="all", help="all | report | export | a stage or stages, comma-separated")
@@ -102,9 +110,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     cfg = LeverStudyConfig(results=args.results, work=args.work, prior_steps=args.prior_steps,
                            online_iterations=args.online_iterations)
-    stages = build_lever_stages(cfg, chosen_lever(cfg), args.jobs, chosen_v2(cfg))
+    stages = _stages(cfg, args.jobs)
     if args.stage == "report":
-        Path(args.docs).write_text(lever_report(cfg, stages))
+        Path(args.docs).write_text(lever_report(cfg, stages, tuple(sampling_rows(cfg))))
         print(f"report written to {args.docs}")
         return 0
     if args.stage == "export":
@@ -114,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     names = _resolve(args.stage, stages)
     runner.run(names, args.jobs)
     while args.stage == "all" and not args.print:  # later stages exist once the choices before them are made
-        more = build_lever_stages(cfg, chosen_lever(cfg), args.jobs, chosen_v2(cfg))
+        more = _stages(cfg, args.jobs)
         if more.keys() == stages.keys():
             break
         stages = more

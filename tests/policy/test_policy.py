@@ -210,3 +210,35 @@ def test_plans_behind_the_robot_are_limited_to_the_bearing_the_tracker_executes(
                                atol=1e-5)
     with pytest.raises(ConfigError, match="max_bearing_deg"):
         tiny_policy.plan(obs, max_bearing_deg=0.0)
+
+
+def test_episode_noise_keeps_each_envs_draw_until_its_reset(tiny_policy):
+    obs = make_obs(3)
+    gen = torch.Generator().manual_seed(5)
+    tiny_policy.reset()
+
+    def plan(**kw):
+        return tiny_policy.plan(obs, rank=False, noise="episode", generator=gen, **kw).trajectory
+
+    first = plan()
+    tiny_policy.reset()  # the same memory again: the same observation gives the same plan only with the same noise
+    tiny_policy.episode.reset()
+    a = plan()
+    seeds = tiny_policy.episode.seeds.clone()
+    tiny_policy.memory.reset(None, None)  # the frame memory afresh, the episode state kept
+    b = plan()  # same memory (fresh), same seeds -> the same plans
+    assert torch.equal(a, b) and torch.equal(tiny_policy.episode.seeds, seeds)
+    assert not torch.equal(first, a)  # new seeds after a full reset
+    tiny_policy.reset(np.array([1]))  # env 1 draws a new seed; envs 0 and 2 keep theirs
+    after = tiny_policy.episode.seeds.clone()
+    assert after[1] == -1 and torch.equal(after[[0, 2]], seeds[[0, 2]])
+    plan()
+    assert tiny_policy.episode.seeds[1] >= 0 and tiny_policy.episode.seeds[1] != seeds[1]
+    # fresh noise: two plans of the same observation differ
+    tiny_policy.reset()
+    c = tiny_policy.plan(obs, rank=False, generator=gen).trajectory
+    tiny_policy.reset()
+    d = tiny_policy.plan(obs, rank=False, generator=gen).trajectory
+    assert not torch.equal(c, d)
+    with pytest.raises(ConfigError, match="noise"):
+        tiny_policy.plan(obs, noise="sticky")

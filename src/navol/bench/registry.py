@@ -6,7 +6,7 @@ the goal), ``reactive`` (depth cost map + arc search), ``random`` (seeded
 arcs), ``policy:CHECKPOINT_DIR`` (a NavOL / imported NavDP policy checkpoint,
 evaluated with a seeded sampler; ``policy:DIR@num_samples=1,rank=false`` overrides
 fields of the checkpoint's ``InferenceConfig`` — num_samples, sampler, steps, rank,
-stop_rule, stop_threshold, stay_radius, max_bearing_deg — for this evaluation). Baselines are configured from the
+stop_rule, stop_threshold, stay_radius, max_bearing_deg, noise, consistency — for this evaluation). Baselines are configured from the
 benchmark manifest (agent radius and height, camera) so they see what the
 benchmark's robot sees.
 """
@@ -30,7 +30,8 @@ AGENT_NAMES = ("oracle", "straight", "reactive", "random")
 
 
 _OVERRIDABLE = {"num_samples": int, "sampler": str, "steps": int, "rank": None, "stop_rule": str,
-                "stop_threshold": float, "stay_radius": float, "max_bearing_deg": float}
+                "stop_threshold": float, "stay_radius": float, "max_bearing_deg": float,
+                "noise": str, "consistency": float}
 
 
 class PolicyAgent:
@@ -68,11 +69,16 @@ class PolicyAgent:
         inf = self._inference()
         if inf is None:
             return {**self._overrides, "seed": self.seed}
-        samples = int(self._overrides.get("num_samples") or (inf.num_samples if inf.rank else 1))  # plan's rule
+        samples = int(self._overrides.get("num_samples") or
+                      (inf.num_samples if inf.rank or inf.consistency > 0 else 1))  # plan's rule
         out = {"samples": samples, "sampler": inf.sampler, "steps": int(inf.steps), "rank": bool(inf.rank),
                "stop_rule": inf.stop_rule, "seed": self.seed}
         if inf.max_bearing_deg < 180.0:  # recorded only when plans are limited (earlier records stay equal)
             out["max_bearing_deg"] = float(inf.max_bearing_deg)
+        if inf.noise != "fresh":  # likewise: recorded only when plans keep their episode's noise
+            out["noise"] = inf.noise
+        if inf.consistency > 0:
+            out["consistency"] = float(inf.consistency)
         return out
 
     def reset(self, env_ids: np.ndarray) -> None:

@@ -35,6 +35,7 @@ from navol.policy.denoiser import ConditionCache, Denoiser, DenoiserConfig
 from navol.policy.encoder import EncoderConfig, build_encoder
 from navol.policy.goal import GOAL_TYPES, ImageGoalEncoder, NoGoalEncoder, PointGoalConfig, PointGoalEncoder
 from navol.policy.memory import FrameMemory
+from navol.policy.episode_state import EpisodeState, plan_distance
 from navol.policy.noise_schedule import SAMPLERS, NoiseSchedule, NoiseScheduleConfig
 from navol.policy.preprocess import ObsPreprocessor, PreprocessConfig, as_tensor
 from navol.policy.trajectory import NAVOL_TARGET, TargetConfig, target_to_trajectory, trajectory_to_target
@@ -42,6 +43,10 @@ from navol.policy.trajectory import NAVOL_TARGET, TargetConfig, target_to_trajec
 __all__ = ["NavPolicy", "NavPolicyConfig", "InferenceConfig", "LossConfig", "PlanResult"]
 
 logger = logging.getLogger(__name__)
+
+
+#: Sampling-noise modes of :class:`InferenceConfig` (``noise``).
+NOISE_MODES = ("fresh", "episode")
 
 
 @dataclass(frozen=True)
@@ -61,6 +66,11 @@ class InferenceConfig:
     turn_yaw_step: float = 0.1  # yaw per waypoint of the turn-in-place trajectory [rad]
     navdp_value_offset: float = 0.0  # added to critic values on the NavDP-compatible routes, so that NavDP's
                                      # stop threshold (-3) means what it means for NavDP (navol policy calibrate)
+    noise: str = "fresh"  # "fresh": new sampling noise at every plan; "episode": each env keeps one noise draw
+                          # for its episode (reset() draws anew), so consecutive plans differ only through
+                          # what the robot sees, not through the sampler's dice
+    consistency: float = 0.0  # > 0: prefer the sample near the env's previous plan: the chosen one maximises
+                              # critic value (0 without rank) - consistency x mean waypoint distance [1/m]
     max_bearing_deg: float = 180.0  # an executed plan that starts further off the heading is rotated about the
                                     # base to this bearing [deg] (navol.nav.bearing_limit: the MPC tracker does
                                     # not turn a standing robot toward a plan behind it); 180 = as sampled
@@ -73,6 +83,8 @@ class InferenceConfig:
         check_range(self, "steps", 1, 1000)
         check_range(self, "stay_radius", 0.0)
         check_choice(self, "stop_rule", ("turn", "stay", "none"))
+        check_choice(self, "noise", NOISE_MODES)
+        check_range(self, "consistency", 0.0)
         check_range(self, "turn_yaw_step", 0.0, 0.25)
 
 
@@ -200,6 +212,7 @@ class NavPolicy(nn.Module):
                                  d.goal_slots, cfg.horizon, d.waypoints_per_token, d.dropout)
         self.schedule = NoiseSchedule(cfg.schedule)
         self.memory = FrameMemory(cfg.memory_size)
+        self.episode = EpisodeState()  # per-env noise seeds and last plans (noise="episode", consistency)
         if cfg.aux_rays.num_rays:  # a linear read-out of every visual token (their grid keeps where things are)
             self.aux_head = nn.Linear(cfg.num_tokens * cfg.d_model, cfg.aux_rays.num_rays)
         if cfg.freeze_encoder:
@@ -304,6 +317,7 @@ class NavPolicy(nn.Module):
     def reset(self, env_ids: Any = None) -> None:
         """Clear the RGB memory of the listed envs (indices or bool mask); None = all."""
         self.memory.reset(env_ids, self._blank_tokens() if env_ids is not None else None)
+        self.episode.reset(env_ids)
 
     def _goal_type(self, goal_type: str | None) -> str:
         g = goal_type or self.cfg.goal_types[0]
@@ -483,21 +497,28 @@ class NavPolicy(nn.Module):
         inf = replace(self.cfg.inference, **overrides) if overrides else self.cfg.inference
         if inf.steps > self.schedule.num_train_timesteps:
             raise ConfigError(f"steps: {inf.steps} exceed the {self.schedule.num_train_timesteps} training steps")
-        s = int(num_samples or (inf.num_samples if inf.rank else 1))
+        s = int(num_samples or (inf.num_samples if inf.rank or inf.consistency > 0 else 1))
         tokens = self.encode(obs, env_ids)
         n = tokens.shape[0]
         goal = self.goal_features(obs, goal_type)
         cache = self.denoiser.condition(tokens, self.goal_token(goal, n, goal_type))
+        stateful = inf.noise == "episode" or inf.consistency > 0
+        rows = self.episode.rows(n, env_ids, self.cfg.horizon) if stateful else None
+        if inf.noise == "episode":
+            generator = self.episode.generators(rows, s, generator)
         x = self._sample_targets(cache, s, inf.sampler, inf.steps, generator)
         cand = target_to_trajectory(x, self.cfg.target).reshape(n, s, self.cfg.horizon, 3)
         if inf.rank or score:
             values = self.denoiser.predict_value(x.clamp(-1.0, 1.0), cache).reshape(n, s)
         else:
             values = torch.full((n, s), float("nan"), device=cand.device)
-        best = values.argmax(dim=1) if inf.rank else torch.zeros(n, dtype=torch.long, device=cand.device)
         if inf.stay_radius > 0:
             near = cand[:, :, -1, :2].norm(dim=-1) < inf.stay_radius
             cand = torch.where(near[..., None, None], cand * cand.new_tensor([0.0, 0.0, 1.0]), cand)
+        choice = values if inf.rank else torch.zeros((n, s), device=cand.device)
+        if inf.consistency > 0:
+            choice = choice - inf.consistency * plan_distance(cand, self.episode.previous(rows).to(cand))
+        best = choice.argmax(dim=1)
         traj = cand[torch.arange(n, device=cand.device), best]
         stopped = torch.zeros(n, dtype=torch.bool, device=cand.device)
         if inf.rank and inf.stop_rule != "none":
@@ -507,6 +528,8 @@ class NavPolicy(nn.Module):
         if inf.max_bearing_deg < 180.0:
             limited = limit_bearing(traj.cpu().numpy(), math.radians(inf.max_bearing_deg))
             traj = torch.as_tensor(limited, dtype=traj.dtype, device=traj.device)
+        if inf.consistency > 0:
+            self.episode.remember(rows, traj)
         return PlanResult(traj, cand, values, best, stopped)
 
     def act(self, obs: Mapping[str, Any]) -> np.ndarray:
