@@ -58,8 +58,15 @@ def test_round_two_varies_the_chosen_lever_one_factor_at_a_time(tmp_path):
     assert [a.replace("recovery-2x", "recovery") for a in p_big] == ["7764" if a == "3882" else a for a in p_rec]
     big4 = _argv(stages["data/recovery-4x"])
     assert big4[big4.index("--num-steps") + 1] == "6000" and "--env.sampler.contact-start-prob" in big4
+    c50, d90 = _argv(stages["data/recovery-contact50"]), _argv(stages["data/recovery-dart90"])
+    assert ["0.25" if a == "0.5" else a.replace("data/recovery-contact50", "data/recovery") for a in c50] == rec
+    i = d90.index("--noise.max-deg") + 1  # twice the DART noise bound, else the same
+    assert d90[i] == "90" and [a.replace("data/recovery-dart90", "data/recovery") for a in d90[:i] + d90[i + 1:]] == (
+        rec[:i] + rec[i + 1:]) and rec[i] == "45"
     for lever, (data, _) in ROUND2.items():
         assert stages[f"prior/{lever}"].needs == ("heldout", f"data/{data}")
+    again = _argv(stages["prior/recovery-dart90-seed1"])
+    assert again[again.index("--data") + 1].endswith("data/recovery-dart90") and again[again.index("--seed") + 1] == "1"
     assert chosen_lever(_cfg(tmp_path)) is None  # round 2 is not part of round 1's choice
     for name, (lever, seed) in SEEDS.items():  # the same lever's prior, another training seed
         again, first = _argv(stages[f"prior/{name}"]), _argv(stages[f"prior/{lever}"])
@@ -160,6 +167,11 @@ def test_the_online_stage_continues_the_chosen_prior_with_its_flags(tmp_path):
     text = lever_report(cfg, stages)
     assert "| recovery, seed 1 |" in text and "recovery seed 1 − seed 0 = " in text
     assert "over both seeds: recovery − base = +" in text and "over 2 seeds [" in text
+    assert "recovery-contact50 − recovery" not in text.split("## Training-seed spread")[1]  # one seed only
+    _evaluated(cfg, {"recovery-contact50": 0.95, "recovery-contact50-seed1": 0.9})
+    text = lever_report(cfg, stages)
+    assert "over both seeds: recovery-contact50 − recovery = +" in text
+    assert "| recovery-contact50, seed 1 |" in text and "recovery-contact50 seed 1 − seed 0 = " in text
 
 
 def test_the_script_prints_its_commands_and_runs_nothing(tmp_path):

@@ -34,7 +34,11 @@ online runs had scored below it on validation; the benchmark had not been run fo
 
 Round 2 (``ROUND2``) measures variants of round 1's choice against it on validation: ``recovery-fixed``
 (its data collected in the benchmark's robot and camera), ``recovery-2x`` and ``recovery-4x`` (twice and
-four times the data and the updates: scale); they do not change round 1's choice or its online runs.
+four times the data and the updates: scale), ``recovery-contact50`` (half the episodes start in contact, not
+a quarter) and ``recovery-dart90`` (DART heading noise up to 90°, not 45°: more states off the expert's
+path); they do not change round 1's choice or its online runs. ``SEEDS`` trains some priors again with
+another training seed on the same data; where a round-2 lever has both seeds it is compared with recovery
+over both.
 
 Stages run on :class:`navol.experiment.runner.StageRunner` (resumable, the CPU time of every command charged);
 ``benchmarks/recipe_cpu_small_v2.py`` is the command line.
@@ -73,9 +77,13 @@ ONLINE: dict[str, tuple[str, ...]] = {"online": (), "online-fixed": FIXED}
 #: round 2, variants of round 1's choice (recovery) measured against it: lever -> (dataset, prior updates
 #: and dataset size as multiples of round 1's)
 ROUND2: dict[str, tuple[str, int]] = {"recovery-fixed": ("recovery-fixed", 1), "recovery-2x": ("recovery-2x", 2),
-                                       "recovery-4x": ("recovery-4x", 4)}
-#: training-seed spread: a round-1 lever's prior again with another training seed (same data) -> (lever, seed)
-SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1": ("recovery", 1)}
+                                       "recovery-4x": ("recovery-4x", 4),
+                                       "recovery-contact50": ("recovery-contact50", 1),
+                                       "recovery-dart90": ("recovery-dart90", 1)}
+#: training-seed spread: a lever's prior again with another training seed (same data) -> (lever, seed)
+SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1": ("recovery", 1),
+                                     "recovery-contact50-seed1": ("recovery-contact50", 1),
+                                     "recovery-dart90-seed1": ("recovery-dart90", 1)}
 #: the shipped policy v2 is compared with
 V1_CHECKPOINT = "checkpoints/cpu-small-v1"
 #: learning-curve points of the online stage (fractions of its training time), evaluated on validation
@@ -99,6 +107,8 @@ class LeverStudyConfig:
     online_iterations: int = 329  # online imitation from the chosen prior, iterations (v1's two phases: 164 + 165)
     rays: int = 16  # clearance rays per sample (over 180 deg, clipped at 3 m)
     contact_prob: float = 0.25  # recovery: share of episodes that start in a contact state
+    contact_prob_high: float = 0.5  # recovery-contact50: that share, doubled
+    dart_deg_high: float = 90.0  # recovery-dart90: DART heading noise bound [deg] (every other dataset: 45)
     max_bearing_deg: float = 100.0  # recovery: label bearing limit
     eval_envs: int = 128  # evaluation envs in all
     eval_workers: int = 2  # evaluation processes (one core each)
@@ -112,6 +122,8 @@ class LeverStudyConfig:
         check_range(self, "online_iterations", 1)
         check_range(self, "rays", 1)
         check_range(self, "contact_prob", 0.0, 1.0)
+        check_range(self, "contact_prob_high", 0.0, 1.0)
+        check_range(self, "dart_deg_high", 0.0, 180.0)
         check_range(self, "max_bearing_deg", 0.0, 180.0, lo_open=True)
         check_range(self, "eval_envs", 1)
         check_range(self, "eval_workers", 1)
@@ -122,15 +134,18 @@ class LeverStudyConfig:
                                 data_envs=self.data_envs, data_steps=self.data_steps, eval_envs=self.eval_envs,
                                 eval_workers=self.eval_workers)
 
-    def recovery_flags(self) -> tuple[str, ...]:
-        """Env flags of the recovery lever (collection and online)."""
-        return ("--env.sampler.contact-start-prob", f"{self.contact_prob:g}",
+    def recovery_flags(self, contact_prob: float | None = None) -> tuple[str, ...]:
+        """Env flags of the recovery lever (collection and online); ``contact_prob``: another start share."""
+        p = self.contact_prob if contact_prob is None else contact_prob
+        return ("--env.sampler.contact-start-prob", f"{p:g}",
                 "--env.expert.max-bearing-deg", f"{self.max_bearing_deg:g}")
 
     def dataset(self, name: str) -> tuple[tuple[str, ...], int]:
         """A dataset's collection flags beside the common ones, and its number of collection steps."""
         flags = {"base": (), "recovery": self.recovery_flags(), "recovery-fixed": self.recovery_flags() + FIXED,
-                 "recovery-2x": self.recovery_flags(), "recovery-4x": self.recovery_flags()}[name]
+                 "recovery-2x": self.recovery_flags(), "recovery-4x": self.recovery_flags(),
+                 "recovery-contact50": self.recovery_flags(self.contact_prob_high),
+                 "recovery-dart90": self.recovery_flags() + ("--noise.max-deg", f"{self.dart_deg_high:g}")}[name]
         scale = next((k for lv, (d, k) in ROUND2.items() if d == name), 1)
         return flags, self.data_steps * scale
 
@@ -151,6 +166,16 @@ def choose_v2(val_sr: dict[str, float]) -> str:
     """cpu-small-v2's stage: the highest validation SR among the chosen prior (``prior/<lever>``, no online
     phase) and the online runs; a tie goes to the prior, then to the run listed first in ONLINE."""
     return _best(val_sr, [k for k in val_sr if k.startswith("prior/")] + list(ONLINE), "choose_v2")
+
+
+def _lever_spec(lever: str) -> tuple[str, bool, int]:
+    """A prior's (dataset, clearance-ray loss, updates as a multiple of ``prior_steps``); a SEEDS entry is
+    its lever's."""
+    lever = SEEDS.get(lever, (lever, 0))[0]
+    if lever in LEVERS:
+        return (*LEVERS[lever], 1)
+    data, scale = ROUND2[lever]
+    return data, False, scale
 
 
 def _with(step: Step, extra: tuple[str, ...]) -> Step:
@@ -191,12 +216,11 @@ def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1,
         step = _with(_collect(exp, work / "data" / data, cfg.data_seed, TARGET_POOL, threads),
                      rays + flags + ("--num-steps", str(steps)))
         out[f"data/{data}"] = Stage(f"data/{data}", "data", cfg.seed, (step,))
-    levers = {**LEVERS, **{lv: (data, False) for lv, (data, _) in ROUND2.items()},
-              **{name: LEVERS[lv] for name, (lv, _) in SEEDS.items()}}
-    for lever, (data, aux) in levers.items():
+    for lever in (*LEVERS, *ROUND2, *SEEDS):
+        data, aux, scale = _lever_spec(lever)
         name, seed = f"prior/{lever}", SEEDS.get(lever, ("", cfg.seed))[1]
         train = _offline(exp, work / "data" / data, "scratch", seed, work / "prior" / lever / "train", None,
-                         steps=cfg.prior_steps * ROUND2.get(lever, (data, 1))[1])
+                         steps=cfg.prior_steps * scale)
         if aux:
             train = _with(train, ("--aux-rays", "true"))
         out[name] = Stage(name, "prior", seed, (train,), needs=("heldout", f"data/{data}"), checkpoint_from="train")
@@ -328,7 +352,9 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
     res = Path(cfg.results)
     lines = ["", "## Round 2: variants of the chosen lever, against it", "",
              "`recovery-fixed`: recovery's data collected in the benchmark's robot and camera; `recovery-2x`, "
-             "`recovery-4x`: twice and four times the data and the updates (scale).", "",
+             "`recovery-4x`: twice and four times the data and the updates (scale); `recovery-contact50`: half the "
+             "episodes start in contact (recovery: a quarter); `recovery-dart90`: DART heading noise up to 90° "
+             "(recovery: 45°).", "",
              "| lever | dataset | updates | validation SR [95 % CI] | lever − recovery (paired, SR points) | "
              f"failures ({' / '.join(FAILURE_CAUSES)}) | collisions / episode | ade_near [m] | "
              "core-minutes (data + prior) |", "|---|---|---|---|---|---|---|---|---|"]
@@ -347,24 +373,26 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
 
 def _seed_rows(cfg: LeverStudyConfig, recs: dict[str, ResultSet]) -> list[str]:
     """Training-seed spread: each lever's prior at another training seed against its seed-0 prior, and the
-    recovery − base difference over both seeds, where both are evaluated."""
+    recovery − base and round-2 lever − recovery differences over both seeds, where both are evaluated."""
     again = _validation_records(cfg, {name: f"prior/{name}" for name in SEEDS})
     if not again:
         return []
+    first = {**recs, **_validation_records(cfg, {lv: f"prior/{lv}" for lv in ROUND2})}
     lines = ["", "## Training-seed spread (the same data, another training seed)", "",
              "| prior | validation SR [95 % CI] | seed 1 − seed 0 (paired, SR points) | collisions / episode |",
              "|---|---|---|---|"]
     for name, (lever, seed) in SEEDS.items():
-        r, r0 = again.get(name), recs.get(lever)
+        r, r0 = again.get(name), first.get(lever)
         if r is None or r0 is None:
             lines.append(f"| {lever}, seed {seed} | not evaluated yet | – | – |")
             continue
         diff = words(f"{lever} seed {seed}", "seed 0", paired_estimate([r0], [r]))
         lines.append(f"| {lever}, seed {seed} | {_ci(r)} | {diff} | {_coll(r)} |")
-    pairs = {lv: [recs.get(lv), again.get(n)] for n, (lv, _) in SEEDS.items()}
-    if all(x is not None for lv in ("base", "recovery") for x in pairs.get(lv, [None])):
-        est = paired_estimate(pairs["base"], pairs["recovery"])
-        lines += ["", "- over both seeds: " + words("recovery", "base", est)]
+    pairs = {lv: [first.get(lv), again.get(n)] for n, (lv, _) in SEEDS.items()}
+    both = {lv: p for lv, p in pairs.items() if all(x is not None for x in p)}
+    for lever, ref in [("recovery", "base")] + [(lv, "recovery") for lv in ROUND2]:
+        if lever in both and ref in both:
+            lines += ["", "- over both seeds: " + words(lever, ref, paired_estimate(both[ref], both[lever]))]
     return lines
 
 
