@@ -65,6 +65,10 @@ def test_round_two_varies_the_chosen_lever_one_factor_at_a_time(tmp_path):
         rec[:i] + rec[i + 1:]) and rec[i] == "45"
     for lever, (data, _) in ROUND2.items():
         assert stages[f"prior/{lever}"].needs == ("heldout", f"data/{data}")
+    mem, mem1 = _argv(stages["prior/recovery-mem4"]), _argv(stages["prior/recovery-mem4-seed1"])
+    assert [a.replace("prior/recovery-mem4", "prior/recovery") for a in mem] == p_rec + [
+        "--memory-size", "4", "--memory-stride", "7"]  # the same data and updates, another network
+    assert mem1[mem1.index("--memory-stride") + 1] == "7" and mem1[mem1.index("--seed") + 1] == "1"
     again = _argv(stages["prior/recovery-dart90-seed1"])
     assert again[again.index("--data") + 1].endswith("data/recovery-dart90") and again[again.index("--seed") + 1] == "1"
     assert chosen_lever(_cfg(tmp_path)) is None  # round 2 is not part of round 1's choice

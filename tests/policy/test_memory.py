@@ -98,3 +98,19 @@ def test_encode_many_equals_encode_per_batch_with_its_own_memory(tiny_policy):
     pol.memory.buffer = None
     with pytest.raises(InputError, match="2 observations but 1 memories"):
         pol.encode_many(obs[:2], memories[:1])
+
+
+def test_a_strided_memory_reads_every_kth_of_the_frames_it_keeps():
+    mem = FrameMemory(3, stride=2)  # frames t-4, t-2, t
+    assert mem.span == 5
+    out = mem.push(_frame(1.0), BLANK)
+    assert out.shape == (N, 3, P, C) and mem.buffer.shape == (N, 5, P, C)
+    for v in (2.0, 3.0, 4.0):
+        out = mem.push(_frame(v))
+    assert out[0, :, 0, 0].tolist() == [-1.0, 2.0, 4.0]  # the step before frame 1 was blank
+    out = mem.push(_frame(5.0))
+    assert out[0, :, 0, 0].tolist() == [1.0, 3.0, 5.0]
+    out = mem.push(_frame(6.0)[:1], env_ids=torch.tensor([1]))  # one env's row: the same reading
+    assert out[0, :, 0, 0].tolist() == [2.0, 4.0, 6.0]
+    with pytest.raises(ValueError, match="stride"):
+        FrameMemory(3, stride=0)

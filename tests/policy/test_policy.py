@@ -126,6 +126,16 @@ def test_encode_sequence_matches_stateful_memory(tiny_policy):
     assert torch.allclose(t_state, t_seq, atol=1e-5)
 
 
+def test_a_strided_memory_encodes_as_the_sequence_of_every_kth_frame():
+    torch.manual_seed(0)
+    pol = NavPolicy(tiny_config(memory_stride=3)).eval()
+    obs = [make_obs(2, seed=k) for k in range(5)]
+    for o in obs:
+        t_state = pol.encode(o)
+    frames = np.stack([obs[1]["rgb"], obs[4]["rgb"]], axis=1)  # memory 2 at stride 3: t - 3 and t
+    assert torch.allclose(t_state, pol.encode_sequence(frames, obs[4]["depth"]), atol=1e-5)
+
+
 @pytest.mark.parametrize("field,value,match", [
     ("rgb", np.zeros((3, 24, 32, 3), np.float32), "rgb: expected dtype uint8"),
     ("rgb", np.zeros((3, 24, 32), np.uint8), "rgb: expected shape"),

@@ -30,6 +30,9 @@ def test_shards_round_trip_and_memory_index(tmp_path):
     # env 1 at t = 4 (index 13) started a new episode at t = 3: one black slot, then t = 3, 4
     assert mem[13, 0] == -1 and [int(ds.arrays["rgb"][i, 0, 0, 0]) for i in mem[13, 1:]] == [3, 4]
     assert list(mem[0]) == [-1, -1, 0]
+    strided = ds.memory_index(3, stride=2)  # frames t - 4, t - 2, t
+    assert [int(ds.arrays["rgb"][i, 0, 0, 0]) for i in strided[12]] == [0, 2, 4]
+    assert strided[13, 0] == strided[13, 1] == -1  # env 1's episode began at t = 3: t = 2 and 0 are before it
     with pytest.raises(InputError, match="already holds"):
         ShardWriter(tmp_path / "d", {}, 1)
 

@@ -68,3 +68,22 @@ def test_offline_trains_encoder_checkpoints_and_resumes(tmp_path):
     tr2.run()
     for (k, a), b in zip(policy.state_dict().items(), policy2.state_dict().values()):
         assert torch.equal(a, b), k
+
+
+def test_a_strided_memory_policy_trains_from_the_cli_and_a_checkpoint_keeps_its_memory(tmp_path, capsys):
+    from navol.cli import main
+    from navol.policy.checkpoint import load_checkpoint
+    _dataset(tmp_path / "d")
+    runs = tmp_path / "runs"
+    assert main(["train", "offline", "--data", str(tmp_path / "d"), "--steps", "2", "--batch-size", "4",
+                 "--image-size", "32", "--memory-size", "3", "--memory-stride", "2", "--run-root", str(runs),
+                 "--run-name", "mem", "--torch-threads", "1", "--no-progress"]) == 0
+    policy, _ = load_checkpoint(runs / "mem" / "checkpoints" / "iter-000002")
+    assert (policy.cfg.memory_size, policy.cfg.memory_stride) == (3, 2) and policy.memory.span == 5
+    obs = {"rgb": np.zeros((1, 32, 32, 3), np.uint8), "depth": np.ones((1, 32, 32), np.float32),
+           "goal": np.array([[2.0, 0.0]], np.float32)}
+    assert np.isfinite(policy.act(obs)).all()
+    ck = str(runs / "mem" / "checkpoints" / "iter-000002")  # a checkpoint keeps its own memory
+    assert main(["train", "offline", "--data", str(tmp_path / "d"), "--steps", "1", "--init", ck,
+                 "--memory-stride", "3", "--run-root", str(runs), "--torch-threads", "1", "--no-progress"]) != 0
+    assert "OfflineConfig.memory_stride: only for a policy built from scratch" in capsys.readouterr().err

@@ -120,3 +120,14 @@ def test_labels_from_info_masks_the_safety_of_invalid_labels():
     lab = labels_from_info(info)
     assert lab.waypoints.dtype == torch.float32 and lab.waypoints.shape == (2, K, 3)
     assert lab.safety.tolist() == [-0.5, 0.0] and lab.valid.tolist() == [True, False]
+
+
+def test_stored_frame_history_is_every_stride_th_frame_as_the_policy_memory_reads_it():
+    from types import SimpleNamespace
+    w = SimpleNamespace(policy=SimpleNamespace(cfg=SimpleNamespace(memory_stride=2)), _frames=None,
+                        storage=SimpleNamespace(spec=SimpleNamespace(obs_shape=(3, 1, 1, 3))))
+    for t in range(1, 6):
+        frames, _ = RolloutWorker._frame_history(w, {"rgb": np.full((2, 1, 1, 3), t, np.uint8),
+                                                     "depth": np.zeros((2, 1, 1), np.float32)})
+    assert w._frames.shape == (2, 5, 1, 1, 3)  # the span: (3 - 1) * 2 + 1 steps
+    assert frames.shape == (2, 3, 1, 1, 3) and frames[0, :, 0, 0, 0].tolist() == [1, 3, 5]

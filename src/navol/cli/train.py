@@ -149,7 +149,7 @@ def cmd_offline(args: argparse.Namespace) -> int:
         data = ExpertDataset.open(cfg.data)
         init = str(ckpt) if ckpt is not None else cfg.init
         policy = init_policy(init, cfg.policy_preset, cfg.finetune_encoder, cfg.image_size, cfg.seed,
-                             _aux_rays(cfg, data))
+                             _aux_rays(cfg, data), _memory(cfg))
         seed_torch(cfg.seed)  # a resumed run restores the state saved with its checkpoint
         fresh = run_dir is None
         run_dir = _shared_run_dir(ctx, cfg, "offline", run_dir, args.run_name, ckpt)
@@ -165,6 +165,17 @@ def cmd_offline(args: argparse.Namespace) -> int:
     finally:
         shutdown(ctx)
     return 0
+
+
+def _memory(cfg) -> tuple[int, int]:
+    """The frame memory of a policy built from scratch: (memory_size, memory_stride), 0 = the preset's."""
+    from navol.errors import ConfigError
+    memory = (cfg.memory_size, cfg.memory_stride)
+    if any(memory) and cfg.init != "scratch":
+        field = "memory_size" if cfg.memory_size else "memory_stride"
+        raise ConfigError(f"OfflineConfig.{field}: only for a policy built from scratch; a checkpoint "
+                          f"({cfg.init}) keeps its own memory")
+    return memory
 
 
 def _aux_rays(cfg, data):

@@ -35,10 +35,11 @@ online runs had scored below it on validation; the benchmark had not been run fo
 Round 2 (``ROUND2``) measures variants of round 1's choice against it on validation: ``recovery-fixed``
 (its data collected in the benchmark's robot and camera), ``recovery-2x`` and ``recovery-4x`` (twice and
 four times the data and the updates: scale), ``recovery-contact50`` (half the episodes start in contact, not
-a quarter) and ``recovery-dart90`` (DART heading noise up to 90°, not 45°: more states off the expert's
-path); they do not change round 1's choice or its online runs. ``SEEDS`` trains some priors again with
-another training seed on the same data; where a round-2 lever has both seeds it is compared with recovery
-over both.
+a quarter), ``recovery-dart90`` (DART heading noise up to 90°, not 45°: more states off the expert's
+path) and ``recovery-mem4`` (recovery's data, the policy seeing 4 RGB frames 7 control steps = 1.05 s apart,
+not the current frame only: ``NETWORK``); they do not change round 1's choice or its online runs.
+``SEEDS`` trains some priors again with another training seed on the same data; where a round-2 lever
+has both seeds it is compared with recovery over both.
 
 Stages run on :class:`navol.experiment.runner.StageRunner` (resumable, the CPU time of every command charged);
 ``benchmarks/recipe_cpu_small_v2.py`` is the command line.
@@ -62,8 +63,9 @@ from navol.experiment.plan import (EVAL_INFERENCE, TARGET_POOL, ExperimentConfig
 from navol.experiment.report import eval_records
 from navol.experiment.statistics import arm_estimate, paired_estimate, words
 
-__all__ = ["LeverStudyConfig", "LEVERS", "ONLINE", "ROUND2", "SEEDS", "FIXED", "build_lever_stages", "choose_lever",
-           "choose_v2", "chosen_lever", "chosen_v2", "benchmark_records", "lever_report", "V1_CHECKPOINT"]
+__all__ = ["LeverStudyConfig", "LEVERS", "ONLINE", "ROUND2", "NETWORK", "SEEDS", "FIXED", "build_lever_stages",
+           "choose_lever", "choose_v2", "chosen_lever", "chosen_v2", "benchmark_records", "lever_report",
+           "V1_CHECKPOINT"]
 
 #: lever -> (dataset, auxiliary clearance-ray loss)
 LEVERS: dict[str, tuple[str, bool]] = {"base": ("base", False), "recovery": ("recovery", False),
@@ -79,11 +81,15 @@ ONLINE: dict[str, tuple[str, ...]] = {"online": (), "online-fixed": FIXED}
 ROUND2: dict[str, tuple[str, int]] = {"recovery-fixed": ("recovery-fixed", 1), "recovery-2x": ("recovery-2x", 2),
                                        "recovery-4x": ("recovery-4x", 4),
                                        "recovery-contact50": ("recovery-contact50", 1),
-                                       "recovery-dart90": ("recovery-dart90", 1)}
+                                       "recovery-dart90": ("recovery-dart90", 1),
+                                       "recovery-mem4": ("recovery", 1)}
+#: round-2 levers that change the prior's network, not its data: lever -> its extra offline-training flags
+NETWORK: dict[str, tuple[str, ...]] = {"recovery-mem4": ("--memory-size", "4", "--memory-stride", "7")}
 #: training-seed spread: a lever's prior again with another training seed (same data) -> (lever, seed)
 SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1": ("recovery", 1),
                                      "recovery-contact50-seed1": ("recovery-contact50", 1),
-                                     "recovery-dart90-seed1": ("recovery-dart90", 1)}
+                                     "recovery-dart90-seed1": ("recovery-dart90", 1),
+                                     "recovery-mem4-seed1": ("recovery-mem4", 1)}
 #: the shipped policy v2 is compared with
 V1_CHECKPOINT = "checkpoints/cpu-small-v1"
 #: learning-curve points of the online stage (fractions of its training time), evaluated on validation
@@ -223,6 +229,7 @@ def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1,
                          steps=cfg.prior_steps * scale)
         if aux:
             train = _with(train, ("--aux-rays", "true"))
+        train = _with(train, NETWORK.get(SEEDS.get(lever, (lever, 0))[0], ()))
         out[name] = Stage(name, "prior", seed, (train,), needs=("heldout", f"data/{data}"), checkpoint_from="train")
         out[f"eval:{name}"] = _policy_eval(cfg, name, name, cfg.validation, res / name / "checkpoint",
                                            f"v2-prior-{lever}", jobs)
@@ -354,7 +361,8 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
              "`recovery-fixed`: recovery's data collected in the benchmark's robot and camera; `recovery-2x`, "
              "`recovery-4x`: twice and four times the data and the updates (scale); `recovery-contact50`: half the "
              "episodes start in contact (recovery: a quarter); `recovery-dart90`: DART heading noise up to 90° "
-             "(recovery: 45°).", "",
+             "(recovery: 45°); `recovery-mem4`: recovery's data, the policy sees 4 RGB frames 1.05 s apart (7 "
+             "control steps; recovery: the current frame only).", "",
              "| lever | dataset | updates | validation SR [95 % CI] | lever − recovery (paired, SR points) | "
              f"failures ({' / '.join(FAILURE_CAUSES)}) | collisions / episode | ade_near [m] | "
              "core-minutes (data + prior) |", "|---|---|---|---|---|---|---|---|---|"]

@@ -4,6 +4,10 @@ NavDP feeds the last ``M`` RGB frames (missing ones are black images) to the
 compressor. Encoding each frame once and keeping its patch tokens gives the
 same tokens at a fraction of the cost: the ViT runs on one frame per step, not
 ``M``. Frames are ordered oldest first, the current frame last.
+
+With ``stride`` k > 1 the M frames are every k-th of the last (M − 1)·k + 1 steps
+(the ring keeps them all), so a memory of 4 frames at stride 7 spans 2.7 s at the
+0.15 s control step instead of 0.45 s.
 """
 
 from __future__ import annotations
@@ -16,10 +20,14 @@ __all__ = ["FrameMemory"]
 
 
 class FrameMemory:
-    """Ring of (N, M, P, C) patch tokens; ``blank`` (P, C) tokens fill empty slots."""
+    """Ring of (N, (M − 1)·stride + 1, P, C) patch tokens, read as (N, M, P, C) every ``stride``-th frame;
+    ``blank`` (P, C) tokens fill empty slots."""
 
-    def __init__(self, size: int):
-        self.size = int(size)
+    def __init__(self, size: int, stride: int = 1):
+        if int(size) < 1 or int(stride) < 1:
+            raise ValueError(f"FrameMemory: size and stride must be >= 1, got {size}, {stride}")
+        self.size, self.stride = int(size), int(stride)
+        self.span = (self.size - 1) * self.stride + 1  # frames the ring keeps
         self.buffer: torch.Tensor | None = None
 
     @property
@@ -27,7 +35,7 @@ class FrameMemory:
         return None if self.buffer is None else self.buffer.shape[0]
 
     def push(self, tokens: torch.Tensor, blank: torch.Tensor | None = None, env_ids=None) -> torch.Tensor:
-        """Append the current frame's tokens (N, P, C); returns the memory (N, M, P, C)
+        """Append the current frame's tokens (N, P, C); returns the memory (N, M, P, C) (every ``stride``-th)
         (gradients, if any, flow to the current frame only).
 
         The first push (or one after :meth:`clear`) starts every env with
@@ -41,13 +49,13 @@ class FrameMemory:
         if self.buffer is None:
             if blank is None:
                 raise ValueError("blank tokens are needed to start an empty memory")
-            self.buffer = blank.to(tokens)[None, None].expand(n, self.size, p, c).clone()
+            self.buffer = blank.to(tokens)[None, None].expand(n, self.span, p, c).clone()
         elif self.buffer.shape[0] != n:
             raise InputError(f"rgb: batch of {n} envs but the policy memory holds {self.buffer.shape[0]}; "
                              "call reset() before changing the number of environments")
         mem = torch.cat([self.buffer[:, 1:], tokens[:, None].to(self.buffer)], dim=1)
         self.buffer = mem.detach()  # stored frames never carry an autograd graph into later steps
-        return mem
+        return mem[:, ::self.stride]
 
     def _push_rows(self, tokens: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
         if self.buffer is None:
@@ -58,7 +66,7 @@ class FrameMemory:
                              f"{tokens.shape[0]} observations, got {idx.tolist()}")
         mem = torch.cat([self.buffer[idx, 1:], tokens[:, None].to(self.buffer)], dim=1)
         self.buffer[idx] = mem.detach()
-        return mem
+        return mem[:, ::self.stride]
 
     def reset(self, env_ids, blank: torch.Tensor) -> None:
         """Clear the listed envs (indices or bool mask) to blank frames; None clears all."""

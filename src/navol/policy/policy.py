@@ -116,6 +116,7 @@ class NavPolicyConfig:
     d_model: int = 128  # width of goal/visual tokens and of the denoiser (NavDP: 384)
     horizon: int = NUM_WAYPOINTS  # waypoints K per trajectory
     memory_size: int = 1  # RGB frames in the memory, current included (NavDP: 8; 4 frames span only 0.45 s here)
+    memory_stride: int = 1  # control steps between memory frames (4 frames at stride 7 span 2.7 s; NavDP: 1)
     goal_types: tuple[str, ...] = ("point", "none")  # goal encoders built; the first is the default
     freeze_encoder: bool = True  # RGB/depth backbones and compressor get no gradients
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)  # observation checks and preprocessing
@@ -136,6 +137,7 @@ class NavPolicyConfig:
         check_range(self, "d_model", 8)
         check_range(self, "horizon", 1)
         check_range(self, "memory_size", 1, 64)
+        check_range(self, "memory_stride", 1, 64)
         check(len(self.goal_types) > 0 and all(g in GOAL_TYPES for g in self.goal_types),
               "NavPolicyConfig", "goal_types", f"must be a non-empty subset of {GOAL_TYPES}, got {self.goal_types}")
         check(self.horizon % self.denoiser.waypoints_per_token == 0, "NavPolicyConfig", "horizon",
@@ -211,7 +213,7 @@ class NavPolicy(nn.Module):
         self.denoiser = Denoiser(cfg.d_model, d.num_layers, d.num_heads, d.dim_ff, cfg.num_tokens,
                                  d.goal_slots, cfg.horizon, d.waypoints_per_token, d.dropout)
         self.schedule = NoiseSchedule(cfg.schedule)
-        self.memory = FrameMemory(cfg.memory_size)
+        self.memory = FrameMemory(cfg.memory_size, cfg.memory_stride)
         self.episode = EpisodeState()  # per-env noise seeds and last plans (noise="episode", consistency)
         if cfg.aux_rays.num_rays:  # a linear read-out of every visual token (their grid keeps where things are)
             self.aux_head = nn.Linear(cfg.num_tokens * cfg.d_model, cfg.aux_rays.num_rays)
@@ -273,7 +275,8 @@ class NavPolicy(nn.Module):
         """Encode several independent batches (one per client session, say) in one network call.
 
         observations[i]: as for :meth:`encode` (N_i envs, any image size); memories[i]: that
-        batch's RGB memory (N_i, M, P, C) as :attr:`memory` holds it, or None for a fresh one.
+        batch's RGB memory (N_i, (M − 1)·memory_stride + 1, P, C) as :attr:`memory` holds it, or None
+        for a fresh one.
         Returns the tokens (N_i, T, d) of each batch and each batch's new memory; equal to
         :meth:`encode` on each batch alone with its memory, within float tolerance. The
         policy's own :attr:`memory` is not touched.
@@ -288,7 +291,7 @@ class NavPolicy(nn.Module):
             blank = self._blank_tokens() if any(m is None for m in memories) else None
             mems, new = [], []
             for frame, buf in zip(frames, memories):
-                ring = FrameMemory(self.memory.size)
+                ring = FrameMemory(self.memory.size, self.memory.stride)
                 ring.buffer = buf
                 mems.append(ring.push(frame, blank))
                 new.append(ring.buffer)

@@ -243,6 +243,8 @@ class OfflineConfig:
     log_every: int = 50  # log metrics every this many steps
     policy_preset: str = "cpu-small"  # navol.policy preset of a policy built from scratch
     image_size: int = 0  # override the input size of a policy built from scratch in pixels (0 = preset's)
+    memory_size: int = 0  # RGB frames in the memory of a policy built from scratch, current included (0 = preset's)
+    memory_stride: int = 0  # control steps between those frames (0 = preset's; 7 at 0.15 s: about 1 s)
     finetune_encoder: bool = True  # train the visual encoder (True for pretraining from scratch)
     aux_rays: bool = False  # a policy built from scratch also predicts the dataset's clearance rays from its
                             # visual tokens (navol data collect --rays.num-rays R), an auxiliary loss
@@ -269,6 +271,8 @@ class OfflineConfig:
         check_range(self, "keep_checkpoints", 1)
         check_range(self, "log_every", 1)
         check_range(self, "image_size", 0)
+        check_range(self, "memory_size", 0, 64)
+        check_range(self, "memory_stride", 0, 64)
         check_range(self, "aux_weight", 0.0)
         check_range(self, "torch_threads", 0)
         check_choice(self, "device", ("cpu", "cuda", "auto"))

@@ -222,8 +222,8 @@ class ExpertDataset:
         except ConfigError as e:
             raise InputError(f"{self.path}: manifest config.rays: {e}") from None
 
-    def memory_index(self, memory_size: int) -> np.ndarray:
-        """(n, M) indices of each sample's M frames, oldest first, current last.
+    def memory_index(self, memory_size: int, stride: int = 1) -> np.ndarray:
+        """(n, M) indices of each sample's M frames, oldest first, current last, ``stride`` steps apart.
 
         Frames before the episode's first step are -1 (a black image, as the
         policy's memory starts). Uses the ``env`` and ``episode`` fields
@@ -242,5 +242,6 @@ class ExpertDataset:
         cur = np.arange(n)
         for m in range(memory_size - 1, -1, -1):
             out[:, m] = cur
-            cur = np.where(cur >= 0, prev[np.maximum(cur, 0)], -1)
+            for _ in range(stride):
+                cur = np.where(cur >= 0, prev[np.maximum(cur, 0)], -1)
         return out

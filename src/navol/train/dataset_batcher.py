@@ -20,10 +20,11 @@ __all__ = ["DatasetBatcher"]
 class DatasetBatcher:
     """Turns dataset indices into :class:`Minibatch` es with RGB memory and critic targets."""
 
-    def __init__(self, data: ExpertDataset, memory_size: int, device: torch.device | str = "cpu"):
+    def __init__(self, data: ExpertDataset, memory_size: int, device: torch.device | str = "cpu",
+                 memory_stride: int = 1):
         self.data = data
         self.a = data.arrays
-        self.mem = data.memory_index(memory_size)
+        self.mem = data.memory_index(memory_size, memory_stride)
         self.device = torch.device(device)
         self.has_negatives = "neg_trajs" in self.a
         self.tokens: torch.Tensor | None = None

@@ -108,13 +108,13 @@ def mean_spearman(values: np.ndarray, truth: np.ndarray) -> float:
 class OpenLoopProbe:
     """The held-out states of a dataset and the ``diag/*`` metrics of a policy on them."""
 
-    def __init__(self, data: Any, cfg: DiagnosticsConfig, memory_size: int):
+    def __init__(self, data: Any, cfg: DiagnosticsConfig, memory_size: int, memory_stride: int = 1):
         self.cfg = cfg
         valid = np.nonzero(data.arrays["valid"])[0]
         if len(valid) == 0:
             raise InputError(f"{data.path}: no valid labels for diagnostics")
         idx = valid[np.linspace(0, len(valid) - 1, min(cfg.num_states, len(valid))).round().astype(int)]
-        b = DatasetBatcher(data, memory_size)
+        b = DatasetBatcher(data, memory_size, memory_stride=memory_stride)
         a = data.arrays
         self.frames = torch.as_tensor(b.frames(idx))
         self.depth = torch.as_tensor(np.ascontiguousarray(a["depth"][idx]), dtype=torch.float32)
@@ -215,11 +215,13 @@ class TrainingDiagnostics:
         self.cfg, self.probe, self.make_val_env, self.safety_fn = cfg, probe, make_val_env, safety_fn
 
     @classmethod
-    def from_config(cls, cfg: DiagnosticsConfig, memory_size: int, make_val_env=None, safety_fn=None):
-        """Open ``cfg.data`` (if set) as the held-out set; validation needs ``make_val_env``."""
+    def from_config(cls, cfg: DiagnosticsConfig, memory_size: int, make_val_env=None, safety_fn=None,
+                    memory_stride: int = 1):
+        """Open ``cfg.data`` (if set) as the held-out set (frames as a policy with this memory sees them);
+        validation needs ``make_val_env``."""
         probe = None
         if cfg.data:
-            probe = OpenLoopProbe(ExpertDataset.open(cfg.data), cfg, memory_size)
+            probe = OpenLoopProbe(ExpertDataset.open(cfg.data), cfg, memory_size, memory_stride)
         return cls(cfg, probe, make_val_env if cfg.val_every else None, safety_fn)
 
     def __call__(self, policy: Any, step: int, final: bool = False) -> dict[str, float]:

@@ -47,7 +47,7 @@ class OfflineTrainer:
         self.cfg, self.ctx, self.data = cfg, ctx or DistContext(), data
         self.progress = progress and self.ctx.is_main
         self.policy = policy.to(self.ctx.device)
-        self.batcher = DatasetBatcher(data, policy.cfg.memory_size, self.ctx.device)
+        self.batcher = DatasetBatcher(data, policy.cfg.memory_size, self.ctx.device, policy.cfg.memory_stride)
         if policy.cfg.freeze_encoder:
             t0 = time.perf_counter()
             self.batcher.cache_tokens(self.policy)
@@ -62,7 +62,8 @@ class OfflineTrainer:
         self.ckpt = CheckpointManager(Path(run_dir) / "checkpoints", cfg.keep_checkpoints) if main else None
         self.metrics = MetricsLogger(run_dir if main else None,
                                      console_keys=("train/loss", "train/actor", "train/critic", "train/samples_per_s"))
-        self.diag = TrainingDiagnostics.from_config(cfg.diag, policy.cfg.memory_size) if main else None
+        self.diag = TrainingDiagnostics.from_config(cfg.diag, policy.cfg.memory_size,
+                                                    memory_stride=policy.cfg.memory_stride) if main else None
         self._check_rays(policy, data)
         valid = np.nonzero(data.arrays["valid"])[0]
         if len(valid) == 0:

@@ -142,8 +142,9 @@ class OnlineTrainer:
         self.worker: RolloutWorker | None = None
         self.env = None
         self.replay = self._make_replay()
-        self.diag = TrainingDiagnostics.from_config(cfg.diag, policy.cfg.memory_size, self._make_val_env,
-                                                    self.safety_fn) if self.ctx.is_main else None
+        self.diag = (TrainingDiagnostics.from_config(cfg.diag, policy.cfg.memory_size, self._make_val_env,
+                                                     self.safety_fn, policy.cfg.memory_stride)
+                     if self.ctx.is_main else None)
 
     # -- construction --------------------------------------------------------------------------
     def _make_storage(self) -> RolloutStorage:
@@ -179,7 +180,8 @@ class OnlineTrainer:
         if not cfg.replay_data:
             return None
         data = ExpertDataset.open(cfg.replay_data)
-        batcher = DatasetBatcher(data, self.policy.cfg.memory_size, self.ctx.device)
+        pc = self.policy.cfg
+        batcher = DatasetBatcher(data, pc.memory_size, self.ctx.device, pc.memory_stride)
         t0 = time.perf_counter()
         batcher.cache_tokens(self.policy)
         logger.info("replay: cached the tokens of %d offline samples in %.1f s", len(data), time.perf_counter() - t0)

@@ -41,10 +41,11 @@ def seed_torch(seed: int) -> None:
 
 
 def build_policy(preset: str, finetune_encoder: bool = False, image_size: int = 0, seed: int | None = None,
-                 aux_rays=None):
+                 aux_rays=None, memory: tuple[int, int] = (0, 0)):
     """A fresh ``NavPolicy`` of ``preset`` (``freeze_encoder = not finetune_encoder``).
 
     image_size: override the policy's input size in pixels (0 = the preset's).
+    memory: (memory_size, memory_stride) overrides (0 = the preset's).
     aux_rays: a ``ClearanceRaysConfig`` the policy learns to predict (a ray head), None = the preset's.
     seed: the initial weights are drawn from ``init_seed(seed)`` (bit-identical for the same seed
     on the same machine and thread count; torch's global RNG is left as it was); ``None`` draws
@@ -56,6 +57,9 @@ def build_policy(preset: str, finetune_encoder: bool = False, image_size: int = 
         repl["preprocess"] = dataclasses.replace(cfg.preprocess, image_size=image_size)
     if aux_rays is not None:
         repl["aux_rays"] = aux_rays
+    for name, value in zip(("memory_size", "memory_stride"), memory):
+        if value:
+            repl[name] = int(value)
     if seed is None:
         return NavPolicy(dataclasses.replace(cfg, **repl))
     with torch.random.fork_rng(devices=[]):
@@ -64,7 +68,7 @@ def build_policy(preset: str, finetune_encoder: bool = False, image_size: int = 
 
 
 def init_policy(init: str, preset: str, finetune_encoder: bool = False, image_size: int = 0,
-                seed: int | None = None, aux_rays=None):
+                seed: int | None = None, aux_rays=None, memory: tuple[int, int] = (0, 0)):
     """``init = "scratch"`` -> :func:`build_policy` (initial weights from ``seed``, ray head from
     ``aux_rays``); else a checkpoint directory to start from (its own ray head, if any).
 
@@ -72,7 +76,7 @@ def init_policy(init: str, preset: str, finetune_encoder: bool = False, image_si
     (its weights are unchanged either way).
     """
     if init == "scratch":
-        return build_policy(preset, finetune_encoder, image_size, seed, aux_rays)
+        return build_policy(preset, finetune_encoder, image_size, seed, aux_rays, memory)
     loaded, _ = load_checkpoint(init)
     # a fresh module with the checkpoint's weights: the encoder's trainability follows finetune_encoder
     policy = NavPolicy(dataclasses.replace(loaded.cfg, freeze_encoder=not finetune_encoder))

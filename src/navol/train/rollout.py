@@ -160,11 +160,12 @@ class RolloutWorker:
 
     def _frame_history(self, obs: Mapping[str, Any]) -> tuple[torch.Tensor, torch.Tensor]:
         rgb = torch.as_tensor(np.asarray(obs["rgb"]))
-        if self._frames is None:
-            m = self.storage.spec.obs_shape[0]
-            self._frames = torch.zeros((rgb.shape[0], m, *rgb.shape[1:]), dtype=torch.uint8)
+        stride = getattr(getattr(self.policy, "cfg", None), "memory_stride", 1)
+        if self._frames is None:  # every step of the memory's span; the memory reads every stride-th
+            span = (self.storage.spec.obs_shape[0] - 1) * stride + 1
+            self._frames = torch.zeros((rgb.shape[0], span, *rgb.shape[1:]), dtype=torch.uint8)
         self._frames = torch.cat([self._frames[:, 1:], rgb[:, None]], dim=1)
-        return self._frames, torch.as_tensor(np.asarray(obs["depth"]), dtype=torch.float32)
+        return self._frames[:, ::stride], torch.as_tensor(np.asarray(obs["depth"]), dtype=torch.float32)
 
     def _critic_targets(self, policy_traj: torch.Tensor, lab: Labels) -> tuple[torch.Tensor, torch.Tensor]:
         """Critic trajectory (N, K, 3) and its safety target (N,) for the current state."""
