@@ -28,7 +28,7 @@ from pathlib import Path
 
 from navol.bench.registry import inference_overrides
 from navol.experiment.levers import (LEVERS, ONLINE, ROUND2, SEEDS, LeverStudyConfig, benchmark_records,
-                                     build_lever_stages, chosen_lever, chosen_v2, lever_report)
+                                     build_lever_stages, chosen_lever, chosen_v2, lever_report, round2_candidate)
 from navol.experiment.orchestra import with_needs
 from navol.experiment.plan import EVAL_INFERENCE
 from navol.experiment.statistics import paired_estimate, words
@@ -41,7 +41,8 @@ ORDER = ("heldout", "data/base", "data/recovery", *(f"prior/{lv}" for lv in LEVE
          "eval:benchmark/v1", *(f"data/{d}" for d, _ in ROUND2.values()), *(f"prior/{lv}" for lv in ROUND2),
          *(f"eval:prior/{lv}" for lv in ROUND2), *(f"prior/{lv}" for lv in SEEDS),
          *(f"eval:prior/{lv}" for lv in SEEDS),
-         *(f"eval:sampling/{v}/{ck.replace('/', '-')}" for ck in SAMPLED for v in SAMPLING))
+         *(f"eval:sampling/{v}/{ck.replace('/', '-')}" for ck in SAMPLED for v in SAMPLING),
+         *(f"eval:benchmark/v2-{lv}" for lv in ROUND2))
 
 
 def _resolve(request: str, stages: dict) -> list[str]:
@@ -91,7 +92,8 @@ def _export(cfg: LeverStudyConfig, out: Path) -> None:
 
 def _stages(cfg: LeverStudyConfig, jobs: int) -> dict:
     """Every stage known now: the levers' (later ones once the choices before them are made) and round 3's."""
-    return {**build_lever_stages(cfg, chosen_lever(cfg), jobs, chosen_v2(cfg)), **build_sampling_stages(cfg, jobs)}
+    return {**build_lever_stages(cfg, chosen_lever(cfg), jobs, chosen_v2(cfg), round2_candidate(cfg)),
+            **build_sampling_stages(cfg, jobs)}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -11,7 +11,8 @@ import pytest
 
 from navol.bench.records import write_records
 from navol.experiment.levers import (FIXED, LEVERS, ONLINE, ROUND2, SEEDS, LeverStudyConfig, build_lever_stages,
-                                     choose_lever, choose_v2, chosen_lever, chosen_v2, lever_report)
+                                     choose_lever, choose_v2, chosen_lever, chosen_v2, lever_report,
+                                     round2_candidate)
 from navol.policy.checkpoint import load_checkpoint
 from tests.experiment.test_report import _set
 
@@ -220,3 +221,31 @@ def test_export_writes_the_evaluated_inference_and_refuses_a_v2_that_does_not_be
     assert "v2 higher" in facts["benchmark"]
     policy, state = load_checkpoint(tmp_path / "v2")
     assert state is None and policy.cfg.inference.num_samples == 1
+
+
+def test_round_twos_candidate_needs_both_seeds_and_a_ci_above_zero_against_recovery(tmp_path):
+    cfg = _cfg(tmp_path)
+    two_seeded = [lv for lv in ROUND2 if any(x == lv for x, _ in SEEDS.values())]
+    _evaluated(cfg, {"recovery": 0.5, "recovery-seed1": 0.45})
+    _evaluated(cfg, {lv: 0.5 for lv in two_seeded[1:]} | {f"{lv}-seed1": 0.5 for lv in two_seeded[1:]})
+    assert round2_candidate(cfg) is None  # the first lever has no records yet
+    _evaluated(cfg, {two_seeded[0]: 0.5})
+    assert round2_candidate(cfg) is None  # nor its second seed
+    _evaluated(cfg, {f"{two_seeded[0]}-seed1": 0.5})
+    assert round2_candidate(cfg) is None  # none is above recovery with a CI above 0
+    best = two_seeded[-1]
+    for name in (best, f"{best}-seed1"):  # much better at both seeds
+        write_records(Path(cfg.results) / "prior" / name / "eval" / f"v2-prior-{name}.csv",
+                      _set(f"v2-prior-{name}", np.arange(60) < 57))
+    assert round2_candidate(cfg) == best
+    stages = build_lever_stages(cfg, None, r2=best)
+    ev = stages[f"eval:benchmark/v2-{best}"]
+    argv = _argv(ev)
+    assert ev.needs == (f"prior/{best}",) and argv[argv.index("--benchmark") + 1] == "benchmarks/navol-procedural-v1"
+    assert any(f"prior/{best}/checkpoint@num_samples=1" in a for a in argv)
+    assert "Round 2's candidate" not in lever_report(cfg, stages)  # not on the benchmark yet
+    res = Path(cfg.results)
+    _bench(cfg, {"v1": ("cpu-small-v1", 0.5), f"v2-{best}": (f"cpu-small-v2-{best}", 0.8)})
+    text = lever_report(cfg, stages)
+    assert f"## Round 2's candidate (`prior/{best}`) against cpu-small-v1" in text and "v2 − v1 = +" in text
+    assert (res / "benchmark" / f"v2-{best}" / "eval" / f"cpu-small-v2-{best}.csv").is_file()

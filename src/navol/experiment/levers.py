@@ -64,8 +64,8 @@ from navol.experiment.report import eval_records
 from navol.experiment.statistics import arm_estimate, paired_estimate, words
 
 __all__ = ["LeverStudyConfig", "LEVERS", "ONLINE", "ROUND2", "NETWORK", "SEEDS", "FIXED", "build_lever_stages",
-           "choose_lever", "choose_v2", "chosen_lever", "chosen_v2", "benchmark_records", "lever_report",
-           "V1_CHECKPOINT"]
+           "choose_lever", "choose_v2", "chosen_lever", "chosen_v2", "round2_candidate", "benchmark_records",
+           "lever_report", "V1_CHECKPOINT"]
 
 #: lever -> (dataset, auxiliary clearance-ray loss)
 LEVERS: dict[str, tuple[str, bool]] = {"base": ("base", False), "recovery": ("recovery", False),
@@ -207,11 +207,11 @@ def _policy_eval(cfg: LeverStudyConfig, stage: str, name: str, benchmark: str, c
 
 
 def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1,
-                       v2: str | None = None) -> dict[str, Stage]:
+                       v2: str | None = None, r2: str | None = None) -> dict[str, Stage]:
     """Every stage of the recipe by name; the online runs and their evaluations exist once ``chosen`` (the
     lever picked on validation, :func:`choose_lever`) is known, v2's benchmark evaluation once ``v2`` (the
     stage whose checkpoint is v2, picked on validation, :func:`choose_v2`) is; v1's benchmark evaluation
-    always."""
+    always; round 2's candidate's (``r2``, :func:`round2_candidate`) once it is known."""
     work, res = Path(cfg.work), Path(cfg.results)
     threads = ("--env.renderer.num-threads", "1", "--env.walkable.num-threads", "1") if jobs > 1 else ()
     exp = cfg.experiment(cfg.validation)
@@ -236,6 +236,10 @@ def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1,
     v1 = _policy_eval(cfg, "", "benchmark/v1", cfg.benchmark, Path(V1_CHECKPOINT), "cpu-small-v1", jobs,
                       trajectories=True)  # needs no lever: v1's failures are labelled before v2 exists
     out[v1.name] = v1
+    if r2 is not None:
+        ev = _policy_eval(cfg, f"prior/{r2}", f"benchmark/v2-{r2}", cfg.benchmark, res / f"prior/{r2}" / "checkpoint",
+                          f"cpu-small-v2-{r2}", jobs, trajectories=True)
+        out[ev.name] = ev
     if chosen is None:
         return out
     data, _ = LEVERS[chosen]
@@ -293,6 +297,27 @@ def chosen_v2(cfg: LeverStudyConfig) -> str | None:
         return None
     cands = _v2_candidates(chosen)
     return _choice(_validation_records(cfg, cands), cands, choose_v2)
+
+
+def _two_seeds(cfg: LeverStudyConfig, lever: str) -> list[ResultSet] | None:
+    """A lever's validation records at seed 0 and at its SEEDS entry's seed, or None until both exist."""
+    again = [name for name, (lv, _) in SEEDS.items() if lv == lever]
+    recs = _validation_records(cfg, {k: f"prior/{k}" for k in [lever, *again[:1]]})
+    return [recs[lever], recs[again[0]]] if again and len(recs) == 2 else None
+
+
+def round2_candidate(cfg: LeverStudyConfig) -> str | None:
+    """Round 2's v2 candidate, by a rule fixed before its results were seen: among the round-2 levers trained
+    at two seeds, the one whose difference to recovery over both seeds has a paired 95 % CI above 0 (the
+    highest mean if several); None while any of them or recovery lacks a seed, or when none qualifies."""
+    ref = _two_seeds(cfg, "recovery")
+    levers = [lv for lv in ROUND2 if any(x == lv for x, _ in SEEDS.values())]
+    both = {lv: _two_seeds(cfg, lv) for lv in levers}
+    if ref is None or any(v is None for v in both.values()):
+        return None
+    est = {lv: paired_estimate(ref, recs) for lv, recs in both.items()}
+    above = [lv for lv in levers if est[lv].episodes[0] > 0]
+    return max(above, key=lambda lv: (est[lv].mean, -levers.index(lv))) if above else None
 
 
 def benchmark_records(cfg: LeverStudyConfig) -> tuple[ResultSet | None, ResultSet | None]:
@@ -431,9 +456,9 @@ def _online_rows(cfg: LeverStudyConfig, prior: ResultSet | None, chosen: str, v2
     return lines
 
 
-def _benchmark_rows(v1: ResultSet, v2: ResultSet) -> list[str]:
+def _benchmark_rows(v1: ResultSet, v2: ResultSet, which: str = "The v2 candidate") -> list[str]:
     """v1 and v2 on the same benchmark episodes: SR, SPL, collisions, hard episodes, paired differences."""
-    lines = ["", "## The v2 candidate against cpu-small-v1 (all benchmark episodes)", "",
+    lines = ["", f"## {which} against cpu-small-v1 (all benchmark episodes)", "",
              "| policy | SR [95 % CI] | SPL | collisions / episode | hard episodes SR |", "|---|---|---|---|---|"]
     for name, r in (("cpu-small-v1", v1), ("cpu-small-v2", v2)):
         hard = [x.success for x in r.records if x.difficulty == "hard"]
@@ -511,6 +536,10 @@ def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage], rounds: tuple[
     v1_recs, v2_recs = benchmark_records(cfg)
     if v1_recs is not None and v2_recs is not None:
         lines += _benchmark_rows(v1_recs, v2_recs)
+    r2 = round2_candidate(cfg)
+    r2_recs = eval_records(res, f"benchmark/v2-{r2}", f"cpu-small-v2-{r2}") if r2 else None
+    if v1_recs is not None and r2_recs is not None:
+        lines += _benchmark_rows(v1_recs, r2_recs, f"Round 2's candidate (`prior/{r2}`)")
     if chosen and v2:
         lines += _cost_rows(cfg, stages, chosen, v2)
     lines += ["", "## Commands", "", "```"]
