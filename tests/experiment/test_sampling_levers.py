@@ -1,11 +1,10 @@
 """Round 3 of the cpu-small-v2 recipe: the same checkpoints evaluated with other inference."""
 
-import json
 from pathlib import Path
 
 import numpy as np
 
-from navol.bench.records import ResultSet, write_records
+from navol.bench.records import write_records
 from navol.bench.registry import inference_overrides
 from navol.experiment.levers import LeverStudyConfig, lever_report
 from navol.experiment.sampling_levers import SAMPLED, SAMPLING, build_sampling_stages, sampling_rows, sampling_spec
@@ -35,14 +34,10 @@ def test_stages_evaluate_the_committed_checkpoints_on_validation_only(tmp_path):
     assert argv[argv.index("--workers") + 1] == "1"  # one core per stage with --jobs 2
 
 
-def _records(d: Path, label: str, success, agent_seconds=None):
+def _records(d: Path, label: str, success):
     d.mkdir(parents=True, exist_ok=True)
     (d / "DONE").write_text("{}")
-    rs = _set(label, success)
-    write_records(d / f"{label}.csv", rs)
-    if agent_seconds is not None:
-        write_records(d / f"{label}.json", ResultSet(label, rs.benchmark, rs.records,
-                                                     {"agent_seconds": agent_seconds, "batches": 100}))
+    write_records(d / f"{label}.csv", _set(label, success))
 
 
 def test_the_report_pairs_each_variant_with_its_checkpoints_own_evaluation(tmp_path):
@@ -52,13 +47,11 @@ def test_the_report_pairs_each_variant_with_its_checkpoints_own_evaluation(tmp_p
     assert text.count("not evaluated yet") == len(SAMPLING) * len(SAMPLED)
     _records(res / "online-fixed" / "eval", "v2-online-fixed", np.arange(60) < 30)
     _records(res / "sampling" / "consistent-2" / "online-fixed" / "eval", "v2-online-fixed-consistent-2",
-             np.arange(60) < 45, agent_seconds=21.0)
+             np.arange(60) < 45)
     rows = {x.split(" | ")[1]: x for x in sampling_rows(cfg) if x.startswith("| online-fixed |")}
     row = rows["consistent-2"]
     assert "consistent-2 − one fresh sample = +25.0" in row and "consistent-2 higher" in row
-    assert row.endswith("| 0.210 |") and "| 75.0 [" in row
+    assert "| 75.0 [" in row and row.count(" / ") == 4
     assert "not evaluated yet" in rows["critic-8"]
     report = lever_report(cfg, {}, tuple(sampling_rows(cfg)))
     assert "## Round 3: sampling levers" in report and report.index("## Round 3") < report.index("## Commands")
-    assert json.loads((res / "sampling" / "consistent-2" / "online-fixed" / "eval" /
-                       "v2-online-fixed-consistent-2.json").read_text())["meta"]["batches"] == 100

@@ -14,14 +14,13 @@ recipe's inference (one fresh sample, no ranking), paired on validation:
 - ``consistent-2``, ``consistent-4`` — two or four samples, the one nearest the env's previous plan
   executed (``consistency=1``, :mod:`navol.policy.episode_state`).
 
-Each is one evaluation stage (``eval:sampling/<variant>/<checkpoint>``); nothing is trained. The report
-gives the agent's seconds per planning call of the evaluation beside SR (the deployment cost goal is
-measured by ``navol policy bench``).
+Each is one evaluation stage (``eval:sampling/<variant>/<checkpoint>``); nothing is trained. The cost of
+k samples per plan is measured by ``navol policy bench --samples k`` on a quiet machine, not from the
+evaluations (they share the cores with training).
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from navol.bench.failures import FAILURE_CAUSES
@@ -65,15 +64,6 @@ def build_sampling_stages(cfg: LeverStudyConfig, jobs: int = 1) -> dict[str, Sta
     return out
 
 
-def _agent_seconds(res: Path, name: str, label: str) -> str:
-    """The evaluation's agent seconds per planning call (every env of the batch planned at once)."""
-    path = res / name / "eval" / f"{label}.json"
-    if not path.is_file():
-        return "–"
-    meta = json.loads(path.read_text()).get("meta", {})
-    return f"{meta['agent_seconds'] / max(1, meta['batches']):.3f}" if "agent_seconds" in meta else "–"
-
-
 def sampling_rows(cfg: LeverStudyConfig) -> list[str]:
     """The round's markdown section: each variant against its checkpoint's own evaluation, paired."""
     res = Path(cfg.results)
@@ -82,8 +72,8 @@ def sampling_rows(cfg: LeverStudyConfig) -> list[str]:
              "ranking), paired on validation. `episode-noise`: one noise draw per episode; `critic-8`: 8 samples "
              "ranked by the critic; `consistent-k`: k samples, the one nearest the previous plan executed.", "",
              "| checkpoint | variant | inference | validation SR [95 % CI] | variant − one fresh sample (paired, "
-             f"SR points) | failures ({' / '.join(FAILURE_CAUSES)}) | collisions / episode | agent s / plan call |",
-             "|---|---|---|---|---|---|---|---|"]
+             f"SR points) | failures ({' / '.join(FAILURE_CAUSES)}) | collisions / episode |",
+             "|---|---|---|---|---|---|---|"]
     for ck in SAMPLED:
         ref: ResultSet | None = eval_records(res, ck, f"v2-{ck.replace('/', '-')}")
         for variant in SAMPLING:
@@ -94,6 +84,5 @@ def sampling_rows(cfg: LeverStudyConfig) -> list[str]:
                 lines.append(f"{head} not evaluated yet | – | – | – | – |")
                 continue
             diff = words(variant, "one fresh sample", paired_estimate([ref], [r])) if ref is not None else "–"
-            lines.append(f"{head} {_ci(r)} | {diff} | {_failures(r)} | {_coll(r)} | "
-                         f"{_agent_seconds(res, name, label)} |")
+            lines.append(f"{head} {_ci(r)} | {diff} | {_failures(r)} | {_coll(r)} |")
     return lines
