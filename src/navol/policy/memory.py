@@ -6,7 +6,7 @@ same tokens at a fraction of the cost: the ViT runs on one frame per step, not
 ``M``. Frames are ordered oldest first, the current frame last.
 
 With ``stride`` k > 1 the M frames are every k-th of the last (M − 1)·k + 1 steps
-(the ring keeps them all), so a memory of 4 frames at stride 7 spans 2.7 s at the
+(the ring keeps them all), so a memory of 4 frames at stride 7 spans 3.15 s at the
 0.15 s control step instead of 0.45 s.
 """
 

@@ -116,7 +116,7 @@ class NavPolicyConfig:
     d_model: int = 128  # width of goal/visual tokens and of the denoiser (NavDP: 384)
     horizon: int = NUM_WAYPOINTS  # waypoints K per trajectory
     memory_size: int = 1  # RGB frames in the memory, current included (NavDP: 8; 4 frames span only 0.45 s here)
-    memory_stride: int = 1  # control steps between memory frames (4 frames at stride 7 span 2.7 s; NavDP: 1)
+    memory_stride: int = 1  # control steps between memory frames (4 frames at stride 7 span 3.15 s; NavDP: 1)
     goal_types: tuple[str, ...] = ("point", "none")  # goal encoders built; the first is the default
     freeze_encoder: bool = True  # RGB/depth backbones and compressor get no gradients
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)  # observation checks and preprocessing
