@@ -69,8 +69,7 @@ class PolicyAgent:
         inf = self._inference()
         if inf is None:
             return {**self._overrides, "seed": self.seed}
-        samples = int(self._overrides.get("num_samples") or
-                      (inf.num_samples if inf.rank or inf.consistency > 0 else 1))  # plan's rule
+        samples = int(self._overrides.get("num_samples") or inf.draws)  # plan's rule
         out = {"samples": samples, "sampler": inf.sampler, "steps": int(inf.steps), "rank": bool(inf.rank),
                "stop_rule": inf.stop_rule, "seed": self.seed}
         if inf.max_bearing_deg < 180.0:  # recorded only when plans are limited (earlier records stay equal)

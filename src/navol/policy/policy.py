@@ -87,6 +87,12 @@ class InferenceConfig:
         check_range(self, "consistency", 0.0)
         check_range(self, "turn_yaw_step", 0.0, 0.25)
 
+    @property
+    def draws(self) -> int:
+        """Samples a plan draws when the call does not say: ``num_samples`` when they are chosen among (critic
+        ranking or consistency), else 1."""
+        return int(self.num_samples) if self.rank or self.consistency > 0 else 1
+
 
 @dataclass(frozen=True)
 class LossConfig:
@@ -500,7 +506,7 @@ class NavPolicy(nn.Module):
         inf = replace(self.cfg.inference, **overrides) if overrides else self.cfg.inference
         if inf.steps > self.schedule.num_train_timesteps:
             raise ConfigError(f"steps: {inf.steps} exceed the {self.schedule.num_train_timesteps} training steps")
-        s = int(num_samples or (inf.num_samples if inf.rank or inf.consistency > 0 else 1))
+        s = int(num_samples or inf.draws)
         tokens = self.encode(obs, env_ids)
         n = tokens.shape[0]
         goal = self.goal_features(obs, goal_type)
