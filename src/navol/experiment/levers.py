@@ -174,14 +174,15 @@ def choose_v2(val_sr: dict[str, float]) -> str:
     return _best(val_sr, [k for k in val_sr if k.startswith("prior/")] + list(ONLINE), "choose_v2")
 
 
-def _lever_spec(lever: str) -> tuple[str, bool, int]:
-    """A prior's (dataset, clearance-ray loss, updates as a multiple of ``prior_steps``); a SEEDS entry is
-    its lever's."""
+def _lever_spec(lever: str) -> tuple[str, tuple[str, ...], int]:
+    """A prior's (dataset, offline-training flags beside the common ones, updates as a multiple of
+    ``prior_steps``); a SEEDS entry is its lever's."""
     lever = SEEDS.get(lever, (lever, 0))[0]
     if lever in LEVERS:
-        return (*LEVERS[lever], 1)
+        data, aux = LEVERS[lever]
+        return data, ("--aux-rays", "true") if aux else (), 1
     data, scale = ROUND2[lever]
-    return data, False, scale
+    return data, NETWORK.get(lever, ()), scale
 
 
 def _with(step: Step, extra: tuple[str, ...]) -> Step:
@@ -223,13 +224,10 @@ def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1,
                      rays + flags + ("--num-steps", str(steps)))
         out[f"data/{data}"] = Stage(f"data/{data}", "data", cfg.seed, (step,))
     for lever in (*LEVERS, *ROUND2, *SEEDS):
-        data, aux, scale = _lever_spec(lever)
+        data, flags, scale = _lever_spec(lever)
         name, seed = f"prior/{lever}", SEEDS.get(lever, ("", cfg.seed))[1]
-        train = _offline(exp, work / "data" / data, "scratch", seed, work / "prior" / lever / "train", None,
-                         steps=cfg.prior_steps * scale)
-        if aux:
-            train = _with(train, ("--aux-rays", "true"))
-        train = _with(train, NETWORK.get(SEEDS.get(lever, (lever, 0))[0], ()))
+        train = _with(_offline(exp, work / "data" / data, "scratch", seed, work / "prior" / lever / "train", None,
+                               steps=cfg.prior_steps * scale), flags)
         out[name] = Stage(name, "prior", seed, (train,), needs=("heldout", f"data/{data}"), checkpoint_from="train")
         out[f"eval:{name}"] = _policy_eval(cfg, name, name, cfg.validation, res / name / "checkpoint",
                                            f"v2-prior-{lever}", jobs)
