@@ -70,6 +70,8 @@ def test_round_two_varies_the_chosen_lever_one_factor_at_a_time(tmp_path):
     assert [a.replace("prior/recovery-mem4", "prior/recovery") for a in mem] == p_rec + [
         "--memory-size", "4", "--memory-stride", "7"]  # the same data and updates, another network
     assert mem1[mem1.index("--memory-stride") + 1] == "7" and mem1[mem1.index("--seed") + 1] == "1"
+    p8 = _argv(stages["prior/recovery-patch8"])
+    assert [a.replace("prior/recovery-patch8", "prior/recovery") for a in p8] == p_rec + ["--patch", "8"]
     again = _argv(stages["prior/recovery-dart90-seed1"])
     assert again[again.index("--data") + 1].endswith("data/recovery-dart90") and again[again.index("--seed") + 1] == "1"
     assert chosen_lever(_cfg(tmp_path)) is None  # round 2 is not part of round 1's choice
@@ -227,11 +229,11 @@ def test_round_twos_candidate_needs_both_seeds_and_a_ci_above_zero_against_recov
     cfg = _cfg(tmp_path)
     two_seeded = [lv for lv in ROUND2 if any(x == lv for x, _ in SEEDS.values())]
     _evaluated(cfg, {"recovery": 0.5, "recovery-seed1": 0.45})
-    _evaluated(cfg, {lv: 0.5 for lv in two_seeded[1:]} | {f"{lv}-seed1": 0.5 for lv in two_seeded[1:]})
+    _evaluated(cfg, {lv: 0.3 for lv in two_seeded[1:]} | {f"{lv}-seed1": 0.3 for lv in two_seeded[1:]})
     assert round2_candidate(cfg) is None  # the first lever has no records yet
-    _evaluated(cfg, {two_seeded[0]: 0.5})
+    _evaluated(cfg, {two_seeded[0]: 0.3})
     assert round2_candidate(cfg) is None  # nor its second seed
-    _evaluated(cfg, {f"{two_seeded[0]}-seed1": 0.5})
+    _evaluated(cfg, {f"{two_seeded[0]}-seed1": 0.3})
     assert round2_candidate(cfg) is None  # none is above recovery with a CI above 0
     best = two_seeded[-1]
     for name in (best, f"{best}-seed1"):  # much better at both seeds

@@ -87,3 +87,26 @@ def test_a_strided_memory_policy_trains_from_the_cli_and_a_checkpoint_keeps_its_
     assert main(["train", "offline", "--data", str(tmp_path / "d"), "--steps", "1", "--init", ck,
                  "--memory-stride", "3", "--run-root", str(runs), "--torch-threads", "1", "--no-progress"]) != 0
     assert "OfflineConfig.memory_stride: only for a policy built from scratch" in capsys.readouterr().err
+
+
+def test_a_finer_token_patch_trains_from_the_cli_and_bad_patches_name_the_field(tmp_path, capsys):
+    from navol.cli import main
+    from navol.policy.checkpoint import load_checkpoint
+    _dataset(tmp_path / "d")
+    runs = tmp_path / "runs"
+    assert main(["train", "offline", "--data", str(tmp_path / "d"), "--steps", "2", "--batch-size", "4",
+                 "--image-size", "32", "--patch", "8", "--run-root", str(runs), "--run-name", "p8",
+                 "--torch-threads", "1", "--no-progress"]) == 0
+    policy, _ = load_checkpoint(runs / "p8" / "checkpoints" / "iter-000002")
+    assert policy.cfg.rgb_encoder.patch == policy.cfg.depth_encoder.patch == 8
+    assert policy.rgbd_encoder.compressor.num_queries == 2 * 4 * 4  # (memory 1 + depth) x (32 / 8)^2 tokens
+    obs = {"rgb": np.zeros((1, 32, 32, 3), np.uint8), "depth": np.ones((1, 32, 32), np.float32),
+           "goal": np.array([[2.0, 0.0]], np.float32)}
+    assert np.isfinite(policy.act(obs)).all()
+    base = ["train", "offline", "--data", str(tmp_path / "d"), "--steps", "1", "--run-root", str(runs),
+            "--torch-threads", "1", "--no-progress"]
+    assert main(base + ["--patch", "6"]) != 0
+    assert "OfflineConfig.patch: must be 0, 2, 4, 8 or 16, got 6" in capsys.readouterr().err
+    ck = str(runs / "p8" / "checkpoints" / "iter-000002")  # a checkpoint keeps its own patch
+    assert main(base + ["--init", ck, "--patch", "16"]) != 0
+    assert "OfflineConfig.patch: only for a policy built from scratch" in capsys.readouterr().err

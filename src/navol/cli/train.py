@@ -149,7 +149,7 @@ def cmd_offline(args: argparse.Namespace) -> int:
         data = ExpertDataset.open(cfg.data)
         init = str(ckpt) if ckpt is not None else cfg.init
         policy = init_policy(init, cfg.policy_preset, cfg.finetune_encoder, cfg.image_size, cfg.seed,
-                             _aux_rays(cfg, data), _memory(cfg))
+                             _aux_rays(cfg, data), _network(cfg))
         seed_torch(cfg.seed)  # a resumed run restores the state saved with its checkpoint
         fresh = run_dir is None
         run_dir = _shared_run_dir(ctx, cfg, "offline", run_dir, args.run_name, ckpt)
@@ -167,15 +167,16 @@ def cmd_offline(args: argparse.Namespace) -> int:
     return 0
 
 
-def _memory(cfg) -> tuple[int, int]:
-    """The frame memory of a policy built from scratch: (memory_size, memory_stride), 0 = the preset's."""
+def _network(cfg) -> dict[str, int]:
+    """The network overrides of a policy built from scratch (frame memory, token patch), 0 = the preset's."""
     from navol.errors import ConfigError
-    memory = (cfg.memory_size, cfg.memory_stride)
-    if any(memory) and cfg.init != "scratch":
-        field = "memory_size" if cfg.memory_size else "memory_stride"
+    from navol.train.policy_init import NETWORK_OVERRIDES
+    network = {name: getattr(cfg, name) for name in NETWORK_OVERRIDES}
+    field = next((name for name, value in network.items() if value), None)
+    if field is not None and cfg.init != "scratch":
         raise ConfigError(f"OfflineConfig.{field}: only for a policy built from scratch; a checkpoint "
-                          f"({cfg.init}) keeps its own memory")
-    return memory
+                          f"({cfg.init}) keeps its own network")
+    return network
 
 
 def _aux_rays(cfg, data):

@@ -36,8 +36,10 @@ Round 2 (``ROUND2``) measures variants of round 1's choice against it on validat
 (its data collected in the benchmark's robot and camera), ``recovery-2x`` and ``recovery-4x`` (twice and
 four times the data and the updates: scale), ``recovery-contact50`` (half the episodes start in contact, not
 a quarter), ``recovery-dart90`` (DART heading noise up to 90°, not 45°: more states off the expert's
-path) and ``recovery-mem4`` (recovery's data, the policy seeing 4 RGB frames 7 control steps = 1.05 s apart,
-not the current frame only: ``NETWORK``); they do not change round 1's choice or its online runs.
+path), ``recovery-mem4`` (recovery's data, the policy seeing 4 RGB frames 7 control steps = 1.05 s apart,
+not the current frame only) and ``recovery-patch8`` (recovery's data, RGB and depth tokens of 8 px: 8 × 8 per
+image, not 4 × 4) — the last two change the network (``NETWORK``); none changes round 1's choice or its online
+runs.
 ``SEEDS`` trains some priors again with another training seed on the same data; where a round-2 lever
 has both seeds it is compared with recovery over both.
 
@@ -82,14 +84,16 @@ ROUND2: dict[str, tuple[str, int]] = {"recovery-fixed": ("recovery-fixed", 1), "
                                        "recovery-4x": ("recovery-4x", 4),
                                        "recovery-contact50": ("recovery-contact50", 1),
                                        "recovery-dart90": ("recovery-dart90", 1),
-                                       "recovery-mem4": ("recovery", 1)}
+                                       "recovery-mem4": ("recovery", 1), "recovery-patch8": ("recovery", 1)}
 #: round-2 levers that change the prior's network, not its data: lever -> its extra offline-training flags
-NETWORK: dict[str, tuple[str, ...]] = {"recovery-mem4": ("--memory-size", "4", "--memory-stride", "7")}
+NETWORK: dict[str, tuple[str, ...]] = {"recovery-mem4": ("--memory-size", "4", "--memory-stride", "7"),
+                                       "recovery-patch8": ("--patch", "8")}
 #: training-seed spread: a lever's prior again with another training seed (same data) -> (lever, seed)
 SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1": ("recovery", 1),
                                      "recovery-contact50-seed1": ("recovery-contact50", 1),
                                      "recovery-dart90-seed1": ("recovery-dart90", 1),
-                                     "recovery-mem4-seed1": ("recovery-mem4", 1)}
+                                     "recovery-mem4-seed1": ("recovery-mem4", 1),
+                                     "recovery-patch8-seed1": ("recovery-patch8", 1)}
 #: the shipped policy v2 is compared with
 V1_CHECKPOINT = "checkpoints/cpu-small-v1"
 #: learning-curve points of the online stage (fractions of its training time), evaluated on validation
@@ -385,7 +389,8 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
              "`recovery-4x`: twice and four times the data and the updates (scale); `recovery-contact50`: half the "
              "episodes start in contact (recovery: a quarter); `recovery-dart90`: DART heading noise up to 90° "
              "(recovery: 45°); `recovery-mem4`: recovery's data, the policy sees 4 RGB frames 1.05 s apart (7 "
-             "control steps; recovery: the current frame only).", "",
+             "control steps; recovery: the current frame only); `recovery-patch8`: recovery's data, RGB and depth "
+             "tokens of 8 px (8 × 8 per image; recovery: 16 px, 4 × 4).", "",
              "| lever | dataset | updates | validation SR [95 % CI] | lever − recovery (paired, SR points) | "
              f"failures ({' / '.join(FAILURE_CAUSES)}) | collisions / episode | ade_near [m] | "
              "core-minutes (data + prior) |", "|---|---|---|---|---|---|---|---|---|"]

@@ -1,9 +1,10 @@
 """Named policy presets.
 
 * ``cpu-small`` (default): 64 px letterboxed input, strided-CNN RGB/depth
-  encoders (8 px patches -> 64 tokens per frame), 4-frame RGB memory, a
-  1-layer compressor to 16 tokens of width 128, a 4-layer 128-wide denoiser
-  with two waypoints per action token, 10 DDPM steps, 8 samples.
+  encoders (16 px patches -> 4 × 4 tokens per image), the current RGB frame as
+  the memory, the grid compressor (every patch token of RGB and depth, 32 of
+  width 128, handed on), a 4-layer 128-wide denoiser with two waypoints per
+  action token, 10 DDPM steps, 8 samples ranked by the critic.
 * ``paper``: NavDP's network: 224 px, ViT-S/14 RGB and depth encoders
   (transformers' Dinov2Model), RGB ImageNet-normalised, depth in metres
   within [0.1, 5] m, memory 8, 2-layer compressor (d 384, 8 heads, FF 2048,

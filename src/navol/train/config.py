@@ -245,6 +245,8 @@ class OfflineConfig:
     image_size: int = 0  # override the input size of a policy built from scratch in pixels (0 = preset's)
     memory_size: int = 0  # RGB frames in the memory of a policy built from scratch, current included (0 = preset's)
     memory_stride: int = 0  # control steps between those frames (0 = preset's; 7 at 0.15 s: about 1 s)
+    patch: int = 0  # pixels per token side of the RGB and depth encoders of a policy built from scratch:
+                    # 2, 4, 8 or 16 (0 = preset's; cpu-small: 16, 4 x 4 tokens of a 64 px image)
     finetune_encoder: bool = True  # train the visual encoder (True for pretraining from scratch)
     aux_rays: bool = False  # a policy built from scratch also predicts the dataset's clearance rays from its
                             # visual tokens (navol data collect --rays.num-rays R), an auxiliary loss
@@ -273,6 +275,7 @@ class OfflineConfig:
         check_range(self, "image_size", 0)
         check_range(self, "memory_size", 0, 64)
         check_range(self, "memory_stride", 0, 64)
+        check(self.patch in (0, 2, 4, 8, 16), "OfflineConfig", "patch", f"must be 0, 2, 4, 8 or 16, got {self.patch}")
         check_range(self, "aux_weight", 0.0)
         check_range(self, "torch_threads", 0)
         check_choice(self, "device", ("cpu", "cuda", "auto"))

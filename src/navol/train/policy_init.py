@@ -12,14 +12,14 @@ from typing import Any
 
 import torch
 
-from navol.errors import CheckpointError
+from navol.errors import CheckpointError, ConfigError
 from navol.policy.checkpoint import load_checkpoint, save_checkpoint
 from navol.policy.policy import NavPolicy
 from navol.policy.presets import policy_config
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["build_policy", "init_policy", "save_policy", "load_policy_weights", "init_seed", "seed_torch"]
+__all__ = ["NETWORK_OVERRIDES", "build_policy", "init_policy", "save_policy", "load_policy_weights", "init_seed", "seed_torch"]
 
 #: stream tags of :func:`init_seed`: the initial weights, and torch's global RNG during training
 _INIT_STREAM, _GLOBAL_STREAM = 0x1417, 0x6107
@@ -40,12 +40,17 @@ def seed_torch(seed: int) -> None:
     torch.manual_seed(init_seed(seed, _GLOBAL_STREAM))
 
 
+#: network overrides of a policy built from scratch (``network=`` of :func:`build_policy`)
+NETWORK_OVERRIDES = ("memory_size", "memory_stride", "patch")
+
+
 def build_policy(preset: str, finetune_encoder: bool = False, image_size: int = 0, seed: int | None = None,
-                 aux_rays=None, memory: tuple[int, int] = (0, 0)):
+                 aux_rays=None, network: dict[str, int] | None = None):
     """A fresh ``NavPolicy`` of ``preset`` (``freeze_encoder = not finetune_encoder``).
 
     image_size: override the policy's input size in pixels (0 = the preset's).
-    memory: (memory_size, memory_stride) overrides (0 = the preset's).
+    network: overrides by name (:data:`NETWORK_OVERRIDES`; 0 = the preset's): ``memory_size`` and
+    ``memory_stride`` of the frame memory, ``patch`` the pixels per token side of the RGB and depth encoders.
     aux_rays: a ``ClearanceRaysConfig`` the policy learns to predict (a ray head), None = the preset's.
     seed: the initial weights are drawn from ``init_seed(seed)`` (bit-identical for the same seed
     on the same machine and thread count; torch's global RNG is left as it was); ``None`` draws
@@ -57,8 +62,13 @@ def build_policy(preset: str, finetune_encoder: bool = False, image_size: int = 
         repl["preprocess"] = dataclasses.replace(cfg.preprocess, image_size=image_size)
     if aux_rays is not None:
         repl["aux_rays"] = aux_rays
-    for name, value in zip(("memory_size", "memory_stride"), memory):
-        if value:
+    for name, value in (network or {}).items():
+        if name not in NETWORK_OVERRIDES:
+            raise ConfigError(f"network: {name!r} is not one of {NETWORK_OVERRIDES}")
+        if value and name == "patch":
+            for enc in ("rgb_encoder", "depth_encoder"):
+                repl[enc] = dataclasses.replace(getattr(cfg, enc), patch=int(value))
+        elif value:
             repl[name] = int(value)
     if seed is None:
         return NavPolicy(dataclasses.replace(cfg, **repl))
@@ -68,7 +78,7 @@ def build_policy(preset: str, finetune_encoder: bool = False, image_size: int = 
 
 
 def init_policy(init: str, preset: str, finetune_encoder: bool = False, image_size: int = 0,
-                seed: int | None = None, aux_rays=None, memory: tuple[int, int] = (0, 0)):
+                seed: int | None = None, aux_rays=None, network: dict[str, int] | None = None):
     """``init = "scratch"`` -> :func:`build_policy` (initial weights from ``seed``, ray head from
     ``aux_rays``); else a checkpoint directory to start from (its own ray head, if any).
 
@@ -76,7 +86,7 @@ def init_policy(init: str, preset: str, finetune_encoder: bool = False, image_si
     (its weights are unchanged either way).
     """
     if init == "scratch":
-        return build_policy(preset, finetune_encoder, image_size, seed, aux_rays, memory)
+        return build_policy(preset, finetune_encoder, image_size, seed, aux_rays, network)
     loaded, _ = load_checkpoint(init)
     # a fresh module with the checkpoint's weights: the encoder's trainability follows finetune_encoder
     policy = NavPolicy(dataclasses.replace(loaded.cfg, freeze_encoder=not finetune_encoder))
