@@ -149,7 +149,7 @@ def cmd_offline(args: argparse.Namespace) -> int:
         data = ExpertDataset.open(cfg.data)
         init = str(ckpt) if ckpt is not None else cfg.init
         policy = init_policy(init, cfg.policy_preset, cfg.finetune_encoder, cfg.image_size, cfg.seed,
-                             _aux_rays(cfg, data), _network(cfg))
+                             _aux_target(cfg, data, "rays"), _network(cfg), _aux_target(cfg, data, "ctg"))
         seed_torch(cfg.seed)  # a resumed run restores the state saved with its checkpoint
         fresh = run_dir is None
         run_dir = _shared_run_dir(ctx, cfg, "offline", run_dir, args.run_name, ckpt)
@@ -179,19 +179,26 @@ def _network(cfg) -> dict[str, int]:
     return network
 
 
-def _aux_rays(cfg, data):
-    """The ray head of a policy built from scratch with ``--aux-rays``: the dataset's clearance rays."""
+#: auxiliary target -> (what it is, the dataset's config of it, the collection flag that stores it)
+_AUX = {"rays": ("clearance rays", lambda d: d.rays_config(), "--rays.num-rays R"),
+        "ctg": ("cost-to-go probes", lambda d: d.ctg_config(), "--ctg.num-bearings B")}
+
+
+def _aux_target(cfg, data, key: str):
+    """The head config of a policy built from scratch with ``--aux-<key>``: the dataset's ``key`` target
+    (clearance rays, cost-to-go probes); None without the flag."""
     from navol.errors import ConfigError
-    if not cfg.aux_rays:
+    what, of, flag = _AUX[key]
+    if not getattr(cfg, f"aux_{key}"):
         return None
     if cfg.init != "scratch":
-        raise ConfigError(f"OfflineConfig.aux_rays: only for a policy built from scratch; a checkpoint "
-                          f"({cfg.init}) keeps its own ray head, or none")
-    rays = data.rays_config()
-    if rays is None or not rays.num_rays:
-        raise ConfigError(f"OfflineConfig.aux_rays: {data.path} has no clearance rays; collect it with "
-                          "navol data collect --rays.num-rays R")
-    return rays
+        raise ConfigError(f"OfflineConfig.aux_{key}: only for a policy built from scratch; a checkpoint "
+                          f"({cfg.init}) keeps its own head for {what}, or none")
+    target = of(data)
+    if target is None:  # the field is stored only when the collection had rays / bearings
+        raise ConfigError(f"OfflineConfig.aux_{key}: {data.path} has no {what}; collect it with "
+                          f"navol data collect {flag}")
+    return target
 
 
 def register(subparsers) -> None:

@@ -37,9 +37,10 @@ Round 2 (``ROUND2``) measures variants of round 1's choice against it on validat
 four times the data and the updates: scale), ``recovery-contact50`` (half the episodes start in contact, not
 a quarter), ``recovery-dart90`` (DART heading noise up to 90°, not 45°: more states off the expert's
 path), ``recovery-mem4`` (recovery's data, the policy seeing 4 RGB frames 7 control steps = 1.05 s apart,
-not the current frame only) and ``recovery-patch8`` (recovery's data, RGB and depth tokens of 8 px: 8 × 8 per
-image, not 4 × 4) — the last two change the network (``NETWORK``); none changes round 1's choice or its online
-runs.
+not the current frame only), ``recovery-patch8`` (recovery's data, RGB and depth tokens of 8 px: 8 × 8 per
+image, not 4 × 4) and ``recovery-ctg`` (recovery's samples with the expert's cost-to-go probes,
+:mod:`navol.nav.cost_to_go`, which the policy also learns to predict from its visual and goal tokens) — the
+last three change the network (``NETWORK``); none changes round 1's choice or its online runs.
 ``SEEDS`` trains some priors again with another training seed on the same data; where a round-2 lever
 has both seeds it is compared with recovery over both.
 
@@ -84,16 +85,19 @@ ROUND2: dict[str, tuple[str, int]] = {"recovery-fixed": ("recovery-fixed", 1), "
                                        "recovery-4x": ("recovery-4x", 4),
                                        "recovery-contact50": ("recovery-contact50", 1),
                                        "recovery-dart90": ("recovery-dart90", 1),
-                                       "recovery-mem4": ("recovery", 1), "recovery-patch8": ("recovery", 1)}
-#: round-2 levers that change the prior's network, not its data: lever -> its extra offline-training flags
+                                       "recovery-mem4": ("recovery", 1), "recovery-patch8": ("recovery", 1),
+                                       "recovery-ctg": ("recovery-ctg", 1)}
+#: round-2 levers whose prior has another network (a memory, a token grid, an auxiliary head): lever -> its
+#: extra offline-training flags
 NETWORK: dict[str, tuple[str, ...]] = {"recovery-mem4": ("--memory-size", "4", "--memory-stride", "7"),
-                                       "recovery-patch8": ("--patch", "8")}
+                                       "recovery-patch8": ("--patch", "8"), "recovery-ctg": ("--aux-ctg", "true")}
 #: training-seed spread: a lever's prior again with another training seed (same data) -> (lever, seed)
 SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1": ("recovery", 1),
                                      "recovery-contact50-seed1": ("recovery-contact50", 1),
                                      "recovery-dart90-seed1": ("recovery-dart90", 1),
                                      "recovery-mem4-seed1": ("recovery-mem4", 1),
-                                     "recovery-patch8-seed1": ("recovery-patch8", 1)}
+                                     "recovery-patch8-seed1": ("recovery-patch8", 1),
+                                     "recovery-ctg-seed1": ("recovery-ctg", 1)}
 #: the shipped policy v2 is compared with
 V1_CHECKPOINT = "checkpoints/cpu-small-v1"
 #: learning-curve points of the online stage (fractions of its training time), evaluated on validation
@@ -120,6 +124,7 @@ class LeverStudyConfig:
     contact_prob_high: float = 0.5  # recovery-contact50: that share, doubled
     dart_deg_high: float = 90.0  # recovery-dart90: DART heading noise bound [deg] (every other dataset: 45)
     max_bearing_deg: float = 100.0  # recovery: label bearing limit
+    ctg_bearings: int = 16  # recovery-ctg: cost-to-go probe directions (all round, 1 m moves)
     eval_envs: int = 128  # evaluation envs in all
     eval_workers: int = 2  # evaluation processes (one core each)
 
@@ -135,6 +140,7 @@ class LeverStudyConfig:
         check_range(self, "contact_prob_high", 0.0, 1.0)
         check_range(self, "dart_deg_high", 0.0, 180.0)
         check_range(self, "max_bearing_deg", 0.0, 180.0, lo_open=True)
+        check_range(self, "ctg_bearings", 1)
         check_range(self, "eval_envs", 1)
         check_range(self, "eval_workers", 1)
 
@@ -155,7 +161,8 @@ class LeverStudyConfig:
         flags = {"base": (), "recovery": self.recovery_flags(), "recovery-fixed": self.recovery_flags() + FIXED,
                  "recovery-2x": self.recovery_flags(), "recovery-4x": self.recovery_flags(),
                  "recovery-contact50": self.recovery_flags(self.contact_prob_high),
-                 "recovery-dart90": self.recovery_flags() + ("--noise.max-deg", f"{self.dart_deg_high:g}")}[name]
+                 "recovery-dart90": self.recovery_flags() + ("--noise.max-deg", f"{self.dart_deg_high:g}"),
+                 "recovery-ctg": self.recovery_flags() + ("--ctg.num-bearings", str(self.ctg_bearings))}[name]
         scale = next((k for lv, (d, k) in ROUND2.items() if d == name), 1)
         return flags, self.data_steps * scale
 
@@ -390,7 +397,10 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
              "episodes start in contact (recovery: a quarter); `recovery-dart90`: DART heading noise up to 90° "
              "(recovery: 45°); `recovery-mem4`: recovery's data, the policy sees 4 RGB frames 1.05 s apart (7 "
              "control steps; recovery: the current frame only); `recovery-patch8`: recovery's data, RGB and depth "
-             "tokens of 8 px (8 × 8 per image; recovery: 16 px, 4 × 4).", "",
+             "tokens of 8 px (8 × 8 per image; recovery: 16 px, 4 × 4); `recovery-ctg`: recovery's samples with "
+             f"the expert's cost-to-go probes ({cfg.ctg_bearings} directions all round, the gain on the goal of a "
+             "1 m straight move, blocked = losing it), which the policy also predicts from its visual and goal "
+             "tokens (an auxiliary loss).", "",
              "| lever | dataset | updates | validation SR [95 % CI] | lever − recovery (paired, SR points) | "
              f"failures ({' / '.join(FAILURE_CAUSES)}) | collisions / episode | ade_near [m] | "
              "core-minutes (data + prior) |", "|---|---|---|---|---|---|---|---|---|"]

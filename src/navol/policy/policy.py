@@ -30,7 +30,9 @@ from navol.errors import ConfigError, InputError
 from navol.geometry import NUM_WAYPOINTS
 from navol.nav.bearing_limit import limit_bearing
 from navol.nav.clearance_rays import ClearanceRaysConfig
+from navol.nav.cost_to_go import CostToGoConfig
 from navol.policy.compressor import Compressor, CompressorConfig
+from navol.policy.cost_to_go_head import CostToGoHead
 from navol.policy.denoiser import ConditionCache, Denoiser, DenoiserConfig
 from navol.policy.encoder import EncoderConfig, build_encoder
 from navol.policy.goal import GOAL_TYPES, ImageGoalEncoder, NoGoalEncoder, PointGoalConfig, PointGoalEncoder
@@ -138,6 +140,8 @@ class NavPolicyConfig:
     loss: LossConfig = field(default_factory=LossConfig)  # loss weights
     aux_rays: ClearanceRaysConfig = ClearanceRaysConfig()  # clearance rays predicted from the visual tokens as an
                                                            # auxiliary training target (num_rays 0 = no such head)
+    aux_ctg: CostToGoConfig = CostToGoConfig()  # the expert's cost-to-go probes predicted from the visual and goal
+                                                # tokens, an auxiliary training target (0 bearings = no such head)
 
     def __post_init__(self) -> None:
         check_range(self, "d_model", 8)
@@ -223,6 +227,8 @@ class NavPolicy(nn.Module):
         self.episode = EpisodeState()  # per-env noise seeds and last plans (noise="episode", consistency)
         if cfg.aux_rays.num_rays:  # a linear read-out of every visual token (their grid keeps where things are)
             self.aux_head = nn.Linear(cfg.num_tokens * cfg.d_model, cfg.aux_rays.num_rays)
+        if cfg.aux_ctg.num_bearings:
+            self.ctg_head = CostToGoHead(cfg.num_tokens, cfg.d_model, cfg.aux_ctg.num_bearings)
         if cfg.freeze_encoder:
             self.rgbd_encoder.requires_grad_(False)
 
@@ -377,6 +383,22 @@ class NavPolicy(nn.Module):
             raise ConfigError("NavPolicyConfig.aux_rays: this policy has no clearance-ray head (num_rays 0)")
         return self.aux_head(tokens.flatten(1)) * self.cfg.aux_rays.max_range
 
+    def predict_ctg(self, tokens: torch.Tensor, goal_token: torch.Tensor) -> torch.Tensor:
+        """Cost-to-go probes (:mod:`navol.nav.cost_to_go`) read out of tokens (N, T, d) and the goal token
+        (N, d): (N, B) in [−1, 1] (a policy built with ``aux_ctg.num_bearings`` > 0)."""
+        if not hasattr(self, "ctg_head"):
+            raise ConfigError("NavPolicyConfig.aux_ctg: this policy has no cost-to-go head (num_bearings 0)")
+        return self.ctg_head(tokens, goal_token)
+
+    def _ctg_loss(self, tokens: torch.Tensor, goal_token: torch.Tensor, ctg: Any, mask: torch.Tensor) -> torch.Tensor:
+        """MSE of the predicted cost-to-go probes to ``ctg`` (N, B) over the rows of ``mask`` (N,) float."""
+        ctg = as_tensor(ctg, "ctg").to(self.device).float()
+        want = (tokens.shape[0], self.cfg.aux_ctg.num_bearings)
+        if ctg.shape != want:
+            raise InputError(f"ctg: expected {want} cost-to-go probes (aux_ctg.num_bearings), got {tuple(ctg.shape)}")
+        err = ((self.predict_ctg(tokens, goal_token) - ctg) ** 2).mean(dim=1)
+        return (err * mask).sum() / mask.sum().clamp(min=1.0)
+
     def _aux_loss(self, tokens: torch.Tensor, rays: Any) -> torch.Tensor:
         """MSE of the predicted clearance rays to ``rays`` (N, R) [m], both divided by max_range."""
         rays = as_tensor(rays, "rays").to(self.device).float()
@@ -388,7 +410,8 @@ class NavPolicy(nn.Module):
 
     def loss(self, tokens: torch.Tensor, goal: torch.Tensor | None, expert: torch.Tensor, safety: torch.Tensor,
              valid: torch.Tensor, goal_type: str | None = None, critic_trajs: torch.Tensor | None = None,
-             generator: torch.Generator | None = None, rays: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+             generator: torch.Generator | None = None, rays: torch.Tensor | None = None,
+             ctg: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """DDPM actor loss on the expert trajectory + λ · critic MSE to the safety score.
 
         tokens: (N, T, d) from :meth:`encode`; goal: (N, F) goal features (point: (N, 2) [m]);
@@ -396,7 +419,9 @@ class NavPolicy(nn.Module):
         target of ``critic_trajs`` (default: of ``expert``); valid: (N,) bool, rows without a
         label are masked out. Returns {"loss", "actor", "critic"} scalars (the mean over valid rows);
         with ``rays`` (N, R) float32 [m] clearance rays and a ray head (``aux_rays``), also "aux":
-        their MSE over all rows, in units of max_range² (the caller weights it into its total).
+        their MSE over all rows, in units of max_range² (the caller weights it into its total); with
+        ``ctg`` (N, B) float32 cost-to-go probes and a cost-to-go head (``aux_ctg``), also "aux_ctg": their
+        MSE over the valid rows.
         """
         n = tokens.shape[0]
         expert = as_tensor(expert, "expert").to(self.device).float()
@@ -410,7 +435,8 @@ class NavPolicy(nn.Module):
         t = torch.randint(0, self.schedule.num_train_timesteps, (n,), generator=generator).to(self.device)
         noise = torch.randn(target.shape, generator=generator).to(self.device)
         noisy = self.schedule.add_noise(target, noise, t)
-        cache = self.denoiser.condition(tokens, self.goal_token(goal, n, goal_type), t)
+        goal_tok = self.goal_token(goal, n, goal_type)
+        cache = self.denoiser.condition(tokens, goal_tok, t)
         eps = self.denoiser.predict_noise(noisy, cache)
         denom = mask.sum().clamp(min=1.0)
         w = self.cfg.loss.waypoint_weights(self.cfg.horizon).to(self.device)
@@ -421,6 +447,8 @@ class NavPolicy(nn.Module):
         out = {"loss": actor + self.cfg.loss.critic_weight * critic, "actor": actor, "critic": critic}
         if rays is not None and hasattr(self, "aux_head"):
             out["aux"] = self._aux_loss(tokens, rays)
+        if ctg is not None and hasattr(self, "ctg_head"):
+            out["aux_ctg"] = self._ctg_loss(tokens, goal_tok, ctg, mask)
         return out
 
     # -- sampling -----------------------------------------------------------------------------

@@ -24,7 +24,7 @@ from navol.config import to_dict
 from navol.train.config import CollectConfig
 from navol.train.dataset import FieldSpec, ShardWriter
 from navol.train.distributed import DistContext
-from navol.train.env_setup import env_clearance_rays, env_negative_safety, env_state
+from navol.train.env_setup import env_clearance_rays, env_cost_to_go, env_negative_safety, env_state
 from navol.train.execution_noise import ExecutionNoise
 from navol.train.negatives import perturb_trajectories
 from navol.train.rollout import labels_from_info
@@ -35,8 +35,8 @@ logger = logging.getLogger(__name__)
 __all__ = ["collect_fields", "collect_dataset"]
 
 
-def collect_fields(height: int, width: int, horizon: int, num_negatives: int, num_rays: int = 0
-                   ) -> dict[str, FieldSpec]:
+def collect_fields(height: int, width: int, horizon: int, num_negatives: int, num_rays: int = 0,
+                   num_bearings: int = 0) -> dict[str, FieldSpec]:
     """The per-sample fields of a collected dataset.
 
     rgb (H, W, 3) uint8; depth (H, W) float32 z-depth [m], 0 = invalid; goal (2,)
@@ -45,7 +45,8 @@ def collect_fields(height: int, width: int, horizon: int, num_negatives: int, nu
     neg_safety (S,) float32 critic negatives; pose (3,) float32 world (x, y, yaw);
     env () int32; episode () int64 (global episode id); step () int32 (step in episode);
     exec_offset () float32 heading offset of the executed trajectory [rad] (DART noise, 0 = clean);
-    rays (R,) float32 clearance rays [m] (``CollectConfig.rays``, when it has rays).
+    rays (R,) float32 clearance rays [m] (``CollectConfig.rays``, when it has rays); ctg (B,) float32
+    cost-to-go probes in [-1, 1] (``CollectConfig.ctg``, when it has bearings).
     """
     f = {"rgb": FieldSpec((height, width, 3), "uint8"), "depth": FieldSpec((height, width), "float32"),
          "goal": FieldSpec((2,), "float32"), "expert": FieldSpec((horizon, 3), "float32"),
@@ -58,6 +59,8 @@ def collect_fields(height: int, width: int, horizon: int, num_negatives: int, nu
         f["neg_safety"] = FieldSpec((num_negatives,), "float32")
     if num_rays:
         f["rays"] = FieldSpec((num_rays,), "float32")
+    if num_bearings:
+        f["ctg"] = FieldSpec((num_bearings,), "float32")
     return f
 
 
@@ -103,7 +106,8 @@ def collect_dataset(cfg: CollectConfig, make_env: Callable[[list, int], Any], ou
     env, obs, lab = build(0)
     h, w = np.asarray(obs["depth"]).shape[1:3]
     k = lab.waypoints.shape[1]
-    writer = ShardWriter(out, collect_fields(h, w, k, cfg.num_negatives, cfg.rays.num_rays), cfg.shard_size)
+    writer = ShardWriter(out, collect_fields(h, w, k, cfg.num_negatives, cfg.rays.num_rays,
+                                              cfg.ctg.num_bearings), cfg.shard_size)
     rng = np.random.default_rng([cfg.seed, 0xDA7A])
     epi = _EpisodeIds(cfg.num_envs)
     noise = ExecutionNoise(cfg.noise, cfg.num_envs, np.random.default_rng([cfg.seed, 0xDA27]))
@@ -128,6 +132,8 @@ def collect_dataset(cfg: CollectConfig, make_env: Callable[[list, int], Any], ou
                   "env": np.arange(cfg.num_envs), "episode": epi.ids.copy(), "step": epi.step.copy()}
         if cfg.rays.num_rays:
             sample["rays"] = env_clearance_rays(env, cfg.rays)
+        if cfg.ctg.num_bearings:
+            sample["ctg"] = env_cost_to_go(env, cfg.ctg)
         if cfg.num_negatives:
             neg = perturb_trajectories(wp, cfg.num_negatives, cfg.perturb_scale, rng)
             sample["neg_trajs"], sample["neg_safety"] = neg, env_negative_safety(env, neg)

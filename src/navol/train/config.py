@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from navol.config import check, check_choice, check_range
 from navol.errors import ConfigError
 from navol.nav.clearance_rays import ClearanceRaysConfig
+from navol.nav.cost_to_go import CostToGoConfig
 from navol.seeds import check_training_seeds
 from navol.sim.env import NavEnvConfig
 from navol.train.diagnostics import DiagnosticsConfig
@@ -201,6 +202,8 @@ class CollectConfig:
     env: NavEnvConfig = field(default_factory=NavEnvConfig)
     rays: ClearanceRaysConfig = ClearanceRaysConfig()  # clearance rays stored with every sample, an auxiliary
                                                        # target (navol train offline --aux-rays); 0 rays = none
+    ctg: CostToGoConfig = CostToGoConfig()  # the expert's cost-to-go probes stored with every sample, an auxiliary
+                                            # target (navol train offline --aux-ctg); 0 bearings = none
 
     def __post_init__(self) -> None:
         check_range(self, "seed", 0)
@@ -250,7 +253,10 @@ class OfflineConfig:
     finetune_encoder: bool = True  # train the visual encoder (True for pretraining from scratch)
     aux_rays: bool = False  # a policy built from scratch also predicts the dataset's clearance rays from its
                             # visual tokens (navol data collect --rays.num-rays R), an auxiliary loss
-    aux_weight: float = 1.0  # weight of that clearance-ray loss in the total (in units of max_range^2)
+    aux_ctg: bool = False  # a policy built from scratch also predicts the dataset's cost-to-go probes from its
+                           # visual and goal tokens (navol data collect --ctg.num-bearings B), an auxiliary loss
+    aux_weight: float = 1.0  # weight of each auxiliary loss in the total (rays: in units of max_range^2;
+                             # cost-to-go probes: of their [-1, 1] range)
     device: str = "cpu"  # 'cpu', 'cuda' or 'auto'
     torch_threads: int = 0  # torch intra-op threads per process (0 = torch's default; with the env's
                             # renderer threads on 2 cores, 1 was 5-10x faster than 2 in benchmarks/train.py)

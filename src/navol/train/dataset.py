@@ -31,6 +31,7 @@ from navol.config import from_dict
 from navol.errors import ConfigError, InputError
 from navol.jsonfile import read_json
 from navol.nav.clearance_rays import ClearanceRaysConfig
+from navol.nav.cost_to_go import CostToGoConfig
 
 logger = logging.getLogger(__name__)
 
@@ -212,15 +213,23 @@ class ExpertDataset:
 
     def rays_config(self) -> ClearanceRaysConfig | None:
         """The clearance rays its samples carry (``CollectConfig.rays``), None without a ``rays`` field."""
-        if "rays" not in self.fields:
+        return self._target_config("rays", ClearanceRaysConfig, "clearance rays")
+
+    def ctg_config(self) -> CostToGoConfig | None:
+        """The cost-to-go probes its samples carry (``CollectConfig.ctg``), None without a ``ctg`` field."""
+        return self._target_config("ctg", CostToGoConfig, "cost-to-go probes")
+
+    def _target_config(self, key: str, cls, what: str):
+        """The config of auxiliary target field ``key`` from the manifest (every merged part's the same)."""
+        if key not in self.fields:
             return None
-        specs = [m.get("config", {}).get("rays") for m in self.manifest.get("parts", [self.manifest])]
+        specs = [m.get("config", {}).get(key) for m in self.manifest.get("parts", [self.manifest])]
         if any(sp != specs[0] for sp in specs):
-            raise InputError(f"{self.path}: merged datasets were collected with different clearance rays {specs}")
+            raise InputError(f"{self.path}: merged datasets were collected with different {what} {specs}")
         try:
-            return from_dict(ClearanceRaysConfig, specs[0])
+            return from_dict(cls, specs[0])
         except ConfigError as e:
-            raise InputError(f"{self.path}: manifest config.rays: {e}") from None
+            raise InputError(f"{self.path}: manifest config.{key}: {e}") from None
 
     def memory_index(self, memory_size: int, stride: int = 1) -> np.ndarray:
         """(n, M) indices of each sample's M frames, oldest first, current last, ``stride`` steps apart.

@@ -71,7 +71,8 @@ class DatasetBatcher:
         t = lambda x, dt=torch.float32: torch.as_tensor(np.ascontiguousarray(x), dtype=dt, device=dev)
         common = dict(goal=t(a["goal"][idx]), expert=t(expert), safety=t(safety), valid=t(a["valid"][idx], torch.bool),
                       by_expert=torch.ones(len(idx), dtype=torch.bool, device=dev), critic_trajs=t(critic),
-                      rays=t(a["rays"][idx]) if "rays" in a else None)
+                      rays=t(a["rays"][idx]) if "rays" in a else None,
+                      ctg=t(a["ctg"][idx]) if "ctg" in a else None)
         if self.tokens is not None:
             return Minibatch(tokens=self.tokens[torch.as_tensor(idx, device=dev)], **common)
         return Minibatch(tokens=torch.empty(len(idx), 0, device=dev), rgb_frames=t(self.frames(idx), torch.uint8),

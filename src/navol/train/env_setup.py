@@ -72,6 +72,14 @@ def env_clearance_rays(env, cfg) -> np.ndarray:
     return np.concatenate([clearance_rays(wmap, poses[e:e + 1], cfg) for e, wmap in enumerate(env.wmaps)])
 
 
+def env_cost_to_go(env, cfg) -> np.ndarray:
+    """Cost-to-go probes (N, B) float32 of every env's robot pose in its expert's goal field
+    (:func:`navol.nav.cost_to_go.cost_to_go_probes`; ``cfg``: a CostToGoConfig)."""
+    from navol.nav.cost_to_go import cost_to_go_probes
+    poses = np.asarray(env.robot.poses, np.float64)
+    return np.concatenate([cost_to_go_probes(f, poses[e:e + 1], cfg) for e, f in enumerate(env.fields)])
+
+
 def env_manifest(env) -> dict:
     """Camera, robot and randomisation parameters of a NavEnv, for dataset manifests."""
     k = env.intrinsics

@@ -38,7 +38,8 @@ class LearnerConfig:
     max_grad_norm: float = 1.0  # gradient-norm clip (0 = no clipping)
     critic_weight: float = 0.01  # lambda: total loss = actor + lambda * critic
     optimizer: str = "adam"  # 'adam' or 'adamw'
-    aux_weight: float = 1.0  # weight of the clearance-ray loss (a policy with a ray head, on data with rays)
+    aux_weight: float = 1.0  # weight of each auxiliary loss (clearance rays, cost-to-go probes: a policy with the
+                             # head, on data with the target)
 
     def __post_init__(self) -> None:
         check_range(self, "lr", 0.0, lo_open=True)
@@ -74,11 +75,13 @@ class PolicyLoss(nn.Module):
         self._takes_generator = "generator" in params
         self._takes_critic_trajs = "critic_trajs" in params
         self._takes_rays = "rays" in params
+        self._takes_ctg = "ctg" in params
 
     def forward(self, tokens: torch.Tensor, goal: torch.Tensor, expert: torch.Tensor,
                 safety: torch.Tensor, valid: torch.Tensor, rgb_frames: torch.Tensor | None = None,
                 depth: torch.Tensor | None = None, critic_trajs: torch.Tensor | None = None,
-                generator: torch.Generator | None = None, rays: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+                generator: torch.Generator | None = None, rays: torch.Tensor | None = None,
+                ctg: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """The policy's loss dict; with raw frames the tokens are re-encoded (encoder fine-tuning)."""
         if rgb_frames is not None:
             tokens = self.policy.encode_sequence(rgb_frames, depth)
@@ -87,6 +90,8 @@ class PolicyLoss(nn.Module):
             kw["critic_trajs"] = critic_trajs
         if rays is not None and self._takes_rays:
             kw["rays"] = rays
+        if ctg is not None and self._takes_ctg:
+            kw["ctg"] = ctg
         if self._takes_generator:
             kw["generator"] = generator
         return self.policy.loss(tokens, goal, expert, safety, valid, **kw)
@@ -112,11 +117,12 @@ class Learner:
         self.optimizer.zero_grad(set_to_none=True)
         out = self.loss_module(batch.tokens, batch.goal, batch.expert, batch.safety, batch.valid,
                                batch.rgb_frames, batch.depth, batch.critic_trajs, generator=generator,
-                               rays=batch.rays)
+                               rays=batch.rays, ctg=batch.ctg)
         actor, critic = out["actor"], out["critic"]
         total = actor + self.cfg.critic_weight * critic
-        if "aux" in out:
-            total = total + self.cfg.aux_weight * out["aux"]
+        aux = [k for k in ("aux", "aux_ctg") if k in out]  # clearance rays, cost-to-go probes
+        for k in aux:
+            total = total + self.cfg.aux_weight * out[k]
         total.backward()
         if self.cfg.max_grad_norm > 0:
             norm = torch.nn.utils.clip_grad_norm_(self.params, self.cfg.max_grad_norm)
@@ -126,8 +132,7 @@ class Learner:
         self.optimizer.step()
         metrics = {"loss": float(total.detach()), "actor": float(actor.detach()),
                    "critic": float(critic.detach()), "grad_norm": float(norm)}
-        if "aux" in out:
-            metrics["aux"] = float(out["aux"].detach())
+        metrics.update({k: float(out[k].detach()) for k in aux})
         return metrics
 
     def update(self, storage: RolloutStorage, batch_size: int, epochs: int,

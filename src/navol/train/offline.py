@@ -64,21 +64,25 @@ class OfflineTrainer:
                                      console_keys=("train/loss", "train/actor", "train/critic", "train/samples_per_s"))
         self.diag = TrainingDiagnostics.from_config(cfg.diag, policy.cfg.memory_size,
                                                     memory_stride=policy.cfg.memory_stride) if main else None
-        self._check_rays(policy, data)
+        self._check_targets(policy, data)
         valid = np.nonzero(data.arrays["valid"])[0]
         if len(valid) == 0:
             raise InputError(f"{data.path}: no valid expert labels to train on")
         self.indices = valid
 
     @staticmethod
-    def _check_rays(policy: Any, data: ExpertDataset) -> None:
-        """A policy with a clearance-ray head needs data with the same rays (InputError otherwise)."""
-        want, have = policy.cfg.aux_rays, data.rays_config()
-        if want.num_rays and have != want:
-            raise InputError(f"{data.path}: the policy predicts clearance rays {want.to_json()} but the dataset "
-                             f"has {have.to_json() if have else 'none'} (navol data collect --rays.*)")
-        if have is not None and not want.num_rays:
-            logger.info("%s: the dataset's clearance rays are not used (the policy has no ray head)", data.path)
+    def _check_targets(policy: Any, data: ExpertDataset) -> None:
+        """A policy with an auxiliary head (clearance rays, cost-to-go probes) needs data with the same
+        target (InputError otherwise)."""
+        rays, ctg = policy.cfg.aux_rays, policy.cfg.aux_ctg
+        for what, want, used, have, flag in (
+                ("clearance rays", rays, rays.num_rays > 0, data.rays_config(), "rays"),
+                ("cost-to-go probes", ctg, ctg.num_bearings > 0, data.ctg_config(), "ctg")):
+            if used and have != want:
+                raise InputError(f"{data.path}: the policy predicts {what} {want.to_json()} but the dataset "
+                                 f"has {have.to_json() if have else 'none'} (navol data collect --{flag}.*)")
+            if have is not None and not used:
+                logger.info("%s: the dataset's %s are not used (the policy has no head for them)", data.path, what)
 
     def _draw(self) -> np.ndarray:
         local = max(1, self.cfg.batch_size // self.ctx.world_size)

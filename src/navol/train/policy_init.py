@@ -45,13 +45,14 @@ NETWORK_OVERRIDES = ("memory_size", "memory_stride", "patch")
 
 
 def build_policy(preset: str, finetune_encoder: bool = False, image_size: int = 0, seed: int | None = None,
-                 aux_rays=None, network: dict[str, int] | None = None):
+                 aux_rays=None, network: dict[str, int] | None = None, aux_ctg=None):
     """A fresh ``NavPolicy`` of ``preset`` (``freeze_encoder = not finetune_encoder``).
 
     image_size: override the policy's input size in pixels (0 = the preset's).
     network: overrides by name (:data:`NETWORK_OVERRIDES`; 0 = the preset's): ``memory_size`` and
     ``memory_stride`` of the frame memory, ``patch`` the pixels per token side of the RGB and depth encoders.
-    aux_rays: a ``ClearanceRaysConfig`` the policy learns to predict (a ray head), None = the preset's.
+    aux_rays: a ``ClearanceRaysConfig`` the policy learns to predict (a ray head), None = the preset's;
+    aux_ctg: likewise a ``CostToGoConfig`` (a cost-to-go head).
     seed: the initial weights are drawn from ``init_seed(seed)`` (bit-identical for the same seed
     on the same machine and thread count; torch's global RNG is left as it was); ``None`` draws
     them from torch's global RNG.
@@ -60,8 +61,9 @@ def build_policy(preset: str, finetune_encoder: bool = False, image_size: int = 
     repl: dict[str, Any] = {"freeze_encoder": not finetune_encoder}
     if image_size:
         repl["preprocess"] = dataclasses.replace(cfg.preprocess, image_size=image_size)
-    if aux_rays is not None:
-        repl["aux_rays"] = aux_rays
+    for name, aux in (("aux_rays", aux_rays), ("aux_ctg", aux_ctg)):
+        if aux is not None:
+            repl[name] = aux
     for name, value in (network or {}).items():
         if name not in NETWORK_OVERRIDES:
             raise ConfigError(f"network: {name!r} is not one of {NETWORK_OVERRIDES}")
@@ -78,15 +80,16 @@ def build_policy(preset: str, finetune_encoder: bool = False, image_size: int = 
 
 
 def init_policy(init: str, preset: str, finetune_encoder: bool = False, image_size: int = 0,
-                seed: int | None = None, aux_rays=None, network: dict[str, int] | None = None):
+                seed: int | None = None, aux_rays=None, network: dict[str, int] | None = None, aux_ctg=None):
     """``init = "scratch"`` -> :func:`build_policy` (initial weights from ``seed``, ray head from
-    ``aux_rays``); else a checkpoint directory to start from (its own ray head, if any).
+    ``aux_rays``, cost-to-go head from ``aux_ctg``); else a checkpoint directory to start from (its own
+    heads, if any).
 
     A loaded policy's encoder is frozen or trainable as ``finetune_encoder`` says
     (its weights are unchanged either way).
     """
     if init == "scratch":
-        return build_policy(preset, finetune_encoder, image_size, seed, aux_rays, network)
+        return build_policy(preset, finetune_encoder, image_size, seed, aux_rays, network, aux_ctg)
     loaded, _ = load_checkpoint(init)
     # a fresh module with the checkpoint's weights: the encoder's trainability follows finetune_encoder
     policy = NavPolicy(dataclasses.replace(loaded.cfg, freeze_encoder=not finetune_encoder))

@@ -89,7 +89,8 @@ class Minibatch:
     float32 [m] when the storage keeps raw observations, else None;
     critic_trajs: (B, K, 3) trajectories the critic is trained on with target
     ``safety`` (None in a batch: the expert's); rays: (B, R) float32 clearance rays [m]
-    (:mod:`navol.nav.clearance_rays`), an auxiliary target of datasets collected with them.
+    (:mod:`navol.nav.clearance_rays`) and ctg: (B, P) float32 cost-to-go probes in [-1, 1]
+    (:mod:`navol.nav.cost_to_go`), auxiliary targets of datasets collected with them.
     """
 
     tokens: torch.Tensor
@@ -102,14 +103,18 @@ class Minibatch:
     depth: torch.Tensor | None = None
     critic_trajs: torch.Tensor | None = None
     rays: torch.Tensor | None = None
+    ctg: torch.Tensor | None = None
 
     def cat(self, other: "Minibatch") -> "Minibatch":
         """This batch followed by ``other`` (both with or both without raw frames).
 
         A side without ``critic_trajs`` contributes its expert trajectories (what None means);
-        ``rays`` are kept only when both sides have them."""
+        ``rays`` and ``ctg`` are kept only when both sides have them."""
         def both(a, b):
             return None if a is None and b is None else torch.cat([a, b])
+
+        def if_both(a, b):
+            return None if a is None or b is None else torch.cat([a, b])
         ct = None
         if self.critic_trajs is not None or other.critic_trajs is not None:
             ct = torch.cat([self.expert if self.critic_trajs is None else self.critic_trajs,
@@ -118,7 +123,7 @@ class Minibatch:
                          torch.cat([self.expert, other.expert]), torch.cat([self.safety, other.safety]),
                          torch.cat([self.valid, other.valid]), torch.cat([self.by_expert, other.by_expert]),
                          both(self.rgb_frames, other.rgb_frames), both(self.depth, other.depth), ct,
-                         None if self.rays is None or other.rays is None else torch.cat([self.rays, other.rays]))
+                         if_both(self.rays, other.rays), if_both(self.ctg, other.ctg))
 
 
 class RolloutStorage:
