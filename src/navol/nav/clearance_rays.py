@@ -14,6 +14,7 @@ space is — what its waypoints near the robot depend on.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -24,7 +25,7 @@ from navol.config import check_range
 from navol.errors import InputError
 from navol.nav.walkable import WalkableMap
 
-__all__ = ["ClearanceRaysConfig", "ray_angles", "clearance_rays"]
+__all__ = ["ClearanceRaysConfig", "ray_angles", "clearance_rays", "as_poses"]
 
 
 @dataclass(frozen=True)
@@ -41,7 +42,15 @@ class ClearanceRaysConfig:
         check_range(self, "max_range", 0.0, lo_open=True)
 
     def to_json(self) -> dict[str, Any]:
-        return {"num_rays": self.num_rays, "fov_deg": self.fov_deg, "max_range": self.max_range}
+        return dataclasses.asdict(self)
+
+
+def as_poses(poses: Any, who: str) -> np.ndarray:
+    """``poses`` as (N, 3) float64 world (x, y [m], yaw [rad]); InputError naming ``who`` otherwise."""
+    poses = np.asarray(poses, np.float64)
+    if poses.ndim != 2 or poses.shape[1] != 3 or not np.isfinite(poses).all():
+        raise InputError(f"{who}: poses must be finite (N, 3) world (x, y, yaw), got {poses.shape}")
+    return poses
 
 
 def ray_angles(cfg: ClearanceRaysConfig) -> np.ndarray:
@@ -63,9 +72,7 @@ def clearance_rays(wmap: WalkableMap, poses: np.ndarray, cfg: ClearanceRaysConfi
     its last free sample and its first blocked one (so within a quarter cell of the boundary),
     ``max_range`` when none is blocked, 0 when the pose itself is not free.
     """
-    poses = np.asarray(poses, np.float64)
-    if poses.ndim != 2 or poses.shape[1] != 3 or not np.isfinite(poses).all():
-        raise InputError(f"clearance_rays: poses must be finite (N, 3) world (x, y, yaw), got {poses.shape}")
+    poses = as_poses(poses, "clearance_rays")
     n, r = len(poses), cfg.num_rays
     if r == 0 or n == 0:
         return np.zeros((n, r), np.float32)

@@ -17,14 +17,14 @@ which way around the wall ahead leads on.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from navol.config import check_range
-from navol.errors import InputError
-from navol.nav.clearance_rays import ClearanceRaysConfig, clearance_rays, ray_angles
+from navol.nav.clearance_rays import ClearanceRaysConfig, as_poses, clearance_rays, ray_angles
 from navol.nav.goal_field import GoalField
 
 __all__ = ["CostToGoConfig", "cost_to_go_probes"]
@@ -44,7 +44,7 @@ class CostToGoConfig:
         check_range(self, "radius", 0.0, lo_open=True)
 
     def to_json(self) -> dict[str, Any]:
-        return {"num_bearings": self.num_bearings, "fov_deg": self.fov_deg, "radius": self.radius}
+        return dataclasses.asdict(self)
 
     def rays(self) -> ClearanceRaysConfig:
         """The clearance rays along the probe directions, clipped at ``radius``."""
@@ -55,9 +55,7 @@ def cost_to_go_probes(field: GoalField, poses: np.ndarray, cfg: CostToGoConfig) 
     """Probes of ``field`` (over its own map) from each pose: (N, 3) world (x, y [m], yaw [rad]) -> (N, B)
     float32 in [−1, 1] (see the module). A pose without a finite cost gets 0 everywhere (no information:
     such a sample has no expert label either)."""
-    poses = np.asarray(poses, np.float64)
-    if poses.ndim != 2 or poses.shape[1] != 3 or not np.isfinite(poses).all():
-        raise InputError(f"cost_to_go_probes: poses must be finite (N, 3) world (x, y, yaw), got {poses.shape}")
+    poses = as_poses(poses, "cost_to_go_probes")
     n, b = len(poses), cfg.num_bearings
     if b == 0 or n == 0:
         return np.zeros((n, b), np.float32)
