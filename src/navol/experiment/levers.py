@@ -38,9 +38,11 @@ four times the data and the updates: scale), ``recovery-contact50`` (half the ep
 a quarter), ``recovery-dart90`` (DART heading noise up to 90°, not 45°: more states off the expert's
 path), ``recovery-mem4`` (recovery's data, the policy seeing 4 RGB frames 7 control steps = 1.05 s apart,
 not the current frame only), ``recovery-patch8`` (recovery's data, RGB and depth tokens of 8 px: 8 × 8 per
-image, not 4 × 4) and ``recovery-ctg`` (recovery's samples with the expert's cost-to-go probes,
-:mod:`navol.nav.cost_to_go`, which the policy also learns to predict from its visual and goal tokens) — the
-last three change the network (``NETWORK``); none changes round 1's choice or its online runs.
+image, not 4 × 4), ``recovery-ctg`` (recovery's samples with the expert's cost-to-go probes,
+:mod:`navol.nav.cost_to_go`, which the policy also learns to predict from its visual and goal tokens) and
+``recovery-ema`` (recovery's data and updates, the prior saved as the running average of its weights,
+:mod:`navol.train.weight_average`) — the last four train the prior otherwise (``PRIOR_FLAGS``); none changes
+round 1's choice or its online runs.
 ``SEEDS`` trains some priors again with another training seed on the same data; where a round-2 lever
 has both seeds it is compared with recovery over both.
 
@@ -66,7 +68,7 @@ from navol.experiment.plan import (EVAL_INFERENCE, TARGET_POOL, ExperimentConfig
 from navol.experiment.report import eval_records
 from navol.experiment.statistics import arm_estimate, paired_estimate, words
 
-__all__ = ["LeverStudyConfig", "LEVERS", "ONLINE", "ROUND2", "NETWORK", "SEEDS", "FIXED", "build_lever_stages",
+__all__ = ["LeverStudyConfig", "LEVERS", "ONLINE", "ROUND2", "PRIOR_FLAGS", "SEEDS", "FIXED", "build_lever_stages",
            "choose_lever", "choose_v2", "chosen_lever", "chosen_v2", "round2_candidate", "benchmark_records",
            "lever_report", "V1_CHECKPOINT"]
 
@@ -86,18 +88,20 @@ ROUND2: dict[str, tuple[str, int]] = {"recovery-fixed": ("recovery-fixed", 1), "
                                        "recovery-contact50": ("recovery-contact50", 1),
                                        "recovery-dart90": ("recovery-dart90", 1),
                                        "recovery-mem4": ("recovery", 1), "recovery-patch8": ("recovery", 1),
-                                       "recovery-ctg": ("recovery-ctg", 1)}
-#: round-2 levers whose prior has another network (a memory, a token grid, an auxiliary head): lever -> its
-#: extra offline-training flags
-NETWORK: dict[str, tuple[str, ...]] = {"recovery-mem4": ("--memory-size", "4", "--memory-stride", "7"),
-                                       "recovery-patch8": ("--patch", "8"), "recovery-ctg": ("--aux-ctg", "true")}
+                                       "recovery-ctg": ("recovery-ctg", 1), "recovery-ema": ("recovery", 1)}
+#: round-2 levers whose prior trains otherwise (a memory, a token grid, an auxiliary head, a weight average):
+#: lever -> its extra offline-training flags
+PRIOR_FLAGS: dict[str, tuple[str, ...]] = {"recovery-mem4": ("--memory-size", "4", "--memory-stride", "7"),
+                                           "recovery-patch8": ("--patch", "8"), "recovery-ctg": ("--aux-ctg", "true"),
+                                           "recovery-ema": ("--ema-power", "0.75")}
 #: training-seed spread: a lever's prior again with another training seed (same data) -> (lever, seed)
 SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1": ("recovery", 1),
                                      "recovery-contact50-seed1": ("recovery-contact50", 1),
                                      "recovery-dart90-seed1": ("recovery-dart90", 1),
                                      "recovery-mem4-seed1": ("recovery-mem4", 1),
                                      "recovery-patch8-seed1": ("recovery-patch8", 1),
-                                     "recovery-ctg-seed1": ("recovery-ctg", 1)}
+                                     "recovery-ctg-seed1": ("recovery-ctg", 1),
+                                     "recovery-ema-seed1": ("recovery-ema", 1)}
 #: the shipped policy v2 is compared with
 V1_CHECKPOINT = "checkpoints/cpu-small-v1"
 #: learning-curve points of the online stage (fractions of its training time), evaluated on validation
@@ -193,7 +197,7 @@ def _lever_spec(lever: str) -> tuple[str, tuple[str, ...], int]:
         data, aux = LEVERS[lever]
         return data, ("--aux-rays", "true") if aux else (), 1
     data, scale = ROUND2[lever]
-    return data, NETWORK.get(lever, ()), scale
+    return data, PRIOR_FLAGS.get(lever, ()), scale
 
 
 def _with(step: Step, extra: tuple[str, ...]) -> Step:
@@ -400,7 +404,9 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
              "tokens of 8 px (8 × 8 per image; recovery: 16 px, 4 × 4); `recovery-ctg`: recovery's samples with "
              f"the expert's cost-to-go probes ({cfg.ctg_bearings} directions all round, the gain on the goal of a "
              "1 m straight move, blocked = losing it), which the policy also predicts from its visual and goal "
-             "tokens (an auxiliary loss).", "",
+             "tokens (an auxiliary loss); `recovery-ema`: recovery's data and updates, the prior saved as the "
+             "exponential moving average of its weights (decay 1 − (1 + step)^−0.75, diffusion_policy's; "
+             "recovery: the last step's weights).", "",
              "| lever | dataset | updates | validation SR [95 % CI] | lever − recovery (paired, SR points) | "
              f"failures ({' / '.join(FAILURE_CAUSES)}) | collisions / episode | ade_near [m] | "
              "core-minutes (data + prior) |", "|---|---|---|---|---|---|---|---|---|"]

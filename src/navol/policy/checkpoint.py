@@ -6,7 +6,8 @@ Layout::
     DIR/model.safetensors      every parameter and buffer (the RGB normaliser included)
     DIR/training_state/        optional: optimizer.safetensors + optimizer.json,
                                rng.safetensors (torch), state.json (iteration,
-                               numpy RNG state, extra JSON)
+                               numpy RNG state, extra JSON), weights.safetensors
+                               (the trained weights when the model is their average)
 
 The directory is first written next to ``DIR`` under a hidden temporary name,
 flushed to disk and renamed into place (:func:`navol.atomic.replace_dir`), so a
@@ -51,7 +52,9 @@ class TrainingState:
 
     iteration: completed iterations; optimizer: a torch ``optimizer.state_dict()``;
     torch_rng: ``torch.get_rng_state()`` (uint8 tensor); numpy_rng: a
-    ``np.random.Generator.bit_generator.state`` dict; extra: any JSON-able data.
+    ``np.random.Generator.bit_generator.state`` dict; extra: any JSON-able data;
+    weights: the trained weights by state-dict key when ``model.safetensors`` holds their
+    running average (``navol.train.weight_average``), else None.
     """
 
     iteration: int = 0
@@ -59,6 +62,7 @@ class TrainingState:
     torch_rng: torch.Tensor | None = None
     numpy_rng: dict[str, Any] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    weights: dict[str, torch.Tensor] | None = None
 
 
 def flatten_optimizer_state(sd: Mapping[str, Any]) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
@@ -101,6 +105,8 @@ def _write_training_state(d: Path, ts: TrainingState) -> None:
         (d / "optimizer.json").write_text(json.dumps(meta, indent=1))
     if ts.torch_rng is not None:
         save_file({"torch_rng": ts.torch_rng.contiguous()}, str(d / "rng.safetensors"))
+    if ts.weights is not None:
+        save_file({k: v.detach().cpu().contiguous() for k, v in ts.weights.items()}, str(d / "weights.safetensors"))
     (d / "state.json").write_text(json.dumps(state, indent=1, default=_json_default))
 
 
@@ -122,10 +128,11 @@ def _read_training_state(d: Path) -> TrainingState:
             meta = json.loads((d / "optimizer.json").read_text())
             opt = unflatten_optimizer_state(load_file(str(d / "optimizer.safetensors")), meta)
         rng = load_file(str(d / "rng.safetensors"))["torch_rng"] if (d / "rng.safetensors").exists() else None
+        weights = load_file(str(d / "weights.safetensors")) if (d / "weights.safetensors").exists() else None
         iteration = int(state["iteration"])
     except Exception as e:  # noqa: BLE001 - any reader failure (SafetensorError included) is a bad checkpoint
         raise CheckpointError(f"{d}: unreadable training state ({type(e).__name__}: {e})") from None
-    return TrainingState(iteration, opt, rng, state.get("numpy_rng"), state.get("extra", {}))
+    return TrainingState(iteration, opt, rng, state.get("numpy_rng"), state.get("extra", {}), weights)
 
 
 def save_checkpoint(directory: str | os.PathLike, policy, training_state: TrainingState | None = None) -> Path:

@@ -251,6 +251,8 @@ class OfflineConfig:
     patch: int = 0  # pixels per token side of the RGB and depth encoders of a policy built from scratch:
                     # 2, 4, 8 or 16 (0 = preset's; cpu-small: 16, 4 x 4 tokens of a 64 px image)
     finetune_encoder: bool = True  # train the visual encoder (True for pretraining from scratch)
+    ema_power: float = 0.0  # save the exponential moving average of the weights, decay 1 - (1 + step)^-power
+                            # up to 0.9999 (diffusion_policy's EMAModel; 0.75 there), not the last step's (0 = off)
     aux_rays: bool = False  # a policy built from scratch also predicts the dataset's clearance rays from its
                             # visual tokens (navol data collect --rays.num-rays R), an auxiliary loss
     aux_ctg: bool = False  # a policy built from scratch also predicts the dataset's cost-to-go probes from its
@@ -283,6 +285,7 @@ class OfflineConfig:
         check_range(self, "memory_stride", 0, 64)
         check(self.patch in (0, 2, 4, 8, 16), "OfflineConfig", "patch", f"must be 0, 2, 4, 8 or 16, got {self.patch}")
         check_range(self, "aux_weight", 0.0)
+        check_range(self, "ema_power", 0.0)
         check_range(self, "torch_threads", 0)
         check_choice(self, "device", ("cpu", "cuda", "auto"))
 

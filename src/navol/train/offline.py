@@ -8,11 +8,14 @@ trajectory plus lambda x the critic loss. The critic's trajectory for each
 sample is, with equal probability, the expert's or one of the perturbed
 negatives the collector stored with their map-computed safety, so it learns
 to tell safe from unsafe. Checkpoints go to ``<run>/checkpoints/iter-<step>``
-(atomic; ``--resume`` continues a run).
+(atomic; ``--resume`` continues a run). With ``ema_power`` > 0 a checkpoint's model,
+and the held-out diagnostics, are the running average of the weights
+(:mod:`navol.train.weight_average`); the trained weights travel in its training state.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 from pathlib import Path
@@ -33,6 +36,7 @@ from navol.train.policy_init import load_policy_weights, save_policy
 from navol.train.train_clock import TrainClock
 from navol.train.run_checkpoints import CheckpointManager, generator_states, restore_generators
 from navol.train.run_log import MetricsLogger
+from navol.train.weight_average import WeightAverage
 
 logger = logging.getLogger(__name__)
 
@@ -54,6 +58,7 @@ class OfflineTrainer:
             logger.info("encoder frozen: cached the tokens of %d samples in %.1f s",
                         len(self.batcher.tokens), time.perf_counter() - t0)
         self.learner = Learner(policy, cfg.learner_config(), self.ctx)
+        self.average = WeightAverage(self.policy, cfg.ema_power) if cfg.ema_power > 0 else None
         self.rng = np.random.default_rng([cfg.seed, self.ctx.rank, 11])
         self.noise = torch.Generator().manual_seed(cfg.seed * 1000 + self.ctx.rank)
         self.step_count = 0
@@ -89,8 +94,11 @@ class OfflineTrainer:
         return self.rng.choice(self.indices, size=min(local, len(self.indices)), replace=False)
 
     def train_step(self) -> dict[str, float]:
-        """One optimizer step on a fresh minibatch."""
-        return self.learner.step(self.batcher(self._draw(), self.rng), generator=self.noise)
+        """One optimizer step on a fresh minibatch (and the weight average's update)."""
+        out = self.learner.step(self.batcher(self._draw(), self.rng), generator=self.noise)
+        if self.average is not None:
+            self.average.update(self.policy)
+        return out
 
     def run(self) -> dict[str, float]:
         """Train until ``cfg.steps``; logs every ``log_every`` steps; returns the last metrics."""
@@ -131,7 +139,8 @@ class OfflineTrainer:
     def _diagnose(self, final: bool) -> None:
         """Held-out ``diag/*`` metrics when due (rank 0), into metrics.jsonl and TensorBoard."""
         if self.diag is not None:
-            scalars = self.diag(self.policy, self.step_count, final=final)
+            with self._saved_weights():
+                scalars = self.diag(self.policy, self.step_count, final=final)
             if scalars:
                 self.metrics.log(self.step_count, scalars)
 
@@ -149,18 +158,26 @@ class OfflineTrainer:
         return self.clock.seconds
 
     def training_state(self):
-        """``navol.policy.TrainingState`` with the optimizer, step count and this run's RNGs."""
+        """``navol.policy.TrainingState`` with the optimizer, step count and this run's RNGs (and the
+        trained weights when the model saved is their average)."""
+        weights, steps = self.average.state(self.policy) if self.average is not None else (None, 0)
+        extra = {"kind": "offline", "world_size": self.ctx.world_size, "torch": generator_states({"noise": self.noise}),
+                 "train_seconds": self.train_seconds, "train_clock": self.clock.kind, "dataset": str(self.data.path)}
+        if weights is not None:
+            extra["ema_steps"] = steps
         return TrainingState(iteration=self.step_count, optimizer=self.learner.state_dict(),
                              torch_rng=torch.get_rng_state(), numpy_rng=self.rng.bit_generator.state,
-                             extra={"kind": "offline", "world_size": self.ctx.world_size,
-                                    "torch": generator_states({"noise": self.noise}),
-                                    "train_seconds": self.train_seconds, "train_clock": self.clock.kind,
-                                    "dataset": str(self.data.path)})
+                             extra=extra, weights=weights)
+
+    def _saved_weights(self):
+        """The policy as it is saved and diagnosed: holding the weight average, if any."""
+        return self.average.applied(self.policy) if self.average is not None else contextlib.nullcontext()
 
     def _checkpoint(self) -> None:
         if self.ckpt is not None:
             state = self.training_state()
-            self.ckpt.save(self.step_count, lambda path: save_policy(self.policy, path, state))
+            with self._saved_weights():
+                self.ckpt.save(self.step_count, lambda path: save_policy(self.policy, path, state))
         barrier(self.ctx)
 
     def resume(self, checkpoint: Path) -> None:
@@ -169,6 +186,11 @@ class OfflineTrainer:
         if st is None or st.extra.get("kind") != "offline":
             raise CheckpointError(f"{checkpoint}: no offline training state to resume from")
         self.learner.load_state_dict(st.optimizer)
+        if (self.average is None) != (st.weights is None):
+            raise CheckpointError(f"{checkpoint}: saved {'with' if st.weights is not None else 'without'} a weight "
+                                  f"average; resume it with the same OfflineConfig.ema_power")
+        if self.average is not None:
+            self.average.restore(self.policy, st.weights, int(st.extra.get("ema_steps", st.iteration)))
         if self.ctx.world_size == st.extra.get("world_size") == 1:
             self.rng.bit_generator.state = st.numpy_rng
             restore_generators({"noise": self.noise}, st.extra["torch"])
