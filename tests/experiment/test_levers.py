@@ -184,6 +184,12 @@ def test_the_online_stage_continues_the_chosen_prior_with_its_flags(tmp_path):
     text = lever_report(cfg, stages)
     assert "over both seeds: recovery-contact50 − recovery = +" in text
     assert "| recovery-contact50, seed 1 |" in text and "recovery-contact50 seed 1 − seed 0 = " in text
+    _evaluated(cfg, {"recovery-seed2": 0.6})  # a third seed of recovery only: recovery − base stays over 0 and 1
+    text = lever_report(cfg, stages)
+    assert "over both seeds: recovery − base = +" in text and "recovery's validation SR by training seed: " in text
+    _evaluated(cfg, {"base-seed2": 0.2})
+    text = lever_report(cfg, stages)
+    assert "over seeds 0, 1, 2: recovery − base = +" in text and "over 3 seeds [" in text
 
 
 def test_the_script_prints_its_commands_and_runs_nothing(tmp_path):

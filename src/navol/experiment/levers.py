@@ -96,6 +96,8 @@ PRIOR_FLAGS: dict[str, tuple[str, ...]] = {"recovery-mem4": ("--memory-size", "4
                                            "recovery-ema": ("--ema-power", "0.75")}
 #: training-seed spread: a lever's prior again with another training seed (same data) -> (lever, seed)
 SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1": ("recovery", 1),
+                                     "base-seed2": ("base", 2), "recovery-seed2": ("recovery", 2),
+                                     "base-seed3": ("base", 3), "recovery-seed3": ("recovery", 3),
                                      "recovery-contact50-seed1": ("recovery-contact50", 1),
                                      "recovery-dart90-seed1": ("recovery-dart90", 1),
                                      "recovery-mem4-seed1": ("recovery-mem4", 1),
@@ -425,13 +427,13 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
 
 def _seed_rows(cfg: LeverStudyConfig, recs: dict[str, ResultSet]) -> list[str]:
     """Training-seed spread: each lever's prior at another training seed against its seed-0 prior, and the
-    recovery − base and round-2 lever − recovery differences over both seeds, where both are evaluated."""
+    recovery − base and round-2 lever − recovery differences over the seeds both have evaluated (two or more)."""
     again = _validation_records(cfg, {name: f"prior/{name}" for name in SEEDS})
     if not again:
         return []
     first = {**recs, **_validation_records(cfg, {lv: f"prior/{lv}" for lv in ROUND2})}
     lines = ["", "## Training-seed spread (the same data, another training seed)", "",
-             "| prior | validation SR [95 % CI] | seed 1 − seed 0 (paired, SR points) | collisions / episode |",
+             "| prior | validation SR [95 % CI] | this seed − seed 0 (paired, SR points) | collisions / episode |",
              "|---|---|---|---|"]
     for name, (lever, seed) in SEEDS.items():
         r, r0 = again.get(name), first.get(lever)
@@ -440,11 +442,24 @@ def _seed_rows(cfg: LeverStudyConfig, recs: dict[str, ResultSet]) -> list[str]:
             continue
         diff = words(f"{lever} seed {seed}", "seed 0", paired_estimate([r0], [r]))
         lines.append(f"| {lever}, seed {seed} | {_ci(r)} | {diff} | {_coll(r)} |")
-    pairs = {lv: [first.get(lv), again.get(n)] for n, (lv, _) in SEEDS.items()}
-    both = {lv: p for lv, p in pairs.items() if all(x is not None for x in p)}
+    by_seed: dict[str, dict[int, ResultSet]] = {}  # lever -> training seed -> its validation records
+    for lever, r in first.items():
+        by_seed.setdefault(lever, {})[cfg.seed] = r
+    for name, (lever, seed) in SEEDS.items():
+        if name in again and lever in by_seed:
+            by_seed[lever][seed] = again[name]
     for lever, ref in [("recovery", "base")] + [(lv, "recovery") for lv in ROUND2]:
-        if lever in both and ref in both:
-            lines += ["", "- over both seeds: " + words(lever, ref, paired_estimate(both[ref], both[lever]))]
+        common = sorted(set(by_seed.get(lever, {})) & set(by_seed.get(ref, {})))
+        if len(common) >= 2:
+            est = paired_estimate([by_seed[ref][s] for s in common], [by_seed[lever][s] for s in common])
+            head = "both seeds" if len(common) == 2 else f"seeds {', '.join(map(str, common))}"
+            lines += ["", f"- over {head}: " + words(lever, ref, est)]
+    for lever in ("base", "recovery"):
+        seeds = by_seed.get(lever, {})
+        if len(seeds) > 2:
+            srs = ", ".join(f"{_pct(arm_estimate([seeds[s]]).mean)} (seed {s})" for s in sorted(seeds))
+            lines += ["", f"- {lever}'s validation SR by training seed: {srs}; over the "
+                          f"{len(seeds)}: {_pct(arm_estimate(list(seeds.values())).mean)} %"]
     return lines
 
 
