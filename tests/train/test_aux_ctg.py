@@ -14,6 +14,7 @@ from navol.train.dataset import ExpertDataset
 from navol.train.policy_init import build_policy
 from navol.train.storage import Minibatch
 from tests.train.test_cli_train import TINY_ENV
+from tests.train.test_offline import acts_finitely
 
 CTG = CostToGoConfig(num_bearings=8, fov_deg=360.0, radius=1.0)
 
@@ -83,9 +84,7 @@ def test_collect_with_ctg_then_pretrain_with_the_head_from_the_cli(tmp_path, cap
     ck = runs / "off" / "checkpoints" / "iter-000002"
     policy, _ = load_checkpoint(ck)
     assert policy.cfg.aux_ctg == CTG and hasattr(policy, "ctg_head")  # strict load, head included
-    obs = {"rgb": np.zeros((1, 32, 32, 3), np.uint8), "depth": np.ones((1, 32, 32), np.float32),
-           "goal": np.array([[2.0, 0.0]], np.float32)}
-    assert np.isfinite(policy.act(obs)).all()  # the head plays no part in planning
+    assert acts_finitely(policy)  # the head plays no part in planning
     assert main(["train", "offline", "--data", str(data), "--steps", "1", "--init", str(ck), "--aux-ctg", "true",
                  "--run-root", str(runs), "--torch-threads", "1", "--no-progress"]) != 0
     assert "OfflineConfig.aux_ctg: only for a policy built from scratch" in capsys.readouterr().err

@@ -30,6 +30,26 @@ def _dataset(path, steps=6, n=4, size=32, k=24):
     return ExpertDataset(path)
 
 
+def acts_finitely(policy) -> bool:
+    """The policy plans a finite trajectory for one 32 px fixture observation."""
+    obs = {"rgb": np.zeros((1, 32, 32, 3), np.uint8), "depth": np.ones((1, 32, 32), np.float32),
+           "goal": np.array([[2.0, 0.0]], np.float32)}
+    return bool(np.isfinite(policy.act(obs)).all())
+
+
+def train_tiny(tmp_path, name: str, *flags: str):
+    """`navol train offline` for 2 steps on the fixture dataset (written once) with ``flags``, 32 px; the
+    final checkpoint's path."""
+    from navol.cli import main
+    if not (tmp_path / "d").exists():
+        _dataset(tmp_path / "d")
+    runs = tmp_path / "runs"
+    assert main(["train", "offline", "--data", str(tmp_path / "d"), "--steps", "2", "--batch-size", "4",
+                 "--image-size", "32", *flags, "--run-root", str(runs), "--run-name", name,
+                 "--torch-threads", "1", "--no-progress"]) == 0
+    return runs / name / "checkpoints" / "iter-000002"
+
+
 def test_batcher_builds_memory_and_mixes_critic_targets(tmp_path):
     data = _dataset(tmp_path / "d")
     b = DatasetBatcher(data, memory_size=4)
@@ -73,17 +93,12 @@ def test_offline_trains_encoder_checkpoints_and_resumes(tmp_path):
 def test_a_strided_memory_policy_trains_from_the_cli_and_a_checkpoint_keeps_its_memory(tmp_path, capsys):
     from navol.cli import main
     from navol.policy.checkpoint import load_checkpoint
-    _dataset(tmp_path / "d")
+    ck = train_tiny(tmp_path, "mem", "--memory-size", "3", "--memory-stride", "2")
     runs = tmp_path / "runs"
-    assert main(["train", "offline", "--data", str(tmp_path / "d"), "--steps", "2", "--batch-size", "4",
-                 "--image-size", "32", "--memory-size", "3", "--memory-stride", "2", "--run-root", str(runs),
-                 "--run-name", "mem", "--torch-threads", "1", "--no-progress"]) == 0
-    policy, _ = load_checkpoint(runs / "mem" / "checkpoints" / "iter-000002")
+    policy, _ = load_checkpoint(ck)
     assert (policy.cfg.memory_size, policy.cfg.memory_stride) == (3, 2) and policy.memory.span == 5
-    obs = {"rgb": np.zeros((1, 32, 32, 3), np.uint8), "depth": np.ones((1, 32, 32), np.float32),
-           "goal": np.array([[2.0, 0.0]], np.float32)}
-    assert np.isfinite(policy.act(obs)).all()
-    ck = str(runs / "mem" / "checkpoints" / "iter-000002")  # a checkpoint keeps its own memory
+    assert acts_finitely(policy)
+    ck = str(ck)  # a checkpoint keeps its own memory
     assert main(["train", "offline", "--data", str(tmp_path / "d"), "--steps", "1", "--init", ck,
                  "--memory-stride", "3", "--run-root", str(runs), "--torch-threads", "1", "--no-progress"]) != 0
     assert "OfflineConfig.memory_stride: only for a policy built from scratch" in capsys.readouterr().err
@@ -92,21 +107,16 @@ def test_a_strided_memory_policy_trains_from_the_cli_and_a_checkpoint_keeps_its_
 def test_a_finer_token_patch_trains_from_the_cli_and_bad_patches_name_the_field(tmp_path, capsys):
     from navol.cli import main
     from navol.policy.checkpoint import load_checkpoint
-    _dataset(tmp_path / "d")
+    ck = train_tiny(tmp_path, "p8", "--patch", "8")
     runs = tmp_path / "runs"
-    assert main(["train", "offline", "--data", str(tmp_path / "d"), "--steps", "2", "--batch-size", "4",
-                 "--image-size", "32", "--patch", "8", "--run-root", str(runs), "--run-name", "p8",
-                 "--torch-threads", "1", "--no-progress"]) == 0
-    policy, _ = load_checkpoint(runs / "p8" / "checkpoints" / "iter-000002")
+    policy, _ = load_checkpoint(ck)
     assert policy.cfg.rgb_encoder.patch == policy.cfg.depth_encoder.patch == 8
     assert policy.rgbd_encoder.compressor.num_queries == 2 * 4 * 4  # (memory 1 + depth) x (32 / 8)^2 tokens
-    obs = {"rgb": np.zeros((1, 32, 32, 3), np.uint8), "depth": np.ones((1, 32, 32), np.float32),
-           "goal": np.array([[2.0, 0.0]], np.float32)}
-    assert np.isfinite(policy.act(obs)).all()
+    assert acts_finitely(policy)
     base = ["train", "offline", "--data", str(tmp_path / "d"), "--steps", "1", "--run-root", str(runs),
             "--torch-threads", "1", "--no-progress"]
     assert main(base + ["--patch", "6"]) != 0
     assert "OfflineConfig.patch: must be 0, 2, 4, 8 or 16, got 6" in capsys.readouterr().err
-    ck = str(runs / "p8" / "checkpoints" / "iter-000002")  # a checkpoint keeps its own patch
+    ck = str(ck)  # a checkpoint keeps its own patch
     assert main(base + ["--init", ck, "--patch", "16"]) != 0
     assert "OfflineConfig.patch: only for a policy built from scratch" in capsys.readouterr().err

@@ -2,7 +2,6 @@
 
 import dataclasses
 
-import numpy as np
 import pytest
 import torch
 from torch import nn
@@ -13,7 +12,7 @@ from navol.train.config import OfflineConfig
 from navol.train.offline import OfflineTrainer
 from navol.train.policy_init import build_policy
 from navol.train.weight_average import WeightAverage, ema_decay
-from tests.train.test_offline import _dataset
+from tests.train.test_offline import _dataset, acts_finitely, train_tiny
 
 
 def test_the_decay_warms_up_and_is_capped():
@@ -79,16 +78,8 @@ def test_an_offline_run_saves_the_average_and_resumes_to_the_same_weights(tmp_pa
 
 
 def test_ema_power_is_validated_and_reaches_the_cli(tmp_path):
-    from navol.cli import main
     with pytest.raises(ConfigError, match="ema_power"):
         OfflineConfig(ema_power=-1.0)
-    _dataset(tmp_path / "d")
-    runs = tmp_path / "runs"
-    assert main(["train", "offline", "--data", str(tmp_path / "d"), "--steps", "2", "--batch-size", "4",
-                 "--image-size", "32", "--ema-power", "0.75", "--run-root", str(runs), "--run-name", "ema",
-                 "--torch-threads", "1", "--no-progress"]) == 0
-    policy, st = load_checkpoint(runs / "ema" / "checkpoints" / "iter-000002")
+    policy, st = load_checkpoint(train_tiny(tmp_path, "ema", "--ema-power", "0.75"))
     assert st.weights is not None and st.extra["ema_steps"] == 2
-    obs = {"rgb": np.zeros((1, 32, 32, 3), np.uint8), "depth": np.ones((1, 32, 32), np.float32),
-           "goal": np.array([[2.0, 0.0]], np.float32)}
-    assert np.isfinite(policy.act(obs)).all()
+    assert acts_finitely(policy)
