@@ -32,6 +32,9 @@ def test_levers_differ_only_in_their_lever(tmp_path):
     assert "online" not in stages and "eval:benchmark/v2" not in stages  # nothing past the choice yet
     v1 = _argv(stages["eval:benchmark/v1"])  # v1 needs no lever; its paths are kept for the failure pictures
     assert stages["eval:benchmark/v1"].needs == () and v1[v1.index("--keep-trajectories") + 1] == "true"
+    val1 = _argv(stages["eval:validation/v1"])  # the same policy where the levers are compared, a reference
+    assert val1[val1.index("--benchmark") + 1] == "benchmarks/navol-val-v1" and "--agent" in val1
+    assert any(a.startswith("policy:checkpoints/cpu-small-v1@num_samples=1") for a in val1)
     base, rec = _argv(stages["data/base"]), _argv(stages["data/recovery"])
     for argv in (base, rec):  # both datasets carry the rays: base and rays train on the same samples
         assert argv[argv.index("--rays.num-rays") + 1] == "16"
@@ -184,6 +187,13 @@ def test_the_online_stage_continues_the_chosen_prior_with_its_flags(tmp_path):
     text = lever_report(cfg, stages)
     assert "over both seeds: recovery-contact50 − recovery = +" in text
     assert "| recovery-contact50, seed 1 |" in text and "recovery-contact50 seed 1 − seed 0 = " in text
+    assert "## cpu-small-v1 on the validation episodes" not in text
+    d = Path(cfg.results) / "validation" / "v1" / "eval"
+    d.mkdir(parents=True)
+    (d / "DONE").write_text("{}")
+    write_records(d / "cpu-small-v1.csv", _set("cpu-small-v1", np.arange(60) < 30))
+    text = lever_report(cfg, stages)
+    assert "## cpu-small-v1 on the validation episodes" in text and "recovery (seed 0) − cpu-small-v1 = " in text
     _evaluated(cfg, {"recovery-seed2": 0.6})  # a third seed of recovery only: recovery − base stays over 0 and 1
     text = lever_report(cfg, stages)
     assert "over both seeds: recovery − base = +" in text and "recovery's validation SR by training seed: " in text

@@ -251,6 +251,8 @@ def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1,
     v1 = _policy_eval(cfg, "", "benchmark/v1", cfg.benchmark, Path(V1_CHECKPOINT), "cpu-small-v1", jobs,
                       trajectories=True)  # needs no lever: v1's failures are labelled before v2 exists
     out[v1.name] = v1
+    val1 = _policy_eval(cfg, "", "validation/v1", cfg.validation, Path(V1_CHECKPOINT), "cpu-small-v1", jobs)
+    out[val1.name] = val1  # the shipped policy where the levers are compared: a reference row
     if r2 is not None:
         ev = _policy_eval(cfg, f"prior/{r2}", f"benchmark/v2-{r2}", cfg.benchmark, res / f"prior/{r2}" / "checkpoint",
                           f"cpu-small-v2-{r2}", jobs, trajectories=True)
@@ -463,6 +465,19 @@ def _seed_rows(cfg: LeverStudyConfig, recs: dict[str, ResultSet]) -> list[str]:
     return lines
 
 
+def _v1_validation_rows(cfg: LeverStudyConfig, recovery: ResultSet | None) -> list[str]:
+    """cpu-small-v1 (the shipped policy, online phases included) on the validation episodes, against recovery."""
+    v1 = eval_records(Path(cfg.results), "validation/v1", "cpu-small-v1")
+    if v1 is None:
+        return []
+    lines = ["", "## cpu-small-v1 on the validation episodes (a reference)", "",
+             f"- cpu-small-v1: {_ci(v1)} % SR, {_coll(v1)} colliding steps per episode, failures "
+             f"({' / '.join(FAILURE_CAUSES)}) {_failures(v1)}"]
+    if recovery is not None:
+        lines.append("- " + words("recovery (seed 0)", "cpu-small-v1", paired_estimate([v1], [recovery])))
+    return lines
+
+
 def _online_rows(cfg: LeverStudyConfig, prior: ResultSet | None, chosen: str, v2: str | None) -> list[str]:
     res, recs = Path(cfg.results), _online_records(cfg)
     if not recs:
@@ -566,6 +581,7 @@ def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage], rounds: tuple[
         lines += _online_rows(cfg, recs.get(chosen), chosen, v2)
     lines += _round2_rows(cfg, recs.get("recovery"))
     lines += _seed_rows(cfg, recs)
+    lines += _v1_validation_rows(cfg, recs.get("recovery"))
     lines += list(rounds)
     v1_recs, v2_recs = benchmark_records(cfg)
     if v1_recs is not None and v2_recs is not None:
