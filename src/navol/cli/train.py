@@ -179,22 +179,18 @@ def _network(cfg) -> dict[str, int]:
     return network
 
 
-#: auxiliary target -> (what it is, the dataset's config of it, the collection flag that stores it)
-_AUX = {"rays": ("clearance rays", lambda d: d.rays_config(), "--rays.num-rays R"),
-        "ctg": ("cost-to-go probes", lambda d: d.ctg_config(), "--ctg.num-bearings B")}
-
-
 def _aux_target(cfg, data, key: str):
     """The head config of a policy built from scratch with ``--aux-<key>``: the dataset's ``key`` target
-    (clearance rays, cost-to-go probes); None without the flag."""
+    (``navol.train.dataset.AUX_TARGETS``: clearance rays, cost-to-go probes); None without the flag."""
     from navol.errors import ConfigError
-    what, of, flag = _AUX[key]
+    from navol.train.dataset import AUX_TARGETS
+    what, flag = AUX_TARGETS[key].what, AUX_TARGETS[key].flag
     if not getattr(cfg, f"aux_{key}"):
         return None
     if cfg.init != "scratch":
         raise ConfigError(f"OfflineConfig.aux_{key}: only for a policy built from scratch; a checkpoint "
                           f"({cfg.init}) keeps its own head for {what}, or none")
-    target = of(data)
+    target = data.target_config(key)
     if target is None:  # the field is stored only when the collection had rays / bearings
         raise ConfigError(f"OfflineConfig.aux_{key}: {data.path} has no {what}; collect it with "
                           f"navol data collect {flag}")

@@ -35,10 +35,27 @@ from navol.nav.cost_to_go import CostToGoConfig
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["ShardWriter", "ExpertDataset", "FieldSpec", "DATASET_KIND", "DATASET_SCHEMA"]
+__all__ = ["ShardWriter", "ExpertDataset", "FieldSpec", "AuxTarget", "AUX_TARGETS", "DATASET_KIND", "DATASET_SCHEMA"]
 
 DATASET_KIND = "navol-expert-dataset"
 DATASET_SCHEMA = 1
+
+
+@dataclass(frozen=True)
+class AuxTarget:
+    """An auxiliary training target a dataset may carry: field ``key`` of the samples, ``config.<key>`` of the
+    manifest, ``aux_<key>`` of the policy's and the offline run's configs."""
+
+    what: str  # its name in messages
+    config: type  # its config class
+    size: str  # the config field that counts its values per sample (0 = none)
+    flag: str  # the `navol data collect` flag that stores it
+
+
+#: the auxiliary targets, by field
+AUX_TARGETS: dict[str, AuxTarget] = {
+    "rays": AuxTarget("clearance rays", ClearanceRaysConfig, "num_rays", "--rays.num-rays R"),
+    "ctg": AuxTarget("cost-to-go probes", CostToGoConfig, "num_bearings", "--ctg.num-bearings B")}
 
 
 @dataclass(frozen=True)
@@ -213,16 +230,18 @@ class ExpertDataset:
 
     def rays_config(self) -> ClearanceRaysConfig | None:
         """The clearance rays its samples carry (``CollectConfig.rays``), None without a ``rays`` field."""
-        return self._target_config("rays", ClearanceRaysConfig, "clearance rays")
+        return self.target_config("rays")
 
     def ctg_config(self) -> CostToGoConfig | None:
         """The cost-to-go probes its samples carry (``CollectConfig.ctg``), None without a ``ctg`` field."""
-        return self._target_config("ctg", CostToGoConfig, "cost-to-go probes")
+        return self.target_config("ctg")
 
-    def _target_config(self, key: str, cls, what: str):
-        """The config of auxiliary target field ``key`` from the manifest (every merged part's the same)."""
+    def target_config(self, key: str):
+        """The config of auxiliary target ``key`` (:data:`AUX_TARGETS`) from the manifest (every merged part's
+        the same), None without that field."""
         if key not in self.fields:
             return None
+        cls, what = AUX_TARGETS[key].config, AUX_TARGETS[key].what
         specs = [m.get("config", {}).get(key) for m in self.manifest.get("parts", [self.manifest])]
         if any(sp != specs[0] for sp in specs):
             raise InputError(f"{self.path}: merged datasets were collected with different {what} {specs}")

@@ -27,7 +27,7 @@ import torch
 from navol.errors import CheckpointError, InputError
 from navol.policy import TrainingState
 from navol.train.config import OfflineConfig
-from navol.train.dataset import ExpertDataset
+from navol.train.dataset import AUX_TARGETS, ExpertDataset
 from navol.train.dataset_batcher import DatasetBatcher
 from navol.train.diagnostics import TrainingDiagnostics
 from navol.train.distributed import DistContext, all_reduce_mean, barrier
@@ -79,15 +79,15 @@ class OfflineTrainer:
     def _check_targets(policy: Any, data: ExpertDataset) -> None:
         """A policy with an auxiliary head (clearance rays, cost-to-go probes) needs data with the same
         target (InputError otherwise)."""
-        rays, ctg = policy.cfg.aux_rays, policy.cfg.aux_ctg
-        for what, want, used, have, flag in (
-                ("clearance rays", rays, rays.num_rays > 0, data.rays_config(), "rays"),
-                ("cost-to-go probes", ctg, ctg.num_bearings > 0, data.ctg_config(), "ctg")):
+        for key, target in AUX_TARGETS.items():
+            want, have = getattr(policy.cfg, f"aux_{key}"), data.target_config(key)
+            used = getattr(want, target.size) > 0
             if used and have != want:
-                raise InputError(f"{data.path}: the policy predicts {what} {want.to_json()} but the dataset "
-                                 f"has {have.to_json() if have else 'none'} (navol data collect --{flag}.*)")
+                raise InputError(f"{data.path}: the policy predicts {target.what} {want.to_json()} but the dataset "
+                                 f"has {have.to_json() if have else 'none'} (navol data collect --{key}.*)")
             if have is not None and not used:
-                logger.info("%s: the dataset's %s are not used (the policy has no head for them)", data.path, what)
+                logger.info("%s: the dataset's %s are not used (the policy has no head for them)", data.path,
+                            target.what)
 
     def _draw(self) -> np.ndarray:
         local = max(1, self.cfg.batch_size // self.ctx.world_size)
