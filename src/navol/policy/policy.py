@@ -390,21 +390,25 @@ class NavPolicy(nn.Module):
             raise ConfigError("NavPolicyConfig.aux_ctg: this policy has no cost-to-go head (num_bearings 0)")
         return self.ctg_head(tokens, goal_token)
 
+    def _target(self, value: Any, name: str, n: int, width: int, what: str) -> torch.Tensor:
+        """Auxiliary target ``value`` as an (n, width) float tensor on the policy's device; InputError naming
+        ``name`` and ``what`` it should be otherwise."""
+        target = as_tensor(value, name).to(self.device).float()
+        if target.shape != (n, width):
+            raise InputError(f"{name}: expected {(n, width)} {what}, got {tuple(target.shape)}")
+        return target
+
     def _ctg_loss(self, tokens: torch.Tensor, goal_token: torch.Tensor, ctg: Any, mask: torch.Tensor) -> torch.Tensor:
         """MSE of the predicted cost-to-go probes to ``ctg`` (N, B) over the rows of ``mask`` (N,) float."""
-        ctg = as_tensor(ctg, "ctg").to(self.device).float()
-        want = (tokens.shape[0], self.cfg.aux_ctg.num_bearings)
-        if ctg.shape != want:
-            raise InputError(f"ctg: expected {want} cost-to-go probes (aux_ctg.num_bearings), got {tuple(ctg.shape)}")
+        ctg = self._target(ctg, "ctg", tokens.shape[0], self.cfg.aux_ctg.num_bearings,
+                           "cost-to-go probes (aux_ctg.num_bearings)")
         err = ((self.predict_ctg(tokens, goal_token) - ctg) ** 2).mean(dim=1)
         return (err * mask).sum() / mask.sum().clamp(min=1.0)
 
     def _aux_loss(self, tokens: torch.Tensor, rays: Any) -> torch.Tensor:
         """MSE of the predicted clearance rays to ``rays`` (N, R) [m], both divided by max_range."""
-        rays = as_tensor(rays, "rays").to(self.device).float()
-        want = (tokens.shape[0], self.cfg.aux_rays.num_rays)
-        if rays.shape != want:
-            raise InputError(f"rays: expected {want} clearance rays (aux_rays.num_rays), got {tuple(rays.shape)}")
+        rays = self._target(rays, "rays", tokens.shape[0], self.cfg.aux_rays.num_rays,
+                            "clearance rays (aux_rays.num_rays)")
         scale = self.cfg.aux_rays.max_range
         return ((self.predict_rays(tokens) - rays) ** 2).mean() / scale ** 2
 
