@@ -316,20 +316,35 @@ def chosen_v2(cfg: LeverStudyConfig) -> str | None:
     return _choice(_validation_records(cfg, cands), cands, choose_v2)
 
 
-def _two_seeds(cfg: LeverStudyConfig, lever: str) -> list[ResultSet] | None:
-    """A lever's validation records at seed 0 and at its SEEDS entry's seed, or None until both exist."""
-    again = [name for name, (lv, _) in SEEDS.items() if lv == lever]
-    recs = _validation_records(cfg, {k: f"prior/{k}" for k in [lever, *again[:1]]})
-    return [recs[lever], recs[again[0]]] if again and len(recs) == 2 else None
+def _records_by_seed(cfg: LeverStudyConfig, levers) -> dict[str, dict[int, ResultSet]]:
+    """Each lever's validation records by training seed, where evaluated: ``cfg.seed``'s from ``prior/<lever>``,
+    the others from its SEEDS entries (in SEEDS order)."""
+    names = {lv: (lv, cfg.seed) for lv in levers}
+    names.update({n: (lv, seed) for n, (lv, seed) in SEEDS.items() if lv in names})
+    out: dict[str, dict[int, ResultSet]] = {lv: {} for lv in levers}
+    for name, r in _validation_records(cfg, {n: f"prior/{n}" for n in names}).items():
+        lever, seed = names[name]
+        out[lever][seed] = r
+    return out
+
+
+def _two_seeds(cfg: LeverStudyConfig, by_seed: dict[str, dict[int, ResultSet]],
+               lever: str) -> list[ResultSet] | None:
+    """A lever's validation records at seed ``cfg.seed`` and at its first SEEDS entry's seed, or None until both
+    exist."""
+    again = next((seed for lv, seed in SEEDS.values() if lv == lever), None)
+    recs = by_seed.get(lever, {})
+    return [recs[cfg.seed], recs[again]] if cfg.seed in recs and again in recs else None
 
 
 def round2_candidate(cfg: LeverStudyConfig) -> str | None:
     """Round 2's v2 candidate, by a rule fixed before its results were seen: among the round-2 levers trained
     at two seeds, the one whose difference to recovery over both seeds has a paired 95 % CI above 0 (the
     highest mean if several); None while any of them or recovery lacks a seed, or when none qualifies."""
-    ref = _two_seeds(cfg, "recovery")
     levers = [lv for lv in ROUND2 if any(x == lv for x, _ in SEEDS.values())]
-    both = {lv: _two_seeds(cfg, lv) for lv in levers}
+    by_seed = _records_by_seed(cfg, ["recovery", *levers])
+    ref = _two_seeds(cfg, by_seed, "recovery")
+    both = {lv: _two_seeds(cfg, by_seed, lv) for lv in levers}
     if ref is None or any(v is None for v in both.values()):
         return None
     est = {lv: paired_estimate(ref, recs) for lv, recs in both.items()}
@@ -427,29 +442,22 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
     return lines
 
 
-def _seed_rows(cfg: LeverStudyConfig, recs: dict[str, ResultSet]) -> list[str]:
+def _seed_rows(cfg: LeverStudyConfig) -> list[str]:
     """Training-seed spread: each lever's prior at another training seed against its seed-0 prior, and the
     recovery − base and round-2 lever − recovery differences over the seeds both have evaluated (two or more)."""
-    again = _validation_records(cfg, {name: f"prior/{name}" for name in SEEDS})
-    if not again:
+    by_seed = _records_by_seed(cfg, [*LEVERS, *ROUND2])
+    if not any(seed != cfg.seed for seeds in by_seed.values() for seed in seeds):
         return []
-    first = {**recs, **_validation_records(cfg, {lv: f"prior/{lv}" for lv in ROUND2})}
     lines = ["", "## Training-seed spread (the same data, another training seed)", "",
              "| prior | validation SR [95 % CI] | this seed − seed 0 (paired, SR points) | collisions / episode |",
              "|---|---|---|---|"]
     for name, (lever, seed) in SEEDS.items():
-        r, r0 = again.get(name), first.get(lever)
+        r, r0 = by_seed[lever].get(seed), by_seed[lever].get(cfg.seed)
         if r is None or r0 is None:
             lines.append(f"| {lever}, seed {seed} | not evaluated yet | – | – |")
             continue
         diff = words(f"{lever} seed {seed}", "seed 0", paired_estimate([r0], [r]))
         lines.append(f"| {lever}, seed {seed} | {_ci(r)} | {diff} | {_coll(r)} |")
-    by_seed: dict[str, dict[int, ResultSet]] = {}  # lever -> training seed -> its validation records
-    for lever, r in first.items():
-        by_seed.setdefault(lever, {})[cfg.seed] = r
-    for name, (lever, seed) in SEEDS.items():
-        if name in again and lever in by_seed:
-            by_seed[lever][seed] = again[name]
     for lever, ref in [("recovery", "base")] + [(lv, "recovery") for lv in ROUND2]:
         common = sorted(set(by_seed.get(lever, {})) & set(by_seed.get(ref, {})))
         if len(common) >= 2:
@@ -580,7 +588,7 @@ def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage], rounds: tuple[
     if chosen:
         lines += _online_rows(cfg, recs.get(chosen), chosen, v2)
     lines += _round2_rows(cfg, recs.get("recovery"))
-    lines += _seed_rows(cfg, recs)
+    lines += _seed_rows(cfg)
     lines += _v1_validation_rows(cfg, recs.get("recovery"))
     lines += list(rounds)
     v1_recs, v2_recs = benchmark_records(cfg)
