@@ -80,6 +80,8 @@ def test_round_two_varies_the_chosen_lever_one_factor_at_a_time(tmp_path):
     assert [a.replace("data/recovery-ctg", "data/recovery") for a in ctg_data] == rec + ["--ctg.num-bearings", "16"]
     ema = _argv(stages["prior/recovery-ema"])
     assert [a.replace("prior/recovery-ema", "prior/recovery") for a in ema] == p_rec + ["--ema-power", "0.75"]
+    cos = _argv(stages["prior/recovery-cosine"])
+    assert [a.replace("prior/recovery-cosine", "prior/recovery") for a in cos] == p_rec + ["--lr-schedule", "cosine"]
     again = _argv(stages["prior/recovery-dart90-seed1"])
     assert again[again.index("--data") + 1].endswith("data/recovery-dart90") and again[again.index("--seed") + 1] == "1"
     assert chosen_lever(_cfg(tmp_path)) is None  # round 2 is not part of round 1's choice

@@ -41,7 +41,9 @@ not the current frame only), ``recovery-patch8`` (recovery's data, RGB and depth
 image, not 4 × 4), ``recovery-ctg`` (recovery's samples with the expert's cost-to-go probes,
 :mod:`navol.nav.cost_to_go`, which the policy also learns to predict from its visual and goal tokens) and
 ``recovery-ema`` (recovery's data and updates, the prior saved as the running average of its weights,
-:mod:`navol.train.weight_average`) — the last four train the prior otherwise (``PRIOR_FLAGS``); none changes
+:mod:`navol.train.weight_average`) and ``recovery-cosine`` (recovery's data and updates, the learning
+rate annealed to 0 on a half cosine, :mod:`navol.train.lr_schedule`, not constant) — the last five train the
+prior otherwise (``PRIOR_FLAGS``); none changes
 round 1's choice or its online runs.
 ``SEEDS`` trains some priors again with another training seed on the same data; where a round-2 lever
 has both seeds it is compared with recovery over both.
@@ -88,12 +90,14 @@ ROUND2: dict[str, tuple[str, int]] = {"recovery-fixed": ("recovery-fixed", 1), "
                                        "recovery-contact50": ("recovery-contact50", 1),
                                        "recovery-dart90": ("recovery-dart90", 1),
                                        "recovery-mem4": ("recovery", 1), "recovery-patch8": ("recovery", 1),
-                                       "recovery-ctg": ("recovery-ctg", 1), "recovery-ema": ("recovery", 1)}
+                                       "recovery-ctg": ("recovery-ctg", 1), "recovery-ema": ("recovery", 1),
+                                       "recovery-cosine": ("recovery", 1)}
 #: round-2 levers whose prior trains otherwise (a memory, a token grid, an auxiliary head, a weight average):
 #: lever -> its extra offline-training flags
 PRIOR_FLAGS: dict[str, tuple[str, ...]] = {"recovery-mem4": ("--memory-size", "4", "--memory-stride", "7"),
                                            "recovery-patch8": ("--patch", "8"), "recovery-ctg": ("--aux-ctg", "true"),
-                                           "recovery-ema": ("--ema-power", "0.75")}
+                                           "recovery-ema": ("--ema-power", "0.75"),
+                                           "recovery-cosine": ("--lr-schedule", "cosine")}
 #: training-seed spread: a lever's prior again with another training seed (same data) -> (lever, seed)
 SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1": ("recovery", 1),
                                      "base-seed2": ("base", 2), "recovery-seed2": ("recovery", 2),
@@ -103,7 +107,10 @@ SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1"
                                      "recovery-mem4-seed1": ("recovery-mem4", 1),
                                      "recovery-patch8-seed1": ("recovery-patch8", 1),
                                      "recovery-ctg-seed1": ("recovery-ctg", 1),
-                                     "recovery-ema-seed1": ("recovery-ema", 1)}
+                                     "recovery-ema-seed1": ("recovery-ema", 1),
+                                     "recovery-cosine-seed1": ("recovery-cosine", 1),
+                                     "recovery-cosine-seed2": ("recovery-cosine", 2),
+                                     "recovery-cosine-seed3": ("recovery-cosine", 3)}
 #: the shipped policy v2 is compared with
 V1_CHECKPOINT = "checkpoints/cpu-small-v1"
 #: learning-curve points of the online stage (fractions of its training time), evaluated on validation
@@ -425,7 +432,9 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
              "1 m straight move, blocked = losing it), which the policy also predicts from its visual and goal "
              "tokens (an auxiliary loss); `recovery-ema`: recovery's data and updates, the prior saved as the "
              "exponential moving average of its weights (decay 1 − (1 + step)^−0.75, diffusion_policy's; "
-             "recovery: the last step's weights).", "",
+             "recovery: the last step's weights); `recovery-cosine`: recovery's data and updates, the learning rate "
+             "annealed from 5e-4 to 0 on a half cosine (diffusion_policy's schedule, no warm-up; recovery: constant).",
+             "",
              "| lever | dataset | updates | validation SR [95 % CI] | lever − recovery (paired, SR points) | "
              f"failures ({' / '.join(FAILURE_CAUSES)}) | collisions / episode | ade_near [m] | "
              "core-minutes (data + prior) |", "|---|---|---|---|---|---|---|---|---|"]

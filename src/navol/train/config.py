@@ -22,6 +22,7 @@ from navol.sim.env import NavEnvConfig
 from navol.train.diagnostics import DiagnosticsConfig
 from navol.train.execution_noise import ExecutionNoiseConfig
 from navol.train.learner import OFFLINE_OPTIMIZER, ONLINE_OPTIMIZER, LearnerConfig
+from navol.train.lr_schedule import LR_SCHEDULES
 from navol.train.scene_files import scene_file_paths
 
 __all__ = [
@@ -237,6 +238,8 @@ class OfflineConfig:
                                     # (all threads; the same compute on a shared machine)
     batch_size: int = 64  # global minibatch size (split evenly over ranks)
     lr: float = OFFLINE_OPTIMIZER.lr  # AdamW learning rate
+    lr_schedule: str = "constant"  # the rate over the run: 'constant', or 'cosine' (annealed to 0 at `steps`
+                                   # on a half cosine, diffusion_policy's schedule, without warm-up)
     weight_decay: float = OFFLINE_OPTIMIZER.weight_decay  # AdamW weight decay
     max_grad_norm: float = OFFLINE_OPTIMIZER.max_grad_norm  # gradient-norm clip (0 = no clipping)
     critic_weight: float = OFFLINE_OPTIMIZER.critic_weight  # lambda: total loss = actor + lambda * critic
@@ -274,6 +277,7 @@ class OfflineConfig:
         check_choice(self, "time_limit_clock", ("wall", "cpu"))
         check_range(self, "batch_size", 1)
         check_range(self, "lr", 0.0, lo_open=True)
+        check_choice(self, "lr_schedule", LR_SCHEDULES)
         check_range(self, "weight_decay", 0.0)
         check_range(self, "max_grad_norm", 0.0)
         check_range(self, "critic_weight", 0.0)

@@ -111,6 +111,11 @@ class Learner:
         opt_cls = torch.optim.AdamW if cfg.optimizer == "adamw" else torch.optim.Adam
         self.optimizer = opt_cls(self.params, lr=cfg.lr, weight_decay=cfg.weight_decay)
 
+    def set_lr(self, lr: float) -> None:
+        """Use learning rate ``lr`` from the next step on (every parameter group)."""
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
+
     def step(self, batch: Minibatch, generator: torch.Generator | None = None) -> dict[str, float]:
         """One optimizer step on ``batch``; returns loss, actor, critic and grad_norm (floats)."""
         self.policy.train()

@@ -7,7 +7,8 @@ encoder unless it is frozen), and minimises the DDPM actor loss on the expert
 trajectory plus lambda x the critic loss. The critic's trajectory for each
 sample is, with equal probability, the expert's or one of the perturbed
 negatives the collector stored with their map-computed safety, so it learns
-to tell safe from unsafe. Checkpoints go to ``<run>/checkpoints/iter-<step>``
+to tell safe from unsafe. The learning rate follows ``lr_schedule`` (:mod:`navol.train.lr_schedule`)
+over ``steps``. Checkpoints go to ``<run>/checkpoints/iter-<step>``
 (atomic; ``--resume`` continues a run). With ``ema_power`` > 0 a checkpoint's model,
 and the held-out diagnostics, are the running average of the weights
 (:mod:`navol.train.weight_average`); the trained weights travel in its training state.
@@ -32,6 +33,7 @@ from navol.train.dataset_batcher import DatasetBatcher
 from navol.train.diagnostics import TrainingDiagnostics
 from navol.train.distributed import DistContext, all_reduce_mean, barrier
 from navol.train.learner import Learner
+from navol.train.lr_schedule import lr_factor
 from navol.train.policy_init import load_policy_weights, save_policy
 from navol.train.train_clock import TrainClock
 from navol.train.run_checkpoints import CheckpointManager, generator_states, restore_generators
@@ -94,11 +96,13 @@ class OfflineTrainer:
         return self.rng.choice(self.indices, size=min(local, len(self.indices)), replace=False)
 
     def train_step(self) -> dict[str, float]:
-        """One optimizer step on a fresh minibatch (and the weight average's update)."""
+        """One optimizer step on a fresh minibatch at the schedule's rate (and the weight average's update)."""
+        lr = self.cfg.lr * lr_factor(self.cfg.lr_schedule, min(self.step_count, self.cfg.steps - 1), self.cfg.steps)
+        self.learner.set_lr(lr)
         out = self.learner.step(self.batcher(self._draw(), self.rng), generator=self.noise)
         if self.average is not None:
             self.average.update(self.policy)
-        return out
+        return {**out, "lr": lr}
 
     def run(self) -> dict[str, float]:
         """Train until ``cfg.steps``; logs every ``log_every`` steps; returns the last metrics."""
