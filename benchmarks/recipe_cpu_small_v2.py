@@ -34,6 +34,8 @@ from navol.experiment.plan import EVAL_INFERENCE
 from navol.experiment.statistics import paired_estimate, words
 from navol.experiment.runner import StageRunner
 from navol.experiment.sampling_levers import SAMPLED, SAMPLING, build_sampling_stages, sampling_rows
+from navol.experiment.snapshots import (SNAPSHOT, SNAPSHOT_LEVERS, build_snapshot_stages, snapshot_priors,
+                                       snapshot_rows)
 
 #: the order in which ``all`` works through the stages (training first, the benchmark last)
 ORDER = ("heldout", "data/base", "data/recovery", *(f"prior/{lv}" for lv in LEVERS),
@@ -42,7 +44,9 @@ ORDER = ("heldout", "data/base", "data/recovery", *(f"prior/{lv}" for lv in LEVE
          *(f"eval:prior/{lv}" for lv in ROUND2), *(f"prior/{lv}" for lv in SEEDS),
          *(f"eval:prior/{lv}" for lv in SEEDS),
          *(f"eval:sampling/{v}/{ck.replace('/', '-')}" for ck in SAMPLED for v in SAMPLING),
-         *(f"eval:benchmark/v2-{lv}" for lv in ROUND2))
+         *(f"eval:benchmark/v2-{lv}" for lv in ROUND2),
+         *(f"eval:prior/{p}/snapshot-{SNAPSHOT}" for lv in SNAPSHOT_LEVERS
+           for p in snapshot_priors(LeverStudyConfig(), lv).values()))
 
 
 def _resolve(request: str, stages: dict) -> list[str]:
@@ -93,7 +97,7 @@ def _export(cfg: LeverStudyConfig, out: Path) -> None:
 def _stages(cfg: LeverStudyConfig, jobs: int) -> dict:
     """Every stage known now: the levers' (later ones once the choices before them are made) and round 3's."""
     return {**build_lever_stages(cfg, chosen_lever(cfg), jobs, chosen_v2(cfg), round2_candidate(cfg)),
-            **build_sampling_stages(cfg, jobs)}
+            **build_sampling_stages(cfg, jobs), **build_snapshot_stages(cfg, jobs)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -114,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
                            online_iterations=args.online_iterations)
     stages = _stages(cfg, args.jobs)
     if args.stage == "report":
-        Path(args.docs).write_text(lever_report(cfg, stages, tuple(sampling_rows(cfg))))
+        Path(args.docs).write_text(lever_report(cfg, stages, tuple(sampling_rows(cfg) + snapshot_rows(cfg))))
         print(f"report written to {args.docs}")
         return 0
     if args.stage == "export":

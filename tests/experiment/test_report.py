@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from navol.bench.records import EpisodeRecord, ResultSet, write_records
+from navol.errors import InputError
 from navol.experiment.plan import ExperimentConfig, build_stages
 from navol.experiment.report import write_report
 from navol.experiment.statistics import arm_estimate, paired_estimate, t_interval, words
@@ -36,6 +37,22 @@ def test_paired_estimate_signs_and_seed_interval():
     assert np.isnan(t_interval([0.5])[0])
     est = arm_estimate(b)
     assert est.episodes[0] <= est.mean <= est.episodes[1]
+
+
+def test_several_sets_of_a_seed_count_as_one_seed_in_the_seed_interval():
+    sets = [_set("A", [1, 1, 0, 0]), _set("A", [1, 0, 0, 0]), _set("A", [1, 1, 1, 0]), _set("A", [1, 1, 1, 1])]
+    est = arm_estimate(sets, seeds=[0, 0, 1, 1])  # two seeds, two snapshots each
+    seed_means = [np.mean([e.mean for e in est.per_seed[:2]]), np.mean([e.mean for e in est.per_seed[2:]])]
+    assert est.n_seeds == 2 and est.mean == pytest.approx(np.mean(seed_means))
+    assert est.seeds == pytest.approx(t_interval(seed_means))
+    assert est.episodes == arm_estimate(sets).episodes  # every set counts once over the episodes
+    ref = [_set("B", [0, 0, 0, 0])] * 4
+    d = paired_estimate(ref, sets, seeds=[0, 0, 1, 1])
+    assert d.n_seeds == 2 and d.mean == pytest.approx(est.mean) and "over 2 seeds [" in words("A", "B", d)
+    with pytest.raises(InputError, match="as many result sets"):
+        arm_estimate(sets[:3], seeds=[0, 0, 1])
+    with pytest.raises(InputError, match="3 training seeds named for 4"):
+        arm_estimate(sets, seeds=[0, 0, 1])
 
 
 def test_report_tables_from_fixture_csvs(tmp_path):

@@ -188,6 +188,8 @@ class Stage:
     commit_checkpoint: bool = False  # keep the checkpoint in results/ (a fresh clone needs it: the O priors)
     charged_from: tuple[str, ...] = ()  # stages whose charged minutes the budget is computed from (S: O)
     curve: tuple[float, ...] = ()  # fractions of the training time whose checkpoints are kept for the learning curve
+    snapshot: int = 0  # an evaluation of the checkpoint this many before the final one of the training stage it
+                       # needs first (copied from that stage's run directory, which must still hold it; 0 = none)
 
 
 def stage_name(arm: str, seed: int) -> str:

@@ -112,6 +112,8 @@ class StageRunner:
 
     def run_stage(self, stage: Stage) -> None:
         """Run the unfinished steps of ``stage``, then write its artifacts and DONE."""
+        if stage.snapshot and not self.dry:
+            self._keep_snapshot(stage)
         for step in stage.steps:
             self._run_step(stage, step)
         if self.dry:
@@ -215,6 +217,8 @@ class StageRunner:
         if stage.checkpoint_from:
             step = next(st for st in stage.steps if st.name == stage.checkpoint_from)
             done.update(self._keep_checkpoints(stage, Path(step.out), sdir))
+        if stage.snapshot:
+            done["snapshot"] = self._snapshot_source(stage).name
         if stage.name.startswith("eval:"):
             trained = sdir.parent  # evaluated: its learning-curve checkpoints are not needed any more, nor its
             for p in (trained / "curve",) + (() if stage.commit_checkpoint else (trained / "checkpoint",)):
@@ -241,6 +245,25 @@ class StageRunner:
             facts["curve"].append({"name": f"c{i + 1}", "checkpoint": cks[j].name, "fraction": round(frac, 3),
                                    "train_seconds": round(secs[j], 1)})
         return facts
+
+
+    def _snapshot_source(self, stage: Stage) -> Path:
+        """The checkpoint a snapshot evaluation evaluates: ``stage.snapshot`` before the final one in the run
+        directory of the training stage it needs (StageFailed when that directory no longer holds it)."""
+        trained = self.stages[stage.needs[0]]
+        run = Path(next(st for st in trained.steps if st.name == trained.checkpoint_from).out)
+        cks = sorted((run / "checkpoints").glob("iter-*"))
+        final = json.loads((self.stage_dir(trained.name) / "DONE").read_text()).get("checkpoint")
+        if len(cks) <= stage.snapshot or cks[-1].name != final:
+            raise StageFailed(f"{stage.name}: {run}/checkpoints must hold {trained.name}'s final checkpoint {final} "
+                              f"and the {stage.snapshot} before it (it holds {[c.name for c in cks]}); the run "
+                              f"directory is scratch: train the stage again (remove "
+                              f"{self.stage_dir(trained.name) / 'DONE'}; its command is in command.txt there)")
+        return cks[-1 - stage.snapshot]
+
+    def _keep_snapshot(self, stage: Stage) -> None:
+        """Copy the snapshot a snapshot evaluation reads to ``<its stage>/checkpoint`` (model and config)."""
+        _copy_checkpoint(self._snapshot_source(stage), self.stage_dir(stage.name).parent / "checkpoint")
 
 
 def _copy_checkpoint(src: Path, dst: Path) -> None:

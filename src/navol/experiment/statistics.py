@@ -9,7 +9,9 @@ episodes. Two kinds of uncertainty are reported (both 95 %):
 - **seeds**: the training seeds are a sample; a Student-t interval over the per-seed means
   (undefined with one seed).
 
-Paired differences ``B − A`` match seed k of B with seed k of A, episode by episode.
+Paired differences ``B − A`` match seed k of B with seed k of A, episode by episode. Where a seed has
+several result sets (the last checkpoints of one run, ``seeds`` naming each set's training seed), each set
+counts once at the episode level and the seed-level interval is over the seeds' means.
 """
 
 from __future__ import annotations
@@ -38,17 +40,20 @@ class SeedEstimate:
 
     mean: mean of the per-seed values; seeds: (lo, hi) Student-t 95 % interval over seeds (NaN with
     one seed); episodes: (lo, hi) bootstrap interval over episodes of the seed-averaged values;
-    per_seed: each seed's :class:`~navol.bench.metrics.Estimate` (episode-level CI), in seed order.
+    per_seed: each result set's :class:`~navol.bench.metrics.Estimate` (episode-level CI), in order
+    (one per seed unless a seed has several sets); groups: the number of seeds when ``per_seed`` holds
+    several sets of a seed (0: one set per seed).
     """
 
     mean: float
     seeds: tuple[float, float]
     episodes: tuple[float, float]
     per_seed: tuple[metrics.Estimate, ...]
+    groups: int = 0
 
     @property
     def n_seeds(self) -> int:
-        return len(self.per_seed)
+        return self.groups or len(self.per_seed)
 
 
 def t_interval(values: Sequence[float]) -> tuple[float, float]:
@@ -74,21 +79,39 @@ def _aligned(sets: Sequence[ResultSet], column: str) -> tuple[list[tuple[str, in
     return keys, np.stack(rows)
 
 
-def arm_estimate(sets: Sequence[ResultSet], column: str = "success", seed: int = 0) -> SeedEstimate:
-    """An arm's ``column`` (mean over scenes of per-scene means) over its seeds' result sets."""
+def _by_seed(per: tuple[metrics.Estimate, ...], pooled: metrics.Estimate,
+             seeds: Sequence[int] | None) -> SeedEstimate:
+    """The estimate from per-set values: the seed-level interval over the means of each seed's sets."""
+    if seeds is None:
+        means = [e.mean for e in per]
+        return SeedEstimate(float(np.mean(means)), t_interval(means), (pooled.lo, pooled.hi), per)
+    if len(seeds) != len(per):
+        raise InputError(f"{len(seeds)} training seeds named for {len(per)} result sets")
+    order = list(dict.fromkeys(seeds))
+    counts = {k: seeds.count(k) for k in order}
+    if len(set(counts.values())) != 1:
+        raise InputError(f"every training seed needs as many result sets as the others: {counts}")
+    means = [float(np.mean([e.mean for e, s in zip(per, seeds) if s == k])) for k in order]
+    return SeedEstimate(float(np.mean(means)), t_interval(means), (pooled.lo, pooled.hi), per, groups=len(order))
+
+
+def arm_estimate(sets: Sequence[ResultSet], column: str = "success", seed: int = 0,
+                 seeds: Sequence[int] | None = None) -> SeedEstimate:
+    """An arm's ``column`` (mean over scenes of per-scene means) over its seeds' result sets; ``seeds``: each
+    set's training seed where a seed has several (the same number each)."""
     if not sets:
         raise InputError("arm_estimate: no result sets")
     per = tuple(metrics.bootstrap_mean(s.column(column), s.scenes, seed=seed, label=f"{column} of {s.agent}")
                 for s in sets)
     keys, arr = _aligned(sets, column)
     pooled = metrics.bootstrap_mean(arr.mean(axis=0), [k[0] for k in keys], seed=seed, label=column)
-    means = [e.mean for e in per]
-    return SeedEstimate(float(np.mean(means)), t_interval(means), (pooled.lo, pooled.hi), per)
+    return _by_seed(per, pooled, seeds)
 
 
 def paired_estimate(a: Sequence[ResultSet], b: Sequence[ResultSet], column: str = "success",
-                    seed: int = 0) -> SeedEstimate:
-    """``B − A`` over seeds: seed k of ``b`` against seed k of ``a`` on the same episodes."""
+                    seed: int = 0, seeds: Sequence[int] | None = None) -> SeedEstimate:
+    """``B − A`` over seeds: seed k of ``b`` against seed k of ``a`` on the same episodes; ``seeds``: each
+    pair's training seed where a seed has several pairs (the same number each)."""
     if len(a) != len(b) or not a:
         raise InputError(f"paired_estimate: {len(a)} seeds of A against {len(b)} of B; pair seed by seed")
     per = tuple(metrics.paired_difference(x.keys, x.column(column), y.keys, y.column(column), seed=seed)
@@ -99,8 +122,7 @@ def paired_estimate(a: Sequence[ResultSet], b: Sequence[ResultSet], column: str 
         raise InputError("paired_estimate: A and B hold different episodes")
     diff = (xb - xa).mean(axis=0)
     pooled = metrics.bootstrap_mean(diff, [k[0] for k in keys], seed=seed, label=f"paired {column}")
-    means = [e.mean for e in per]
-    return SeedEstimate(float(np.mean(means)), t_interval(means), (pooled.lo, pooled.hi), per)
+    return _by_seed(per, pooled, seeds)
 
 
 def points(x: float) -> str:

@@ -1,0 +1,102 @@
+"""The cpu-small-v2 recipe's snapshot protocol: a prior scored over its last checkpoints and its training seeds.
+
+One validation score of one checkpoint is a noisy measure of a recipe: recovery's checkpoint 132 optimiser
+steps before its final one scored 13.5 points lower at training seed 0, and its four training seeds span
+44.5–58.5 %. Levers a few points apart cannot be ranked on one checkpoint of one or two seeds. So for the
+levers in ``SNAPSHOT_LEVERS``, at every training seed the recipe trains, the checkpoint ``SNAPSHOT`` before
+the final one (the prior runs keep their last two, 250 steps apart: iter-003750 before iter-003882) is
+evaluated on validation as well (``eval:prior/<prior>/snapshot-1``, records in
+``prior/<prior>/snapshot-1/eval``). An arm's score is the mean over its seeds of the mean over its final and
+snapshot checkpoints; differences pair seed with seed and snapshot with snapshot on the same episodes, with
+the episode-level interval over all pairs and the seed-level one over the seeds' means
+(:mod:`navol.experiment.statistics`, ``seeds``).
+
+The snapshot is copied from the prior's run directory (scratch, under the recipe's ``work``) when its
+evaluation runs and removed once evaluated: the records are the artifact; the prior's committed training
+command regenerates the checkpoint.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from navol.bench.records import ResultSet
+from navol.experiment.levers import SEEDS, LeverStudyConfig, _pct, _policy_eval
+from navol.experiment.plan import Stage
+from navol.experiment.report import eval_records
+from navol.experiment.statistics import arm_estimate, paired_estimate, words
+
+__all__ = ["SNAPSHOT_LEVERS", "SNAPSHOT", "snapshot_priors", "build_snapshot_stages", "snapshot_rows"]
+
+#: the levers scored over their last checkpoints (the reference first)
+SNAPSHOT_LEVERS = ("recovery", "base", "recovery-cosine")
+#: the checkpoint evaluated beside the final one: this many before it (the priors keep two checkpoints)
+SNAPSHOT = 1
+
+
+def snapshot_priors(cfg: LeverStudyConfig, lever: str) -> dict[int, str]:
+    """The prior stages (without ``prior/``) of ``lever`` by training seed: its own and its SEEDS entries'."""
+    return {cfg.seed: lever, **{seed: name for name, (lv, seed) in SEEDS.items() if lv == lever}}
+
+
+def _name(prior: str) -> str:
+    return f"prior/{prior}/snapshot-{SNAPSHOT}"
+
+
+def build_snapshot_stages(cfg: LeverStudyConfig, jobs: int = 1) -> dict[str, Stage]:
+    """``eval:prior/<prior>/snapshot-1`` for every prior of the snapshot levers, each after its prior."""
+    res, out = Path(cfg.results), {}
+    for lever in SNAPSHOT_LEVERS:
+        for prior in snapshot_priors(cfg, lever).values():
+            name = _name(prior)
+            st = _policy_eval(cfg, f"prior/{prior}", name, cfg.validation, res / name / "checkpoint",
+                              f"v2-prior-{prior}-snapshot-{SNAPSHOT}", jobs, keep=False)
+            out[st.name] = Stage(st.name, st.arm, st.seed, st.steps, st.needs, snapshot=SNAPSHOT)
+    return out
+
+
+def _sets(cfg: LeverStudyConfig, lever: str) -> dict[int, tuple[ResultSet, ResultSet]]:
+    """(final, snapshot) validation records of ``lever`` by training seed, where both are evaluated."""
+    res, out = Path(cfg.results), {}
+    for seed, prior in snapshot_priors(cfg, lever).items():
+        final = eval_records(res, f"prior/{prior}", f"v2-prior-{prior}")
+        snap = eval_records(res, _name(prior), f"v2-prior-{prior}-snapshot-{SNAPSHOT}")
+        if final is not None and snap is not None:
+            out[seed] = (final, snap)
+    return out
+
+
+def _flat(pairs: dict[int, tuple[ResultSet, ResultSet]], seeds: list[int]) -> tuple[list[ResultSet], list[int]]:
+    return [r for s in seeds for r in pairs[s]], [s for s in seeds for _ in pairs[s]]
+
+
+def snapshot_rows(cfg: LeverStudyConfig) -> list[str]:
+    """The protocol's markdown section: each lever's final and snapshot SR by seed, its score, and its
+    difference to the reference (the first of ``SNAPSHOT_LEVERS``) over the seeds both have."""
+    sets = {lv: _sets(cfg, lv) for lv in SNAPSHOT_LEVERS}
+    lines = ["", "## Scored over the last two checkpoints and every training seed", "",
+             f"Each prior's final checkpoint (after {cfg.prior_steps} optimiser steps) and the one written before it "
+             "(the runs checkpoint every 250 steps) on validation, at every training seed; a lever's score is the mean over seeds of the two "
+             "checkpoints' mean. Differences pair seed with seed and checkpoint with checkpoint; the bracket is "
+             "the episode-level 95 % CI, then the one over training seeds.", "",
+             "| lever | validation SR by seed: final / one before (seed) | score [95 % CI, episodes] | "
+             "seeds |", "|---|---|---|---|"]
+    for lever in SNAPSHOT_LEVERS:
+        pairs = sets[lever]
+        if not pairs:
+            lines.append(f"| {lever} | not evaluated yet | – | – |")
+            continue
+        by_seed = "; ".join(f"{_pct(arm_estimate([f]).mean)} / {_pct(arm_estimate([s]).mean)} ({k})"
+                            for k, (f, s) in sorted(pairs.items()))
+        flat, seeds = _flat(pairs, sorted(pairs))
+        est = arm_estimate(flat, seeds=seeds)
+        lines.append(f"| {lever} | {by_seed} | {_pct(est.mean)} [{_pct(est.episodes[0])}, "
+                     f"{_pct(est.episodes[1])}] | {len(pairs)} |")
+    ref = SNAPSHOT_LEVERS[0]
+    for lever in SNAPSHOT_LEVERS[1:]:
+        common = sorted(set(sets[ref]) & set(sets[lever]))
+        if len(common) >= 2:
+            (a, seeds), (b, _) = _flat(sets[ref], common), _flat(sets[lever], common)
+            lines += ["", f"- over seeds {', '.join(map(str, common))} and both checkpoints: "
+                      + words(lever, ref, paired_estimate(a, b, seeds=seeds))]
+    return lines

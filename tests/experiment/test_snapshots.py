@@ -1,0 +1,109 @@
+"""The snapshot protocol: evaluations of each prior's checkpoint before its final one, and the score over both."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from navol.bench.records import write_records
+from navol.experiment.levers import LeverStudyConfig, build_lever_stages
+from navol.experiment.runner import StageFailed, StageRunner
+from navol.experiment.snapshots import SNAPSHOT_LEVERS, build_snapshot_stages, snapshot_priors, snapshot_rows
+from tests.experiment.test_report import _set
+
+
+def _cfg(tmp_path):
+    return LeverStudyConfig(results=str(tmp_path / "res"), work=str(tmp_path / "work"))
+
+
+def test_every_seed_of_each_snapshot_lever_gets_an_evaluation_of_its_checkpoint_before_the_final(tmp_path):
+    cfg = _cfg(tmp_path)
+    stages = build_snapshot_stages(cfg, jobs=2)
+    assert snapshot_priors(cfg, "recovery") == {0: "recovery", 1: "recovery-seed1", 2: "recovery-seed2",
+                                                3: "recovery-seed3"}
+    assert len(stages) == sum(len(snapshot_priors(cfg, lv)) for lv in SNAPSHOT_LEVERS)
+    st = stages["eval:prior/recovery-seed2/snapshot-1"]
+    argv = [a for s in st.steps for a in s.argv]
+    assert st.snapshot == 1 and st.needs == ("prior/recovery-seed2",) and not st.commit_checkpoint
+    assert argv[argv.index("--benchmark") + 1] == "benchmarks/navol-val-v1"
+    assert argv[argv.index("--agent") + 1] == (f"policy:{tmp_path}/res/prior/recovery-seed2/snapshot-1/checkpoint"
+                                               "@num_samples=1,rank=false,sampler=ddpm,steps=10")
+    assert argv[argv.index("--name") + 1] == "v2-prior-recovery-seed2-snapshot-1"
+
+
+def _trained(cfg, prior: str, iters=(3750, 3882)) -> Path:
+    """A prior stage DONE with its run directory holding checkpoints ``iters`` (each marked with its step)."""
+    run = Path(cfg.work) / "prior" / prior / "train" / "checkpoints"
+    for it in iters:
+        ck = run / f"iter-{it:06d}"
+        (ck / "training_state").mkdir(parents=True)
+        (ck / "model.safetensors").write_text(str(it))
+    d = Path(cfg.results) / "prior" / prior
+    d.mkdir(parents=True)
+    (d / "DONE").write_text(json.dumps({"checkpoint": f"iter-{iters[-1]:06d}"}))
+    return run
+
+
+def test_the_runner_evaluates_the_snapshot_copied_from_the_run_and_removes_it_after(tmp_path):
+    cfg = _cfg(tmp_path)
+    stages = {**build_lever_stages(cfg, None), **build_snapshot_stages(cfg)}
+    _trained(cfg, "recovery")
+    seen = []
+
+    def execute(argv, log, on_start):
+        ck = Path(argv[argv.index("--agent") + 1].split(":", 1)[1].split("@")[0])
+        seen.append(((ck / "model.safetensors").read_text(), (ck / "training_state").exists()))
+        out = Path(argv[argv.index("--out") + 1])
+        out.mkdir(parents=True, exist_ok=True)
+        return 0, 1.0, 1.0
+
+    StageRunner(stages, cfg.results, cfg.work, execute=execute, echo=lambda s: None).run(
+        ["eval:prior/recovery/snapshot-1"])
+    assert seen == [("3750", False)]  # the checkpoint before the final one, without its optimiser state
+    d = Path(cfg.results) / "prior" / "recovery" / "snapshot-1"
+    assert json.loads((d / "eval" / "DONE").read_text())["snapshot"] == "iter-003750"
+    assert not (d / "checkpoint").exists()  # evaluated: the records stay, the checkpoint goes
+
+
+def test_a_snapshot_whose_run_directory_is_gone_or_another_run_is_refused_by_name(tmp_path):
+    cfg = _cfg(tmp_path)
+    stages = {**build_lever_stages(cfg, None), **build_snapshot_stages(cfg)}
+    runner = StageRunner(stages, cfg.results, cfg.work, execute=lambda *a: (0, 1.0, 1.0), echo=lambda s: None)
+    _trained(cfg, "base", iters=(3882,))  # a fresh clone after a rerun that kept one checkpoint
+    with pytest.raises(StageFailed, match=r"prior/base's final checkpoint iter-003882 and the 1 before it.*"
+                                          r"train the stage again"):
+        runner.run(["eval:prior/base/snapshot-1"])
+    _trained(cfg, "recovery", iters=(3500, 3750))  # not the run whose final checkpoint is committed
+    (Path(cfg.results) / "prior/recovery/DONE").write_text(json.dumps({"checkpoint": "iter-003882"}))
+    with pytest.raises(StageFailed, match="iter-003500"):
+        runner.run(["eval:prior/recovery/snapshot-1"])
+    assert not (Path(cfg.results) / "prior/recovery/snapshot-1").exists()
+
+
+def _records(cfg, stage: str, label: str, success):
+    d = Path(cfg.results) / stage / "eval"
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "DONE").write_text("{}")
+    write_records(d / f"{label}.csv", _set(label, success))
+
+
+def test_the_score_averages_both_checkpoints_and_pairs_seed_with_seed(tmp_path):
+    cfg = _cfg(tmp_path)
+    text = "\n".join(snapshot_rows(cfg))
+    assert text.count("not evaluated yet") == len(SNAPSHOT_LEVERS)
+    n = np.arange(40)
+    for seed, prior in snapshot_priors(cfg, "recovery").items():  # finals 50 %, snapshots 25 %
+        _records(cfg, f"prior/{prior}", f"v2-prior-{prior}", n % 2 == 0)
+        _records(cfg, f"prior/{prior}/snapshot-1", f"v2-prior-{prior}-snapshot-1", n % 4 == 0)
+    for seed, prior in list(snapshot_priors(cfg, "recovery-cosine").items())[:2]:  # both 75 %; seeds 0, 1 only
+        _records(cfg, f"prior/{prior}", f"v2-prior-{prior}", n % 4 != 0)
+        _records(cfg, f"prior/{prior}/snapshot-1", f"v2-prior-{prior}-snapshot-1", n % 4 != 0)
+    _records(cfg, "prior/base", "v2-prior-base", n < 40)  # a final without its snapshot: not scored
+    rows = {x.split(" | ")[0][2:]: x for x in snapshot_rows(cfg) if x.startswith("| ")}
+    assert "50.0 / 25.0 (0); 50.0 / 25.0 (1); 50.0 / 25.0 (2); 50.0 / 25.0 (3) | 37.5 [" in rows["recovery"]
+    assert rows["recovery"].endswith("| 4 |") and "not evaluated yet" in rows["base"]
+    assert rows["recovery-cosine"].endswith("| 2 |") and "| 75.0 [" in rows["recovery-cosine"]
+    text = "\n".join(snapshot_rows(cfg))
+    assert ("over seeds 0, 1 and both checkpoints: recovery-cosine − recovery = +37.5 [" in text
+            and "over 2 seeds [" in text and "recovery-cosine higher" in text)
