@@ -27,8 +27,9 @@ import sys
 from pathlib import Path
 
 from navol.bench.registry import inference_overrides
+from navol.experiment.lever_report import lever_report
 from navol.experiment.levers import (LEVERS, ONLINE, ROUND2, SEEDS, LeverStudyConfig, benchmark_records,
-                                     build_lever_stages, chosen_lever, chosen_v2, lever_report, round2_candidate)
+                                     build_lever_stages, chosen_lever, chosen_v2, round2_candidate)
 from navol.experiment.orchestra import with_needs
 from navol.experiment.plan import EVAL_INFERENCE
 from navol.experiment.statistics import paired_estimate, words

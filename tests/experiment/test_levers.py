@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from navol.bench.records import write_records
+from navol.experiment.lever_report import lever_report
 from navol.experiment.levers import (FIXED, LEVERS, ONLINE, ROUND2, SEEDS, LeverStudyConfig, build_lever_stages,
-                                     choose_lever, choose_v2, chosen_lever, chosen_v2, lever_report,
-                                     round2_candidate)
+                                     choose_lever, choose_v2, chosen_lever, chosen_v2, round2_candidate)
 from navol.policy.checkpoint import load_checkpoint
 from tests.experiment.test_report import _set
 

@@ -6,7 +6,8 @@ import numpy as np
 
 from navol.bench.records import write_records
 from navol.bench.registry import inference_overrides
-from navol.experiment.levers import LeverStudyConfig, lever_report
+from navol.experiment.lever_report import lever_report
+from navol.experiment.levers import LeverStudyConfig
 from navol.experiment.sampling_levers import SAMPLED, SAMPLING, build_sampling_stages, sampling_rows, sampling_spec
 from navol.policy.policy import InferenceConfig
 from tests.experiment.test_report import _set

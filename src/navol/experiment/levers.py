@@ -49,30 +49,25 @@ round 1's choice or its online runs.
 has both seeds it is compared with recovery over both.
 
 Stages run on :class:`navol.experiment.runner.StageRunner` (resumable, the CPU time of every command charged);
-``benchmarks/recipe_cpu_small_v2.py`` is the command line.
+``benchmarks/recipe_cpu_small_v2.py`` is the command line, :mod:`navol.experiment.lever_report` the report.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
-from navol.bench import metrics
-from navol.bench.failures import FAILURE_CAUSES, count_failures
 from navol.bench.records import ResultSet
 from navol.config import check_range
 from navol.experiment.plan import (EVAL_INFERENCE, TARGET_POOL, ExperimentConfig, Stage, Step, _collect, _eval,
-                                   _merge, _offline, _online, heldout_stage, stage_dir)
+                                   _merge, _offline, _online, heldout_stage)
 from navol.experiment.report import eval_records
-from navol.experiment.statistics import arm_estimate, paired_estimate, words
+from navol.experiment.statistics import arm_estimate, paired_estimate
 
 __all__ = ["LeverStudyConfig", "LEVERS", "ONLINE", "ROUND2", "PRIOR_FLAGS", "SEEDS", "FIXED", "build_lever_stages",
            "choose_lever", "choose_v2", "chosen_lever", "chosen_v2", "round2_candidate", "benchmark_records",
-           "lever_report", "V1_CHECKPOINT"]
+           "V1_CHECKPOINT"]
 
 #: lever -> (dataset, auxiliary clearance-ray loss)
 LEVERS: dict[str, tuple[str, bool]] = {"base": ("base", False), "recovery": ("recovery", False),
@@ -363,254 +358,3 @@ def benchmark_records(cfg: LeverStudyConfig) -> tuple[ResultSet | None, ResultSe
     """cpu-small-v1's and the v2 candidate's records on the benchmark (None where not evaluated yet)."""
     res = Path(cfg.results)
     return eval_records(res, "benchmark/v1", "cpu-small-v1"), eval_records(res, "benchmark/v2", "cpu-small-v2")
-
-
-def _pct(x: float) -> str:
-    return f"{100 * x:.1f}"
-
-
-def _failures(r: ResultSet) -> str:
-    """Failure counts by cause (navol.bench.failures), in the order of the table's header."""
-    return " / ".join(str(n) for n in count_failures(x.failure for x in r.records).values())
-
-
-def _ade_near(res: Path, stage: str) -> str:
-    """The stage's last held-out ``diag/ade_near`` [m] (its committed metrics), '–' without one."""
-    path = stage_dir(res, stage) / "metrics.jsonl"
-    rows = [json.loads(x) for x in path.read_text().splitlines() if x.strip()] if path.is_file() else []
-    vals = [r["diag/ade_near"] for r in rows if "diag/ade_near" in r]
-    return f"{vals[-1]:.3f}" if vals else "–"
-
-
-def _done(res: Path, stage: str) -> dict:
-    path = stage_dir(res, stage) / "DONE"
-    return json.loads(path.read_text()) if path.is_file() else {}
-
-
-def _minutes(res: Path, stage: str) -> str:
-    return str(_done(res, stage).get("core_minutes", "–"))
-
-
-def _coll(r: ResultSet) -> str:
-    return f"{np.mean([x.collisions for x in r.records]):.2f}"
-
-
-def _ci(r: ResultSet) -> str:
-    est = arm_estimate([r])
-    return f"{_pct(est.mean)} [{_pct(est.episodes[0])}, {_pct(est.episodes[1])}]"
-
-
-def _lever_rows(cfg: LeverStudyConfig, recs: dict[str, ResultSet]) -> list[str]:
-    res, base = Path(cfg.results), recs.get("base")
-    lines = [f"## Levers (offline priors from scratch, {cfg.prior_steps} optimiser steps each)", "",
-             "| lever | data | clearance-ray loss | validation SR [95 % CI] | lever − base (paired, SR points) |"
-             f" failures ({' / '.join(FAILURE_CAUSES)}) | collisions / episode | ade_near [m] | core-minutes |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for lever, (data, aux) in LEVERS.items():
-        r, head = recs.get(lever), f"| {lever} | {data} | {'yes' if aux else 'no'} |"
-        if r is None:
-            lines.append(f"{head} not evaluated yet | – | – | – | – | – |")
-            continue
-        diff = words(lever, "base", paired_estimate([base], [r])) if base is not None and lever != "base" else (
-            "reference" if lever == "base" else "–")
-        lines.append(f"{head} {_ci(r)} | {diff} | {_failures(r)} | {_coll(r)} | {_ade_near(res, f'prior/{lever}')} | "
-                     f"{_minutes(res, f'prior/{lever}')} |")
-    return lines
-
-
-def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
-    """Round 2: each variant of ``recovery`` against it on validation, paired."""
-    res = Path(cfg.results)
-    lines = ["", "## Round 2: variants of the chosen lever, against it", "",
-             "`recovery-fixed`: recovery's data collected in the benchmark's robot and camera; `recovery-2x`, "
-             "`recovery-4x`: twice and four times the data and the updates (scale); `recovery-contact50`: half the "
-             "episodes start in contact (recovery: a quarter); `recovery-dart90`: DART heading noise up to 90° "
-             "(recovery: 45°); `recovery-mem4`: recovery's data, the policy sees 4 RGB frames 1.05 s apart (7 "
-             "control steps; recovery: the current frame only); `recovery-patch8`: recovery's data, RGB and depth "
-             "tokens of 8 px (8 × 8 per image; recovery: 16 px, 4 × 4); `recovery-ctg`: recovery's samples with "
-             f"the expert's cost-to-go probes ({cfg.ctg_bearings} directions all round, the gain on the goal of a "
-             "1 m straight move, blocked = losing it), which the policy also predicts from its visual and goal "
-             "tokens (an auxiliary loss); `recovery-ema`: recovery's data and updates, the prior saved as the "
-             "exponential moving average of its weights (decay 1 − (1 + step)^−0.75, diffusion_policy's; "
-             "recovery: the last step's weights); `recovery-cosine`: recovery's data and updates, the learning rate "
-             "annealed from 5e-4 to 0 on a half cosine (diffusion_policy's schedule, no warm-up; recovery: constant).",
-             "",
-             "| lever | dataset | updates | validation SR [95 % CI] | lever − recovery (paired, SR points) | "
-             f"failures ({' / '.join(FAILURE_CAUSES)}) | collisions / episode | ade_near [m] | "
-             "core-minutes (data + prior) |", "|---|---|---|---|---|---|---|---|---|"]
-    for lever, (data, scale) in ROUND2.items():
-        r = _validation_records(cfg, {lever: f"prior/{lever}"}).get(lever)
-        head = f"| {lever} | {data} | {cfg.prior_steps * scale} |"
-        if r is None:
-            lines.append(f"{head} not evaluated yet | – | – | – | – | – |")
-            continue
-        diff = words(lever, "recovery", paired_estimate([ref], [r])) if ref is not None else "–"
-        cost = [_done(res, n).get("core_minutes") for n in (f"data/{data}", f"prior/{lever}")]
-        lines.append(f"{head} {_ci(r)} | {diff} | {_failures(r)} | {_coll(r)} | {_ade_near(res, f'prior/{lever}')} "
-                     f"| {' + '.join(str(c) for c in cost if c is not None) or '–'} |")
-    return lines
-
-
-def _seed_rows(cfg: LeverStudyConfig) -> list[str]:
-    """Training-seed spread: each lever's prior at another training seed against its seed-0 prior, and the
-    recovery − base and round-2 lever − recovery differences over the seeds both have evaluated (two or more)."""
-    by_seed = _records_by_seed(cfg, [*LEVERS, *ROUND2])
-    if not any(seed != cfg.seed for seeds in by_seed.values() for seed in seeds):
-        return []
-    lines = ["", "## Training-seed spread (the same data, another training seed)", "",
-             "| prior | validation SR [95 % CI] | this seed − seed 0 (paired, SR points) | collisions / episode |",
-             "|---|---|---|---|"]
-    for name, (lever, seed) in SEEDS.items():
-        r, r0 = by_seed[lever].get(seed), by_seed[lever].get(cfg.seed)
-        if r is None or r0 is None:
-            lines.append(f"| {lever}, seed {seed} | not evaluated yet | – | – |")
-            continue
-        diff = words(f"{lever} seed {seed}", "seed 0", paired_estimate([r0], [r]))
-        lines.append(f"| {lever}, seed {seed} | {_ci(r)} | {diff} | {_coll(r)} |")
-    for lever, ref in [("recovery", "base")] + [(lv, "recovery") for lv in ROUND2]:
-        common = sorted(set(by_seed.get(lever, {})) & set(by_seed.get(ref, {})))
-        if len(common) >= 2:
-            est = paired_estimate([by_seed[ref][s] for s in common], [by_seed[lever][s] for s in common])
-            head = "both seeds" if len(common) == 2 else f"seeds {', '.join(map(str, common))}"
-            lines += ["", f"- over {head}: " + words(lever, ref, est)]
-    for lever in ("base", "recovery"):
-        seeds = by_seed.get(lever, {})
-        if len(seeds) > 2:
-            srs = ", ".join(f"{_pct(arm_estimate([seeds[s]]).mean)} (seed {s})" for s in sorted(seeds))
-            lines += ["", f"- {lever}'s validation SR by training seed: {srs}; over the "
-                          f"{len(seeds)}: {_pct(arm_estimate(list(seeds.values())).mean)} %"]
-    return lines
-
-
-def _v1_validation_rows(cfg: LeverStudyConfig, recovery: ResultSet | None) -> list[str]:
-    """cpu-small-v1 (the shipped policy, online phases included) on the validation episodes, against recovery."""
-    v1 = eval_records(Path(cfg.results), "validation/v1", "cpu-small-v1")
-    if v1 is None:
-        return []
-    lines = ["", "## cpu-small-v1 on the validation episodes (a reference)", "",
-             f"- cpu-small-v1: {_ci(v1)} % SR, {_coll(v1)} colliding steps per episode, failures "
-             f"({' / '.join(FAILURE_CAUSES)}) {_failures(v1)}"]
-    if recovery is not None:
-        lines.append("- " + words("recovery (seed 0)", "cpu-small-v1", paired_estimate([v1], [recovery])))
-    return lines
-
-
-def _online_rows(cfg: LeverStudyConfig, prior: ResultSet | None, chosen: str, v2: str | None) -> list[str]:
-    res, recs = Path(cfg.results), _online_records(cfg)
-    if not recs:
-        return []
-    lines = ["", f"## Online imitation from the chosen prior ({cfg.online_iterations} iterations each)", "",
-             "| online run | embodiment | validation SR [95 % CI] | curve (1/3, 2/3 of the run) | run − prior "
-             f"(paired, SR points) | failures ({' / '.join(FAILURE_CAUSES)}) | collisions / episode | ade_near [m] "
-             "| core-minutes |", "|---|---|---|---|---|---|---|---|---|"]
-    for name, flags in ONLINE.items():
-        r = recs.get(name)
-        body = "benchmark's robot and camera" if flags else "randomised robot and camera"
-        if r is None:
-            lines.append(f"| {name} | {body} | not evaluated yet | – | – | – | – | – | – |")
-            continue
-        curve = [_pct(arm_estimate([c]).mean) for i in range(len(CURVE))
-                 if (c := eval_records(res, name, f"v2-{name}-c{i + 1}", "curve")) is not None]
-        diff = words(name, f"prior {chosen}", paired_estimate([prior], [r])) if prior is not None else "–"
-        lines.append(f"| {name} | {body} | {_ci(r)} | {', '.join(curve) or '–'} | {diff} | {_failures(r)} | "
-                     f"{_coll(r)} | {_ade_near(res, name)} | {_minutes(res, name)} |")
-    if len(recs) == len(ONLINE):
-        a, b = list(ONLINE)[:2]
-        lines += ["", "- " + words(b, a, paired_estimate([recs[a]], [recs[b]])),
-                  f"- cpu-small-v2's checkpoint (highest validation SR among the prior `prior/{chosen}`, no online "
-                  f"phase, and the online runs; ties to the prior): **{v2}**"]
-    return lines
-
-
-def _benchmark_rows(v1: ResultSet, v2: ResultSet, which: str = "The v2 candidate") -> list[str]:
-    """v1 and v2 on the same benchmark episodes: SR, SPL, collisions, hard episodes, paired differences."""
-    lines = ["", f"## {which} against cpu-small-v1 (all benchmark episodes)", "",
-             "| policy | SR [95 % CI] | SPL | collisions / episode | hard episodes SR |", "|---|---|---|---|---|"]
-    for name, r in (("cpu-small-v1", v1), ("cpu-small-v2", v2)):
-        hard = [x.success for x in r.records if x.difficulty == "hard"]
-        lines.append(f"| {name} | {_ci(r)} | {_pct(arm_estimate([r], 'spl').mean)} | {_coll(r)} | "
-                     f"{_pct(float(np.mean(hard))) if hard else '–'} ({len(hard)}) |")
-    coll = metrics.paired_difference(v1.keys, v1.column("collisions").astype(float), v2.keys,
-                                     v2.column("collisions").astype(float))
-    lines += ["", "- " + words("v2", "v1", paired_estimate([v1], [v2])),
-              f"- collisions / episode: v2 − v1 = {coll.mean:+.2f} [{coll.lo:+.2f}, {coll.hi:+.2f}] "
-              f"({'v2 fewer' if coll.hi < 0 else 'v2 more' if coll.lo > 0 else 'the CI includes 0'})"]
-    return lines
-
-
-def _cost_rows(cfg: LeverStudyConfig, stages: dict[str, Stage], chosen: str, v2: str) -> list[str]:
-    """v2's training path in CPU-core-hours (datasets included); validation SR against CPU-core-hours at the
-    prior and along every online run from it (curve checkpoints charged their share of the run's CPU time);
-    the whole recipe as run."""
-    res = Path(cfg.results)
-    path = ["heldout", f"data/{LEVERS[chosen][0]}", f"prior/{chosen}"] + ([v2] if v2 in ONLINE else [])
-    facts = {n: _done(res, n) for n in path}
-    if not all(facts.values()):
-        return []
-    prior = sum(facts[n]["core_minutes"] for n in path[:3])
-    points = [(f"prior/{chosen}", prior, eval_records(res, f"prior/{chosen}", f"v2-prior-{chosen}"),
-               v2 == f"prior/{chosen}")]
-    for name in ONLINE:
-        run = _done(res, name)
-        for c in run.get("curve", []):
-            points.append((f"{name} {c['name']} ({c['checkpoint']})",
-                           prior + run["core_minutes"] * c["train_seconds"] / run["train_seconds"],
-                           eval_records(res, name, f"v2-{name}-{c['name']}", "curve"), False))
-        if run:
-            points.append((f"{name} ({run.get('checkpoint', 'end')})", prior + run["core_minutes"],
-                           eval_records(res, name, f"v2-{name}"), name == v2))
-    for lever, (data, _) in ROUND2.items():  # the offline scale curve: priors on more data, more updates
-        own = [_done(res, n) for n in ("heldout", f"data/{data}", f"prior/{lever}")]
-        if all(own):
-            points.append((f"prior/{lever}", sum(d["core_minutes"] for d in own),
-                           eval_records(res, f"prior/{lever}", f"v2-prior-{lever}"), False))
-    lines = ["", "## Training cost and SR against it", "",
-             f"v2's path: {', '.join(f'`{n}`' for n in path)}; the online runs start from the prior; round 2's "
-             "priors are trained from scratch on their own data. CPU time of every command, charged by the runner.",
-             "",
-             "| checkpoint | CPU-core-hours (datasets included) | validation SR [95 % CI] |", "|---|---|---|"]
-    lines += [f"| {'**v2**: ' if mine else ''}{name} | {minutes / 60:.2f} | "
-              f"{_ci(r) if r is not None else 'not evaluated yet'} |" for name, minutes, r, mine in points]
-    total = sum(f["core_minutes"] for f in facts.values())
-    every = sum(_done(res, n).get("core_minutes", 0.0) for n in stages)
-    lines += ["", f"- v2's training path: {total / 60:.2f} CPU-core-hours; the whole recipe as run (every lever, "
-              f"every online run, every evaluation, v1's benchmark evaluation included): {every / 60:.2f} "
-              "CPU-core-hours"]
-    return lines
-
-
-def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage], rounds: tuple[str, ...] = ()) -> str:
-    """Markdown: every lever's validation SR, its paired difference to ``base``, the choice, the online
-    runs' curves and final validation SR, later rounds' sections (``rounds``: their markdown lines), v2
-    against v1 on the benchmark; from committed records only."""
-    res = Path(cfg.results)
-    lines = ["# cpu-small-v2: the recipe's levers, measured", "",
-             f"Generated by `python benchmarks/recipe_cpu_small_v2.py --stage report` from `{cfg.results}/`. "
-             f"Levers are compared on `{cfg.validation}` (training-range scenes no arm trains on), paired; the "
-             f"benchmark (`{cfg.benchmark}`) is used once, for v2 against v1. Inference everywhere: "
-             f"{EVAL_INFERENCE}. ade_near: the last held-out open-loop error of the plan's first metre "
-             "(`diag/ade_near` of the training run).", ""]
-    recs = _prior_records(cfg)
-    lines += _lever_rows(cfg, recs)
-    chosen, v2 = chosen_lever(cfg), chosen_v2(cfg)
-    lines += ["", f"Chosen (highest validation SR, ties to the simpler): **{chosen or 'not yet'}**."]
-    if chosen:
-        lines += _online_rows(cfg, recs.get(chosen), chosen, v2)
-    lines += _round2_rows(cfg, recs.get("recovery"))
-    lines += _seed_rows(cfg)
-    lines += _v1_validation_rows(cfg, recs.get("recovery"))
-    lines += list(rounds)
-    v1_recs, v2_recs = benchmark_records(cfg)
-    if v1_recs is not None and v2_recs is not None:
-        lines += _benchmark_rows(v1_recs, v2_recs)
-    r2 = round2_candidate(cfg)
-    r2_recs = eval_records(res, f"benchmark/v2-{r2}", f"cpu-small-v2-{r2}") if r2 else None
-    if v1_recs is not None and r2_recs is not None:
-        lines += _benchmark_rows(v1_recs, r2_recs, f"Round 2's candidate (`prior/{r2}`)")
-    if chosen and v2:
-        lines += _cost_rows(cfg, stages, chosen, v2)
-    lines += ["", "## Commands", "", "```"]
-    for name in stages:
-        lines += _done(res, name).get("commands", [])
-    lines += ["```", ""]
-    return "\n".join(lines)

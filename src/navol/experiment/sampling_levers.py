@@ -25,7 +25,8 @@ from pathlib import Path
 
 from navol.bench.failures import FAILURE_CAUSES
 from navol.bench.records import ResultSet
-from navol.experiment.levers import LeverStudyConfig, _ci, _coll, _failures, _policy_eval
+from navol.experiment.lever_report import _ci, _coll, _failures
+from navol.experiment.levers import LeverStudyConfig, _policy_eval
 from navol.experiment.plan import EVAL_INFERENCE, Stage
 from navol.experiment.report import eval_records
 from navol.experiment.statistics import paired_estimate, words

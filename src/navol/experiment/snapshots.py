@@ -21,7 +21,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from navol.bench.records import ResultSet
-from navol.experiment.levers import SEEDS, LeverStudyConfig, _pct, _policy_eval
+from navol.experiment.lever_report import _pct
+from navol.experiment.levers import SEEDS, LeverStudyConfig, _policy_eval
 from navol.experiment.plan import Stage
 from navol.experiment.report import eval_records
 from navol.experiment.statistics import arm_estimate, paired_estimate, words
