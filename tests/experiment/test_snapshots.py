@@ -100,9 +100,12 @@ def test_the_score_averages_both_checkpoints_and_pairs_seed_with_seed(tmp_path):
         _records(cfg, f"prior/{prior}", f"v2-prior-{prior}", n % 4 != 0)
         _records(cfg, f"prior/{prior}/snapshot-1", f"v2-prior-{prior}-snapshot-1", n % 4 != 0)
     _records(cfg, "prior/base", "v2-prior-base", n < 40)  # a final without its snapshot: not scored
+    (Path(cfg.results) / "prior/recovery/DONE").write_text(json.dumps({"checkpoint": "iter-003882"}))
+    (Path(cfg.results) / "prior/recovery/snapshot-1/eval/DONE").write_text(json.dumps({"snapshot": "iter-003750"}))
     rows = {x.split(" | ")[0][2:]: x for x in snapshot_rows(cfg) if x.startswith("| ")}
     assert "50.0 / 25.0 (0); 50.0 / 25.0 (1); 50.0 / 25.0 (2); 50.0 / 25.0 (3) | 37.5 [" in rows["recovery"]
     assert rows["recovery"].endswith("| 4 |") and "not evaluated yet" in rows["base"]
+    assert "| recovery | iter-003750, iter-003882 | 50.0 / 25.0 (0)" in rows["recovery"]
     assert rows["recovery-cosine"].endswith("| 2 |") and "| 75.0 [" in rows["recovery-cosine"]
     text = "\n".join(snapshot_rows(cfg))
     assert ("over seeds 0, 1 and both checkpoints: recovery-cosine − recovery = +37.5 [" in text

@@ -4,7 +4,8 @@ One validation score of one checkpoint is a noisy measure of a recipe: recovery'
 steps before its final one scored 13.5 points lower at training seed 0, and its four training seeds span
 44.5–58.5 %. Levers a few points apart cannot be ranked on one checkpoint of one or two seeds. So for the
 levers in ``SNAPSHOT_LEVERS``, at every training seed the recipe trains, the checkpoint ``SNAPSHOT`` before
-the final one (the prior runs keep their last two, 250 steps apart: iter-003750 before iter-003882) is
+the final one (the prior runs keep their last two: iter-003750 before iter-003882, 132 steps earlier; for
+``recovery-4x`` iter-015500 before iter-015528) is
 evaluated on validation as well (``eval:prior/<prior>/snapshot-1``, records in
 ``prior/<prior>/snapshot-1/eval``). An arm's score is the mean over its seeds of the mean over its final and
 snapshot checkpoints; differences pair seed with seed and snapshot with snapshot on the same episodes, with
@@ -21,7 +22,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from navol.bench.records import ResultSet
-from navol.experiment.lever_report import _pct
+from navol.experiment.lever_report import _done, _pct
 from navol.experiment.levers import SEEDS, LeverStudyConfig, _policy_eval
 from navol.experiment.plan import Stage
 from navol.experiment.report import eval_records
@@ -30,7 +31,7 @@ from navol.experiment.statistics import arm_estimate, paired_estimate, words
 __all__ = ["SNAPSHOT_LEVERS", "SNAPSHOT", "snapshot_priors", "build_snapshot_stages", "snapshot_rows"]
 
 #: the levers scored over their last checkpoints (the reference first)
-SNAPSHOT_LEVERS = ("recovery", "base", "recovery-cosine")
+SNAPSHOT_LEVERS = ("recovery", "base", "recovery-cosine", "recovery-4x")
 #: the checkpoint evaluated beside the final one: this many before it (the priors keep two checkpoints)
 SNAPSHOT = 1
 
@@ -67,6 +68,15 @@ def _sets(cfg: LeverStudyConfig, lever: str) -> dict[int, tuple[ResultSet, Resul
     return out
 
 
+def _checkpoints(cfg: LeverStudyConfig, lever: str) -> str:
+    """The checkpoints a lever's score reads (the snapshot's and the final one's names), from its first seed's
+    DONE markers."""
+    stage = f"prior/{snapshot_priors(cfg, lever)[cfg.seed]}"
+    names = [_done(Path(cfg.results), f"eval:{stage}/snapshot-{SNAPSHOT}").get("snapshot"),
+             _done(Path(cfg.results), stage).get("checkpoint")]
+    return ", ".join(n for n in names if n) or "–"
+
+
 def _flat(pairs: dict[int, tuple[ResultSet, ResultSet]], seeds: list[int]) -> tuple[list[ResultSet], list[int]]:
     return [r for s in seeds for r in pairs[s]], [s for s in seeds for _ in pairs[s]]
 
@@ -76,22 +86,22 @@ def snapshot_rows(cfg: LeverStudyConfig) -> list[str]:
     difference to the reference (the first of ``SNAPSHOT_LEVERS``) over the seeds both have."""
     sets = {lv: _sets(cfg, lv) for lv in SNAPSHOT_LEVERS}
     lines = ["", "## Scored over the last two checkpoints and every training seed", "",
-             f"Each prior's final checkpoint (after {cfg.prior_steps} optimiser steps) and the one written before it "
-             "(the runs checkpoint every 250 steps) on validation, at every training seed; a lever's score is the mean over seeds of the two "
+             "Each prior's final checkpoint and the one written before it (the runs checkpoint every 250 steps and "
+             "at their end; the table names both) on validation, at every training seed; a lever's score is the mean over seeds of the two "
              "checkpoints' mean. Differences pair seed with seed and checkpoint with checkpoint; the bracket is "
              "the episode-level 95 % CI, then the one over training seeds.", "",
-             "| lever | validation SR by seed: final / one before (seed) | score [95 % CI, episodes] | "
-             "seeds |", "|---|---|---|---|"]
+             "| lever | checkpoints | validation SR by seed: final / one before (seed) | score [95 % CI, episodes] | "
+             "seeds |", "|---|---|---|---|---|"]
     for lever in SNAPSHOT_LEVERS:
         pairs = sets[lever]
         if not pairs:
-            lines.append(f"| {lever} | not evaluated yet | – | – |")
+            lines.append(f"| {lever} | – | not evaluated yet | – | – |")
             continue
         by_seed = "; ".join(f"{_pct(arm_estimate([f]).mean)} / {_pct(arm_estimate([s]).mean)} ({k})"
                             for k, (f, s) in sorted(pairs.items()))
         flat, seeds = _flat(pairs, sorted(pairs))
         est = arm_estimate(flat, seeds=seeds)
-        lines.append(f"| {lever} | {by_seed} | {_pct(est.mean)} [{_pct(est.episodes[0])}, "
+        lines.append(f"| {lever} | {_checkpoints(cfg, lever)} | {by_seed} | {_pct(est.mean)} [{_pct(est.episodes[0])}, "
                      f"{_pct(est.episodes[1])}] | {len(pairs)} |")
     ref = SNAPSHOT_LEVERS[0]
     for lever in SNAPSHOT_LEVERS[1:]:
