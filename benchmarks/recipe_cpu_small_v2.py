@@ -35,8 +35,8 @@ from navol.experiment.plan import EVAL_INFERENCE
 from navol.experiment.statistics import paired_estimate, words
 from navol.experiment.runner import StageRunner
 from navol.experiment.sampling_levers import SAMPLED, SAMPLING, build_sampling_stages, sampling_rows
-from navol.experiment.snapshots import (SNAPSHOT, SNAPSHOT_LEVERS, build_snapshot_stages, snapshot_priors,
-                                       snapshot_rows)
+from navol.experiment.snapshots import (NOISE_PRIORS, NOISE_SEEDS, SNAPSHOT, SNAPSHOT_LEVERS, build_snapshot_stages,
+                                       snapshot_priors, snapshot_rows)
 
 #: the order in which ``all`` works through the stages (training first, the benchmark last)
 ORDER = ("heldout", "data/base", "data/recovery", *(f"prior/{lv}" for lv in LEVERS),
@@ -47,7 +47,8 @@ ORDER = ("heldout", "data/base", "data/recovery", *(f"prior/{lv}" for lv in LEVE
          *(f"eval:sampling/{v}/{ck.replace('/', '-')}" for ck in SAMPLED for v in SAMPLING),
          *(f"eval:benchmark/v2-{lv}" for lv in ROUND2),
          *(f"eval:prior/{p}/snapshot-{SNAPSHOT}" for lv in SNAPSHOT_LEVERS
-           for p in snapshot_priors(LeverStudyConfig(), lv).values()))
+           for p in snapshot_priors(LeverStudyConfig(), lv).values()),
+         *(f"eval:prior/{p}/noise-{k}" for p in NOISE_PRIORS for k in NOISE_SEEDS))
 
 
 def _resolve(request: str, stages: dict) -> list[str]:

@@ -22,7 +22,10 @@ def test_every_seed_of_each_snapshot_lever_gets_an_evaluation_of_its_checkpoint_
     stages = build_snapshot_stages(cfg, jobs=2)
     assert snapshot_priors(cfg, "recovery") == {0: "recovery", 1: "recovery-seed1", 2: "recovery-seed2",
                                                 3: "recovery-seed3"}
-    assert len(stages) == sum(len(snapshot_priors(cfg, lv)) for lv in SNAPSHOT_LEVERS)
+    assert len(stages) == sum(len(snapshot_priors(cfg, lv)) for lv in SNAPSHOT_LEVERS) + 2  # + recovery's noise
+    noise = [a for s in stages["eval:prior/recovery/noise-2"].steps for a in s.argv]
+    assert noise[noise.index("--seed") + 1] == "2" and noise[noise.index("--name") + 1] == "v2-prior-recovery-noise-2"
+    assert noise[noise.index("--agent") + 1].startswith(f"policy:{tmp_path}/res/prior/recovery/checkpoint@")
     st = stages["eval:prior/recovery-seed2/snapshot-1"]
     argv = [a for s in st.steps for a in s.argv]
     assert st.snapshot == 1 and st.needs == ("prior/recovery-seed2",) and not st.commit_checkpoint
@@ -110,3 +113,14 @@ def test_the_score_averages_both_checkpoints_and_pairs_seed_with_seed(tmp_path):
     text = "\n".join(snapshot_rows(cfg))
     assert ("over seeds 0, 1 and both checkpoints: recovery-cosine − recovery = +37.5 [" in text
             and "over 2 seeds [" in text and "recovery-cosine higher" in text)
+
+
+def test_the_noise_rows_compare_each_sampling_seed_with_the_recipes(tmp_path):
+    cfg = _cfg(tmp_path)
+    n = np.arange(40)
+    _records(cfg, "prior/recovery", "v2-prior-recovery", n % 2 == 0)
+    assert "sampling seed" not in "\n".join(snapshot_rows(cfg))  # nothing re-evaluated yet
+    _records(cfg, "prior/recovery/noise-1", "v2-prior-recovery-noise-1", n % 4 == 0)
+    text = "\n".join(snapshot_rows(cfg))
+    assert "other sampling noise (the same starts; `navol bench eval --seed k`): 50.0 (seed 0), 25.0 (seed 1)" in text
+    assert "sampling seed 1 − seed 0 = -25.0 [" in text and "sampling seed 2" not in text

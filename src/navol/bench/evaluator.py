@@ -65,7 +65,7 @@ class EvalConfig:
     """How a benchmark is evaluated."""
 
     num_envs: int = 32  # parallel envs N
-    seed: int = 0  # env reset seed
+    seed: int = 0  # env reset seed, and the sampling seed of policy and random agents
     width: int = 0  # image width override [px] (0 = the manifest camera's)
     height: int = 0  # image height override [px] (0 = the manifest camera's)
     backend: str = "embree"  # renderer backend: embree (CPU) or warp (CPU/CUDA)

@@ -12,6 +12,10 @@ snapshot checkpoints; differences pair seed with seed and snapshot with snapshot
 the episode-level interval over all pairs and the seed-level one over the seeds' means
 (:mod:`navol.experiment.statistics`, ``seeds``).
 
+How far one checkpoint's validation SR moves with the evaluation's own randomness alone (the sampler's
+noise; every start is fixed) is measured beside it: ``NOISE_PRIORS``' final checkpoints evaluated again with
+other sampling seeds (``navol bench eval --seed k``, ``eval:prior/<prior>/noise-<k>``).
+
 The snapshot is copied from the prior's run directory (scratch, under the recipe's ``work``) when its
 evaluation runs and removed once evaluated: the records are the artifact; the prior's committed training
 command regenerates the checkpoint.
@@ -19,21 +23,26 @@ command regenerates the checkpoint.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from navol.bench.records import ResultSet
 from navol.experiment.lever_report import _done, _pct
-from navol.experiment.levers import SEEDS, LeverStudyConfig, _policy_eval
+from navol.experiment.levers import SEEDS, LeverStudyConfig, _policy_eval, _with
 from navol.experiment.plan import Stage
 from navol.experiment.report import eval_records
 from navol.experiment.statistics import arm_estimate, paired_estimate, words
 
-__all__ = ["SNAPSHOT_LEVERS", "SNAPSHOT", "snapshot_priors", "build_snapshot_stages", "snapshot_rows"]
+__all__ = ["SNAPSHOT_LEVERS", "SNAPSHOT", "NOISE_PRIORS", "NOISE_SEEDS", "snapshot_priors", "build_snapshot_stages",
+           "snapshot_rows"]
 
 #: the levers scored over their last checkpoints (the reference first)
 SNAPSHOT_LEVERS = ("recovery", "base", "recovery-cosine", "recovery-4x")
 #: the checkpoint evaluated beside the final one: this many before it (the priors keep two checkpoints)
 SNAPSHOT = 1
+#: priors whose final checkpoint is evaluated again with other sampling seeds (the recipe's evaluations use 0)
+NOISE_PRIORS = ("recovery",)
+NOISE_SEEDS = (1, 2)
 
 
 def snapshot_priors(cfg: LeverStudyConfig, lever: str) -> dict[int, str]:
@@ -54,6 +63,11 @@ def build_snapshot_stages(cfg: LeverStudyConfig, jobs: int = 1) -> dict[str, Sta
             st = _policy_eval(cfg, f"prior/{prior}", name, cfg.validation, res / name / "checkpoint",
                               f"v2-prior-{prior}-snapshot-{SNAPSHOT}", jobs, keep=False)
             out[st.name] = Stage(st.name, st.arm, st.seed, st.steps, st.needs, snapshot=SNAPSHOT)
+    for prior in NOISE_PRIORS:
+        for k in NOISE_SEEDS:
+            st = _policy_eval(cfg, f"prior/{prior}", f"prior/{prior}/noise-{k}", cfg.validation,
+                              res / f"prior/{prior}" / "checkpoint", f"v2-prior-{prior}-noise-{k}", jobs, keep=False)
+            out[st.name] = dataclasses.replace(st, steps=tuple(_with(step, ("--seed", str(k))) for step in st.steps))
     return out
 
 
@@ -103,6 +117,7 @@ def snapshot_rows(cfg: LeverStudyConfig) -> list[str]:
         est = arm_estimate(flat, seeds=seeds)
         lines.append(f"| {lever} | {_checkpoints(cfg, lever)} | {by_seed} | {_pct(est.mean)} [{_pct(est.episodes[0])}, "
                      f"{_pct(est.episodes[1])}] | {len(pairs)} |")
+    lines += _noise_rows(cfg)
     ref = SNAPSHOT_LEVERS[0]
     for lever in SNAPSHOT_LEVERS[1:]:
         common = sorted(set(sets[ref]) & set(sets[lever]))
@@ -110,4 +125,20 @@ def snapshot_rows(cfg: LeverStudyConfig) -> list[str]:
             (a, seeds), (b, _) = _flat(sets[ref], common), _flat(sets[lever], common)
             lines += ["", f"- over seeds {', '.join(map(str, common))} and both checkpoints: "
                       + words(lever, ref, paired_estimate(a, b, seeds=seeds))]
+    return lines
+
+
+def _noise_rows(cfg: LeverStudyConfig) -> list[str]:
+    """Each NOISE_PRIORS checkpoint's SR under every sampling seed evaluated, and each against seed 0's."""
+    res, lines = Path(cfg.results), []
+    for prior in NOISE_PRIORS:
+        ref = eval_records(res, f"prior/{prior}", f"v2-prior-{prior}")
+        runs = {k: eval_records(res, f"prior/{prior}/noise-{k}", f"v2-prior-{prior}-noise-{k}") for k in NOISE_SEEDS}
+        runs = {k: r for k, r in runs.items() if r is not None}
+        if ref is None or not runs:
+            continue
+        srs = ", ".join(f"{_pct(arm_estimate([r]).mean)} (seed {k})" for k, r in [(0, ref), *runs.items()])
+        lines += ["", f"- `prior/{prior}`'s final checkpoint with other sampling noise (the same starts; "
+                      f"`navol bench eval --seed k`): {srs}"]
+        lines += ["  - " + words(f"sampling seed {k}", "seed 0", paired_estimate([ref], [r])) for k, r in runs.items()]
     return lines
