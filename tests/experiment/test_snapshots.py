@@ -9,7 +9,8 @@ import pytest
 from navol.bench.records import write_records
 from navol.experiment.levers import LeverStudyConfig, build_lever_stages
 from navol.experiment.runner import StageFailed, StageRunner
-from navol.experiment.snapshots import SNAPSHOT_LEVERS, build_snapshot_stages, snapshot_priors, snapshot_rows
+from navol.experiment.snapshots import (SNAPSHOT_LEVERS, build_snapshot_stages, snapshot_candidate, snapshot_priors,
+                                       snapshot_rows)
 from tests.experiment.test_report import _set
 
 
@@ -113,6 +114,21 @@ def test_the_score_averages_both_checkpoints_and_pairs_seed_with_seed(tmp_path):
     text = "\n".join(snapshot_rows(cfg))
     assert ("over seeds 0, 1 and both checkpoints: recovery-cosine − recovery = +37.5 [" in text
             and "over 2 seeds [" in text and "recovery-cosine higher" in text)
+    # the protocol's candidate: recovery-cosine's CI is above 0, so its seed-0 final goes to the benchmark
+    assert snapshot_candidate(cfg) == "recovery-cosine" and "**recovery-cosine**, its seed-0 final" in text
+    bench = build_snapshot_stages(cfg)["eval:benchmark/v2-recovery-cosine"]
+    argv = [a for st in bench.steps for a in st.argv]
+    assert argv[argv.index("--benchmark") + 1] == "benchmarks/navol-procedural-v1" and bench.needs == (
+        "prior/recovery-cosine",)
+    assert argv[argv.index("--agent") + 1].startswith(f"policy:{tmp_path}/res/prior/recovery-cosine/checkpoint@")
+    _records(cfg, "benchmark/v1", "cpu-small-v1", n % 2 == 0)
+    _records(cfg, "benchmark/v2-recovery-cosine", "cpu-small-v2-recovery-cosine", n % 2 == 0)
+    assert "## The snapshot protocol's candidate (`prior/recovery-cosine`, seed 0, final) against cpu-small-v1" in (
+        "\n".join(snapshot_rows(cfg)))
+    for seed, prior in list(snapshot_priors(cfg, "recovery-cosine").items())[:2]:  # now as low as recovery's
+        _records(cfg, f"prior/{prior}/snapshot-1", f"v2-prior-{prior}-snapshot-1", n % 4 == 0)
+        _records(cfg, f"prior/{prior}", f"v2-prior-{prior}", n % 2 == 0)
+    assert snapshot_candidate(cfg) is None and "eval:benchmark/v2-recovery-cosine" not in build_snapshot_stages(cfg)
 
 
 def test_the_noise_rows_compare_each_sampling_seed_with_the_recipes(tmp_path):

@@ -67,6 +67,7 @@ from navol.experiment.statistics import arm_estimate, paired_estimate
 
 __all__ = ["LeverStudyConfig", "LEVERS", "ONLINE", "ROUND2", "PRIOR_FLAGS", "SEEDS", "FIXED", "build_lever_stages",
            "choose_lever", "choose_v2", "chosen_lever", "chosen_v2", "round2_candidate", "benchmark_records",
+           "candidate_benchmark",
            "V1_CHECKPOINT"]
 
 #: lever -> (dataset, auxiliary clearance-ray loss)
@@ -227,6 +228,13 @@ def _policy_eval(cfg: LeverStudyConfig, stage: str, name: str, benchmark: str, c
                  commit_checkpoint=keep)
 
 
+def candidate_benchmark(cfg: LeverStudyConfig, lever: str, jobs: int = 1) -> Stage:
+    """``eval:benchmark/v2-<lever>``: a candidate's seed-0 prior on all benchmark episodes (paths kept)."""
+    return _policy_eval(cfg, f"prior/{lever}", f"benchmark/v2-{lever}", cfg.benchmark,
+                        Path(cfg.results) / f"prior/{lever}" / "checkpoint", f"cpu-small-v2-{lever}", jobs,
+                        trajectories=True)
+
+
 def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1,
                        v2: str | None = None, r2: str | None = None) -> dict[str, Stage]:
     """Every stage of the recipe by name; the online runs and their evaluations exist once ``chosen`` (the
@@ -257,8 +265,7 @@ def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1,
     val1 = _policy_eval(cfg, "", "validation/v1", cfg.validation, Path(V1_CHECKPOINT), "cpu-small-v1", jobs)
     out[val1.name] = val1  # the shipped policy where the levers are compared: a reference row
     if r2 is not None:
-        ev = _policy_eval(cfg, f"prior/{r2}", f"benchmark/v2-{r2}", cfg.benchmark, res / f"prior/{r2}" / "checkpoint",
-                          f"cpu-small-v2-{r2}", jobs, trajectories=True)
+        ev = candidate_benchmark(cfg, r2, jobs)
         out[ev.name] = ev
     if chosen is None:
         return out

@@ -16,6 +16,11 @@ How far one checkpoint's validation SR moves with the evaluation's own randomnes
 noise; every start is fixed) is measured beside it: ``NOISE_PRIORS``' final checkpoints evaluated again with
 other sampling seeds (``navol bench eval --seed k``, ``eval:prior/<prior>/noise-<k>``).
 
+The protocol's candidate for v2 (``snapshot_candidate``, a rule fixed before recovery-4x's second seed was
+seen): the snapshot lever whose difference to recovery, over every seed both have (two or more) and both
+checkpoints, has an episode-level 95 % CI above 0 (the highest mean if several); its seed-0 final checkpoint
+(chosen by the rule, not by its score) is evaluated on all benchmark episodes beside cpu-small-v1.
+
 The snapshot is copied from the prior's run directory (scratch, under the recipe's ``work``) when its
 evaluation runs and removed once evaluated: the records are the artifact; the prior's committed training
 command regenerates the checkpoint.
@@ -27,14 +32,15 @@ import dataclasses
 from pathlib import Path
 
 from navol.bench.records import ResultSet
-from navol.experiment.lever_report import _done, _pct
-from navol.experiment.levers import SEEDS, LeverStudyConfig, _policy_eval, _with
+from navol.experiment.lever_report import _benchmark_rows, _done, _pct
+from navol.experiment.levers import (SEEDS, LeverStudyConfig, _policy_eval, _with, benchmark_records,
+                                     candidate_benchmark)
 from navol.experiment.plan import Stage
 from navol.experiment.report import eval_records
-from navol.experiment.statistics import arm_estimate, paired_estimate, words
+from navol.experiment.statistics import SeedEstimate, arm_estimate, paired_estimate, words
 
 __all__ = ["SNAPSHOT_LEVERS", "SNAPSHOT", "NOISE_PRIORS", "NOISE_SEEDS", "snapshot_priors", "build_snapshot_stages",
-           "snapshot_rows"]
+           "snapshot_candidate", "snapshot_rows"]
 
 #: the levers scored over their last checkpoints (the reference first)
 SNAPSHOT_LEVERS = ("recovery", "base", "recovery-cosine", "recovery-4x")
@@ -68,6 +74,10 @@ def build_snapshot_stages(cfg: LeverStudyConfig, jobs: int = 1) -> dict[str, Sta
             st = _policy_eval(cfg, f"prior/{prior}", f"prior/{prior}/noise-{k}", cfg.validation,
                               res / f"prior/{prior}" / "checkpoint", f"v2-prior-{prior}-noise-{k}", jobs, keep=False)
             out[st.name] = dataclasses.replace(st, steps=tuple(_with(step, ("--seed", str(k))) for step in st.steps))
+    lever = snapshot_candidate(cfg)
+    if lever is not None:
+        st = candidate_benchmark(cfg, lever, jobs)
+        out[st.name] = st
     return out
 
 
@@ -95,14 +105,35 @@ def _flat(pairs: dict[int, tuple[ResultSet, ResultSet]], seeds: list[int]) -> tu
     return [r for s in seeds for r in pairs[s]], [s for s in seeds for _ in pairs[s]]
 
 
+def _differences(cfg: LeverStudyConfig) -> dict[str, tuple[list[int], SeedEstimate]]:
+    """Each snapshot lever's difference to the reference over the seeds both have (two or more) and both
+    checkpoints, with those seeds."""
+    sets = {lv: _sets(cfg, lv) for lv in SNAPSHOT_LEVERS}
+    ref, out = SNAPSHOT_LEVERS[0], {}
+    for lever in SNAPSHOT_LEVERS[1:]:
+        common = sorted(set(sets[ref]) & set(sets[lever]))
+        if len(common) >= 2:
+            (a, seeds), (b, _) = _flat(sets[ref], common), _flat(sets[lever], common)
+            out[lever] = (common, paired_estimate(a, b, seeds=seeds))
+    return out
+
+
+def snapshot_candidate(cfg: LeverStudyConfig) -> str | None:
+    """The protocol's v2 candidate: the snapshot lever whose difference to recovery (seeds both have, both
+    checkpoints) has an episode-level 95 % CI above 0, the highest mean if several; None if none has."""
+    diffs = _differences(cfg)
+    above = [lv for lv, (_, est) in diffs.items() if est.episodes[0] > 0]
+    return max(above, key=lambda lv: (diffs[lv][1].mean, -SNAPSHOT_LEVERS.index(lv))) if above else None
+
+
 def snapshot_rows(cfg: LeverStudyConfig) -> list[str]:
     """The protocol's markdown section: each lever's final and snapshot SR by seed, its score, and its
     difference to the reference (the first of ``SNAPSHOT_LEVERS``) over the seeds both have."""
     sets = {lv: _sets(cfg, lv) for lv in SNAPSHOT_LEVERS}
     lines = ["", "## Scored over the last two checkpoints and every training seed", "",
              "Each prior's final checkpoint and the one written before it (the runs checkpoint every 250 steps and "
-             "at their end; the table names both) on validation, at every training seed; a lever's score is the mean over seeds of the two "
-             "checkpoints' mean. Differences pair seed with seed and checkpoint with checkpoint; the bracket is "
+             "at their end; the table names both) on validation, at every training seed; a lever's score is the "
+             "mean over seeds of the two checkpoints' mean. Differences pair seed with seed and checkpoint with checkpoint; the bracket is "
              "the episode-level 95 % CI, then the one over training seeds.", "",
              "| lever | checkpoints | validation SR by seed: final / one before (seed) | score [95 % CI, episodes] | "
              "seeds |", "|---|---|---|---|---|"]
@@ -118,13 +149,15 @@ def snapshot_rows(cfg: LeverStudyConfig) -> list[str]:
         lines.append(f"| {lever} | {_checkpoints(cfg, lever)} | {by_seed} | {_pct(est.mean)} [{_pct(est.episodes[0])}, "
                      f"{_pct(est.episodes[1])}] | {len(pairs)} |")
     lines += _noise_rows(cfg)
-    ref = SNAPSHOT_LEVERS[0]
-    for lever in SNAPSHOT_LEVERS[1:]:
-        common = sorted(set(sets[ref]) & set(sets[lever]))
-        if len(common) >= 2:
-            (a, seeds), (b, _) = _flat(sets[ref], common), _flat(sets[lever], common)
-            lines += ["", f"- over seeds {', '.join(map(str, common))} and both checkpoints: "
-                      + words(lever, ref, paired_estimate(a, b, seeds=seeds))]
+    for lever, (common, est) in _differences(cfg).items():
+        lines += ["", f"- over seeds {', '.join(map(str, common))} and both checkpoints: "
+                  + words(lever, SNAPSHOT_LEVERS[0], est)]
+    cand = snapshot_candidate(cfg)
+    lines += ["", f"- the protocol's candidate (a difference to recovery with a CI above 0): "
+                  f"{f'**{cand}**, its seed-0 final checkpoint goes to the benchmark' if cand else 'none'}"]
+    v1, v2 = benchmark_records(cfg)[0], eval_records(Path(cfg.results), f"benchmark/v2-{cand}", f"cpu-small-v2-{cand}")
+    if cand and v1 is not None and v2 is not None:
+        lines += _benchmark_rows(v1, v2, f"The snapshot protocol's candidate (`prior/{cand}`, seed 0, final)")
     return lines
 
 
