@@ -32,6 +32,7 @@ from navol.experiment.levers import (LEVERS, ONLINE, ROUND2, SEEDS, LeverStudyCo
                                      build_lever_stages, chosen_lever, chosen_v2, round2_candidate)
 from navol.experiment.orchestra import with_needs
 from navol.experiment.plan import EVAL_INFERENCE
+from navol.experiment.report import eval_records
 from navol.experiment.statistics import paired_estimate, words
 from navol.experiment.runner import StageRunner
 from navol.experiment.sampling_levers import SAMPLED, SAMPLING, build_sampling_stages, sampling_rows
@@ -64,20 +65,36 @@ def _resolve(request: str, stages: dict) -> list[str]:
     return with_needs(names, stages)
 
 
-def _export(cfg: LeverStudyConfig, out: Path) -> None:
-    """Copy v2's checkpoint to ``out`` with the evaluation's inference as its defaults (one sample, no
-    ranking: what the benchmark measured) and ``training.json``; refused unless v2 − v1 on the benchmark
-    has a paired 95 % CI above 0."""
+def _export_source(cfg: LeverStudyConfig, candidate: str | None):
+    """(stage, lever, its benchmark records, the stages of its training path) of what ``--stage export``
+    exports: round 1's v2, or ``candidate``, a later round's candidate prior (``prior/<candidate>``)."""
+    res = Path(cfg.results)
+    if candidate is None:
+        stage, lever = chosen_v2(cfg), chosen_lever(cfg)
+        data = LEVERS[lever][0] if lever else ""
+        return stage, lever, benchmark_records(cfg)[1], ["heldout", f"data/{data}", f"prior/{lever}"] + (
+            [stage] if stage in ONLINE else [])
+    if candidate not in ROUND2:
+        raise SystemExit(f"export: --candidate must be a round-2 lever ({', '.join(ROUND2)}), got {candidate!r}")
+    recs = eval_records(res, f"benchmark/v2-{candidate}", f"cpu-small-v2-{candidate}")
+    return f"prior/{candidate}", candidate, recs, ["heldout", f"data/{ROUND2[candidate][0]}", f"prior/{candidate}"]
+
+
+def _export(cfg: LeverStudyConfig, out: Path, candidate: str | None = None) -> None:
+    """Copy v2's checkpoint (round 1's, or ``candidate``'s prior) to ``out`` with the evaluation's inference as
+    its defaults (one sample, no ranking: what the benchmark measured) and ``training.json``; refused unless
+    it beats v1 on the benchmark with a paired 95 % CI above 0."""
     from navol.policy.checkpoint import load_checkpoint  # torch: only the export needs it
 
     res = Path(cfg.results)
-    v1, v2 = benchmark_records(cfg)
+    v1 = benchmark_records(cfg)[0]
+    stage, lever, v2, path = _export_source(cfg, candidate)
     if v1 is None or v2 is None:
-        raise SystemExit("export: evaluate v1 and v2 on the benchmark first (--stage eval:benchmark/v2)")
+        which = f"eval:benchmark/v2-{candidate}" if candidate else "eval:benchmark/v2"
+        raise SystemExit(f"export: evaluate v1 and v2 on the benchmark first (--stage {which})")
     diff = paired_estimate([v1], [v2])
     if diff.episodes[0] <= 0:
         raise SystemExit(f"export: refused, v2 does not beat v1 ({words('v2', 'v1', diff)})")
-    stage, lever = chosen_v2(cfg), chosen_lever(cfg)
     if out.exists():
         shutil.rmtree(out)
     shutil.copytree(res / stage / "checkpoint", out)
@@ -86,11 +103,10 @@ def _export(cfg: LeverStudyConfig, out: Path) -> None:
     meta["config"]["inference"] = dataclasses.asdict(inference_overrides(policy.cfg.inference, EVAL_INFERENCE))
     (out / "config.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
     load_checkpoint(out)
-    stages = ["heldout", f"data/{LEVERS[lever][0]}", f"prior/{lever}"] + ([stage] if stage in ONLINE else [])
-    facts = {name: json.loads((res / name / "DONE").read_text()) for name in stages}
+    facts = {name: json.loads((res / name / "DONE").read_text()) for name in path}
     (out / "training.json").write_text(json.dumps({
         "recipe": "benchmarks/recipe_cpu_small_v2.py", "command": "python benchmarks/recipe_cpu_small_v2.py "
-        "--stage all --jobs 2", "lever": lever, "checkpoint_of": stage, "inference": EVAL_INFERENCE,
+        f"--stage {','.join(path)} --jobs 2", "lever": lever, "checkpoint_of": stage, "inference": EVAL_INFERENCE,
         "core_hours": round(sum(f["core_minutes"] for f in facts.values()) / 60, 2),
         "benchmark": words("v2", "v1", diff), "stages": facts}, indent=2) + "\n")
     print(f"exported {res / stage / 'checkpoint'} -> {out} (inference {EVAL_INFERENCE})")
@@ -115,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--work", default=LeverStudyConfig.work)
     ap.add_argument("--docs", default="docs/recipe_v2.md")
     ap.add_argument("--export-to", default="checkpoints/cpu-small-v2")
+    ap.add_argument("--candidate", default=None,
+                    help="--stage export: a later round's candidate prior (a round-2 lever) instead of round 1's v2")
     args = ap.parse_args(argv)
     cfg = LeverStudyConfig(results=args.results, work=args.work, prior_steps=args.prior_steps,
                            online_iterations=args.online_iterations)
@@ -124,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"report written to {args.docs}")
         return 0
     if args.stage == "export":
-        _export(cfg, Path(args.export_to))
+        _export(cfg, Path(args.export_to), args.candidate)
         return 0
     runner = StageRunner(stages, cfg.results, cfg.work, dry=args.print, echo=lambda s: print(s, flush=True))
     names = _resolve(args.stage, stages)

@@ -246,6 +246,22 @@ def test_export_writes_the_evaluated_inference_and_refuses_a_v2_that_does_not_be
     assert "v2 higher" in facts["benchmark"]
     policy, state = load_checkpoint(tmp_path / "v2")
     assert state is None and policy.cfg.inference.num_samples == 1
+    # a later round's candidate: its own benchmark records and training path
+    cand = cmd + ["--candidate", "recovery-4x"]
+    out = subprocess.run(cand, capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert out.returncode != 0 and "--stage eval:benchmark/v2-recovery-4x" in out.stderr
+    _bench(cfg, {"v2-recovery-4x": ("cpu-small-v2-recovery-4x", 0.9)})
+    shutil.copytree(ROOT / "checkpoints" / "cpu-small-v1", res / "prior" / "recovery-4x" / "checkpoint")
+    for name in ("data/recovery-4x", "prior/recovery-4x"):
+        (res / name).mkdir(parents=True, exist_ok=True)
+        (res / name / "DONE").write_text(json.dumps({"core_minutes": 30.0}))
+    out = subprocess.run(cand, capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert out.returncode == 0, out.stderr
+    facts = json.loads((tmp_path / "v2" / "training.json").read_text())
+    assert facts["checkpoint_of"] == "prior/recovery-4x" and facts["core_hours"] == round(61.5 / 60, 2)
+    assert facts["command"].endswith("--stage heldout,data/recovery-4x,prior/recovery-4x --jobs 2")
+    out = subprocess.run(cmd + ["--candidate", "nope"], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert out.returncode != 0 and "--candidate must be a round-2 lever" in out.stderr
 
 
 def test_round_twos_candidate_needs_both_seeds_and_a_ci_above_zero_against_recovery(tmp_path):
