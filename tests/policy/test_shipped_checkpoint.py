@@ -1,5 +1,5 @@
-"""The shipped checkpoint checkpoints/cpu-small-v1 and the cpu-small-v2 recipe's candidate (committed in
-results/cpu-small-v2) load strictly and act (no data needed: they are in the repo)."""
+"""The shipped checkpoint checkpoints/cpu-small-v2, its predecessor cpu-small-v1 and the cpu-small-v2 recipe's
+first candidate (committed in results/cpu-small-v2) load strictly and act (no data needed: they are in the repo)."""
 
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ from navol.sim.camera import CameraConfig
 
 ROOT = Path(__file__).resolve().parents[2]
 CKPT = ROOT / "checkpoints" / "cpu-small-v1"
+V2 = ROOT / "checkpoints" / "cpu-small-v2"
 
 
 def test_shipped_checkpoint_carries_its_recipe():
@@ -25,8 +26,19 @@ def test_shipped_checkpoint_carries_its_recipe():
     assert meta["command"].startswith("python benchmarks/recipe_cpu_small_v1.py") and meta["wall_minutes"] > 0
 
 
-@pytest.mark.parametrize("ckpt", [CKPT, ROOT / "results" / "cpu-small-v2" / "prior" / "recovery" / "checkpoint"],
-                         ids=["cpu-small-v1", "v2-candidate"])
+def test_v2_carries_its_recipe_its_benchmark_result_and_its_calibration():
+    policy, state = load_checkpoint(V2)
+    assert state is None and policy.cfg.inference.num_samples == 1 and policy.cfg.inference.rank is False
+    assert policy.cfg.inference.stop_rule == "none" and policy.cfg.inference.navdp_value_offset > 0  # calibrated
+    meta = json.loads((V2 / "training.json").read_text())
+    assert meta["command"].startswith("python benchmarks/recipe_cpu_small_v2.py --stage ")
+    assert meta["checkpoint_of"] == "prior/recovery-4x" and "v2 higher (the CI excludes 0)" in meta["benchmark"]
+    from navol.cli.demo import SHIPPED
+    assert SHIPPED == V2.name  # the demo runs the shipped policy
+
+
+@pytest.mark.parametrize("ckpt", [V2, CKPT, ROOT / "results" / "cpu-small-v2" / "prior" / "recovery" / "checkpoint"],
+                         ids=["cpu-small-v2", "cpu-small-v1", "v2-first-candidate"])
 def test_checkpoint_loads_strictly_and_acts_on_a_fixture_observation(ckpt):
     policy, _ = load_checkpoint(ckpt)  # strict: every key and shape must match its config
     assert policy.cfg.name == "cpu-small" and policy.cfg.compressor.kind == "grid"

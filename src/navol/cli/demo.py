@@ -34,7 +34,7 @@ from navol.config import add_config_args, check_range, config_from_args
 
 log = logging.getLogger("navol.demo")
 #: the trained checkpoint the demo evaluates beside its own tiny-budget policies (checkpoints/<this>)
-SHIPPED = "cpu-small-v1"
+SHIPPED = "cpu-small-v2"
 
 
 
