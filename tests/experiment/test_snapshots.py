@@ -125,6 +125,12 @@ def test_the_score_averages_both_checkpoints_and_pairs_seed_with_seed(tmp_path):
     _records(cfg, "benchmark/v2-recovery-cosine", "cpu-small-v2-recovery-cosine", n % 2 == 0)
     assert "## The snapshot protocol's candidate (`prior/recovery-cosine`, seed 0, final) against cpu-small-v1" in (
         "\n".join(snapshot_rows(cfg)))
+    for name, minutes in (("heldout", 3.0), ("data/recovery", 6.0)):
+        (Path(cfg.results) / name).mkdir(parents=True, exist_ok=True)
+        (Path(cfg.results) / name / "DONE").write_text(json.dumps({"core_minutes": minutes}))
+    (Path(cfg.results) / "prior/recovery-cosine/DONE").write_text(json.dumps({"core_minutes": 51.0}))
+    assert ("its training path (`heldout`, `data/recovery`, `prior/recovery-cosine`): 1.00 CPU-core-hours"
+            in "\n".join(snapshot_rows(cfg)))
     for seed, prior in list(snapshot_priors(cfg, "recovery-cosine").items())[:2]:  # now as low as recovery's
         _records(cfg, f"prior/{prior}/snapshot-1", f"v2-prior-{prior}-snapshot-1", n % 4 == 0)
         _records(cfg, f"prior/{prior}", f"v2-prior-{prior}", n % 2 == 0)

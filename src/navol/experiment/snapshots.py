@@ -33,7 +33,7 @@ from pathlib import Path
 
 from navol.bench.records import ResultSet
 from navol.experiment.lever_report import _benchmark_rows, _done, _pct
-from navol.experiment.levers import (SEEDS, LeverStudyConfig, _policy_eval, _with, benchmark_records,
+from navol.experiment.levers import (ROUND2, SEEDS, LeverStudyConfig, _policy_eval, _with, benchmark_records,
                                      candidate_benchmark)
 from navol.experiment.plan import Stage
 from navol.experiment.report import eval_records
@@ -158,6 +158,11 @@ def snapshot_rows(cfg: LeverStudyConfig) -> list[str]:
     v1, v2 = benchmark_records(cfg)[0], eval_records(Path(cfg.results), f"benchmark/v2-{cand}", f"cpu-small-v2-{cand}")
     if cand and v1 is not None and v2 is not None:
         lines += _benchmark_rows(v1, v2, f"The snapshot protocol's candidate (`prior/{cand}`, seed 0, final)")
+        path = ["heldout", f"data/{ROUND2[cand][0]}", f"prior/{cand}"]
+        minutes = [_done(Path(cfg.results), n).get("core_minutes") for n in path]
+        if all(m is not None for m in minutes):
+            lines += [f"- its training path ({', '.join(f'`{n}`' for n in path)}): {sum(minutes) / 60:.2f} "
+                      "CPU-core-hours, datasets included"]
     return lines
 
 
