@@ -84,8 +84,8 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
     res = Path(cfg.results)
     lines = ["", "## Round 2: variants of the chosen lever, against it", "",
              "`recovery-fixed`: recovery's data collected in the benchmark's robot and camera; `recovery-2x`, "
-             "`recovery-4x`: twice and four times the data and the updates (scale); `recovery-contact50`: half the "
-             "episodes start in contact (recovery: a quarter); `recovery-dart90`: DART heading noise up to 90° "
+             "`recovery-4x`, `recovery-8x`: twice, four and eight times the data and the updates (scale); "
+             "`recovery-contact50`: half the episodes start in contact (recovery: a quarter); `recovery-dart90`: DART heading noise up to 90° "
              "(recovery: 45°); `recovery-mem4`: recovery's data, the policy sees 4 RGB frames 1.05 s apart (7 "
              "control steps; recovery: the current frame only); `recovery-patch8`: recovery's data, RGB and depth "
              "tokens of 8 px (8 × 8 per image; recovery: 16 px, 4 × 4); `recovery-ctg`: recovery's samples with "

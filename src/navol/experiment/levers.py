@@ -33,10 +33,10 @@ benchmark episodes beside cpu-small-v1 with the same inference. (The prior becam
 online runs had scored below it on validation; the benchmark had not been run for any of them.)
 
 Round 2 (``ROUND2``) measures variants of round 1's choice against it on validation: ``recovery-fixed``
-(its data collected in the benchmark's robot and camera), ``recovery-2x`` and ``recovery-4x`` (twice and
-four times the data and the updates: scale), ``recovery-contact50`` (half the episodes start in contact, not
-a quarter), ``recovery-dart90`` (DART heading noise up to 90°, not 45°: more states off the expert's
-path), ``recovery-mem4`` (recovery's data, the policy seeing 4 RGB frames 7 control steps = 1.05 s apart,
+(its data collected in the benchmark's robot and camera), ``recovery-2x``, ``recovery-4x`` and ``recovery-8x``
+(twice, four and eight times the data and the updates: scale), ``recovery-contact50`` (half the episodes start
+in contact, not a quarter), ``recovery-dart90`` (DART heading noise up to 90°, not 45°: more states off the
+expert's path), ``recovery-mem4`` (recovery's data, the policy seeing 4 RGB frames 7 control steps = 1.05 s apart,
 not the current frame only), ``recovery-patch8`` (recovery's data, RGB and depth tokens of 8 px: 8 × 8 per
 image, not 4 × 4), ``recovery-ctg`` (recovery's samples with the expert's cost-to-go probes,
 :mod:`navol.nav.cost_to_go`, which the policy also learns to predict from its visual and goal tokens) and
@@ -87,7 +87,7 @@ ROUND2: dict[str, tuple[str, int]] = {"recovery-fixed": ("recovery-fixed", 1), "
                                        "recovery-dart90": ("recovery-dart90", 1),
                                        "recovery-mem4": ("recovery", 1), "recovery-patch8": ("recovery", 1),
                                        "recovery-ctg": ("recovery-ctg", 1), "recovery-ema": ("recovery", 1),
-                                       "recovery-cosine": ("recovery", 1)}
+                                       "recovery-cosine": ("recovery", 1), "recovery-8x": ("recovery-8x", 8)}
 #: round-2 levers whose prior trains otherwise (a memory, a token grid, an auxiliary head, a weight average):
 #: lever -> its extra offline-training flags
 PRIOR_FLAGS: dict[str, tuple[str, ...]] = {"recovery-mem4": ("--memory-size", "4", "--memory-stride", "7"),
@@ -170,6 +170,7 @@ class LeverStudyConfig:
         """A dataset's collection flags beside the common ones, and its number of collection steps."""
         flags = {"base": (), "recovery": self.recovery_flags(), "recovery-fixed": self.recovery_flags() + FIXED,
                  "recovery-2x": self.recovery_flags(), "recovery-4x": self.recovery_flags(),
+                 "recovery-8x": self.recovery_flags(),
                  "recovery-contact50": self.recovery_flags(self.contact_prob_high),
                  "recovery-dart90": self.recovery_flags() + ("--noise.max-deg", f"{self.dart_deg_high:g}"),
                  "recovery-ctg": self.recovery_flags() + ("--ctg.num-bearings", str(self.ctg_bearings))}[name]

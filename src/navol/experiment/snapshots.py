@@ -43,7 +43,7 @@ __all__ = ["SNAPSHOT_LEVERS", "SNAPSHOT", "NOISE_PRIORS", "NOISE_SEEDS", "snapsh
            "snapshot_candidate", "snapshot_rows"]
 
 #: the levers scored over their last checkpoints (the reference first)
-SNAPSHOT_LEVERS = ("recovery", "base", "recovery-cosine", "recovery-4x")
+SNAPSHOT_LEVERS = ("recovery", "base", "recovery-cosine", "recovery-4x", "recovery-8x")
 #: the checkpoint evaluated beside the final one: this many before it (the priors keep two checkpoints)
 SNAPSHOT = 1
 #: priors whose final checkpoint is evaluated again with other sampling seeds (the recipe's evaluations use 0)
@@ -133,8 +133,8 @@ def snapshot_rows(cfg: LeverStudyConfig) -> list[str]:
     lines = ["", "## Scored over the last two checkpoints and every training seed", "",
              "Each prior's final checkpoint and the one written before it (the runs checkpoint every 250 steps and "
              "at their end; the table names both) on validation, at every training seed; a lever's score is the "
-             "mean over seeds of the two checkpoints' mean. Differences pair seed with seed and checkpoint with checkpoint; the bracket is "
-             "the episode-level 95 % CI, then the one over training seeds.", "",
+             "mean over seeds of the two checkpoints' mean. Differences pair seed with seed and checkpoint with "
+             "checkpoint; the bracket is the episode-level 95 % CI, then the one over training seeds.", "",
              "| lever | checkpoints | validation SR by seed: final / one before (seed) | score [95 % CI, episodes] | "
              "seeds |", "|---|---|---|---|---|"]
     for lever in SNAPSHOT_LEVERS:
