@@ -29,7 +29,7 @@ from pathlib import Path
 from navol.bench.registry import inference_overrides
 from navol.experiment.lever_report import lever_report
 from navol.experiment.levers import (LEVERS, ONLINE, ROUND2, SEEDS, LeverStudyConfig, benchmark_records,
-                                     build_lever_stages, chosen_lever, chosen_v2, round2_candidate)
+                                     build_lever_stages, chosen_lever, chosen_v2, prior_path, round2_candidate)
 from navol.experiment.orchestra import with_needs
 from navol.experiment.plan import EVAL_INFERENCE
 from navol.experiment.report import eval_records
@@ -71,13 +71,12 @@ def _export_source(cfg: LeverStudyConfig, candidate: str | None):
     res = Path(cfg.results)
     if candidate is None:
         stage, lever = chosen_v2(cfg), chosen_lever(cfg)
-        data = LEVERS[lever][0] if lever else ""
-        return stage, lever, benchmark_records(cfg)[1], ["heldout", f"data/{data}", f"prior/{lever}"] + (
+        return stage, lever, benchmark_records(cfg)[1], (prior_path(lever) if lever else []) + (
             [stage] if stage in ONLINE else [])
     if candidate not in ROUND2:
         raise SystemExit(f"export: --candidate must be a round-2 lever ({', '.join(ROUND2)}), got {candidate!r}")
     recs = eval_records(res, f"benchmark/v2-{candidate}", f"cpu-small-v2-{candidate}")
-    return f"prior/{candidate}", candidate, recs, ["heldout", f"data/{ROUND2[candidate][0]}", f"prior/{candidate}"]
+    return f"prior/{candidate}", candidate, recs, prior_path(candidate)
 
 
 def _export(cfg: LeverStudyConfig, out: Path, candidate: str | None = None) -> None:

@@ -18,7 +18,7 @@ from navol.bench.failures import FAILURE_CAUSES, count_failures
 from navol.bench.records import ResultSet
 from navol.experiment.levers import (CURVE, LEVERS, ONLINE, ROUND2, SEEDS, LeverStudyConfig, _online_records,
                                      _prior_records, _records_by_seed, _validation_records, benchmark_records,
-                                     chosen_lever, chosen_v2, round2_candidate)
+                                     chosen_lever, chosen_v2, prior_path, round2_candidate)
 from navol.experiment.plan import EVAL_INFERENCE, Stage, stage_dir
 from navol.experiment.report import eval_records
 from navol.experiment.statistics import arm_estimate, paired_estimate, words
@@ -85,8 +85,8 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
     lines = ["", "## Round 2: variants of the chosen lever, against it", "",
              "`recovery-fixed`: recovery's data collected in the benchmark's robot and camera; `recovery-2x`, "
              "`recovery-4x`, `recovery-8x`: twice, four and eight times the data and the updates (scale); "
-             "`recovery-contact50`: half the episodes start in contact (recovery: a quarter); `recovery-dart90`: DART heading noise up to 90° "
-             "(recovery: 45°); `recovery-mem4`: recovery's data, the policy sees 4 RGB frames 1.05 s apart (7 "
+             "`recovery-contact50`: half the episodes start in contact (recovery: a quarter); `recovery-dart90`: "
+             "DART heading noise up to 90° (recovery: 45°); `recovery-mem4`: recovery's data, the policy sees 4 RGB frames 1.05 s apart (7 "
              "control steps; recovery: the current frame only); `recovery-patch8`: recovery's data, RGB and depth "
              "tokens of 8 px (8 × 8 per image; recovery: 16 px, 4 × 4); `recovery-ctg`: recovery's samples with "
              f"the expert's cost-to-go probes ({cfg.ctg_bearings} directions all round, the gain on the goal of a "
@@ -204,7 +204,7 @@ def _cost_rows(cfg: LeverStudyConfig, stages: dict[str, Stage], chosen: str, v2:
     prior and along every online run from it (curve checkpoints charged their share of the run's CPU time);
     the whole recipe as run."""
     res = Path(cfg.results)
-    path = ["heldout", f"data/{LEVERS[chosen][0]}", f"prior/{chosen}"] + ([v2] if v2 in ONLINE else [])
+    path = prior_path(chosen) + ([v2] if v2 in ONLINE else [])
     facts = {n: _done(res, n) for n in path}
     if not all(facts.values()):
         return []
@@ -220,8 +220,8 @@ def _cost_rows(cfg: LeverStudyConfig, stages: dict[str, Stage], chosen: str, v2:
         if run:
             points.append((f"{name} ({run.get('checkpoint', 'end')})", prior + run["core_minutes"],
                            eval_records(res, name, f"v2-{name}"), name == v2))
-    for lever, (data, _) in ROUND2.items():  # the offline scale curve: priors on more data, more updates
-        own = [_done(res, n) for n in ("heldout", f"data/{data}", f"prior/{lever}")]
+    for lever in ROUND2:  # the offline scale curve: priors on more data, more updates
+        own = [_done(res, n) for n in prior_path(lever)]
         if all(own):
             points.append((f"prior/{lever}", sum(d["core_minutes"] for d in own),
                            eval_records(res, f"prior/{lever}", f"v2-prior-{lever}"), False))

@@ -67,7 +67,7 @@ from navol.experiment.statistics import arm_estimate, paired_estimate
 
 __all__ = ["LeverStudyConfig", "LEVERS", "ONLINE", "ROUND2", "PRIOR_FLAGS", "SEEDS", "FIXED", "build_lever_stages",
            "choose_lever", "choose_v2", "chosen_lever", "chosen_v2", "round2_candidate", "benchmark_records",
-           "candidate_benchmark",
+           "candidate_benchmark", "prior_path",
            "V1_CHECKPOINT"]
 
 #: lever -> (dataset, auxiliary clearance-ray loss)
@@ -205,6 +205,12 @@ def _lever_spec(lever: str) -> tuple[str, tuple[str, ...], int]:
         return data, ("--aux-rays", "true") if aux else (), 1
     data, scale = ROUND2[lever]
     return data, PRIOR_FLAGS.get(lever, ()), scale
+
+
+def prior_path(lever: str) -> list[str]:
+    """The stages a lever's prior is made by: the held-out set, its dataset, the prior (a SEEDS entry: its lever's
+    dataset)."""
+    return ["heldout", f"data/{_lever_spec(lever)[0]}", f"prior/{lever}"]
 
 
 def _with(step: Step, extra: tuple[str, ...]) -> Step:

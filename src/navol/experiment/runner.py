@@ -246,7 +246,6 @@ class StageRunner:
                                    "train_seconds": round(secs[j], 1)})
         return facts
 
-
     def _snapshot_source(self, stage: Stage) -> Path:
         """The checkpoint a snapshot evaluation evaluates: ``stage.snapshot`` before the final one in the run
         directory of the training stage it needs (StageFailed when that directory no longer holds it)."""
@@ -264,7 +263,6 @@ class StageRunner:
     def _keep_snapshot(self, stage: Stage) -> None:
         """Copy the snapshot a snapshot evaluation reads to ``<its stage>/checkpoint`` (model and config)."""
         _copy_checkpoint(self._snapshot_source(stage), self.stage_dir(stage.name).parent / "checkpoint")
-
 
 def _copy_checkpoint(src: Path, dst: Path) -> None:
     if dst.exists():

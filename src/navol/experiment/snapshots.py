@@ -33,8 +33,8 @@ from pathlib import Path
 
 from navol.bench.records import ResultSet
 from navol.experiment.lever_report import _benchmark_rows, _done, _pct
-from navol.experiment.levers import (ROUND2, SEEDS, LeverStudyConfig, _policy_eval, _with, benchmark_records,
-                                     candidate_benchmark)
+from navol.experiment.levers import (SEEDS, LeverStudyConfig, _policy_eval, _with, benchmark_records,
+                                     candidate_benchmark, prior_path)
 from navol.experiment.plan import Stage
 from navol.experiment.report import eval_records
 from navol.experiment.statistics import SeedEstimate, arm_estimate, paired_estimate, words
@@ -68,7 +68,7 @@ def build_snapshot_stages(cfg: LeverStudyConfig, jobs: int = 1) -> dict[str, Sta
             name = _name(prior)
             st = _policy_eval(cfg, f"prior/{prior}", name, cfg.validation, res / name / "checkpoint",
                               f"v2-prior-{prior}-snapshot-{SNAPSHOT}", jobs, keep=False)
-            out[st.name] = Stage(st.name, st.arm, st.seed, st.steps, st.needs, snapshot=SNAPSHOT)
+            out[st.name] = dataclasses.replace(st, snapshot=SNAPSHOT)
     for prior in NOISE_PRIORS:
         for k in NOISE_SEEDS:
             st = _policy_eval(cfg, f"prior/{prior}", f"prior/{prior}/noise-{k}", cfg.validation,
@@ -105,10 +105,10 @@ def _flat(pairs: dict[int, tuple[ResultSet, ResultSet]], seeds: list[int]) -> tu
     return [r for s in seeds for r in pairs[s]], [s for s in seeds for _ in pairs[s]]
 
 
-def _differences(cfg: LeverStudyConfig) -> dict[str, tuple[list[int], SeedEstimate]]:
+def _differences(sets: dict[str, dict[int, tuple[ResultSet, ResultSet]]]
+                 ) -> dict[str, tuple[list[int], SeedEstimate]]:
     """Each snapshot lever's difference to the reference over the seeds both have (two or more) and both
-    checkpoints, with those seeds."""
-    sets = {lv: _sets(cfg, lv) for lv in SNAPSHOT_LEVERS}
+    checkpoints, with those seeds (``sets``: every lever's :func:`_sets`)."""
     ref, out = SNAPSHOT_LEVERS[0], {}
     for lever in SNAPSHOT_LEVERS[1:]:
         common = sorted(set(sets[ref]) & set(sets[lever]))
@@ -118,12 +118,15 @@ def _differences(cfg: LeverStudyConfig) -> dict[str, tuple[list[int], SeedEstima
     return out
 
 
+def _candidate(diffs: dict[str, tuple[list[int], SeedEstimate]]) -> str | None:
+    above = [lv for lv, (_, est) in diffs.items() if est.episodes[0] > 0]
+    return max(above, key=lambda lv: (diffs[lv][1].mean, -SNAPSHOT_LEVERS.index(lv))) if above else None
+
+
 def snapshot_candidate(cfg: LeverStudyConfig) -> str | None:
     """The protocol's v2 candidate: the snapshot lever whose difference to recovery (seeds both have, both
     checkpoints) has an episode-level 95 % CI above 0, the highest mean if several; None if none has."""
-    diffs = _differences(cfg)
-    above = [lv for lv, (_, est) in diffs.items() if est.episodes[0] > 0]
-    return max(above, key=lambda lv: (diffs[lv][1].mean, -SNAPSHOT_LEVERS.index(lv))) if above else None
+    return _candidate(_differences({lv: _sets(cfg, lv) for lv in SNAPSHOT_LEVERS}))
 
 
 def snapshot_rows(cfg: LeverStudyConfig) -> list[str]:
@@ -149,16 +152,17 @@ def snapshot_rows(cfg: LeverStudyConfig) -> list[str]:
         lines.append(f"| {lever} | {_checkpoints(cfg, lever)} | {by_seed} | {_pct(est.mean)} [{_pct(est.episodes[0])}, "
                      f"{_pct(est.episodes[1])}] | {len(pairs)} |")
     lines += _noise_rows(cfg)
-    for lever, (common, est) in _differences(cfg).items():
+    diffs = _differences(sets)
+    for lever, (common, est) in diffs.items():
         lines += ["", f"- over seeds {', '.join(map(str, common))} and both checkpoints: "
                   + words(lever, SNAPSHOT_LEVERS[0], est)]
-    cand = snapshot_candidate(cfg)
+    cand = _candidate(diffs)
     lines += ["", f"- the protocol's candidate (a difference to recovery with a CI above 0): "
                   f"{f'**{cand}**, its seed-0 final checkpoint goes to the benchmark' if cand else 'none'}"]
     v1, v2 = benchmark_records(cfg)[0], eval_records(Path(cfg.results), f"benchmark/v2-{cand}", f"cpu-small-v2-{cand}")
     if cand and v1 is not None and v2 is not None:
         lines += _benchmark_rows(v1, v2, f"The snapshot protocol's candidate (`prior/{cand}`, seed 0, final)")
-        path = ["heldout", f"data/{ROUND2[cand][0]}", f"prior/{cand}"]
+        path = prior_path(cand)
         minutes = [_done(Path(cfg.results), n).get("core_minutes") for n in path]
         if all(m is not None for m in minutes):
             lines += [f"- its training path ({', '.join(f'`{n}`' for n in path)}): {sum(minutes) / 60:.2f} "
