@@ -30,6 +30,7 @@ from navol.bench.registry import inference_overrides
 from navol.experiment.lever_report import lever_report
 from navol.experiment.levers import (LEVERS, ONLINE, ROUND2, SEEDS, LeverStudyConfig, benchmark_records,
                                      build_lever_stages, chosen_lever, chosen_v2, prior_path, round2_candidate)
+from navol.experiment.online_levers import ONLINE_PRIORS, build_online_stages, online_rows
 from navol.experiment.orchestra import with_needs
 from navol.experiment.plan import EVAL_INFERENCE
 from navol.experiment.report import eval_records
@@ -49,7 +50,9 @@ ORDER = ("heldout", "data/base", "data/recovery", *(f"prior/{lv}" for lv in LEVE
          *(f"eval:benchmark/v2-{lv}" for lv in ROUND2),
          *(f"eval:prior/{p}/snapshot-{SNAPSHOT}" for lv in SNAPSHOT_LEVERS
            for p in snapshot_priors(LeverStudyConfig(), lv).values()),
-         *(f"eval:prior/{p}/noise-{k}" for p in NOISE_PRIORS for k in NOISE_SEEDS))
+         *(f"eval:prior/{p}/noise-{k}" for p in NOISE_PRIORS for k in NOISE_SEEDS),
+         *ONLINE_PRIORS, *(f"eval:{n}{s}" for n in ONLINE_PRIORS for s in ("", f"/snapshot-{SNAPSHOT}")),
+         *(f"eval:benchmark/{n}" for n in ONLINE_PRIORS))
 
 
 def _resolve(request: str, stages: dict) -> list[str]:
@@ -114,7 +117,8 @@ def _export(cfg: LeverStudyConfig, out: Path, candidate: str | None = None) -> N
 def _stages(cfg: LeverStudyConfig, jobs: int) -> dict:
     """Every stage known now: the levers' (later ones once the choices before them are made) and round 3's."""
     return {**build_lever_stages(cfg, chosen_lever(cfg), jobs, chosen_v2(cfg), round2_candidate(cfg)),
-            **build_sampling_stages(cfg, jobs), **build_snapshot_stages(cfg, jobs)}
+            **build_sampling_stages(cfg, jobs), **build_snapshot_stages(cfg, jobs),
+            **build_online_stages(cfg, jobs)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -137,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
                            online_iterations=args.online_iterations)
     stages = _stages(cfg, args.jobs)
     if args.stage == "report":
-        Path(args.docs).write_text(lever_report(cfg, stages, tuple(sampling_rows(cfg) + snapshot_rows(cfg))))
+        Path(args.docs).write_text(lever_report(cfg, stages, tuple(sampling_rows(cfg) + snapshot_rows(cfg) + online_rows(cfg))))
         print(f"report written to {args.docs}")
         return 0
     if args.stage == "export":

@@ -1,0 +1,127 @@
+"""The cpu-small-v2 recipe's round 4: online imitation from the shipped prior, scored over its last checkpoints.
+
+Round 1 continued its chosen prior (``recovery``) online and both runs scored below that prior's final
+checkpoint on validation, which the snapshot protocol later showed to be a lucky one (58.5 % against 45.0 %
+one checkpoint earlier). The shipped cpu-small-v2 is ``prior/recovery-4x`` (seed 0), so the paper's method
+is tried again from it: ``ONLINE_PRIORS`` maps each run to the prior it continues, the dataset it replays and
+its env flags beside the recovery lever's (the benchmark's robot and camera: round 1's ``online-fixed`` scored
++4.5 over the randomised embodiment). Everything else is round 1's online run (``navol.experiment.plan._online``:
+DAgger, 16 envs, offline data replayed as half of every batch, ``online_iterations`` iterations), except that the
+run keeps its last two checkpoints, 10 iterations apart.
+
+The replayed dataset is ``recovery``, not the prior's own ``recovery-4x``: collected with the same seed and
+schedule, its first 23 of 24 shards are byte-identical to the first 23 of recovery-4x's 94, so it is the first
+quarter of the prior's data. A run replaying all of recovery-4x (12 GB resident) does not fit
+beside another training run on this machine (the first attempt was killed by the kernel's OOM killer).
+
+An online run is scored like a snapshot lever (:mod:`navol.experiment.snapshots`): its final checkpoint and
+the one before it on validation (``eval:<run>`` and ``eval:<run>/snapshot-1``), paired checkpoint by
+checkpoint against its prior's final and snapshot checkpoints at the same training seed. The rule, fixed
+before any run was evaluated (``online_candidate``): a run whose difference to its prior has an episode-level
+95 % CI above 0 (the highest mean if several) is evaluated on all benchmark episodes (``eval:benchmark/<run>``)
+beside cpu-small-v2's own benchmark records, paired.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from navol.bench.records import ResultSet
+from navol.experiment.lever_report import _done, _pct
+from navol.experiment.levers import FIXED, LeverStudyConfig, _policy_eval
+from navol.experiment.plan import Stage, _online
+from navol.experiment.report import eval_records
+from navol.experiment.snapshots import SNAPSHOT
+from navol.experiment.statistics import arm_estimate, paired_estimate, words
+
+__all__ = ["ONLINE_PRIORS", "build_online_stages", "online_candidate", "online_rows"]
+
+#: online run -> (the prior it continues, the dataset it replays, its env flags beside the recovery lever's)
+ONLINE_PRIORS: dict[str, tuple[str, str, tuple[str, ...]]] = {"online-4x-fixed": ("recovery-4x", "recovery", FIXED)}
+
+
+def build_online_stages(cfg: LeverStudyConfig, jobs: int = 1) -> dict[str, Stage]:
+    """Each online run, its final and snapshot evaluations on validation, and the candidate's benchmark run."""
+    work, res, out = Path(cfg.work), Path(cfg.results), {}
+    threads = ("--env.renderer.num-threads", "1", "--env.walkable.num-threads", "1") if jobs > 1 else ()
+    exp = cfg.experiment(cfg.validation)
+    for name, (prior, replay, flags) in ONLINE_PRIORS.items():
+        step = _online(exp, str(res / f"prior/{prior}" / "checkpoint"), cfg.seed, work / name / "train", "replay",
+                       work / "data" / replay, cfg.recovery_flags() + flags, threads, keep=2,
+                       iterations=cfg.online_iterations)
+        out[name] = Stage(name, "online", cfg.seed, (step,), needs=(f"prior/{prior}", f"data/{replay}"),
+                          checkpoint_from="train", commit_checkpoint=True)
+        ev = _policy_eval(cfg, name, name, cfg.validation, res / name / "checkpoint", f"v2-{name}", jobs)
+        snap = _policy_eval(cfg, name, f"{name}/snapshot-{SNAPSHOT}", cfg.validation,
+                            res / name / f"snapshot-{SNAPSHOT}" / "checkpoint", f"v2-{name}-snapshot-{SNAPSHOT}",
+                            jobs, keep=False)
+        out[ev.name], out[snap.name] = ev, dataclasses.replace(snap, snapshot=SNAPSHOT)
+    cand = online_candidate(cfg)
+    if cand is not None:
+        ev = _policy_eval(cfg, cand, f"benchmark/{cand}", cfg.benchmark, res / cand / "checkpoint",
+                          f"cpu-small-v2-{cand}", jobs, trajectories=True)
+        out[ev.name] = ev
+    return out
+
+
+def _pair(cfg: LeverStudyConfig, stage: str, label: str) -> list[ResultSet] | None:
+    """(final, snapshot) validation records of ``stage`` (records named ``label``), None unless both exist."""
+    res = Path(cfg.results)
+    sets = [eval_records(res, stage, label), eval_records(res, f"{stage}/snapshot-{SNAPSHOT}",
+                                                          f"{label}-snapshot-{SNAPSHOT}")]
+    return None if any(s is None for s in sets) else sets
+
+
+def _difference(cfg: LeverStudyConfig, name: str):
+    """(run's records, prior's records, run − prior paired over both checkpoints), or None until all four exist."""
+    prior = ONLINE_PRIORS[name][0]
+    run, ref = _pair(cfg, name, f"v2-{name}"), _pair(cfg, f"prior/{prior}", f"v2-prior-{prior}")
+    if run is None or ref is None:
+        return None
+    return run, ref, paired_estimate(ref, run, seeds=[cfg.seed, cfg.seed])  # two checkpoints of one seed
+
+
+def online_candidate(cfg: LeverStudyConfig) -> str | None:
+    """The online run whose difference to its prior (both checkpoints) has an episode-level 95 % CI above 0,
+    the highest mean if several; None if none has (or none is evaluated)."""
+    diffs = {n: d[2] for n in ONLINE_PRIORS if (d := _difference(cfg, n)) is not None}
+    above = [n for n, est in diffs.items() if est.episodes[0] > 0]
+    return max(above, key=lambda n: (diffs[n].mean, -list(ONLINE_PRIORS).index(n))) if above else None
+
+
+def _sr(sets: list[ResultSet]) -> str:
+    return " / ".join(_pct(arm_estimate([r]).mean) for r in sets)
+
+
+def online_rows(cfg: LeverStudyConfig) -> list[str]:
+    """The round's markdown section: each run's two checkpoints against its prior's, and the candidate."""
+    res = Path(cfg.results)
+    lines = ["", "## Round 4: online imitation from the shipped prior", "",
+             "Each run continues a prior online (round 1's online run: DAgger in 16 envs, the first quarter of the "
+             f"prior's data replayed, {cfg.online_iterations} iterations, the benchmark's robot and camera, the "
+             "recovery lever's starts and labels); its final checkpoint and the one before it on validation, paired "
+             "checkpoint by checkpoint with the prior's final and snapshot checkpoints.", "",
+             "| run | continues | checkpoints | validation SR: final / one before | prior's: final / one before | "
+             "core-minutes |", "|---|---|---|---|---|---|"]
+    for name, (prior, replay, _) in ONLINE_PRIORS.items():
+        head, d = f"| {name} | `prior/{prior}`, replaying `data/{replay}` |", _difference(cfg, name)
+        if d is None:
+            lines.append(f"{head} – | not evaluated yet | – | – |")
+            continue
+        run, ref, est = d
+        cks = ", ".join(x for x in (_done(res, f"eval:{name}/snapshot-{SNAPSHOT}").get("snapshot"),
+                                    _done(res, name).get("checkpoint")) if x)
+        lines.append(f"{head} {cks} | {_sr(run)} | {_sr(ref)} | {_done(res, name).get('core_minutes', '–')} |")
+        lines += ["", "- over both checkpoints: " + words(name, f"prior/{prior}", est)]
+    cand = online_candidate(cfg)
+    lines += ["", "- the round's candidate (a difference to its prior with a CI above 0): "
+              + (f"**{cand}**, its final checkpoint goes to the benchmark" if cand else "none")]
+    if cand is not None:
+        prior = ONLINE_PRIORS[cand][0]
+        ref = eval_records(res, f"benchmark/v2-{prior}", f"cpu-small-v2-{prior}")
+        got = eval_records(res, f"benchmark/{cand}", f"cpu-small-v2-{cand}")
+        if ref is not None and got is not None:
+            lines.append(f"- benchmark (all episodes, paired): "
+                         f"{words(cand, 'cpu-small-v2', paired_estimate([ref], [got]))}")
+    return lines
