@@ -82,6 +82,12 @@ def test_round_two_varies_the_chosen_lever_one_factor_at_a_time(tmp_path):
     assert [a.replace("prior/recovery-ema", "prior/recovery") for a in ema] == p_rec + ["--ema-power", "0.75"]
     cos = _argv(stages["prior/recovery-cosine"])
     assert [a.replace("prior/recovery-cosine", "prior/recovery") for a in cos] == p_rec + ["--lr-schedule", "cosine"]
+    p4, d4, s4 = (_argv(stages[f"prior/{lv}"]) for lv in ("recovery-4x", "recovery-4x-data", "recovery-4x-steps"))
+    assert [a.replace("recovery-4x-data", "recovery-4x") for a in d4] == [  # its data, recovery's updates
+        "3882" if a == "15528" else a for a in p4]
+    assert [a.replace("prior/recovery-4x-steps", "prior/recovery") for a in s4] == [  # recovery's data, 4x's updates
+        "15528" if a == "3882" else a for a in p_rec]
+    assert stages["prior/recovery-4x-data"].needs == ("heldout", "data/recovery-4x")
     again = _argv(stages["prior/recovery-dart90-seed1"])
     assert again[again.index("--data") + 1].endswith("data/recovery-dart90") and again[again.index("--seed") + 1] == "1"
     assert chosen_lever(_cfg(tmp_path)) is None  # round 2 is not part of round 1's choice

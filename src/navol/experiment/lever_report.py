@@ -85,6 +85,8 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
     lines = ["", "## Round 2: variants of the chosen lever, against it", "",
              "`recovery-fixed`: recovery's data collected in the benchmark's robot and camera; `recovery-2x`, "
              "`recovery-4x`, `recovery-8x`: twice, four and eight times the data and the updates (scale); "
+             "`recovery-4x-data`: recovery-4x's data with recovery's updates; `recovery-4x-steps`: recovery's data "
+             "with recovery-4x's updates (scale taken apart); "
              "`recovery-contact50`: half the episodes start in contact (recovery: a quarter); `recovery-dart90`: "
              "DART heading noise up to 90° (recovery: 45°); `recovery-mem4`: recovery's data, the policy sees 4 RGB frames 1.05 s apart (7 "
              "control steps; recovery: the current frame only); `recovery-patch8`: recovery's data, RGB and depth "

@@ -34,8 +34,9 @@ online runs had scored below it on validation; the benchmark had not been run fo
 
 Round 2 (``ROUND2``) measures variants of round 1's choice against it on validation: ``recovery-fixed``
 (its data collected in the benchmark's robot and camera), ``recovery-2x``, ``recovery-4x`` and ``recovery-8x``
-(twice, four and eight times the data and the updates: scale), ``recovery-contact50`` (half the episodes start
-in contact, not a quarter), ``recovery-dart90`` (DART heading noise up to 90°, not 45°: more states off the
+(twice, four and eight times the data and the updates: scale), ``recovery-4x-data`` and
+``recovery-4x-steps`` (scale taken apart: recovery-4x's data with recovery's updates, recovery's data with
+recovery-4x's updates), ``recovery-contact50`` (half the episodes start in contact, not a quarter), ``recovery-dart90`` (DART heading noise up to 90°, not 45°: more states off the
 expert's path), ``recovery-mem4`` (recovery's data, the policy seeing 4 RGB frames 7 control steps = 1.05 s apart,
 not the current frame only), ``recovery-patch8`` (recovery's data, RGB and depth tokens of 8 px: 8 × 8 per
 image, not 4 × 4), ``recovery-ctg`` (recovery's samples with the expert's cost-to-go probes,
@@ -67,7 +68,7 @@ from navol.experiment.statistics import arm_estimate, paired_estimate
 
 __all__ = ["LeverStudyConfig", "LEVERS", "ONLINE", "ROUND2", "PRIOR_FLAGS", "SEEDS", "FIXED", "build_lever_stages",
            "choose_lever", "choose_v2", "chosen_lever", "chosen_v2", "round2_candidate", "benchmark_records",
-           "candidate_benchmark", "prior_path",
+           "candidate_benchmark", "prior_path", "DATA_SCALE",
            "V1_CHECKPOINT"]
 
 #: lever -> (dataset, auxiliary clearance-ray loss)
@@ -79,15 +80,18 @@ FIXED = ("--env.randomize.agent-size", "false", "--env.randomize.camera-height",
          "--env.randomize.camera-pitch", "false")
 #: online run -> its env flags beside the chosen lever's
 ONLINE: dict[str, tuple[str, ...]] = {"online": (), "online-fixed": FIXED}
-#: round 2, variants of round 1's choice (recovery) measured against it: lever -> (dataset, prior updates
-#: and dataset size as multiples of round 1's)
+#: round 2, variants of round 1's choice (recovery) measured against it: lever -> (dataset, prior updates as a
+#: multiple of round 1's)
 ROUND2: dict[str, tuple[str, int]] = {"recovery-fixed": ("recovery-fixed", 1), "recovery-2x": ("recovery-2x", 2),
                                        "recovery-4x": ("recovery-4x", 4),
                                        "recovery-contact50": ("recovery-contact50", 1),
                                        "recovery-dart90": ("recovery-dart90", 1),
                                        "recovery-mem4": ("recovery", 1), "recovery-patch8": ("recovery", 1),
                                        "recovery-ctg": ("recovery-ctg", 1), "recovery-ema": ("recovery", 1),
-                                       "recovery-cosine": ("recovery", 1), "recovery-8x": ("recovery-8x", 8)}
+                                       "recovery-cosine": ("recovery", 1), "recovery-8x": ("recovery-8x", 8),
+                                       "recovery-4x-data": ("recovery-4x", 1), "recovery-4x-steps": ("recovery", 4)}
+#: datasets larger than round 1's: dataset -> its collection steps as a multiple of round 1's
+DATA_SCALE: dict[str, int] = {"recovery-2x": 2, "recovery-4x": 4, "recovery-8x": 8}
 #: round-2 levers whose prior trains otherwise (a memory, a token grid, an auxiliary head, a weight average):
 #: lever -> its extra offline-training flags
 PRIOR_FLAGS: dict[str, tuple[str, ...]] = {"recovery-mem4": ("--memory-size", "4", "--memory-stride", "7"),
@@ -107,7 +111,9 @@ SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1"
                                      "recovery-cosine-seed1": ("recovery-cosine", 1),
                                      "recovery-cosine-seed2": ("recovery-cosine", 2),
                                      "recovery-cosine-seed3": ("recovery-cosine", 3),
-                                     "recovery-4x-seed1": ("recovery-4x", 1), "recovery-4x-seed2": ("recovery-4x", 2)}
+                                     "recovery-4x-seed1": ("recovery-4x", 1), "recovery-4x-seed2": ("recovery-4x", 2),
+                                     "recovery-4x-data-seed1": ("recovery-4x-data", 1),
+                                     "recovery-4x-steps-seed1": ("recovery-4x-steps", 1)}
 #: the shipped policy v2 is compared with
 V1_CHECKPOINT = "checkpoints/cpu-small-v1"
 #: learning-curve points of the online stage (fractions of its training time), evaluated on validation
@@ -174,8 +180,7 @@ class LeverStudyConfig:
                  "recovery-contact50": self.recovery_flags(self.contact_prob_high),
                  "recovery-dart90": self.recovery_flags() + ("--noise.max-deg", f"{self.dart_deg_high:g}"),
                  "recovery-ctg": self.recovery_flags() + ("--ctg.num-bearings", str(self.ctg_bearings))}[name]
-        scale = next((k for lv, (d, k) in ROUND2.items() if d == name), 1)
-        return flags, self.data_steps * scale
+        return flags, self.data_steps * DATA_SCALE.get(name, 1)
 
 
 def _best(val_sr: dict[str, float], listed: dict, what: str) -> str:
