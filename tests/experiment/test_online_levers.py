@@ -47,9 +47,12 @@ def test_the_candidate_needs_a_ci_above_zero_over_both_checkpoints_and_goes_to_t
     (Path(cfg.results) / "online-4x-fixed/DONE").write_text(json.dumps({"checkpoint": "iter-000329",
                                                                           "core_minutes": 58.0}))
     (Path(cfg.results) / "online-4x-fixed/snapshot-1/eval/DONE").write_text(json.dumps({"snapshot": "iter-000320"}))
+    (Path(cfg.results) / "prior/recovery-4x/DONE").write_text(json.dumps({"checkpoint": "iter-015528"}))
     text = "\n".join(online_rows(cfg))
-    assert "| online-4x-fixed | `prior/recovery-4x`, replaying `data/recovery` | iter-000320, iter-000329 | " \
-           "75.0 / 50.0 | 50.0 / 25.0 | 58.0 |" in text
+    assert ("| online-4x-fixed (from `prior/recovery-4x`, replaying `data/recovery`) | iter-000329 / iter-000320 | "
+            "75.0 / 50.0 | 1.00 / 1.00 | 0 / 0 / 0 / 0 / 0 ; 0 / 0 / 0 / 0 / 0 | 58.0 |") in text
+    assert "| its prior `prior/recovery-4x` | iter-015528 | 50.0 / 25.0 | 1.00 / 1.00 |" in text
+    assert "colliding steps per episode over both checkpoints: online-4x-fixed − prior/recovery-4x = +0.00" in text
     assert "online-4x-fixed − prior/recovery-4x = +25.0 [" in text and "over 2 seeds" not in text
     assert online_candidate(cfg) == "online-4x-fixed" and "**online-4x-fixed**" in text
     bench = build_online_stages(cfg)["eval:benchmark/online-4x-fixed"]

@@ -28,7 +28,8 @@ import dataclasses
 from pathlib import Path
 
 from navol.bench.records import ResultSet
-from navol.experiment.lever_report import _done, _pct
+from navol.bench.failures import FAILURE_CAUSES
+from navol.experiment.lever_report import _coll, _done, _failures, _pct
 from navol.experiment.levers import FIXED, LeverStudyConfig, _policy_eval
 from navol.experiment.plan import Stage, _online
 from navol.experiment.report import eval_records
@@ -94,6 +95,11 @@ def _sr(sets: list[ResultSet]) -> str:
     return " / ".join(_pct(arm_estimate([r]).mean) for r in sets)
 
 
+def _per_checkpoint(sets: list[ResultSet]) -> str:
+    """SR, collisions per episode and failures by cause of (final, snapshot), each written final / one before."""
+    return (f"{_sr(sets)} | {' / '.join(_coll(r) for r in sets)} | {' ; '.join(_failures(r) for r in sets)}")
+
+
 def online_rows(cfg: LeverStudyConfig) -> list[str]:
     """The round's markdown section: each run's two checkpoints against its prior's, and the candidate."""
     res = Path(cfg.results)
@@ -102,18 +108,28 @@ def online_rows(cfg: LeverStudyConfig) -> list[str]:
              f"prior's data replayed, {cfg.online_iterations} iterations, the benchmark's robot and camera, the "
              "recovery lever's starts and labels); its final checkpoint and the one before it on validation, paired "
              "checkpoint by checkpoint with the prior's final and snapshot checkpoints.", "",
-             "| run | continues | checkpoints | validation SR: final / one before | prior's: final / one before | "
-             "core-minutes |", "|---|---|---|---|---|---|"]
+             "Each cell is written final / one before; failures are counted by cause "
+             f"({' / '.join(FAILURE_CAUSES)}).", "",
+             "| arm | checkpoints | validation SR | collisions / episode | failures | core-minutes |",
+             "|---|---|---|---|---|---|"]
     for name, (prior, replay, _) in ONLINE_PRIORS.items():
-        head, d = f"| {name} | `prior/{prior}`, replaying `data/{replay}` |", _difference(cfg, name)
+        head, d = f"| {name} (from `prior/{prior}`, replaying `data/{replay}`) |", _difference(cfg, name)
         if d is None:
-            lines.append(f"{head} – | not evaluated yet | – | – |")
+            lines.append(f"{head} – | not evaluated yet | – | – | – |")
             continue
         run, ref, est = d
-        cks = ", ".join(x for x in (_done(res, f"eval:{name}/snapshot-{SNAPSHOT}").get("snapshot"),
-                                    _done(res, name).get("checkpoint")) if x)
-        lines.append(f"{head} {cks} | {_sr(run)} | {_sr(ref)} | {_done(res, name).get('core_minutes', '–')} |")
-        lines += ["", "- over both checkpoints: " + words(name, f"prior/{prior}", est)]
+        cks = " / ".join(x for x in (_done(res, name).get("checkpoint"),
+                                     _done(res, f"eval:{name}/snapshot-{SNAPSHOT}").get("snapshot")) if x)
+        pcks = " / ".join(x for x in (_done(res, f"prior/{prior}").get("checkpoint"),
+                                      _done(res, f"eval:prior/{prior}/snapshot-{SNAPSHOT}").get("snapshot")) if x)
+        lines += [f"{head} {cks} | {_per_checkpoint(run)} | {_done(res, name).get('core_minutes', '–')} |",
+                  f"| its prior `prior/{prior}` | {pcks} | {_per_checkpoint(ref)} | – |"]
+        coll = paired_estimate(ref, run, column="collisions", seeds=[cfg.seed, cfg.seed])
+        lo, hi = coll.episodes
+        side = "fewer" if hi < 0 else "more" if lo > 0 else "the CI includes 0"
+        lines += ["", "- over both checkpoints: " + words(name, f"prior/{prior}", est),
+                  f"- colliding steps per episode over both checkpoints: {name} − prior/{prior} = {coll.mean:+.2f} "
+                  f"[{lo:+.2f}, {hi:+.2f}] (scene-weighted means, paired episode by episode; {side})"]
     cand = online_candidate(cfg)
     lines += ["", "- the round's candidate (a difference to its prior with a CI above 0): "
               + (f"**{cand}**, its final checkpoint goes to the benchmark" if cand else "none")]
