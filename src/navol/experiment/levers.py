@@ -113,7 +113,8 @@ SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1"
                                      "recovery-cosine-seed3": ("recovery-cosine", 3),
                                      "recovery-4x-seed1": ("recovery-4x", 1), "recovery-4x-seed2": ("recovery-4x", 2),
                                      "recovery-4x-data-seed1": ("recovery-4x-data", 1),
-                                     "recovery-4x-steps-seed1": ("recovery-4x-steps", 1)}
+                                     "recovery-4x-steps-seed1": ("recovery-4x-steps", 1),
+                                     "recovery-8x-seed1": ("recovery-8x", 1)}
 #: the shipped policy v2 is compared with
 V1_CHECKPOINT = "checkpoints/cpu-small-v1"
 #: learning-curve points of the online stage (fractions of its training time), evaluated on validation
