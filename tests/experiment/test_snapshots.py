@@ -146,3 +146,16 @@ def test_the_noise_rows_compare_each_sampling_seed_with_the_recipes(tmp_path):
     text = "\n".join(snapshot_rows(cfg))
     assert "other sampling noise (the same starts; `navol bench eval --seed k`): 50.0 (seed 0), 25.0 (seed 1)" in text
     assert "sampling seed 1 − seed 0 = -25.0 [" in text and "sampling seed 2" not in text
+
+
+def test_a_lever_at_one_seed_is_compared_there_but_is_not_a_candidate(tmp_path):
+    cfg = _cfg(tmp_path)
+    n = np.arange(40)
+    for prior, final, snap in (("recovery", n % 2 == 0, n % 4 == 0), ("recovery-4x", n % 2 == 0, n % 2 == 0),
+                               ("recovery-8x", n % 4 != 0, n % 4 != 0)):  # 37.5, 50, 75 % at seed 0
+        _records(cfg, f"prior/{prior}", f"v2-prior-{prior}", final)
+        _records(cfg, f"prior/{prior}/snapshot-1", f"v2-prior-{prior}-snapshot-1", snap)
+    text = "\n".join(snapshot_rows(cfg))
+    assert "at seed 0 only, both checkpoints (one seed: not a candidate yet): recovery-8x − recovery = +37.5 [" in text
+    assert "recovery-8x − recovery-4x = +25.0 [" in text and "recovery-4x − recovery = +12.5" in text
+    assert snapshot_candidate(cfg) is None and "recovery-4x − recovery-4x" not in text

@@ -49,6 +49,9 @@ SNAPSHOT_LEVERS = ("recovery", "base", "recovery-cosine", "recovery-4x", "recove
 SNAPSHOT = 1
 #: priors whose final checkpoint is evaluated again with other sampling seeds (the recipe's evaluations use 0)
 NOISE_PRIORS = ("recovery",)
+#: scale levers also compared, where evaluated at one seed only, with the shipped scale they vary
+SCALE_RUNG = {"recovery-8x": ("recovery-4x",), "recovery-4x-data": ("recovery-4x",),
+              "recovery-4x-steps": ("recovery-4x",)}
 NOISE_SEEDS = (1, 2)
 
 
@@ -157,6 +160,7 @@ def snapshot_rows(cfg: LeverStudyConfig) -> list[str]:
     for lever, (common, est) in diffs.items():
         lines += ["", f"- over seeds {', '.join(map(str, common))} and both checkpoints: "
                   + words(lever, SNAPSHOT_LEVERS[0], est)]
+    lines += _one_seed_rows(sets, diffs)
     cand = _candidate(diffs)
     lines += ["", f"- the protocol's candidate (a difference to recovery with a CI above 0): "
                   f"{f'**{cand}**, its seed-0 final checkpoint goes to the benchmark' if cand else 'none'}"]
@@ -169,6 +173,23 @@ def snapshot_rows(cfg: LeverStudyConfig) -> list[str]:
             lines += [f"- its training path ({', '.join(f'`{n}`' for n in path)}): {sum(minutes) / 60:.2f} "
                       "CPU-core-hours, datasets included"]
     return lines
+
+
+def _one_seed_rows(sets: dict[str, dict[int, tuple[ResultSet, ResultSet]]], diffs: dict) -> list[str]:
+    """Levers evaluated at only one seed that the reference also has: their difference there (both checkpoints),
+    against the reference and against their SCALE_RUNG; not a candidate (the rule needs two seeds)."""
+    lines, ref = [], SNAPSHOT_LEVERS[0]
+    for lever in SNAPSHOT_LEVERS[1:]:
+        common = sorted(set(sets[ref]) & set(sets[lever]))
+        if lever in diffs or len(common) != 1:
+            continue
+        seed = common[0]
+        others = [ref] + [x for x in SCALE_RUNG.get(lever, ()) if seed in sets[x]]
+        for other in others:
+            est = paired_estimate(list(sets[other][seed]), list(sets[lever][seed]), seeds=[seed, seed])
+            lines += [f"- at seed {seed} only, both checkpoints (one seed: not a candidate yet): "
+                      + words(lever, other, est)]
+    return [""] + lines if lines else []
 
 
 def _noise_rows(cfg: LeverStudyConfig) -> list[str]:
