@@ -69,3 +69,16 @@ def test_datasets_merge_without_mixing_episodes(tmp_path):
     mem = ds.memory_index(3)
     assert list(mem[15]) == [-1, -1, 15]  # first sample of b starts its own episode
     assert ExpertDataset.open(str(tmp_path / "a")).arrays["rgb"].shape == (15, 2, 2, 3)
+
+
+def test_loading_fills_every_shard_in_order_and_checks_the_sample_count(tmp_path):
+    _write(tmp_path / "d")  # 5 steps x 3 envs = 15 samples over 4 shards
+    ds = ExpertDataset(tmp_path / "d")
+    assert [int(x) for x in ds.arrays["step"]] == [t for t in range(5) for _ in range(3)]
+    assert ds.arrays["rgb"].dtype == np.uint8 and ds.arrays["rgb"].shape == (15, 2, 2, 3)
+    mf = tmp_path / "d" / "manifest.json"
+    m = json.loads(mf.read_text())
+    m["counts"]["samples"] = 16
+    mf.write_text(json.dumps(m))
+    with pytest.raises(InputError, match="counts.samples = 16 does not match the shards"):
+        ExpertDataset(tmp_path / "d")

@@ -185,15 +185,15 @@ class ExpertDataset:
             n = int(self.manifest["counts"]["samples"])
         except (KeyError, TypeError, ValueError, AttributeError) as e:
             raise InputError(f"{mf}: malformed dataset manifest ({type(e).__name__}: {e})") from None
-        parts: dict[str, list[np.ndarray]] = {k: [] for k in self.fields}
+        if sum(samples for _, samples in shards) != n:
+            raise InputError(f"{mf}: counts.samples = {n} does not match the shards")
+        # filled shard by shard: the peak holds the data once plus one shard, not the shards and their concatenation
+        self.arrays = {k: np.empty((n, *spec.shape), spec.dtype) for k, spec in self.fields.items()}
+        at = 0
         for f, samples in shards:
             for k, a in _read_shard(f, samples, self.fields).items():
-                parts[k].append(a)
-        self.arrays = {k: np.concatenate(v, axis=0) if v else np.zeros((0, *self.fields[k].shape),
-                                                                         self.fields[k].dtype)
-                       for k, v in parts.items()}
-        if any(len(a) != n for a in self.arrays.values()):
-            raise InputError(f"{mf}: counts.samples = {n} does not match the shards")
+                self.arrays[k][at:at + samples] = a
+            at += samples
 
     def __len__(self) -> int:
         return int(self.manifest["counts"]["samples"])
