@@ -36,8 +36,8 @@ Round 2 (``ROUND2``) measures variants of round 1's choice against it on validat
 (its data collected in the benchmark's robot and camera), ``recovery-2x``, ``recovery-4x`` and ``recovery-8x``
 (twice, four and eight times the data and the updates: scale), ``recovery-4x-data`` and
 ``recovery-4x-steps`` (scale taken apart: recovery-4x's data with recovery's updates, recovery's data with
-recovery-4x's updates), ``recovery-contact50`` (half the episodes start in contact, not a quarter), ``recovery-dart90`` (DART heading noise up to 90°, not 45°: more states off the
-expert's path), ``recovery-mem4`` (recovery's data, the policy seeing 4 RGB frames 7 control steps = 1.05 s apart,
+recovery-4x's updates), ``recovery-contact50`` (half the episodes start in contact, not a quarter),
+``recovery-dart90`` (DART heading noise up to 90°, not 45°: more states off the expert's path), ``recovery-mem4`` (recovery's data, the policy seeing 4 RGB frames 7 control steps = 1.05 s apart,
 not the current frame only), ``recovery-patch8`` (recovery's data, RGB and depth tokens of 8 px: 8 × 8 per
 image, not 4 × 4), ``recovery-ctg`` (recovery's samples with the expert's cost-to-go probes,
 :mod:`navol.nav.cost_to_go`, which the policy also learns to predict from its visual and goal tokens) and
@@ -62,7 +62,7 @@ from pathlib import Path
 from navol.bench.records import ResultSet
 from navol.config import check_range
 from navol.experiment.plan import (EVAL_INFERENCE, TARGET_POOL, ExperimentConfig, Stage, Step, _collect, _eval,
-                                   _merge, _offline, _online, heldout_stage)
+                                   _merge, _offline, _online, env_threads, heldout_stage)
 from navol.experiment.report import eval_records
 from navol.experiment.statistics import arm_estimate, paired_estimate
 
@@ -255,7 +255,7 @@ def build_lever_stages(cfg: LeverStudyConfig, chosen: str | None, jobs: int = 1,
     stage whose checkpoint is v2, picked on validation, :func:`choose_v2`) is; v1's benchmark evaluation
     always; round 2's candidate's (``r2``, :func:`round2_candidate`) once it is known."""
     work, res = Path(cfg.work), Path(cfg.results)
-    threads = ("--env.renderer.num-threads", "1", "--env.walkable.num-threads", "1") if jobs > 1 else ()
+    threads = env_threads(jobs)
     exp = cfg.experiment(cfg.validation)
     rays = ("--rays.num-rays", str(cfg.rays))
     out: dict[str, Stage] = {"heldout": heldout_stage(work, threads)}

@@ -24,16 +24,15 @@ beside cpu-small-v2's own benchmark records, paired.
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 from navol.bench.records import ResultSet
 from navol.bench.failures import FAILURE_CAUSES
 from navol.experiment.lever_report import _coll, _done, _failures, _pct
 from navol.experiment.levers import FIXED, LeverStudyConfig, _policy_eval
-from navol.experiment.plan import Stage, _online
+from navol.experiment.plan import Stage, _online, env_threads
 from navol.experiment.report import eval_records
-from navol.experiment.snapshots import SNAPSHOT
+from navol.experiment.snapshots import SNAPSHOT, checkpoint_pair, snapshot_stage
 from navol.experiment.statistics import arm_estimate, paired_estimate, words
 
 __all__ = ["ONLINE_PRIORS", "build_online_stages", "online_candidate", "online_rows"]
@@ -45,7 +44,7 @@ ONLINE_PRIORS: dict[str, tuple[str, str, tuple[str, ...]]] = {"online-4x-fixed":
 def build_online_stages(cfg: LeverStudyConfig, jobs: int = 1) -> dict[str, Stage]:
     """Each online run, its final and snapshot evaluations on validation, and the candidate's benchmark run."""
     work, res, out = Path(cfg.work), Path(cfg.results), {}
-    threads = ("--env.renderer.num-threads", "1", "--env.walkable.num-threads", "1") if jobs > 1 else ()
+    threads = env_threads(jobs)
     exp = cfg.experiment(cfg.validation)
     for name, (prior, replay, flags) in ONLINE_PRIORS.items():
         step = _online(exp, str(res / f"prior/{prior}" / "checkpoint"), cfg.seed, work / name / "train", "replay",
@@ -54,10 +53,8 @@ def build_online_stages(cfg: LeverStudyConfig, jobs: int = 1) -> dict[str, Stage
         out[name] = Stage(name, "online", cfg.seed, (step,), needs=(f"prior/{prior}", f"data/{replay}"),
                           checkpoint_from="train", commit_checkpoint=True)
         ev = _policy_eval(cfg, name, name, cfg.validation, res / name / "checkpoint", f"v2-{name}", jobs)
-        snap = _policy_eval(cfg, name, f"{name}/snapshot-{SNAPSHOT}", cfg.validation,
-                            res / name / f"snapshot-{SNAPSHOT}" / "checkpoint", f"v2-{name}-snapshot-{SNAPSHOT}",
-                            jobs, keep=False)
-        out[ev.name], out[snap.name] = ev, dataclasses.replace(snap, snapshot=SNAPSHOT)
+        snap = snapshot_stage(cfg, name, f"v2-{name}", jobs)
+        out[ev.name], out[snap.name] = ev, snap
     cand = online_candidate(cfg)
     if cand is not None:
         ev = _policy_eval(cfg, cand, f"benchmark/{cand}", cfg.benchmark, res / cand / "checkpoint",
@@ -66,29 +63,26 @@ def build_online_stages(cfg: LeverStudyConfig, jobs: int = 1) -> dict[str, Stage
     return out
 
 
-def _pair(cfg: LeverStudyConfig, stage: str, label: str) -> list[ResultSet] | None:
-    """(final, snapshot) validation records of ``stage`` (records named ``label``), None unless both exist."""
-    res = Path(cfg.results)
-    sets = [eval_records(res, stage, label), eval_records(res, f"{stage}/snapshot-{SNAPSHOT}",
-                                                          f"{label}-snapshot-{SNAPSHOT}")]
-    return None if any(s is None for s in sets) else sets
+def _differences(cfg: LeverStudyConfig) -> dict:
+    """Each evaluated run's (records, its prior's records, run − prior paired over both checkpoints), by name;
+    a run is left out until all four evaluations exist."""
+    out = {}
+    for name, (prior, _, _) in ONLINE_PRIORS.items():
+        run, ref = checkpoint_pair(cfg, name, f"v2-{name}"), checkpoint_pair(cfg, f"prior/{prior}", f"v2-prior-{prior}")
+        if run is not None and ref is not None:  # two checkpoints of one training seed
+            out[name] = (list(run), list(ref), paired_estimate(list(ref), list(run), seeds=[cfg.seed, cfg.seed]))
+    return out
 
 
-def _difference(cfg: LeverStudyConfig, name: str):
-    """(run's records, prior's records, run − prior paired over both checkpoints), or None until all four exist."""
-    prior = ONLINE_PRIORS[name][0]
-    run, ref = _pair(cfg, name, f"v2-{name}"), _pair(cfg, f"prior/{prior}", f"v2-prior-{prior}")
-    if run is None or ref is None:
-        return None
-    return run, ref, paired_estimate(ref, run, seeds=[cfg.seed, cfg.seed])  # two checkpoints of one seed
+def _candidate(diffs: dict) -> str | None:
+    above = [n for n, (_, _, est) in diffs.items() if est.episodes[0] > 0]
+    return max(above, key=lambda n: (diffs[n][2].mean, -list(ONLINE_PRIORS).index(n))) if above else None
 
 
 def online_candidate(cfg: LeverStudyConfig) -> str | None:
     """The online run whose difference to its prior (both checkpoints) has an episode-level 95 % CI above 0,
     the highest mean if several; None if none has (or none is evaluated)."""
-    diffs = {n: d[2] for n in ONLINE_PRIORS if (d := _difference(cfg, n)) is not None}
-    above = [n for n, est in diffs.items() if est.episodes[0] > 0]
-    return max(above, key=lambda n: (diffs[n].mean, -list(ONLINE_PRIORS).index(n))) if above else None
+    return _candidate(_differences(cfg))
 
 
 def _sr(sets: list[ResultSet]) -> str:
@@ -112,8 +106,9 @@ def online_rows(cfg: LeverStudyConfig) -> list[str]:
              f"({' / '.join(FAILURE_CAUSES)}).", "",
              "| arm | checkpoints | validation SR | collisions / episode | failures | core-minutes |",
              "|---|---|---|---|---|---|"]
+    diffs = _differences(cfg)
     for name, (prior, replay, _) in ONLINE_PRIORS.items():
-        head, d = f"| {name} (from `prior/{prior}`, replaying `data/{replay}`) |", _difference(cfg, name)
+        head, d = f"| {name} (from `prior/{prior}`, replaying `data/{replay}`) |", diffs.get(name)
         if d is None:
             lines.append(f"{head} – | not evaluated yet | – | – | – |")
             continue
@@ -130,7 +125,7 @@ def online_rows(cfg: LeverStudyConfig) -> list[str]:
         lines += ["", "- over both checkpoints: " + words(name, f"prior/{prior}", est),
                   f"- colliding steps per episode over both checkpoints: {name} − prior/{prior} = {coll.mean:+.2f} "
                   f"[{lo:+.2f}, {hi:+.2f}] (scene-weighted means, paired episode by episode; {side})"]
-    cand = online_candidate(cfg)
+    cand = _candidate(diffs)
     lines += ["", "- the round's candidate (a difference to its prior with a CI above 0): "
               + (f"**{cand}**, its final checkpoint goes to the benchmark" if cand else "none")]
     if cand is not None:

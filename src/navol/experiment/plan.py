@@ -248,6 +248,11 @@ def _cpu(cfg: ExperimentConfig, arm: str, minutes: float) -> float:
     return minutes if cfg.updates(arm) is None else 0.0
 
 
+def env_threads(jobs: int) -> tuple[str, ...]:
+    """Env flags of a command that shares the machine with ``jobs`` − 1 others: one render and walkable thread."""
+    return ("--env.renderer.num-threads", "1", "--env.walkable.num-threads", "1") if jobs > 1 else ()
+
+
 def _merge(argv: tuple[str, ...], extra: tuple[str, ...]) -> tuple[str, ...]:
     """``argv`` with the ``--flag value`` pairs of ``extra`` replacing the same flags' values (or appended)."""
     out = list(argv)
@@ -281,7 +286,7 @@ def build_stages(cfg: ExperimentConfig, main_rule: str | None, jobs: int = 1) ->
     """Every stage of the experiment, by name. ``main_rule`` (from stage ``select``; None before it
     has run) decides the rule of the ablations; ``jobs > 1`` gives every command one renderer thread."""
     work, res = Path(cfg.work), Path(cfg.results)
-    threads = ("--env.renderer.num-threads", "1", "--env.walkable.num-threads", "1") if jobs > 1 else ()
+    threads = env_threads(jobs)
     k0 = cfg.seeds[0]
     out: dict[str, Stage] = {"heldout": heldout_stage(work, threads)}
 

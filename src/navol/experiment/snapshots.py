@@ -39,7 +39,8 @@ from navol.experiment.plan import Stage
 from navol.experiment.report import eval_records
 from navol.experiment.statistics import SeedEstimate, arm_estimate, paired_estimate, words
 
-__all__ = ["SNAPSHOT_LEVERS", "SNAPSHOT", "NOISE_PRIORS", "NOISE_SEEDS", "snapshot_priors", "build_snapshot_stages",
+__all__ = ["SNAPSHOT_LEVERS", "SNAPSHOT", "NOISE_PRIORS", "NOISE_SEEDS", "SCALE_RUNG", "snapshot_priors",
+           "build_snapshot_stages", "snapshot_stage", "checkpoint_pair",
            "snapshot_candidate", "snapshot_rows"]
 
 #: the levers scored over their last checkpoints (the reference first)
@@ -49,10 +50,10 @@ SNAPSHOT_LEVERS = ("recovery", "base", "recovery-cosine", "recovery-4x", "recove
 SNAPSHOT = 1
 #: priors whose final checkpoint is evaluated again with other sampling seeds (the recipe's evaluations use 0)
 NOISE_PRIORS = ("recovery",)
+NOISE_SEEDS = (1, 2)
 #: scale levers also compared, where evaluated at one seed only, with the shipped scale they vary
 SCALE_RUNG = {"recovery-8x": ("recovery-4x",), "recovery-4x-data": ("recovery-4x",),
               "recovery-4x-steps": ("recovery-4x",)}
-NOISE_SEEDS = (1, 2)
 
 
 def snapshot_priors(cfg: LeverStudyConfig, lever: str) -> dict[int, str]:
@@ -60,19 +61,13 @@ def snapshot_priors(cfg: LeverStudyConfig, lever: str) -> dict[int, str]:
     return {cfg.seed: lever, **{seed: name for name, (lv, seed) in SEEDS.items() if lv == lever}}
 
 
-def _name(prior: str) -> str:
-    return f"prior/{prior}/snapshot-{SNAPSHOT}"
-
-
 def build_snapshot_stages(cfg: LeverStudyConfig, jobs: int = 1) -> dict[str, Stage]:
     """``eval:prior/<prior>/snapshot-1`` for every prior of the snapshot levers, each after its prior."""
     res, out = Path(cfg.results), {}
     for lever in SNAPSHOT_LEVERS:
         for prior in snapshot_priors(cfg, lever).values():
-            name = _name(prior)
-            st = _policy_eval(cfg, f"prior/{prior}", name, cfg.validation, res / name / "checkpoint",
-                              f"v2-prior-{prior}-snapshot-{SNAPSHOT}", jobs, keep=False)
-            out[st.name] = dataclasses.replace(st, snapshot=SNAPSHOT)
+            st = snapshot_stage(cfg, f"prior/{prior}", f"v2-prior-{prior}", jobs)
+            out[st.name] = st
     for prior in NOISE_PRIORS:
         for k in NOISE_SEEDS:
             st = _policy_eval(cfg, f"prior/{prior}", f"prior/{prior}/noise-{k}", cfg.validation,
@@ -87,13 +82,27 @@ def build_snapshot_stages(cfg: LeverStudyConfig, jobs: int = 1) -> dict[str, Sta
 
 def _sets(cfg: LeverStudyConfig, lever: str) -> dict[int, tuple[ResultSet, ResultSet]]:
     """(final, snapshot) validation records of ``lever`` by training seed, where both are evaluated."""
-    res, out = Path(cfg.results), {}
-    for seed, prior in snapshot_priors(cfg, lever).items():
-        final = eval_records(res, f"prior/{prior}", f"v2-prior-{prior}")
-        snap = eval_records(res, _name(prior), f"v2-prior-{prior}-snapshot-{SNAPSHOT}")
-        if final is not None and snap is not None:
-            out[seed] = (final, snap)
-    return out
+    out = {seed: checkpoint_pair(cfg, f"prior/{prior}", f"v2-prior-{prior}")
+           for seed, prior in snapshot_priors(cfg, lever).items()}
+    return {seed: pair for seed, pair in out.items() if pair is not None}
+
+
+def snapshot_stage(cfg: LeverStudyConfig, stage: str, label: str, jobs: int = 1) -> Stage:
+    """``eval:<stage>/snapshot-1``: the checkpoint SNAPSHOT before training stage ``stage``'s final one on
+    validation (records ``<label>-snapshot-1``), copied from its run directory, not kept once evaluated."""
+    name = f"{stage}/snapshot-{SNAPSHOT}"
+    st = _policy_eval(cfg, stage, name, cfg.validation, Path(cfg.results) / name / "checkpoint",
+                      f"{label}-snapshot-{SNAPSHOT}", jobs, keep=False)
+    return dataclasses.replace(st, snapshot=SNAPSHOT)
+
+
+def checkpoint_pair(cfg: LeverStudyConfig, stage: str, label: str) -> tuple[ResultSet, ResultSet] | None:
+    """(final, snapshot) validation records of training stage ``stage`` (records ``label``), None unless both
+    are evaluated."""
+    res = Path(cfg.results)
+    final = eval_records(res, stage, label)
+    snap = eval_records(res, f"{stage}/snapshot-{SNAPSHOT}", f"{label}-snapshot-{SNAPSHOT}")
+    return None if final is None or snap is None else (final, snap)
 
 
 def _checkpoints(cfg: LeverStudyConfig, lever: str) -> str:
