@@ -82,3 +82,21 @@ def test_loading_fills_every_shard_in_order_and_checks_the_sample_count(tmp_path
     mf.write_text(json.dumps(m))
     with pytest.raises(InputError, match="counts.samples = 16 does not match the shards"):
         ExpertDataset(tmp_path / "d")
+
+
+def test_depth_held_in_half_precision_is_rounded_within_its_bound_and_the_shards_stay_float32(tmp_path):
+    from navol.errors import ConfigError
+    rng = np.random.default_rng(1)
+    depth = rng.uniform(0.0, 10.0, (6, 4, 4)).astype(np.float32)
+    depth[0, 0, 0] = 0.0                                    # 0 = invalid stays exactly 0
+    w = ShardWriter(tmp_path / "d", {"depth": FieldSpec((4, 4), "float32"), "env": FieldSpec((), "int32")}, 4)
+    w.add({"depth": depth, "env": np.arange(6)})
+    w.close({})
+    full, half = ExpertDataset(tmp_path / "d"), ExpertDataset.open(str(tmp_path / "d"), "float16")
+    assert full.arrays["depth"].dtype == np.float32 and np.array_equal(full.arrays["depth"], depth)
+    assert half.arrays["depth"].dtype == np.float16 and half.arrays["env"].dtype == np.int32
+    err = np.abs(half.arrays["depth"].astype(np.float32) - depth)
+    assert 0 < err.max() <= 2.0 ** -8 and half.arrays["depth"][0, 0, 0] == 0   # 8 <= d < 16: spacing 2^-7
+    assert half.fields["depth"] == FieldSpec((4, 4), "float32")   # the manifest still describes the shards
+    with pytest.raises(ConfigError, match="depth_dtype: must be one of"):
+        ExpertDataset(tmp_path / "d", "float64")

@@ -120,3 +120,13 @@ def test_a_finer_token_patch_trains_from_the_cli_and_bad_patches_name_the_field(
     ck = str(ck)  # a checkpoint keeps its own patch
     assert main(base + ["--init", ck, "--patch", "16"]) != 0
     assert "OfflineConfig.patch: only for a policy built from scratch" in capsys.readouterr().err
+
+
+def test_half_precision_depth_trains_from_the_cli_and_a_bad_dtype_names_the_field(tmp_path, capsys):
+    from navol.cli import main
+    from navol.policy.checkpoint import load_checkpoint
+    ck = train_tiny(tmp_path, "f16", "--data-depth-dtype", "float16")
+    assert acts_finitely(load_checkpoint(ck)[0])
+    assert main(["train", "offline", "--data", str(tmp_path / "d"), "--steps", "1", "--data-depth-dtype", "int8",
+                 "--run-root", str(tmp_path / "runs"), "--torch-threads", "1", "--no-progress"]) != 0
+    assert "OfflineConfig.data_depth_dtype" in capsys.readouterr().err

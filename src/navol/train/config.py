@@ -19,6 +19,7 @@ from navol.nav.clearance_rays import ClearanceRaysConfig
 from navol.nav.cost_to_go import CostToGoConfig
 from navol.seeds import check_training_seeds
 from navol.sim.env import NavEnvConfig
+from navol.train.dataset import DEPTH_DTYPES
 from navol.train.diagnostics import DiagnosticsConfig
 from navol.train.execution_noise import ExecutionNoiseConfig
 from navol.train.learner import OFFLINE_OPTIMIZER, ONLINE_OPTIMIZER, LearnerConfig
@@ -254,6 +255,9 @@ class OfflineConfig:
     patch: int = 0  # pixels per token side of the RGB and depth encoders of a policy built from scratch:
                     # 2, 4, 8 or 16 (0 = preset's; cpu-small: 16, 4 x 4 tokens of a 64 px image)
     finetune_encoder: bool = True  # train the visual encoder (True for pretraining from scratch)
+    data_depth_dtype: str = "float32"  # dtype the dataset's depth images are held in memory as: 'float32' as
+                                       # collected, or 'float16' (half their memory, a quarter of a sample's;
+                                       # depths under 10 m rounded by at most 3.9 mm); the shards are unchanged
     ema_power: float = 0.0  # save the exponential moving average of the weights, decay 1 - (1 + step)^-power
                             # up to 0.9999 (diffusion_policy's EMAModel; 0.75 there), not the last step's (0 = off)
     aux_rays: bool = False  # a policy built from scratch also predicts the dataset's clearance rays from its
@@ -290,6 +294,7 @@ class OfflineConfig:
         check(self.patch in (0, 2, 4, 8, 16), "OfflineConfig", "patch", f"must be 0, 2, 4, 8 or 16, got {self.patch}")
         check_range(self, "aux_weight", 0.0)
         check_range(self, "ema_power", 0.0)
+        check_choice(self, "data_depth_dtype", DEPTH_DTYPES)
         check_range(self, "torch_threads", 0)
         check_choice(self, "device", ("cpu", "cuda", "auto"))
 

@@ -35,10 +35,14 @@ from navol.nav.cost_to_go import CostToGoConfig
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["ShardWriter", "ExpertDataset", "FieldSpec", "AuxTarget", "AUX_TARGETS", "DATASET_KIND", "DATASET_SCHEMA"]
+__all__ = ["ShardWriter", "ExpertDataset", "FieldSpec", "AuxTarget", "AUX_TARGETS", "DATASET_KIND", "DATASET_SCHEMA",
+           "DEPTH_DTYPES"]
 
 DATASET_KIND = "navol-expert-dataset"
 DATASET_SCHEMA = 1
+#: dtypes the depth images may be held in memory as (on disk they stay as collected): float16 halves their
+#: memory; its spacing is 2^-10 of a value's power of two, so a depth under 10 m is rounded by at most 3.9 mm
+DEPTH_DTYPES = ("float32", "float16")
 
 
 @dataclass(frozen=True)
@@ -175,7 +179,11 @@ class ExpertDataset:
     ``arrays[name]`` is the concatenation of every shard's field (n_total, *shape).
     """
 
-    def __init__(self, path: str | os.PathLike):
+    def __init__(self, path: str | os.PathLike, depth_dtype: str = "float32"):
+        """``depth_dtype``: one of :data:`DEPTH_DTYPES`, the in-memory dtype of the ``depth`` field (the
+        manifest's ``fields`` keep describing the shards)."""
+        if depth_dtype not in DEPTH_DTYPES:
+            raise ConfigError(f"depth_dtype: must be one of {DEPTH_DTYPES}, got {depth_dtype!r}")
         self.path = Path(path)
         mf = self.path / "manifest.json"
         self.manifest = _read_manifest(self.path, mf)
@@ -188,7 +196,8 @@ class ExpertDataset:
         if sum(samples for _, samples in shards) != n:
             raise InputError(f"{mf}: counts.samples = {n} does not match the shards")
         # filled shard by shard: the peak holds the data once plus one shard, not the shards and their concatenation
-        self.arrays = {k: np.empty((n, *spec.shape), spec.dtype) for k, spec in self.fields.items()}
+        held = {k: depth_dtype if k == "depth" else spec.dtype for k, spec in self.fields.items()}
+        self.arrays = {k: np.empty((n, *spec.shape), held[k]) for k, spec in self.fields.items()}
         at = 0
         for f, samples in shards:
             for k, a in _read_shard(f, samples, self.fields).items():
@@ -199,8 +208,9 @@ class ExpertDataset:
         return int(self.manifest["counts"]["samples"])
 
     @classmethod
-    def open(cls, spec: str | os.PathLike) -> "ExpertDataset":
-        """One dataset directory, or several comma-separated ones merged into one.
+    def open(cls, spec: str | os.PathLike, depth_dtype: str = "float32") -> "ExpertDataset":
+        """One dataset directory, or several comma-separated ones merged into one (``depth_dtype``: as in
+        :class:`ExpertDataset`).
 
         Merged datasets must have the same fields; episode ids are offset per
         dataset so memories never cross datasets. The merged manifest lists
@@ -208,8 +218,8 @@ class ExpertDataset:
         """
         paths = [p.strip() for p in str(spec).split(",") if p.strip()]
         if len(paths) == 1:
-            return cls(paths[0])
-        parts = [cls(p) for p in paths]
+            return cls(paths[0], depth_dtype)
+        parts = [cls(p, depth_dtype) for p in paths]
         first = parts[0]
         for p in parts[1:]:
             if p.fields != first.fields:
