@@ -2,9 +2,13 @@
 
 Run: ``.venv/bin/python benchmarks/dataset_memory.py [--data DIR] [--checkpoint DIR] [--samples 512]``.
 
-* memory: each in-memory depth dtype (``navol train offline --data-depth-dtype``) loads the dataset in a fresh
-  process; its peak RSS, the bytes its arrays hold and its load time (wall seconds), the median of
-  ``--repeats`` loads;
+* memory: the dataset opened three ways in a fresh process each: loaded with float32 depth (as collected),
+  loaded with float16 depth (``navol train offline --data-depth-dtype float16``), and memory-mapped
+  (``--data-mmap true``: images read from the shards on demand); after ``--batches`` minibatches of 64 (RGB
+  and depth gathered as offline training does), its private memory (``RssAnon``: what a second run on the same
+  dataset adds), its file-backed resident pages (``RssFile``: the page cache it shares), its peak RSS, the
+  bytes its loaded arrays hold, its open time and its median minibatch time (wall; the page cache is warm from
+  the earlier processes) — the median of ``--repeats`` processes;
 * rounding: the largest and the median change of a depth value;
 * effect on a policy: ``--checkpoint``'s plans (one sample, the same diffusion noise for both) of ``--samples``
   states drawn from the dataset, encoded from the float32 depths and from the float16 ones; the plan change of
@@ -30,22 +34,42 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 
-def _load_once(data: str, dtype: str) -> dict:
+MODES = {"float32": ("float32", False), "float16": ("float16", False), "mmap": ("float32", True)}
+
+
+def _status_gib(key: str) -> float:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith(key + ":"):
+            return int(line.split()[1]) / 2 ** 20
+    return float("nan")
+
+
+def _load_once(data: str, mode: str, batches: int) -> dict:
+    import numpy as np
+
     from navol.train.dataset import ExpertDataset
+    from navol.train.dataset_batcher import DatasetBatcher
     t0 = time.perf_counter()
-    ds = ExpertDataset(data, dtype)
+    ds = ExpertDataset(data, *MODES[mode])
     seconds = time.perf_counter() - t0
-    held = sum(a.nbytes for a in ds.arrays.values())
-    return {"seconds": seconds, "held_gib": held / 2 ** 30, "samples": len(ds),
-            "peak_rss_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20}
+    held = sum(a.nbytes for a in ds.arrays.values() if isinstance(a, np.ndarray))
+    batcher, rng, times = DatasetBatcher(ds, 1), np.random.default_rng(0), []
+    for _ in range(batches):
+        idx = rng.integers(0, len(ds), 64)
+        t = time.perf_counter()
+        batcher(idx, rng)
+        times.append(time.perf_counter() - t)
+    return {"open_s": seconds, "minibatch_ms": 1e3 * statistics.median(times), "held_gib": held / 2 ** 30,
+            "rss_anon_gib": _status_gib("RssAnon"), "rss_file_gib": _status_gib("RssFile"),
+            "peak_rss_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20, "samples": len(ds)}
 
 
-def _load(data: str, dtype: str, repeats: int) -> dict:
-    """Median of ``repeats`` fresh-process loads."""
+def _load(data: str, mode: str, repeats: int, batches: int) -> dict:
+    """Median of ``repeats`` fresh-process opens."""
     runs = []
     for _ in range(repeats):
-        out = subprocess.run([sys.executable, __file__, "--child", dtype, "--data", data], check=True,
-                             capture_output=True, text=True).stdout
+        out = subprocess.run([sys.executable, __file__, "--child", mode, "--data", data, "--batches", str(batches)],
+                             check=True, capture_output=True, text=True).stdout
         runs.append(json.loads(out.strip().splitlines()[-1]))
     return {k: statistics.median(r[k] for r in runs) for k in runs[0]}
 
@@ -101,17 +125,20 @@ def main() -> None:
     ap.add_argument("--checkpoint", default=str(ROOT / "checkpoints/cpu-small-v2"))
     ap.add_argument("--samples", type=int, default=512)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--batches", type=int, default=200)
     ap.add_argument("--child", default="", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
-        print(json.dumps(_load_once(args.data, args.child)))
+        print(json.dumps(_load_once(args.data, args.child, args.batches)))
         return
     if not (Path(args.data) / "manifest.json").is_file():
         sys.exit(f"{args.data}: no dataset there; `benchmarks/recipe_cpu_small_v2.py --stage data/recovery` "
                  "writes the default one")
-    loads = {d: _load(args.data, d, args.repeats) for d in ("float32", "float16")}
-    out = {"data": args.data, "checkpoint": args.checkpoint, "load": loads,
-           "peak_rss_ratio_float16_over_float32": loads["float16"]["peak_rss_gib"] / loads["float32"]["peak_rss_gib"],
+    loads = {m: _load(args.data, m, args.repeats, args.batches) for m in MODES}
+    ratio = lambda m, k: loads[m][k] / loads["float32"][k]
+    out = {"data": args.data, "checkpoint": args.checkpoint, "open": loads,
+           "private_memory_ratio_over_float32": {m: ratio(m, "rss_anon_gib") for m in ("float16", "mmap")},
+           "minibatch_time_ratio_over_float32": {m: ratio(m, "minibatch_ms") for m in ("float16", "mmap")},
            **_effect(args.data, args.checkpoint, args.samples)}
     print(json.dumps(out, indent=1))
 

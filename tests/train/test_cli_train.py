@@ -19,11 +19,12 @@ TINY_ONLINE = ["--torch-threads", "1", "--num-envs", "2", "--num-steps", "3", "-
 def test_collect_offline_online_from_the_cli(tmp_path, capsys):
     data, runs = tmp_path / "data", tmp_path / "runs"
     assert main(["data", "collect", "--out", str(data), "--num-envs", "2", "--num-steps", "4",
-                 "--shard-size", "5", "--num-negatives", "2", "--torch-threads", "1", "--no-progress", *TINY_ENV]) == 0
+                 "--shard-size", "5", "--num-negatives", "2", "--depth-dtype", "float16", "--torch-threads", "1",
+                 "--no-progress", *TINY_ENV]) == 0
     m = json.loads((data / "manifest.json").read_text())
     assert m["counts"]["samples"] == 8 and len(m["shards"]) == 2 and len(m["scenes"][0]["hash"]) >= 16
-    assert m["camera"]["width"] == 32 and "wheel_base" in m["robot"]
-    assert main(["train", "offline", "--data", str(data), "--steps", "2", "--batch-size", "4",
+    assert m["camera"]["width"] == 32 and "wheel_base" in m["robot"] and m["fields"]["depth"]["dtype"] == "float16"
+    assert main(["train", "offline", "--data", str(data), "--steps", "2", "--batch-size", "4", "--data-mmap", "true",
                  "--image-size", "32", "--run-root", str(runs), "--run-name", "off", "--torch-threads", "1", "--no-progress"]) == 0
     off = runs / "off" / "checkpoints" / "iter-000002"
     assert (off / "model.safetensors").is_file() and (off / "training_state" / "state.json").is_file()

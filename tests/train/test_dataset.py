@@ -100,3 +100,8 @@ def test_depth_held_in_half_precision_is_rounded_within_its_bound_and_the_shards
     assert half.fields["depth"] == FieldSpec((4, 4), "float32")   # the manifest still describes the shards
     with pytest.raises(ConfigError, match="depth_dtype: must be one of"):
         ExpertDataset(tmp_path / "d", "float64")
+    w = ShardWriter(tmp_path / "h", {"depth": FieldSpec((4, 4), "float16"), "env": FieldSpec((), "int32")}, 4)
+    w.add({"depth": depth, "env": np.arange(6)})             # collected in half precision (--depth-dtype float16)
+    w.close({})
+    up = ExpertDataset(tmp_path / "h")
+    assert up.arrays["depth"].dtype == np.float32 and np.array_equal(up.arrays["depth"], half.arrays["depth"])

@@ -146,7 +146,7 @@ def cmd_offline(args: argparse.Namespace) -> int:
     _threads(cfg)
     ctx = init_distributed(cfg.device)
     try:
-        data = ExpertDataset.open(cfg.data, cfg.data_depth_dtype)
+        data = ExpertDataset.open(cfg.data, cfg.data_depth_dtype, cfg.data_mmap)
         init = str(ckpt) if ckpt is not None else cfg.init
         policy = init_policy(init, cfg.policy_preset, cfg.finetune_encoder, cfg.image_size, cfg.seed,
                              _aux_target(cfg, data, "rays"), _network(cfg), _aux_target(cfg, data, "ctg"))

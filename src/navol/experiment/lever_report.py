@@ -84,7 +84,9 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
     res = Path(cfg.results)
     lines = ["", "## Round 2: variants of the chosen lever, against it", "",
              "`recovery-fixed`: recovery's data collected in the benchmark's robot and camera; `recovery-2x`, "
-             "`recovery-4x`, `recovery-8x`: twice, four and eight times the data and the updates (scale); "
+             "`recovery-4x`, `recovery-8x`, `recovery-16x`: twice, four, eight and sixteen times the data and the "
+             "updates (scale; recovery-16x's depth images stored in half precision, which changes a plan's first "
+             "metre by a median of under 0.1 mm, `benchmarks/dataset_memory.py`); "
              "`recovery-4x-data`: recovery-4x's data with recovery's updates; `recovery-4x-steps`: recovery's data "
              "with recovery-4x's updates (scale taken apart); "
              "`recovery-contact50`: half the episodes start in contact (recovery: a quarter); `recovery-dart90`: "

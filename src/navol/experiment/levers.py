@@ -89,15 +89,21 @@ ROUND2: dict[str, tuple[str, int]] = {"recovery-fixed": ("recovery-fixed", 1), "
                                        "recovery-mem4": ("recovery", 1), "recovery-patch8": ("recovery", 1),
                                        "recovery-ctg": ("recovery-ctg", 1), "recovery-ema": ("recovery", 1),
                                        "recovery-cosine": ("recovery", 1), "recovery-8x": ("recovery-8x", 8),
-                                       "recovery-4x-data": ("recovery-4x", 1), "recovery-4x-steps": ("recovery", 4)}
+                                       "recovery-4x-data": ("recovery-4x", 1), "recovery-4x-steps": ("recovery", 4),
+                                       "recovery-16x": ("recovery-16x", 16)}
 #: datasets larger than round 1's: dataset -> its collection steps as a multiple of round 1's
-DATA_SCALE: dict[str, int] = {"recovery-2x": 2, "recovery-4x": 4, "recovery-8x": 8}
+DATA_SCALE: dict[str, int] = {"recovery-2x": 2, "recovery-4x": 4, "recovery-8x": 8, "recovery-16x": 16}
+#: datasets stored with half-precision depth (16x at float32 would not fit the machine's memory twice):
+#: dataset -> its extra collection flags; the priors trained on them read their images memory-mapped, so that
+#: two training seeds share one copy in the page cache
+HALF_DEPTH: dict[str, tuple[str, ...]] = {"recovery-16x": ("--depth-dtype", "float16")}
+MAPPED = ("--data-mmap", "true")
 #: round-2 levers whose prior trains otherwise (a memory, a token grid, an auxiliary head, a weight average):
 #: lever -> its extra offline-training flags
 PRIOR_FLAGS: dict[str, tuple[str, ...]] = {"recovery-mem4": ("--memory-size", "4", "--memory-stride", "7"),
                                            "recovery-patch8": ("--patch", "8"), "recovery-ctg": ("--aux-ctg", "true"),
                                            "recovery-ema": ("--ema-power", "0.75"),
-                                           "recovery-cosine": ("--lr-schedule", "cosine")}
+                                           "recovery-cosine": ("--lr-schedule", "cosine"), "recovery-16x": MAPPED}
 #: training-seed spread: a lever's prior again with another training seed (same data) -> (lever, seed)
 SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1": ("recovery", 1),
                                      "base-seed2": ("base", 2), "recovery-seed2": ("recovery", 2),
@@ -114,7 +120,7 @@ SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1"
                                      "recovery-4x-seed1": ("recovery-4x", 1), "recovery-4x-seed2": ("recovery-4x", 2),
                                      "recovery-4x-data-seed1": ("recovery-4x-data", 1),
                                      "recovery-4x-steps-seed1": ("recovery-4x-steps", 1),
-                                     "recovery-8x-seed1": ("recovery-8x", 1)}
+                                     "recovery-8x-seed1": ("recovery-8x", 1), "recovery-16x-seed1": ("recovery-16x", 1)}
 #: the shipped policy v2 is compared with
 V1_CHECKPOINT = "checkpoints/cpu-small-v1"
 #: learning-curve points of the online stage (fractions of its training time), evaluated on validation
@@ -177,7 +183,7 @@ class LeverStudyConfig:
         """A dataset's collection flags beside the common ones, and its number of collection steps."""
         flags = {"base": (), "recovery": self.recovery_flags(), "recovery-fixed": self.recovery_flags() + FIXED,
                  "recovery-2x": self.recovery_flags(), "recovery-4x": self.recovery_flags(),
-                 "recovery-8x": self.recovery_flags(),
+                 "recovery-8x": self.recovery_flags(), "recovery-16x": self.recovery_flags() + HALF_DEPTH["recovery-16x"],
                  "recovery-contact50": self.recovery_flags(self.contact_prob_high),
                  "recovery-dart90": self.recovery_flags() + ("--noise.max-deg", f"{self.dart_deg_high:g}"),
                  "recovery-ctg": self.recovery_flags() + ("--ctg.num-bearings", str(self.ctg_bearings))}[name]

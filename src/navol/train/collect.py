@@ -36,10 +36,10 @@ __all__ = ["collect_fields", "collect_dataset"]
 
 
 def collect_fields(height: int, width: int, horizon: int, num_negatives: int, num_rays: int = 0,
-                   num_bearings: int = 0) -> dict[str, FieldSpec]:
+                   num_bearings: int = 0, depth_dtype: str = "float32") -> dict[str, FieldSpec]:
     """The per-sample fields of a collected dataset.
 
-    rgb (H, W, 3) uint8; depth (H, W) float32 z-depth [m], 0 = invalid; goal (2,)
+    rgb (H, W, 3) uint8; depth (H, W) z-depth [m], 0 = invalid, ``depth_dtype`` (float32 or float16); goal (2,)
     float32 point goal, base frame [m]; expert (K, 3) float32 cumulative (x, y, yaw),
     base frame; valid () bool; safety () float32; neg_trajs (S, K, 3) float32 and
     neg_safety (S,) float32 critic negatives; pose (3,) float32 world (x, y, yaw);
@@ -48,7 +48,7 @@ def collect_fields(height: int, width: int, horizon: int, num_negatives: int, nu
     rays (R,) float32 clearance rays [m] (``CollectConfig.rays``, when it has rays); ctg (B,) float32
     cost-to-go probes in [-1, 1] (``CollectConfig.ctg``, when it has bearings).
     """
-    f = {"rgb": FieldSpec((height, width, 3), "uint8"), "depth": FieldSpec((height, width), "float32"),
+    f = {"rgb": FieldSpec((height, width, 3), "uint8"), "depth": FieldSpec((height, width), depth_dtype),
          "goal": FieldSpec((2,), "float32"), "expert": FieldSpec((horizon, 3), "float32"),
          "valid": FieldSpec((), "bool"), "safety": FieldSpec((), "float32"),
          "pose": FieldSpec((3,), "float32"), "env": FieldSpec((), "int32"),
@@ -107,7 +107,7 @@ def collect_dataset(cfg: CollectConfig, make_env: Callable[[list, int], Any], ou
     h, w = np.asarray(obs["depth"]).shape[1:3]
     k = lab.waypoints.shape[1]
     writer = ShardWriter(out, collect_fields(h, w, k, cfg.num_negatives, cfg.rays.num_rays,
-                                              cfg.ctg.num_bearings), cfg.shard_size)
+                                              cfg.ctg.num_bearings, cfg.depth_dtype), cfg.shard_size)
     rng = np.random.default_rng([cfg.seed, 0xDA7A])
     epi = _EpisodeIds(cfg.num_envs)
     noise = ExecutionNoise(cfg.noise, cfg.num_envs, np.random.default_rng([cfg.seed, 0xDA27]))

@@ -192,6 +192,8 @@ class CollectConfig:
     num_envs: int = 16  # parallel envs N
     num_steps: int = 500  # env steps; total samples = num_steps x num_envs
     shard_size: int = 2048  # samples per shard file
+    depth_dtype: str = "float32"  # dtype the depth images are stored in: 'float32', or 'float16' (half their
+                                  # bytes, a quarter of a sample's; depths under 10 m rounded by at most 3.9 mm)
     segment_steps: int = 32  # steps per segment; scenes.rotate_every counts segments (like online iterations)
     num_negatives: int = 4  # perturbed trajectories per sample, with map-computed safety, for the critic
     perturb_scale: float = 0.6  # strength of the perturbation (1: heading offsets to +-60 deg, drift to +-180 deg)
@@ -212,6 +214,7 @@ class CollectConfig:
         check_range(self, "num_envs", 1)
         check_range(self, "num_steps", 1)
         check_range(self, "shard_size", 1)
+        check_choice(self, "depth_dtype", DEPTH_DTYPES)
         check_range(self, "segment_steps", 1)
         check_range(self, "num_negatives", 0)
         check_range(self, "perturb_scale", 0.0)
@@ -255,9 +258,11 @@ class OfflineConfig:
     patch: int = 0  # pixels per token side of the RGB and depth encoders of a policy built from scratch:
                     # 2, 4, 8 or 16 (0 = preset's; cpu-small: 16, 4 x 4 tokens of a 64 px image)
     finetune_encoder: bool = True  # train the visual encoder (True for pretraining from scratch)
-    data_depth_dtype: str = "float32"  # dtype the dataset's depth images are held in memory as: 'float32' as
-                                       # collected, or 'float16' (half their memory, a quarter of a sample's;
-                                       # depths under 10 m rounded by at most 3.9 mm); the shards are unchanged
+    data_depth_dtype: str = "float32"  # dtype the dataset's depth images are held in memory as: 'float32', or
+                                       # 'float16' (half their memory, a quarter of a sample's; depths under
+                                       # 10 m rounded by at most 3.9 mm); the shards are unchanged
+    data_mmap: bool = False  # read the dataset's RGB and depth images from its shards on demand, memory-mapped
+                             # (nothing loaded up front; runs on one machine share them in the page cache)
     ema_power: float = 0.0  # save the exponential moving average of the weights, decay 1 - (1 + step)^-power
                             # up to 0.9999 (diffusion_policy's EMAModel; 0.75 there), not the last step's (0 = off)
     aux_rays: bool = False  # a policy built from scratch also predicts the dataset's clearance rays from its

@@ -32,17 +32,20 @@ from navol.errors import ConfigError, InputError
 from navol.jsonfile import read_json
 from navol.nav.clearance_rays import ClearanceRaysConfig
 from navol.nav.cost_to_go import CostToGoConfig
+from navol.train.sharded_array import ShardedArray, npz_member_memmap
 
 logger = logging.getLogger(__name__)
 
 __all__ = ["ShardWriter", "ExpertDataset", "FieldSpec", "AuxTarget", "AUX_TARGETS", "DATASET_KIND", "DATASET_SCHEMA",
-           "DEPTH_DTYPES"]
+           "DEPTH_DTYPES", "MAPPED_FIELDS"]
 
 DATASET_KIND = "navol-expert-dataset"
 DATASET_SCHEMA = 1
 #: dtypes the depth images may be held in memory as (on disk they stay as collected): float16 halves their
 #: memory; its spacing is 2^-10 of a value's power of two, so a depth under 10 m is rounded by at most 3.9 mm
 DEPTH_DTYPES = ("float32", "float16")
+#: the image fields a dataset opened with ``mmap`` reads from its shards on demand (:mod:`navol.train.sharded_array`)
+MAPPED_FIELDS = ("rgb", "depth")
 
 
 @dataclass(frozen=True)
@@ -147,6 +150,17 @@ def _read_manifest(path: Path, mf: Path) -> dict[str, Any]:
     return manifest
 
 
+def _map_field(f: Path, samples: int, key: str, spec: FieldSpec) -> np.ndarray:
+    """Field ``key`` of one shard, memory-mapped and checked against the manifest (InputError naming the shard)."""
+    if not f.is_file():
+        raise InputError(f"{f}: shard listed in the manifest is missing")
+    a = npz_member_memmap(f, key)
+    if a.shape != (samples, *spec.shape) or a.dtype != np.dtype(spec.dtype):
+        raise InputError(f"{f}: field {key!r} is {a.shape} {a.dtype}, manifest says "
+                         f"({samples}, {spec.shape}) {spec.dtype}")
+    return a
+
+
 def _read_shard(f: Path, samples: int, fields: dict[str, FieldSpec]) -> dict[str, np.ndarray]:
     """Every field of one ``.npz`` shard, checked against the manifest (InputError naming the shard)."""
     import zipfile
@@ -179,9 +193,11 @@ class ExpertDataset:
     ``arrays[name]`` is the concatenation of every shard's field (n_total, *shape).
     """
 
-    def __init__(self, path: str | os.PathLike, depth_dtype: str = "float32"):
-        """``depth_dtype``: one of :data:`DEPTH_DTYPES`, the in-memory dtype of the ``depth`` field (the
-        manifest's ``fields`` keep describing the shards)."""
+    def __init__(self, path: str | os.PathLike, depth_dtype: str = "float32", mmap: bool = False):
+        """``depth_dtype``: one of :data:`DEPTH_DTYPES`, the dtype the ``depth`` field is handed out in (the
+        manifest's ``fields`` keep describing the shards); ``mmap``: the :data:`MAPPED_FIELDS` stay in the
+        shards, memory-mapped and gathered on indexing (:class:`~navol.train.sharded_array.ShardedArray`),
+        the other fields are loaded."""
         if depth_dtype not in DEPTH_DTYPES:
             raise ConfigError(f"depth_dtype: must be one of {DEPTH_DTYPES}, got {depth_dtype!r}")
         self.path = Path(path)
@@ -195,22 +211,27 @@ class ExpertDataset:
             raise InputError(f"{mf}: malformed dataset manifest ({type(e).__name__}: {e})") from None
         if sum(samples for _, samples in shards) != n:
             raise InputError(f"{mf}: counts.samples = {n} does not match the shards")
-        # filled shard by shard: the peak holds the data once plus one shard, not the shards and their concatenation
         held = {k: depth_dtype if k == "depth" else spec.dtype for k, spec in self.fields.items()}
-        self.arrays = {k: np.empty((n, *spec.shape), held[k]) for k, spec in self.fields.items()}
+        mapped = [k for k in MAPPED_FIELDS if k in self.fields] if mmap and shards else []
+        loaded = {k: spec for k, spec in self.fields.items() if k not in mapped}
+        # filled shard by shard: the peak holds the data once plus one shard, not the shards and their concatenation
+        self.arrays: dict[str, Any] = {k: np.empty((n, *spec.shape), held[k]) for k, spec in loaded.items()}
         at = 0
         for f, samples in shards:
-            for k, a in _read_shard(f, samples, self.fields).items():
+            for k, a in _read_shard(f, samples, loaded).items():
                 self.arrays[k][at:at + samples] = a
             at += samples
+        for k in mapped:
+            self.arrays[k] = ShardedArray([_map_field(f, samples, k, self.fields[k]) for f, samples in shards],
+                                          held[k])
 
     def __len__(self) -> int:
         return int(self.manifest["counts"]["samples"])
 
     @classmethod
-    def open(cls, spec: str | os.PathLike, depth_dtype: str = "float32") -> "ExpertDataset":
-        """One dataset directory, or several comma-separated ones merged into one (``depth_dtype``: as in
-        :class:`ExpertDataset`).
+    def open(cls, spec: str | os.PathLike, depth_dtype: str = "float32", mmap: bool = False) -> "ExpertDataset":
+        """One dataset directory, or several comma-separated ones merged into one (``depth_dtype``, ``mmap``:
+        as in :class:`ExpertDataset`).
 
         Merged datasets must have the same fields; episode ids are offset per
         dataset so memories never cross datasets. The merged manifest lists
@@ -218,8 +239,8 @@ class ExpertDataset:
         """
         paths = [p.strip() for p in str(spec).split(",") if p.strip()]
         if len(paths) == 1:
-            return cls(paths[0], depth_dtype)
-        parts = [cls(p, depth_dtype) for p in paths]
+            return cls(paths[0], depth_dtype, mmap)
+        parts = [cls(p, depth_dtype, mmap) for p in paths]
         first = parts[0]
         for p in parts[1:]:
             if p.fields != first.fields:
@@ -233,7 +254,8 @@ class ExpertDataset:
                 a = p.arrays[k]
                 arrays[k].append(a + offset if k == "episode" else a)
             offset += int(p.arrays["episode"].max()) + 1 if len(p) and "episode" in p.arrays else 0
-        merged.arrays = {k: np.concatenate(v, axis=0) for k, v in arrays.items()}
+        merged.arrays = {k: ShardedArray.concat(v) if any(isinstance(x, ShardedArray) for x in v)
+                         else np.concatenate(v, axis=0) for k, v in arrays.items()}
         merged.manifest = {**first.manifest, "parts": [p.manifest for p in parts],
                            "counts": {"samples": int(sum(len(p) for p in parts))}}
         return merged
