@@ -26,6 +26,7 @@ import shutil
 import sys
 from pathlib import Path
 
+from navol.bench.records import ResultSet
 from navol.bench.registry import inference_overrides
 from navol.experiment.lever_report import lever_report
 from navol.experiment.levers import (LEVERS, ONLINE, ROUND2, SEEDS, LeverStudyConfig, benchmark_records,
@@ -82,6 +83,28 @@ def _export_source(cfg: LeverStudyConfig, candidate: str | None):
     return f"prior/{candidate}", candidate, recs, prior_path(candidate)
 
 
+def _against_shipped(cfg: LeverStudyConfig, out: Path, lever: str, new: ResultSet) -> str | None:
+    """The benchmark difference of the policy to export (``lever``'s, records ``new``) to the one shipped at
+    ``out`` (its ``training.json``'s lever), where that is another lever's; SystemExit if the new one is worse
+    with a paired CI below 0, or if the shipped one's benchmark records are missing."""
+    meta = out / "training.json"
+    if not meta.is_file():
+        return None
+    shipped = json.loads(meta.read_text()).get("lever")
+    if shipped in (None, lever):
+        return None
+    res = Path(cfg.results)
+    old = (eval_records(res, f"benchmark/v2-{shipped}", f"cpu-small-v2-{shipped}") if shipped in ROUND2
+           else benchmark_records(cfg)[1])
+    if old is None:
+        raise SystemExit(f"export: the shipped policy's ({shipped}) benchmark records are missing; evaluate it "
+                         f"(--stage eval:benchmark/v2-{shipped}) before replacing it")
+    text = words(f"{lever}", f"shipped {shipped}", paired_estimate([old], [new]))
+    if paired_estimate([old], [new]).episodes[1] < 0:
+        raise SystemExit(f"export: refused, the new policy is worse than the shipped one ({text})")
+    return text
+
+
 def _export(cfg: LeverStudyConfig, out: Path, candidate: str | None = None) -> None:
     """Copy v2's checkpoint (round 1's, or ``candidate``'s prior) to ``out`` with the evaluation's inference as
     its defaults (one sample, no ranking: what the benchmark measured) and ``training.json``; refused unless
@@ -97,6 +120,7 @@ def _export(cfg: LeverStudyConfig, out: Path, candidate: str | None = None) -> N
     diff = paired_estimate([v1], [v2])
     if diff.episodes[0] <= 0:
         raise SystemExit(f"export: refused, v2 does not beat v1 ({words('v2', 'v1', diff)})")
+    against = _against_shipped(cfg, out, lever, v2)
     if out.exists():
         shutil.rmtree(out)
     shutil.copytree(res / stage / "checkpoint", out)
@@ -110,7 +134,8 @@ def _export(cfg: LeverStudyConfig, out: Path, candidate: str | None = None) -> N
         "recipe": "benchmarks/recipe_cpu_small_v2.py", "command": "python benchmarks/recipe_cpu_small_v2.py "
         f"--stage {','.join(path)} --jobs 2", "lever": lever, "checkpoint_of": stage, "inference": EVAL_INFERENCE,
         "core_hours": round(sum(f["core_minutes"] for f in facts.values()) / 60, 2),
-        "benchmark": words("v2", "v1", diff), "stages": facts}, indent=2) + "\n")
+        "benchmark": words("v2", "v1", diff), **({"against_shipped": against} if against else {}),
+        "stages": facts}, indent=2) + "\n")
     print(f"exported {res / stage / 'checkpoint'} -> {out} (inference {EVAL_INFERENCE})")
 
 

@@ -266,6 +266,13 @@ def test_export_writes_the_evaluated_inference_and_refuses_a_v2_that_does_not_be
     facts = json.loads((tmp_path / "v2" / "training.json").read_text())
     assert facts["checkpoint_of"] == "prior/recovery-4x" and facts["core_hours"] == round(61.5 / 60, 2)
     assert facts["command"].endswith("--stage heldout,data/recovery-4x,prior/recovery-4x --jobs 2")
+    assert facts["against_shipped"].startswith("recovery-4x − shipped recovery = ")   # it replaced round 1's
+    # a successor that beats v1 but is worse than the shipped policy on the same episodes is refused
+    _bench(cfg, {"v2-recovery-8x": ("cpu-small-v2-recovery-8x", 0.7)})
+    shutil.copytree(ROOT / "checkpoints" / "cpu-small-v1", res / "prior" / "recovery-8x" / "checkpoint")
+    out = subprocess.run(cmd + ["--candidate", "recovery-8x"], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert out.returncode != 0 and "refused, the new policy is worse than the shipped one" in out.stderr
+    assert json.loads((tmp_path / "v2" / "training.json").read_text())["lever"] == "recovery-4x"   # untouched
     out = subprocess.run(cmd + ["--candidate", "nope"], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode != 0 and "--candidate must be a round-2 lever" in out.stderr
 
