@@ -88,6 +88,11 @@ def test_round_two_varies_the_chosen_lever_one_factor_at_a_time(tmp_path):
     assert [a.replace("prior/recovery-4x-steps", "prior/recovery") for a in s4] == [  # recovery's data, 4x's updates
         "15528" if a == "3882" else a for a in p_rec]
     assert stages["prior/recovery-4x-data"].needs == ("heldout", "data/recovery-4x")
+    d16, p16 = _argv(stages["data/recovery-16x"]), _argv(stages["prior/recovery-16x"])
+    assert [a.replace("data/recovery-16x", "data/recovery") for a in d16] == [  # 16x the steps, half-precision depth
+        "24000" if a == "1500" else a for a in rec] + ["--depth-dtype", "float16"]
+    assert [a.replace("recovery-16x", "recovery") for a in p16] == [  # 16x the updates, images memory-mapped
+        "62112" if a == "3882" else a for a in p_rec] + ["--data-mmap", "true"]
     again = _argv(stages["prior/recovery-dart90-seed1"])
     assert again[again.index("--data") + 1].endswith("data/recovery-dart90") and again[again.index("--seed") + 1] == "1"
     assert chosen_lever(_cfg(tmp_path)) is None  # round 2 is not part of round 1's choice
