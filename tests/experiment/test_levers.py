@@ -82,6 +82,9 @@ def test_round_two_varies_the_chosen_lever_one_factor_at_a_time(tmp_path):
     assert [a.replace("prior/recovery-ema", "prior/recovery") for a in ema] == p_rec + ["--ema-power", "0.75"]
     cos = _argv(stages["prior/recovery-cosine"])
     assert [a.replace("prior/recovery-cosine", "prior/recovery") for a in cos] == p_rec + ["--lr-schedule", "cosine"]
+    lr = _argv(stages["prior/recovery-lr1e-3"])
+    assert [a.replace("prior/recovery-lr1e-3", "prior/recovery") for a in lr] == [
+        "1e-3" if a == "5e-4" else a for a in p_rec]  # twice the rate, else the same
     p4, d4, s4 = (_argv(stages[f"prior/{lv}"]) for lv in ("recovery-4x", "recovery-4x-data", "recovery-4x-steps"))
     assert [a.replace("recovery-4x-data", "recovery-4x") for a in d4] == [  # its data, recovery's updates
         "3882" if a == "15528" else a for a in p4]

@@ -98,7 +98,8 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
              "tokens (an auxiliary loss); `recovery-ema`: recovery's data and updates, the prior saved as the "
              "exponential moving average of its weights (decay 1 − (1 + step)^−0.75, diffusion_policy's; "
              "recovery: the last step's weights); `recovery-cosine`: recovery's data and updates, the learning rate "
-             "annealed from 5e-4 to 0 on a half cosine (diffusion_policy's schedule, no warm-up; recovery: constant).",
+             "annealed from 5e-4 to 0 on a half cosine (diffusion_policy's schedule, no warm-up; recovery: constant); "
+             "`recovery-lr1e-3`: recovery's data and updates at twice the learning rate (1e-3; recovery: 5e-4).",
              "",
              "| lever | dataset | updates | validation SR [95 % CI] | lever − recovery (paired, SR points) | "
              f"failures ({' / '.join(FAILURE_CAUSES)}) | collisions / episode | ade_near [m] | "

@@ -90,7 +90,7 @@ ROUND2: dict[str, tuple[str, int]] = {"recovery-fixed": ("recovery-fixed", 1), "
                                        "recovery-ctg": ("recovery-ctg", 1), "recovery-ema": ("recovery", 1),
                                        "recovery-cosine": ("recovery", 1), "recovery-8x": ("recovery-8x", 8),
                                        "recovery-4x-data": ("recovery-4x", 1), "recovery-4x-steps": ("recovery", 4),
-                                       "recovery-16x": ("recovery-16x", 16)}
+                                       "recovery-16x": ("recovery-16x", 16), "recovery-lr1e-3": ("recovery", 1)}
 #: datasets larger than round 1's: dataset -> its collection steps as a multiple of round 1's
 DATA_SCALE: dict[str, int] = {"recovery-2x": 2, "recovery-4x": 4, "recovery-8x": 8, "recovery-16x": 16}
 #: datasets stored with half-precision depth (16x at float32 would not fit the machine's memory twice):
@@ -103,7 +103,8 @@ MAPPED = ("--data-mmap", "true")
 PRIOR_FLAGS: dict[str, tuple[str, ...]] = {"recovery-mem4": ("--memory-size", "4", "--memory-stride", "7"),
                                            "recovery-patch8": ("--patch", "8"), "recovery-ctg": ("--aux-ctg", "true"),
                                            "recovery-ema": ("--ema-power", "0.75"),
-                                           "recovery-cosine": ("--lr-schedule", "cosine"), "recovery-16x": MAPPED}
+                                           "recovery-cosine": ("--lr-schedule", "cosine"), "recovery-16x": MAPPED,
+                                           "recovery-lr1e-3": ("--lr", "1e-3")}
 #: training-seed spread: a lever's prior again with another training seed (same data) -> (lever, seed)
 SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1": ("recovery", 1),
                                      "base-seed2": ("base", 2), "recovery-seed2": ("recovery", 2),
@@ -120,7 +121,8 @@ SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1"
                                      "recovery-4x-seed1": ("recovery-4x", 1), "recovery-4x-seed2": ("recovery-4x", 2),
                                      "recovery-4x-data-seed1": ("recovery-4x-data", 1),
                                      "recovery-4x-steps-seed1": ("recovery-4x-steps", 1),
-                                     "recovery-8x-seed1": ("recovery-8x", 1), "recovery-16x-seed1": ("recovery-16x", 1)}
+                                     "recovery-8x-seed1": ("recovery-8x", 1), "recovery-16x-seed1": ("recovery-16x", 1),
+                                     "recovery-lr1e-3-seed1": ("recovery-lr1e-3", 1)}
 #: the shipped policy v2 is compared with
 V1_CHECKPOINT = "checkpoints/cpu-small-v1"
 #: learning-curve points of the online stage (fractions of its training time), evaluated on validation

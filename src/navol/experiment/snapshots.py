@@ -45,7 +45,7 @@ __all__ = ["SNAPSHOT_LEVERS", "SNAPSHOT", "NOISE_PRIORS", "NOISE_SEEDS", "SCALE_
 
 #: the levers scored over their last checkpoints (the reference first)
 SNAPSHOT_LEVERS = ("recovery", "base", "recovery-cosine", "recovery-4x", "recovery-8x", "recovery-4x-data",
-                   "recovery-4x-steps", "recovery-16x")
+                   "recovery-4x-steps", "recovery-16x", "recovery-lr1e-3")
 #: the checkpoint evaluated beside the final one: this many before it (the priors keep two checkpoints)
 SNAPSHOT = 1
 #: priors whose final checkpoint is evaluated again with other sampling seeds (the recipe's evaluations use 0)
