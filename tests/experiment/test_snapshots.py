@@ -131,6 +131,10 @@ def test_the_score_averages_both_checkpoints_and_pairs_seed_with_seed(tmp_path):
     (Path(cfg.results) / "prior/recovery-cosine/DONE").write_text(json.dumps({"core_minutes": 51.0}))
     assert ("its training path (`heldout`, `data/recovery`, `prior/recovery-cosine`): 1.00 CPU-core-hours"
             in "\n".join(snapshot_rows(cfg)))
+    assert "against an earlier candidate" not in "\n".join(snapshot_rows(cfg))
+    _records(cfg, "benchmark/v2-recovery-4x", "cpu-small-v2-recovery-4x", n % 4 == 0)   # an earlier candidate
+    assert ("- on the benchmark, against an earlier candidate: recovery-cosine − recovery-4x = +25.0 ["
+            in "\n".join(snapshot_rows(cfg)))
     for seed, prior in list(snapshot_priors(cfg, "recovery-cosine").items())[:2]:  # now as low as recovery's
         _records(cfg, f"prior/{prior}/snapshot-1", f"v2-prior-{prior}-snapshot-1", n % 4 == 0)
         _records(cfg, f"prior/{prior}", f"v2-prior-{prior}", n % 2 == 0)

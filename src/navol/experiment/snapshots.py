@@ -176,6 +176,7 @@ def snapshot_rows(cfg: LeverStudyConfig) -> list[str]:
     v1, v2 = benchmark_records(cfg)[0], eval_records(Path(cfg.results), f"benchmark/v2-{cand}", f"cpu-small-v2-{cand}")
     if cand and v1 is not None and v2 is not None:
         lines += _benchmark_rows(v1, v2, f"The snapshot protocol's candidate (`prior/{cand}`, seed 0, final)")
+        lines += _against_earlier(cfg, cand, v2)
         path = prior_path(cand)
         minutes = [_done(Path(cfg.results), n).get("core_minutes") for n in path]
         if all(m is not None for m in minutes):
@@ -199,6 +200,18 @@ def _one_seed_rows(sets: dict[str, dict[int, tuple[ResultSet, ResultSet]]], diff
             lines += [f"- at seed {seed} only, both checkpoints (one seed: not a candidate yet): "
                       + words(lever, other, est)]
     return [""] + lines if lines else []
+
+
+def _against_earlier(cfg: LeverStudyConfig, cand: str, v2: ResultSet) -> list[str]:
+    """The candidate against every other snapshot lever evaluated on the benchmark before it (an earlier
+    candidate, perhaps the shipped policy), paired on the same episodes."""
+    lines = []
+    for lever in SNAPSHOT_LEVERS:
+        old = eval_records(Path(cfg.results), f"benchmark/v2-{lever}", f"cpu-small-v2-{lever}")
+        if lever != cand and old is not None:
+            lines.append("- on the benchmark, against an earlier candidate: "
+                         + words(cand, lever, paired_estimate([old], [v2])))
+    return lines
 
 
 def _noise_rows(cfg: LeverStudyConfig) -> list[str]:
