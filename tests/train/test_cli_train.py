@@ -24,6 +24,9 @@ def test_collect_offline_online_from_the_cli(tmp_path, capsys):
     m = json.loads((data / "manifest.json").read_text())
     assert m["counts"]["samples"] == 8 and len(m["shards"]) == 2 and len(m["scenes"][0]["hash"]) >= 16
     assert m["camera"]["width"] == 32 and "wheel_base" in m["robot"] and m["fields"]["depth"]["dtype"] == "float16"
+    capsys.readouterr()
+    assert main(["data", "info", str(data)]) == 0
+    assert json.loads(capsys.readouterr().out)["counts"]["samples"] == 8
     assert main(["train", "offline", "--data", str(data), "--steps", "2", "--batch-size", "4", "--data-mmap", "true",
                  "--image-size", "32", "--run-root", str(runs), "--run-name", "off", "--torch-threads", "1", "--no-progress"]) == 0
     off = runs / "off" / "checkpoints" / "iter-000002"

@@ -40,9 +40,10 @@ def cmd_collect(args: argparse.Namespace) -> int:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    """Print a dataset's manifest summary."""
+    """Print a dataset's manifest summary, once every shard is checked against it (the images memory-mapped:
+    their headers are read, not their pixels)."""
     from navol.train.dataset import ExpertDataset
-    ds = ExpertDataset(args.dir)
+    ds = ExpertDataset(args.dir, mmap=True)
     m = ds.manifest
     print(json.dumps({"counts": m["counts"], "scenes": m["scenes"], "camera": m.get("camera"),
                       "fields": m["fields"]}, indent=1))
