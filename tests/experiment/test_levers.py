@@ -91,6 +91,12 @@ def test_round_two_varies_the_chosen_lever_one_factor_at_a_time(tmp_path):
     assert [a.replace("prior/recovery-4x-steps", "prior/recovery") for a in s4] == [  # recovery's data, 4x's updates
         "15528" if a == "3882" else a for a in p_rec]
     assert stages["prior/recovery-4x-data"].needs == ("heldout", "data/recovery-4x")
+    many = _argv(stages["data/recovery-4x-scenes160"])  # recovery-4x's data over four times the scenes
+    i = big4.index("--scenes.num-scenes") + 1
+    assert [a.replace("data/recovery-4x-scenes160", "data/recovery-4x") for a in many] == [
+        "160" if j == i else a for j, a in enumerate(big4)] and big4[i] == "40"
+    assert _argv(stages["prior/recovery-4x-scenes160"]) == [a.replace("recovery-4x", "recovery-4x-scenes160")
+                                                            for a in p4]
     d16, p16 = _argv(stages["data/recovery-16x"]), _argv(stages["prior/recovery-16x"])
     assert [a.replace("data/recovery-16x", "data/recovery") for a in d16] == [  # 16x the steps, half-precision depth
         "24000" if a == "1500" else a for a in rec] + ["--depth-dtype", "float16"]

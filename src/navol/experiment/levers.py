@@ -90,9 +90,13 @@ ROUND2: dict[str, tuple[str, int]] = {"recovery-fixed": ("recovery-fixed", 1), "
                                        "recovery-ctg": ("recovery-ctg", 1), "recovery-ema": ("recovery", 1),
                                        "recovery-cosine": ("recovery", 1), "recovery-8x": ("recovery-8x", 8),
                                        "recovery-4x-data": ("recovery-4x", 1), "recovery-4x-steps": ("recovery", 4),
-                                       "recovery-16x": ("recovery-16x", 16), "recovery-lr1e-3": ("recovery", 1)}
+                                       "recovery-16x": ("recovery-16x", 16), "recovery-lr1e-3": ("recovery", 1),
+                                       "recovery-4x-scenes160": ("recovery-4x-scenes160", 4)}
 #: datasets larger than round 1's: dataset -> its collection steps as a multiple of round 1's
-DATA_SCALE: dict[str, int] = {"recovery-2x": 2, "recovery-4x": 4, "recovery-8x": 8, "recovery-16x": 16}
+DATA_SCALE: dict[str, int] = {"recovery-2x": 2, "recovery-4x": 4, "recovery-8x": 8, "recovery-16x": 16,
+                              "recovery-4x-scenes160": 4}
+#: training scenes of recovery-4x-scenes160's data (every other dataset: LeverStudyConfig's scene pool, 40)
+MANY_SCENES = 160
 #: datasets stored with half-precision depth (16x at float32 would not fit the machine's memory twice):
 #: dataset -> its extra collection flags; the priors trained on them read their images memory-mapped, so that
 #: two training seeds share one copy in the page cache
@@ -122,7 +126,8 @@ SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1"
                                      "recovery-4x-data-seed1": ("recovery-4x-data", 1),
                                      "recovery-4x-steps-seed1": ("recovery-4x-steps", 1),
                                      "recovery-8x-seed1": ("recovery-8x", 1), "recovery-16x-seed1": ("recovery-16x", 1),
-                                     "recovery-lr1e-3-seed1": ("recovery-lr1e-3", 1)}
+                                     "recovery-lr1e-3-seed1": ("recovery-lr1e-3", 1),
+                                     "recovery-4x-scenes160-seed1": ("recovery-4x-scenes160", 1)}
 #: the shipped policy v2 is compared with
 V1_CHECKPOINT = "checkpoints/cpu-small-v1"
 #: learning-curve points of the online stage (fractions of its training time), evaluated on validation
@@ -186,6 +191,7 @@ class LeverStudyConfig:
         flags = {"base": (), "recovery": self.recovery_flags(), "recovery-fixed": self.recovery_flags() + FIXED,
                  "recovery-2x": self.recovery_flags(), "recovery-4x": self.recovery_flags(),
                  "recovery-8x": self.recovery_flags(), "recovery-16x": self.recovery_flags() + HALF_DEPTH["recovery-16x"],
+                 "recovery-4x-scenes160": self.recovery_flags() + ("--scenes.num-scenes", str(MANY_SCENES)),
                  "recovery-contact50": self.recovery_flags(self.contact_prob_high),
                  "recovery-dart90": self.recovery_flags() + ("--noise.max-deg", f"{self.dart_deg_high:g}"),
                  "recovery-ctg": self.recovery_flags() + ("--ctg.num-bearings", str(self.ctg_bearings))}[name]
