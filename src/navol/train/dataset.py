@@ -41,8 +41,9 @@ __all__ = ["ShardWriter", "ExpertDataset", "FieldSpec", "AuxTarget", "AUX_TARGET
 
 DATASET_KIND = "navol-expert-dataset"
 DATASET_SCHEMA = 1
-#: dtypes the depth images may be held in memory as (on disk they stay as collected): float16 halves their
-#: memory; its spacing is 2^-10 of a value's power of two, so a depth under 10 m is rounded by at most 3.9 mm
+#: dtypes depth images may be stored in (``CollectConfig.depth_dtype``) and handed out in (``ExpertDataset``'s
+#: ``depth_dtype``): float16 halves their bytes; its spacing is 2^-10 of a value's power of two, so a depth
+#: under 10 m is rounded by at most 3.9 mm
 DEPTH_DTYPES = ("float32", "float16")
 #: the image fields a dataset opened with ``mmap`` reads from its shards on demand (:mod:`navol.train.sharded_array`)
 MAPPED_FIELDS = ("rgb", "depth")
@@ -190,7 +191,9 @@ def _read_shard(f: Path, samples: int, fields: dict[str, FieldSpec]) -> dict[str
 class ExpertDataset:
     """A dataset directory loaded into memory, checked against its manifest.
 
-    ``arrays[name]`` is the concatenation of every shard's field (n_total, *shape).
+    ``arrays[name]`` is the concatenation of every shard's field (n_total, *shape): a numpy array, or for the
+    images of a dataset opened with ``mmap`` a :class:`~navol.train.sharded_array.ShardedArray` over the shards
+    (indexed the same way).
     """
 
     def __init__(self, path: str | os.PathLike, depth_dtype: str = "float32", mmap: bool = False):
