@@ -99,8 +99,9 @@ def _against_shipped(cfg: LeverStudyConfig, out: Path, lever: str, new: ResultSe
     if old is None:
         raise SystemExit(f"export: the shipped policy's ({shipped}) benchmark records are missing; evaluate it "
                          f"(--stage eval:benchmark/v2-{shipped}) before replacing it")
-    text = words(f"{lever}", f"shipped {shipped}", paired_estimate([old], [new]))
-    if paired_estimate([old], [new]).episodes[1] < 0:
+    diff = paired_estimate([old], [new])
+    text = words(lever, f"shipped {shipped}", diff)
+    if diff.episodes[1] < 0:
         raise SystemExit(f"export: refused, the new policy is worse than the shipped one ({text})")
     return text
 

@@ -151,15 +151,23 @@ def _read_manifest(path: Path, mf: Path) -> dict[str, Any]:
     return manifest
 
 
-def _map_field(f: Path, samples: int, key: str, spec: FieldSpec) -> np.ndarray:
-    """Field ``key`` of one shard, memory-mapped and checked against the manifest (InputError naming the shard)."""
-    if not f.is_file():
-        raise InputError(f"{f}: shard listed in the manifest is missing")
-    a = npz_member_memmap(f, key)
+def _checked(f: Path, key: str, a: np.ndarray, samples: int, spec: FieldSpec) -> np.ndarray:
+    """``a``, field ``key`` of shard ``f``, if its shape and dtype are the manifest's (InputError otherwise)."""
     if a.shape != (samples, *spec.shape) or a.dtype != np.dtype(spec.dtype):
         raise InputError(f"{f}: field {key!r} is {a.shape} {a.dtype}, manifest says "
                          f"({samples}, {spec.shape}) {spec.dtype}")
     return a
+
+
+def _shard_file(f: Path) -> Path:
+    if not f.is_file():
+        raise InputError(f"{f}: shard listed in the manifest is missing")
+    return f
+
+
+def _map_field(f: Path, samples: int, key: str, spec: FieldSpec) -> np.ndarray:
+    """Field ``key`` of one shard, memory-mapped and checked against the manifest (InputError naming the shard)."""
+    return _checked(f, key, npz_member_memmap(_shard_file(f), key), samples, spec)
 
 
 def _read_shard(f: Path, samples: int, fields: dict[str, FieldSpec]) -> dict[str, np.ndarray]:
@@ -167,19 +175,13 @@ def _read_shard(f: Path, samples: int, fields: dict[str, FieldSpec]) -> dict[str
     import zipfile
     import zlib
 
-    if not f.is_file():
-        raise InputError(f"{f}: shard listed in the manifest is missing")
     out = {}
     try:
-        with np.load(f, allow_pickle=False) as z:
+        with np.load(_shard_file(f), allow_pickle=False) as z:
             for k, spec in fields.items():
                 if k not in z.files:
                     raise InputError(f"{f}: field {k!r} missing")
-                a = z[k]
-                if a.shape != (samples, *spec.shape) or a.dtype != np.dtype(spec.dtype):
-                    raise InputError(f"{f}: field {k!r} is {a.shape} {a.dtype}, manifest says "
-                                     f"({samples}, {spec.shape}) {spec.dtype}")
-                out[k] = a
+                out[k] = _checked(f, k, z[k], samples, spec)
     except InputError:
         raise
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError) as e:
