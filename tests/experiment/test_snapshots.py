@@ -163,3 +163,16 @@ def test_a_lever_at_one_seed_is_compared_there_but_is_not_a_candidate(tmp_path):
     assert "at seed 0 only, both checkpoints (one seed: not a candidate yet): recovery-8x − recovery = +37.5 [" in text
     assert "recovery-8x − recovery-4x = +25.0 [" in text and "recovery-4x − recovery = +12.5" in text
     assert snapshot_candidate(cfg) is None and "recovery-4x − recovery-4x" not in text
+
+
+def test_a_scale_lever_at_two_seeds_is_also_compared_with_the_rung_it_varies(tmp_path):
+    cfg = _cfg(tmp_path)
+    n = np.arange(40)
+    for lever, ok in (("recovery", n % 2 == 0), ("recovery-4x", n % 4 != 0), ("recovery-8x", n % 8 != 0)):
+        for prior in list(snapshot_priors(cfg, lever).values())[:2]:  # seeds 0 and 1: 50, 75, 87.5 %
+            _records(cfg, f"prior/{prior}", f"v2-prior-{prior}", ok)
+            _records(cfg, f"prior/{prior}/snapshot-1", f"v2-prior-{prior}-snapshot-1", ok)
+    text = "\n".join(snapshot_rows(cfg))
+    assert "- over seeds 0, 1 and both checkpoints: recovery-8x − recovery = +37.5 [" in text
+    assert "- over seeds 0, 1 and both checkpoints: recovery-8x − recovery-4x = +12.5 [" in text
+    assert "at seed 0 only" not in text and snapshot_candidate(cfg) == "recovery-8x"

@@ -170,6 +170,7 @@ def snapshot_rows(cfg: LeverStudyConfig) -> list[str]:
     for lever, (common, est) in diffs.items():
         lines += ["", f"- over seeds {', '.join(map(str, common))} and both checkpoints: "
                   + words(lever, SNAPSHOT_LEVERS[0], est)]
+        lines += _rung_rows(sets, lever)
     lines += _one_seed_rows(sets, diffs)
     cand = _candidate(diffs)
     lines += ["", f"- the protocol's candidate (a difference to recovery with a CI above 0): "
@@ -183,6 +184,19 @@ def snapshot_rows(cfg: LeverStudyConfig) -> list[str]:
         if all(m is not None for m in minutes):
             lines += [f"- its training path ({', '.join(f'`{n}`' for n in path)}): {sum(minutes) / 60:.2f} "
                       "CPU-core-hours, datasets included"]
+    return lines
+
+
+def _rung_rows(sets: dict[str, dict[int, tuple[ResultSet, ResultSet]]], lever: str) -> list[str]:
+    """A scale lever against each SCALE_RUNG it varies, over the seeds both have (two or more) and both
+    checkpoints; the candidate rule still reads only the difference to the reference."""
+    lines = []
+    for other in SCALE_RUNG.get(lever, ()):
+        common = sorted(set(sets[other]) & set(sets[lever]))
+        if len(common) >= 2:
+            (a, seeds), (b, _) = _flat(sets[other], common), _flat(sets[lever], common)
+            lines.append(f"- over seeds {', '.join(map(str, common))} and both checkpoints: "
+                         + words(lever, other, paired_estimate(a, b, seeds=seeds)))
     return lines
 
 
