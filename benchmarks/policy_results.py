@@ -161,7 +161,21 @@ def _unlabelled(r) -> bool:
     return failure_cells(r.records) is None
 
 
-def _failures(results, notes: list[str]) -> list[str]:
+def _shipped_note(shipped: Path, agents: set[str]) -> list[str]:
+    """Which failure-table row the shipped v2 checkpoint is (the lever in its ``training.json``); the other
+    cpu-small-v2 rows are the recipe's candidates that were not shipped."""
+    meta = shipped / "training.json"
+    lever = json.loads(meta.read_text()).get("lever") if meta.is_file() else None
+    row = f"cpu-small-v2-{lever}"
+    if row not in agents:
+        return []
+    others = sorted(a for a in agents if a.startswith("cpu-small-v2") and a != row)
+    return ["", f"The shipped `{shipped}` is the row {row} (the recipe's `prior/{lever}`, exported)"
+            + (f"; not shipped: {', '.join(others)} (the recipe's other candidates run on the benchmark; "
+               "cpu-small-v2 is its first, `prior/recovery`)." if others else ".")]
+
+
+def _failures(results, notes: list[str], shipped: Path) -> list[str]:
     """Failures of every agent whose records carry failure labels, counted by cause."""
     modes = FAILURE_CAUSES
     lines = ["Every failure, classified by its last 30 steps (4.5 s, the benchmark's stuck window; "
@@ -182,10 +196,7 @@ def _failures(results, notes: list[str]) -> list[str]:
         lines.append(f"| {r.agent} | " + " | ".join(cells) + f" | {t:.1f} | {100 * cov:.0f} % |")
     if notes:
         lines += [""] + [f"- {n}" for n in notes]
-    if any(r.agent == "cpu-small-v2-recovery-4x" for r in results):
-        lines += ["", "The shipped `checkpoints/cpu-small-v2` is the row cpu-small-v2-recovery-4x (the recipe's "
-                  "`prior/recovery-4x`, exported); the row cpu-small-v2 is the recipe's first candidate "
-                  "(`prior/recovery`), which was not shipped."]
+    lines += _shipped_note(shipped, {r.agent for r in results})
     if unlabelled:
         lines += ["", "Records without failure labels (written before failures were classified; rerun `navol bench "
                   f"eval` to label them): {', '.join(unlabelled)}."]
@@ -465,9 +476,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--benchmark", default="benchmarks/navol-procedural-v1", help="benchmark of the records "
                     "(its scenes are drawn under the failure pictures)")
     ap.add_argument("--labelled", default="results/cpu-small-v2/benchmark/v1/eval,results/cpu-small-v2/benchmark/v2/eval,"
-                    "results/cpu-small-v2/benchmark/v2-recovery-4x/eval",
+                    "results/cpu-small-v2/benchmark/v2-recovery-4x/eval,results/cpu-small-v2/benchmark/v2-recovery-8x/eval",
                     help="evaluations with failure labels (comma-separated dirs of records): they replace unlabelled "
                     "records of the same agent in the failure table, and their policies get failure pictures")
+    ap.add_argument("--shipped", default="checkpoints/cpu-small-v2", help="the shipped v2 checkpoint (its "
+                    "training.json names the lever whose benchmark row it is)")
     args = ap.parse_args(argv)
     root, out, arms = Path(args.results), Path(args.out), args.arm.split(",")
     res = {r.agent: r for r in (read_records(p) for p in sorted((root / "eval").glob("*.csv")))}
@@ -496,7 +509,7 @@ def main(argv: list[str] | None = None) -> int:
              "[rad] when only the goal is mirrored (0 = ignores the goal); critic_spearman = per-state rank "
              "correlation of critic value and true safety of the label and 4 perturbed candidates.", "",
              *_diag_section(root), "", "## Failures by cause (same 800 episodes)", "",
-             *_failures([r for r, _ in labelled], notes),
+             *_failures([r for r, _ in labelled], notes, Path(args.shipped)),
              "", *_failure_pictures([(r, src) for r, src in labelled if r.agent.startswith("cpu-small")
                                      and not _unlabelled(r)], Path(args.benchmark), out.parent / "img"), "",
              "### Can the expert itself get away from a wall?", "",
