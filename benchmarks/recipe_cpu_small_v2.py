@@ -36,6 +36,7 @@ from navol.experiment.orchestra import with_needs
 from navol.experiment.plan import EVAL_INFERENCE
 from navol.experiment.report import eval_records
 from navol.experiment.statistics import paired_estimate, words
+from navol.serve.calibration import CalibrationConfig
 from navol.experiment.runner import StageRunner
 from navol.experiment.sampling_levers import SAMPLED, SAMPLING, build_sampling_stages, sampling_rows
 from navol.experiment.snapshots import (NOISE_PRIORS, NOISE_SEEDS, SNAPSHOT, SNAPSHOT_LEVERS, build_snapshot_stages,
@@ -106,11 +107,14 @@ def _against_shipped(cfg: LeverStudyConfig, out: Path, lever: str, new: ResultSe
     return text
 
 
-def _export(cfg: LeverStudyConfig, out: Path, candidate: str | None = None) -> None:
+def _export(cfg: LeverStudyConfig, out: Path, candidate: str | None = None,
+            cal: CalibrationConfig = CalibrationConfig()) -> None:
     """Copy v2's checkpoint (round 1's, or ``candidate``'s prior) to ``out`` with the evaluation's inference as
-    its defaults (one sample, no ranking: what the benchmark measured) and ``training.json``; refused unless
-    it beats v1 on the benchmark with a paired 95 % CI above 0."""
+    its defaults (one sample, no ranking: what the benchmark measured), its NavDP stop-value offset measured
+    (``navol policy calibrate --write``'s, with ``cal``) and ``training.json``; refused unless it beats v1 on the
+    benchmark with a paired 95 % CI above 0."""
     from navol.policy.checkpoint import load_checkpoint  # torch: only the export needs it
+    from navol.serve.calibration import closed_loop_values, navdp_offset, write_offset
 
     res = Path(cfg.results)
     v1 = benchmark_records(cfg)[0]
@@ -129,7 +133,11 @@ def _export(cfg: LeverStudyConfig, out: Path, candidate: str | None = None) -> N
     meta = json.loads((out / "config.json").read_text())
     meta["config"]["inference"] = dataclasses.asdict(inference_overrides(policy.cfg.inference, EVAL_INFERENCE))
     (out / "config.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
-    load_checkpoint(out)
+    values = closed_loop_values(load_checkpoint(out)[0], cal)  # with the inference just written
+    offset = navdp_offset(values, cal)
+    write_offset(out, offset, cal, values.size)
+    print(f"navdp_value_offset = {offset:.3f} (maps q{100 * cal.quantile:g} of {values.size} executed plans' critic "
+          f"values to {cal.target:g})")
     facts = {name: json.loads((res / name / "DONE").read_text()) for name in path}
     (out / "training.json").write_text(json.dumps({
         "recipe": "benchmarks/recipe_cpu_small_v2.py", "command": "python benchmarks/recipe_cpu_small_v2.py "
@@ -138,6 +146,20 @@ def _export(cfg: LeverStudyConfig, out: Path, candidate: str | None = None) -> N
         "benchmark": words("v2", "v1", diff), **({"against_shipped": against} if against else {}),
         "stages": facts}, indent=2) + "\n")
     print(f"exported {res / stage / 'checkpoint'} -> {out} (inference {EVAL_INFERENCE})")
+
+
+def _calibration(spec: str) -> CalibrationConfig:
+    """``--calibration``'s ``field=value,...`` over CalibrationConfig's defaults; SystemExit names a bad one."""
+    fields, out = {f.name: f for f in dataclasses.fields(CalibrationConfig)}, {}
+    for item in filter(None, (x.strip() for x in spec.split(","))):
+        key, sep, value = item.partition("=")
+        if not sep or key not in fields:
+            raise SystemExit(f"--calibration: expected field=value with a field of {', '.join(fields)}, got {item!r}")
+        try:
+            out[key] = type(getattr(CalibrationConfig(), key))(value)
+        except ValueError:
+            raise SystemExit(f"--calibration: {key} must be a number, got {value!r}") from None
+    return CalibrationConfig(**out)
 
 
 def _stages(cfg: LeverStudyConfig, jobs: int) -> dict:
@@ -162,6 +184,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--export-to", default="checkpoints/cpu-small-v2")
     ap.add_argument("--candidate", default=None,
                     help="--stage export: a later round's candidate prior (a round-2 lever) instead of round 1's v2")
+    ap.add_argument("--calibration", default="", help="--stage export: fields of the NavDP stop-value calibration "
+                    "(navol policy calibrate's), e.g. envs=2,steps=3 [its defaults]")
     args = ap.parse_args(argv)
     cfg = LeverStudyConfig(results=args.results, work=args.work, prior_steps=args.prior_steps,
                            online_iterations=args.online_iterations)
@@ -171,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"report written to {args.docs}")
         return 0
     if args.stage == "export":
-        _export(cfg, Path(args.export_to), args.candidate)
+        _export(cfg, Path(args.export_to), args.candidate, _calibration(args.calibration))
         return 0
     runner = StageRunner(stages, cfg.results, cfg.work, dry=args.print, echo=lambda s: print(s, flush=True))
     names = _resolve(args.stage, stages)

@@ -252,7 +252,8 @@ def test_export_writes_the_evaluated_inference_and_refuses_a_v2_that_does_not_be
         (res / name / "DONE").write_text(json.dumps({"core_minutes": 1.5}))
     shutil.copytree(ROOT / "checkpoints" / "cpu-small-v1", res / "prior" / "recovery" / "checkpoint")
     cmd = [sys.executable, str(ROOT / "benchmarks/recipe_cpu_small_v2.py"), "--stage", "export", "--results",
-           str(res), "--work", str(tmp_path / "w"), "--export-to", str(tmp_path / "v2")]
+           str(res), "--work", str(tmp_path / "w"), "--export-to", str(tmp_path / "v2"),
+           "--calibration", "envs=2,steps=2,scenes_per_build=1,num_scenes=1"]
     _bench(cfg, {"v1": ("cpu-small-v1", 0.5), "v2": ("cpu-small-v2", 0.5)})
     out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode != 0 and "refused, v2 does not beat v1" in out.stderr and not (tmp_path / "v2").exists()
@@ -261,6 +262,9 @@ def test_export_writes_the_evaluated_inference_and_refuses_a_v2_that_does_not_be
     assert out.returncode == 0, out.stderr
     meta = json.loads((tmp_path / "v2" / "config.json").read_text())
     assert meta["config"]["inference"]["num_samples"] == 1 and meta["config"]["inference"]["rank"] is False
+    cal = meta["calibration"]["navdp_value_offset"]  # measured anew for the exported weights and inference
+    assert cal["envs"] == 2 and cal["plans"] == 4 and meta["config"]["inference"]["navdp_value_offset"] != 17.253
+    assert "navdp_value_offset = " in out.stdout
     facts = json.loads((tmp_path / "v2" / "training.json").read_text())
     assert facts["checkpoint_of"] == "prior/recovery" and facts["core_hours"] == round((1.5 + 1.5 + 39.5) / 60, 2)
     assert "v2 higher" in facts["benchmark"]
@@ -289,6 +293,8 @@ def test_export_writes_the_evaluated_inference_and_refuses_a_v2_that_does_not_be
     assert json.loads((tmp_path / "v2" / "training.json").read_text())["lever"] == "recovery-4x"   # untouched
     out = subprocess.run(cmd + ["--candidate", "nope"], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode != 0 and "--candidate must be a round-2 lever" in out.stderr
+    out = subprocess.run(cmd + ["--calibration", "envz=2"], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert out.returncode != 0 and "--calibration: expected field=value with a field of quantile" in out.stderr
 
 
 def test_round_twos_candidate_needs_both_seeds_and_a_ci_above_zero_against_recovery(tmp_path):

@@ -175,16 +175,12 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Measure (and with --write store) the NavDP stop-value offset of a checkpoint."""
-    import dataclasses
-    from pathlib import Path
-
     import numpy as np
     import torch
 
-    from navol.atomic import write_atomic
     from navol.config import config_from_args
     from navol.policy import load_checkpoint
-    from navol.serve.calibration import CalibrationConfig, closed_loop_values, navdp_offset
+    from navol.serve.calibration import CalibrationConfig, closed_loop_values, navdp_offset, write_offset
 
     torch.set_num_threads(1)
     cfg = config_from_args(CalibrationConfig, args)
@@ -199,13 +195,6 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
           f"NavDP's threshold then stops {100 * np.mean(values + offset < cfg.target):.1f} % of these plans; "
           f"the checkpoint holds {before:.3f})")
     if args.write:
-        path = Path(args.checkpoint) / "config.json"
-        meta = json.loads(path.read_text())
-        meta["config"]["inference"]["navdp_value_offset"] = round(offset, 4)
-        meta.setdefault("calibration", {})["navdp_value_offset"] = {
-            "command": f"navol policy calibrate {args.checkpoint} --write", **dataclasses.asdict(cfg),
-            "plans": int(values.size)}
-        write_atomic(path, json.dumps(meta, indent=2) + "\n")
-        load_checkpoint(args.checkpoint)  # still a valid, strict checkpoint
+        path = write_offset(args.checkpoint, offset, cfg, values.size)
         print(f"written to {path}")
     return 0

@@ -22,16 +22,17 @@ way ahead. Native ``/v1/plan`` returns raw values and applies no offset.
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
+from pathlib import Path
 
 import numpy as np
-import torch
 
 from navol.config import check_range
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["CalibrationConfig", "closed_loop_values", "navdp_offset"]
+__all__ = ["CalibrationConfig", "closed_loop_values", "navdp_offset", "write_offset"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,10 +66,11 @@ def navdp_offset(values: np.ndarray, cfg: CalibrationConfig) -> float:
     return float(cfg.target - np.quantile(v, cfg.quantile))
 
 
-@torch.no_grad()
 def closed_loop_values(policy, cfg: CalibrationConfig) -> np.ndarray:
     """Critic values (envs x steps,) of the plans ``policy`` executes, with its own inference settings
     (sample count, ranking), in training-pool scenes with the benchmark's robot and camera."""
+    import torch  # the config and the offset need no torch
+
     from navol.train.env_setup import training_pool_env
 
     env = training_pool_env(cfg.envs, cfg.max_time, cfg.num_scenes, cfg.scenes_per_build)
@@ -80,7 +82,8 @@ def closed_loop_values(policy, cfg: CalibrationConfig) -> np.ndarray:
     values = []
     try:
         for _ in range(cfg.steps):
-            plan = policy.plan(obs, generator=gen, score=True)  # the checkpoint's own inference settings
+            with torch.no_grad():
+                plan = policy.plan(obs, generator=gen, score=True)  # the checkpoint's own inference settings
             values.append(plan.values[torch.arange(plan.best.shape[0]), plan.best].numpy())
             obs, _r, term, trunc, _info = env.step(plan.trajectory.numpy().astype(np.float32))
             done = np.nonzero(np.asarray(term, bool) | np.asarray(trunc, bool))[0]
@@ -91,3 +94,19 @@ def closed_loop_values(policy, cfg: CalibrationConfig) -> np.ndarray:
             env.close()
         policy.reset()
     return np.concatenate(values)
+
+
+def write_offset(checkpoint: str | Path, offset: float, cfg: CalibrationConfig, plans: int) -> Path:
+    """Store ``offset`` as the checkpoint's ``inference.navdp_value_offset`` with how it was measured
+    (``calibration`` in its config.json); the checkpoint is reloaded strictly afterwards. Returns the file."""
+    from navol.atomic import write_atomic
+    from navol.policy import load_checkpoint
+
+    path = Path(checkpoint) / "config.json"
+    meta = json.loads(path.read_text())
+    meta["config"]["inference"]["navdp_value_offset"] = round(offset, 4)
+    meta.setdefault("calibration", {})["navdp_value_offset"] = {
+        "command": f"navol policy calibrate {checkpoint} --write", **dataclasses.asdict(cfg), "plans": int(plans)}
+    write_atomic(path, json.dumps(meta, indent=2) + "\n")
+    load_checkpoint(checkpoint)  # still a valid, strict checkpoint
+    return path
