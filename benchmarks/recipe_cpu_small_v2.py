@@ -114,7 +114,7 @@ def _export(cfg: LeverStudyConfig, out: Path, candidate: str | None = None,
     (``navol policy calibrate --write``'s, with ``cal``) and ``training.json``; refused unless it beats v1 on the
     benchmark with a paired 95 % CI above 0."""
     from navol.policy.checkpoint import load_checkpoint  # torch: only the export needs it
-    from navol.serve.calibration import closed_loop_values, navdp_offset, write_offset
+    from navol.serve.calibration import closed_loop_values, describe, navdp_offset, write_offset
 
     res = Path(cfg.results)
     v1 = benchmark_records(cfg)[0]
@@ -133,11 +133,11 @@ def _export(cfg: LeverStudyConfig, out: Path, candidate: str | None = None,
     meta = json.loads((out / "config.json").read_text())
     meta["config"]["inference"] = dataclasses.asdict(inference_overrides(policy.cfg.inference, EVAL_INFERENCE))
     (out / "config.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
-    values = closed_loop_values(load_checkpoint(out)[0], cal)  # with the inference just written
+    policy, _ = load_checkpoint(out)
+    values = closed_loop_values(policy, cal)  # with the inference just written
     offset = navdp_offset(values, cal)
     write_offset(out, offset, cal, values.size)
-    print(f"navdp_value_offset = {offset:.3f} (maps q{100 * cal.quantile:g} of {values.size} executed plans' critic "
-          f"values to {cal.target:g})")
+    print(describe(values, offset, cal, float(policy.cfg.inference.navdp_value_offset)))
     facts = {name: json.loads((res / name / "DONE").read_text()) for name in path}
     (out / "training.json").write_text(json.dumps({
         "recipe": "benchmarks/recipe_cpu_small_v2.py", "command": "python benchmarks/recipe_cpu_small_v2.py "

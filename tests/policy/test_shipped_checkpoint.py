@@ -32,7 +32,8 @@ def test_v2_carries_its_recipe_its_benchmark_result_and_its_calibration():
     assert policy.cfg.inference.stop_rule == "none" and policy.cfg.inference.navdp_value_offset > 0  # calibrated
     meta = json.loads((V2 / "training.json").read_text())
     assert meta["command"].startswith("python benchmarks/recipe_cpu_small_v2.py --stage ")
-    assert meta["checkpoint_of"] == "prior/recovery-4x" and "v2 higher (the CI excludes 0)" in meta["benchmark"]
+    assert meta["checkpoint_of"] == f"prior/{meta['lever']}" and "v2 higher (the CI excludes 0)" in meta["benchmark"]
+    assert "(the CI excludes 0)" in meta["against_shipped"]  # it beat the policy it replaced on the benchmark
     from navol.cli.demo import SHIPPED
     assert SHIPPED == V2.name  # the demo runs the shipped policy
 

@@ -175,25 +175,18 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Measure (and with --write store) the NavDP stop-value offset of a checkpoint."""
-    import numpy as np
     import torch
 
     from navol.config import config_from_args
     from navol.policy import load_checkpoint
-    from navol.serve.calibration import CalibrationConfig, closed_loop_values, navdp_offset, write_offset
+    from navol.serve.calibration import CalibrationConfig, closed_loop_values, describe, navdp_offset, write_offset
 
     torch.set_num_threads(1)
     cfg = config_from_args(CalibrationConfig, args)
     policy, _ = load_checkpoint(args.checkpoint)
     values = closed_loop_values(policy, cfg)
     offset = navdp_offset(values, cfg)
-    q = np.quantile(values, [0.01, 0.05, 0.25, 0.5, 0.75, 0.99])
-    print(f"critic values of {values.size} executed plans (training-pool closed loop): "
-          + ", ".join(f"q{int(100 * p)} {v:.2f}" for p, v in zip((0.01, 0.05, 0.25, 0.5, 0.75, 0.99), q)))
-    before = float(policy.cfg.inference.navdp_value_offset)
-    print(f"navdp_value_offset = {offset:.3f} (maps q{100 * cfg.quantile:g} to {cfg.target:g}; "
-          f"NavDP's threshold then stops {100 * np.mean(values + offset < cfg.target):.1f} % of these plans; "
-          f"the checkpoint holds {before:.3f})")
+    print(describe(values, offset, cfg, float(policy.cfg.inference.navdp_value_offset)))
     if args.write:
         path = write_offset(args.checkpoint, offset, cfg, values.size)
         print(f"written to {path}")

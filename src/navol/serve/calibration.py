@@ -32,7 +32,7 @@ from navol.config import check_range
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["CalibrationConfig", "closed_loop_values", "navdp_offset", "write_offset"]
+__all__ = ["CalibrationConfig", "closed_loop_values", "navdp_offset", "write_offset", "describe"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,6 +94,18 @@ def closed_loop_values(policy, cfg: CalibrationConfig) -> np.ndarray:
             env.close()
         policy.reset()
     return np.concatenate(values)
+
+
+def describe(values: np.ndarray, offset: float, cfg: CalibrationConfig, before: float) -> str:
+    """Two lines on a calibration: the critic values' quantiles and what the offset does with NavDP's threshold
+    (``before``: the offset the checkpoint held)."""
+    qs = (0.01, 0.05, 0.25, 0.5, 0.75, 0.99)
+    q = np.quantile(values, qs)
+    return (f"critic values of {values.size} executed plans (training-pool closed loop): "
+            + ", ".join(f"q{int(100 * p)} {v:.2f}" for p, v in zip(qs, q))
+            + f"\nnavdp_value_offset = {offset:.3f} (maps q{100 * cfg.quantile:g} to {cfg.target:g}; NavDP's threshold "
+            f"then stops {100 * np.mean(values + offset < cfg.target):.1f} % of these plans; the checkpoint holds "
+            f"{before:.3f})")
 
 
 def write_offset(checkpoint: str | Path, offset: float, cfg: CalibrationConfig, plans: int) -> Path:
