@@ -191,7 +191,11 @@ def main(argv: list[str] | None = None) -> int:
                            online_iterations=args.online_iterations)
     stages = _stages(cfg, args.jobs)
     if args.stage == "report":
-        Path(args.docs).write_text(lever_report(cfg, stages, tuple(sampling_rows(cfg) + snapshot_rows(cfg) + online_rows(cfg))))
+        meta = Path(args.export_to) / "training.json"
+        shipped = json.loads(meta.read_text()).get("lever") if meta.is_file() else None
+        docs = Path(args.docs)
+        Path(args.docs).write_text(lever_report(cfg, stages, tuple(sampling_rows(cfg) + snapshot_rows(cfg) + online_rows(cfg)),
+                                                shipped, docs.with_name(docs.stem + "_cost.png")))
         print(f"report written to {args.docs}")
         return 0
     if args.stage == "export":

@@ -182,8 +182,8 @@ def test_the_online_stage_continues_the_chosen_prior_with_its_flags(tmp_path):
     rows = {x.split(" |")[0]: x for x in text.splitlines() if x.startswith("| prior/recovery |") or "iter-000" in x}
     assert "| 0.70 |" in rows["| prior/recovery"]  # 0.5 + 2.0 + 39.5 core-minutes
     assert "| 1.03 | not evaluated yet |" in rows["| online-fixed c1 (iter-000110)"]  # 42 + 60 / 3
-    assert "| 1.70 |" in rows["| **v2**: online-fixed (iter-000329)"]
-    assert "v2's training path: 1.70 CPU-core-hours" in text
+    assert "| 1.70 |" in rows["| round 1's v2: online-fixed (iter-000329)"]
+    assert "round 1's v2 path: 1.70 CPU-core-hours" in text
     # an online run below the prior on validation: v2 is the prior itself
     for name in ONLINE:
         write_records(res / name / "eval" / f"v2-{name}.csv", _set(f"v2-{name}", np.arange(60) < 3))
@@ -191,7 +191,7 @@ def test_the_online_stage_continues_the_chosen_prior_with_its_flags(tmp_path):
     stages = build_lever_stages(cfg, "recovery", v2=chosen_v2(cfg))
     assert any("prior/recovery/checkpoint@" in a for a in _argv(stages["eval:benchmark/v2"]))
     text = lever_report(cfg, stages)
-    assert "| **v2**: prior/recovery | 0.70 |" in text and "v2's training path: 0.70 CPU-core-hours" in text
+    assert "| round 1's v2: prior/recovery | 0.70 |" in text and "round 1's v2 path: 0.70 CPU-core-hours" in text
     assert "| recovery-fixed | recovery-fixed | 3882 | not evaluated yet |" in text
     _evaluated(cfg, {"recovery-fixed": 0.99})
     assert chosen_lever(cfg) == "recovery"  # round 2 does not move round 1's choice
@@ -200,6 +200,14 @@ def test_the_online_stage_continues_the_chosen_prior_with_its_flags(tmp_path):
     (res / "data" / "recovery-fixed").mkdir(parents=True)
     (res / "data" / "recovery-fixed" / "DONE").write_text(json.dumps({"core_minutes": 2.0}))
     assert "| prior/recovery-fixed | 0.70 |" in lever_report(cfg, stages)  # on the cost curve: its own data
+    _bench(cfg, {"v2-recovery-fixed": ("cpu-small-v2-recovery-fixed", 0.75)})  # shipped, run on the benchmark
+    plot = tmp_path / "docs" / "cost.png"
+    text = lever_report(cfg, stages, shipped="recovery-fixed", plot=plot)
+    row = next(x for x in text.splitlines() if x.startswith("| **shipped v2**: prior/recovery-fixed | 0.70 |"))
+    assert row.split(" | ")[-1].startswith("75.0 [")  # its benchmark SR beside its validation SR
+    assert ("the shipped v2's training path (`heldout`, `data/recovery-fixed`, `prior/recovery-fixed`): 0.70 "
+            "CPU-core-hours") in text
+    assert plot.stat().st_size > 10_000 and "![SR against CPU-core-hours](cost.png)" in text
     _evaluated(cfg, {"base-seed1": 0.3, "recovery-seed1": 0.8})
     text = lever_report(cfg, stages)
     assert "| recovery, seed 1 |" in text and "recovery seed 1 − seed 0 = " in text

@@ -206,51 +206,105 @@ def _benchmark_rows(v1: ResultSet, v2: ResultSet, which: str = "The v2 candidate
     return lines
 
 
-def _cost_rows(cfg: LeverStudyConfig, stages: dict[str, Stage], chosen: str, v2: str) -> list[str]:
-    """v2's training path in CPU-core-hours (datasets included); validation SR against CPU-core-hours at the
-    prior and along every online run from it (curve checkpoints charged their share of the run's CPU time);
-    the whole recipe as run."""
+def _cost_points(cfg: LeverStudyConfig, path: list[str], chosen: str, v2: str) -> list[tuple]:
+    """(name, core-minutes, validation records, benchmark records, lever, is round 1's v2) of the chosen prior,
+    every online run's checkpoints (curve checkpoints charged their share of the run's CPU time) and every
+    round-2 prior."""
     res = Path(cfg.results)
-    path = prior_path(chosen) + ([v2] if v2 in ONLINE else [])
-    facts = {n: _done(res, n) for n in path}
-    if not all(facts.values()):
-        return []
-    prior = sum(facts[n]["core_minutes"] for n in path[:3])
+    prior = sum(_done(res, n)["core_minutes"] for n in path[:3])
+    bench = benchmark_records(cfg)[1]
     points = [(f"prior/{chosen}", prior, eval_records(res, f"prior/{chosen}", f"v2-prior-{chosen}"),
-               v2 == f"prior/{chosen}")]
+               bench if v2 == f"prior/{chosen}" else None, chosen, v2 == f"prior/{chosen}")]
     for name in ONLINE:
         run = _done(res, name)
         for c in run.get("curve", []):
             points.append((f"{name} {c['name']} ({c['checkpoint']})",
                            prior + run["core_minutes"] * c["train_seconds"] / run["train_seconds"],
-                           eval_records(res, name, f"v2-{name}-{c['name']}", "curve"), False))
+                           eval_records(res, name, f"v2-{name}-{c['name']}", "curve"), None, None, False))
         if run:
             points.append((f"{name} ({run.get('checkpoint', 'end')})", prior + run["core_minutes"],
-                           eval_records(res, name, f"v2-{name}"), name == v2))
+                           eval_records(res, name, f"v2-{name}"), bench if name == v2 else None, None, name == v2))
     for lever in ROUND2:  # the offline scale curve: priors on more data, more updates
         own = [_done(res, n) for n in prior_path(lever)]
         if all(own):
             points.append((f"prior/{lever}", sum(d["core_minutes"] for d in own),
-                           eval_records(res, f"prior/{lever}", f"v2-prior-{lever}"), False))
+                           eval_records(res, f"prior/{lever}", f"v2-prior-{lever}"),
+                           eval_records(res, f"benchmark/v2-{lever}", f"cpu-small-v2-{lever}"), lever, False))
+    return points
+
+
+def _cost_plot(points: list[tuple], shipped: str | None, out: Path) -> None:
+    """SR against CPU-core-hours: validation (seed 0, final checkpoint) and, where run, the benchmark."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for kind, idx, style in (("validation (seed 0, final checkpoint)", 2, dict(color="0.45", marker="o")),
+                             ("benchmark, 800 episodes", 3, dict(color="tab:orange", marker="s"))):
+        pts = [(m / 60, arm_estimate([p[idx]])) for p in points for m in [p[1]] if p[idx] is not None]
+        if pts:
+            x = [h for h, _ in pts]
+            y = [100 * e.mean for _, e in pts]
+            err = [[100 * (e.mean - e.episodes[0]) for _, e in pts], [100 * (e.episodes[1] - e.mean) for _, e in pts]]
+            ax.errorbar(x, y, yerr=err, ls="none", capsize=2, label=kind, **style)
+    for name, minutes, val, bench, lever, _ in points:
+        r = bench if bench is not None else val
+        if r is not None and (lever == shipped or bench is not None):
+            ax.annotate(name.removeprefix("prior/") + (" (shipped)" if lever == shipped else ""),
+                        (minutes / 60, 100 * arm_estimate([r]).mean), textcoords="offset points", xytext=(5, 4),
+                        fontsize=8)
+    ax.axhline(70, color="tab:red", ls="--", lw=1, label="the issue's bar on the benchmark (70 %)")
+    ax.set_xlabel("CPU-core-hours of the checkpoint's path (datasets included)")
+    ax.set_ylabel("SR [%] (95 % CI)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
+def _cost_rows(cfg: LeverStudyConfig, stages: dict[str, Stage], chosen: str, v2: str, shipped: str | None = None,
+               plot: Path | None = None) -> list[str]:
+    """Training cost in CPU-core-hours (datasets included) and SR against it, validation and benchmark, for
+    round 1's v2 path, every online run and every round-2 prior; the shipped v2's path (``shipped``: its lever)
+    and the whole recipe as run; with ``plot`` the same as a picture there (linked by its file name)."""
+    res = Path(cfg.results)
+    path = prior_path(chosen) + ([v2] if v2 in ONLINE else [])
+    if not all(_done(res, n) for n in path):
+        return []
+    points = _cost_points(cfg, path, chosen, v2)
     lines = ["", "## Training cost and SR against it", "",
-             f"v2's path: {', '.join(f'`{n}`' for n in path)}; the online runs start from the prior; round 2's "
+             f"Round 1's v2 path: {', '.join(f'`{n}`' for n in path)}; the online runs start from the prior; round 2's "
              "priors are trained from scratch on their own data. CPU time of every command, charged by the runner.",
-             "",
-             "| checkpoint | CPU-core-hours (datasets included) | validation SR [95 % CI] |", "|---|---|---|"]
-    lines += [f"| {'**v2**: ' if mine else ''}{name} | {minutes / 60:.2f} | "
-              f"{_ci(r) if r is not None else 'not evaluated yet'} |" for name, minutes, r, mine in points]
-    total = sum(f["core_minutes"] for f in facts.values())
+             "", "| checkpoint | CPU-core-hours (datasets included) | validation SR [95 % CI] | benchmark SR [95 % CI] |",
+             "|---|---|---|---|"]
+    for name, minutes, val, bench, lever, mine in points:
+        mark = "**shipped v2**: " if shipped is not None and lever == shipped else "round 1's v2: " if mine else ""
+        lines.append(f"| {mark}{name} | {minutes / 60:.2f} | {_ci(val) if val is not None else 'not evaluated yet'} | "
+                     f"{_ci(bench) if bench is not None else '–'} |")
     every = sum(_done(res, n).get("core_minutes", 0.0) for n in stages)
-    lines += ["", f"- v2's training path: {total / 60:.2f} CPU-core-hours; the whole recipe as run (every lever, "
-              f"every online run, every evaluation, v1's benchmark evaluation included): {every / 60:.2f} "
-              "CPU-core-hours"]
+    lines += [""]
+    if shipped is not None and all(_done(res, n) for n in prior_path(shipped)):
+        hours = sum(_done(res, n)["core_minutes"] for n in prior_path(shipped)) / 60
+        lines.append(f"- the shipped v2's training path ({', '.join(f'`{n}`' for n in prior_path(shipped))}): "
+                     f"{hours:.2f} CPU-core-hours")
+    lines.append(f"- round 1's v2 path: {sum(_done(res, n)['core_minutes'] for n in path) / 60:.2f} CPU-core-hours; "
+                 "the whole recipe as run (every lever, every online run, every evaluation, v1's benchmark "
+                 f"evaluation included): {every / 60:.2f} CPU-core-hours")
+    if plot is not None:
+        _cost_plot(points, shipped, plot)
+        lines += ["", f"![SR against CPU-core-hours]({plot.name})"]
     return lines
 
 
-def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage], rounds: tuple[str, ...] = ()) -> str:
+def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage], rounds: tuple[str, ...] = (),
+                 shipped: str | None = None, plot: Path | None = None) -> str:
     """Markdown: every lever's validation SR, its paired difference to ``base``, the choice, the online
     runs' curves and final validation SR, later rounds' sections (``rounds``: their markdown lines), v2
-    against v1 on the benchmark; from committed records only."""
+    against v1 on the benchmark, the cost (``shipped``: the shipped v2's lever; ``plot``: where the cost
+    picture goes); from committed records only."""
     res = Path(cfg.results)
     lines = ["# cpu-small-v2: the recipe's levers, measured", "",
              f"Generated by `python benchmarks/recipe_cpu_small_v2.py --stage report` from `{cfg.results}/`. "
@@ -276,7 +330,7 @@ def lever_report(cfg: LeverStudyConfig, stages: dict[str, Stage], rounds: tuple[
     if v1_recs is not None and r2_recs is not None:
         lines += _benchmark_rows(v1_recs, r2_recs, f"Round 2's candidate (`prior/{r2}`)")
     if chosen and v2:
-        lines += _cost_rows(cfg, stages, chosen, v2)
+        lines += _cost_rows(cfg, stages, chosen, v2, shipped, plot)
     lines += ["", "## Commands", "", "```"]
     for name in stages:
         lines += _done(res, name).get("commands", [])
