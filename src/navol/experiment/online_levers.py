@@ -1,9 +1,9 @@
-"""The cpu-small-v2 recipe's round 4: online imitation from the shipped prior, scored over its last checkpoints.
+"""The cpu-small-v2 recipe's round 4: online imitation from the prior shipped then, scored over its last checkpoints.
 
 Round 1 continued its chosen prior (``recovery``) online and both runs scored below that prior's final
 checkpoint on validation, which the snapshot protocol later showed to be a lucky one (58.5 % against 45.0 %
-one checkpoint earlier). The shipped cpu-small-v2 is ``prior/recovery-4x`` (seed 0), so the paper's method
-is tried again from it: ``ONLINE_PRIORS`` maps each run to the prior it continues, the dataset it replays and
+one checkpoint earlier). The cpu-small-v2 shipped when this round was defined was ``prior/recovery-4x`` (seed 0;
+recovery-8x replaced it later), so the paper's method is tried again from it: ``ONLINE_PRIORS`` maps each run to the prior it continues, the dataset it replays and
 its env flags beside the recovery lever's (the benchmark's robot and camera: round 1's ``online-fixed`` scored
 +4.5 over the randomised embodiment). Everything else is round 1's online run (``navol.experiment.plan._online``:
 DAgger, 16 envs, offline data replayed as half of every batch, ``online_iterations`` iterations), except that the
@@ -97,7 +97,7 @@ def _per_checkpoint(sets: list[ResultSet]) -> str:
 def online_rows(cfg: LeverStudyConfig) -> list[str]:
     """The round's markdown section: each run's two checkpoints against its prior's, and the candidate."""
     res = Path(cfg.results)
-    lines = ["", "## Round 4: online imitation from the shipped prior", "",
+    lines = ["", "## Round 4: online imitation from the prior shipped then (recovery-4x)", "",
              "Each run continues a prior online (round 1's online run: DAgger in 16 envs, the first quarter of the "
              f"prior's data replayed, {cfg.online_iterations} iterations, the benchmark's robot and camera, the "
              "recovery lever's starts and labels); its final checkpoint and the one before it on validation, paired "
