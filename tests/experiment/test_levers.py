@@ -97,6 +97,10 @@ def test_round_two_varies_the_chosen_lever_one_factor_at_a_time(tmp_path):
         "160" if j == i else a for j, a in enumerate(big4)] and big4[i] == "40"
     assert _argv(stages["prior/recovery-4x-scenes160"]) == [a.replace("recovery-4x", "recovery-4x-scenes160")
                                                             for a in p4]
+    m4 = _argv(stages["prior/recovery-4x-mem4"])  # recovery-4x's data and updates with a strided frame memory
+    assert [a.replace("prior/recovery-4x-mem4", "prior/recovery-4x") for a in m4] == p4 + [
+        "--memory-size", "4", "--memory-stride", "7"] and stages["prior/recovery-4x-mem4"].needs == (
+        "heldout", "data/recovery-4x")
     d16, p16 = _argv(stages["data/recovery-16x"]), _argv(stages["prior/recovery-16x"])
     assert [a.replace("data/recovery-16x", "data/recovery") for a in d16] == [  # 16x the steps, half-precision depth
         "24000" if a == "1500" else a for a in rec] + ["--depth-dtype", "float16"]

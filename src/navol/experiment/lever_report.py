@@ -101,7 +101,8 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
              "annealed from 5e-4 to 0 on a half cosine (diffusion_policy's schedule, no warm-up; recovery: constant); "
              "`recovery-lr1e-3`: recovery's data and updates at twice the learning rate (1e-3; recovery: 5e-4); "
              "`recovery-4x-scenes160`: recovery-4x's amount of data and updates, collected over 160 training "
-             "scenes (every other dataset: 40).",
+             "scenes (every other dataset: 40); `recovery-4x-mem4`: recovery-4x's data and updates, recovery-mem4's "
+             "frame memory.",
              "",
              "| lever | dataset | updates | validation SR [95 % CI] | lever − recovery (paired, SR points) | "
              f"failures ({' / '.join(FAILURE_CAUSES)}) | collisions / episode | ade_near [m] | "

@@ -43,8 +43,11 @@ image, not 4 × 4), ``recovery-ctg`` (recovery's samples with the expert's cost-
 :mod:`navol.nav.cost_to_go`, which the policy also learns to predict from its visual and goal tokens) and
 ``recovery-ema`` (recovery's data and updates, the prior saved as the running average of its weights,
 :mod:`navol.train.weight_average`) and ``recovery-cosine`` (recovery's data and updates, the learning
-rate annealed to 0 on a half cosine, :mod:`navol.train.lr_schedule`, not constant) — the last five train the
-prior otherwise (``PRIOR_FLAGS``); none changes
+rate annealed to 0 on a half cosine, :mod:`navol.train.lr_schedule`, not constant), ``recovery-4x-mem4``
+(recovery-mem4's frame memory on recovery-4x's data and updates: on held-out states that start pressed against
+a wall the image is often a blank wall and every prior's first metre is no better than a blind line to the goal,
+while a robot that drove into the wall has seen the way it came) — these train the prior otherwise
+(``PRIOR_FLAGS``); none changes
 round 1's choice or its online runs.
 ``SEEDS`` trains some priors again with another training seed on the same data; where a round-2 lever
 has both seeds it is compared with recovery over both.
@@ -91,7 +94,8 @@ ROUND2: dict[str, tuple[str, int]] = {"recovery-fixed": ("recovery-fixed", 1), "
                                        "recovery-cosine": ("recovery", 1), "recovery-8x": ("recovery-8x", 8),
                                        "recovery-4x-data": ("recovery-4x", 1), "recovery-4x-steps": ("recovery", 4),
                                        "recovery-16x": ("recovery-16x", 16), "recovery-lr1e-3": ("recovery", 1),
-                                       "recovery-4x-scenes160": ("recovery-4x-scenes160", 4)}
+                                       "recovery-4x-scenes160": ("recovery-4x-scenes160", 4),
+                                       "recovery-4x-mem4": ("recovery-4x", 4)}
 #: datasets larger than round 1's: dataset -> its collection steps as a multiple of round 1's
 DATA_SCALE: dict[str, int] = {"recovery-2x": 2, "recovery-4x": 4, "recovery-8x": 8, "recovery-16x": 16,
                               "recovery-4x-scenes160": 4}
@@ -104,7 +108,9 @@ HALF_DEPTH: dict[str, tuple[str, ...]] = {"recovery-16x": ("--depth-dtype", "flo
 MAPPED = ("--data-mmap", "true")
 #: round-2 levers whose prior trains otherwise (a memory, a token grid, an auxiliary head, a weight average):
 #: lever -> its extra offline-training flags
-PRIOR_FLAGS: dict[str, tuple[str, ...]] = {"recovery-mem4": ("--memory-size", "4", "--memory-stride", "7"),
+#: a strided frame memory: 4 RGB frames 7 control steps (1.05 s) apart, oldest first
+MEM4 = ("--memory-size", "4", "--memory-stride", "7")
+PRIOR_FLAGS: dict[str, tuple[str, ...]] = {"recovery-mem4": MEM4, "recovery-4x-mem4": MEM4,
                                            "recovery-patch8": ("--patch", "8"), "recovery-ctg": ("--aux-ctg", "true"),
                                            "recovery-ema": ("--ema-power", "0.75"),
                                            "recovery-cosine": ("--lr-schedule", "cosine"), "recovery-16x": MAPPED,
@@ -127,7 +133,8 @@ SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1"
                                      "recovery-4x-steps-seed1": ("recovery-4x-steps", 1),
                                      "recovery-8x-seed1": ("recovery-8x", 1), "recovery-16x-seed1": ("recovery-16x", 1),
                                      "recovery-lr1e-3-seed1": ("recovery-lr1e-3", 1),
-                                     "recovery-4x-scenes160-seed1": ("recovery-4x-scenes160", 1)}
+                                     "recovery-4x-scenes160-seed1": ("recovery-4x-scenes160", 1),
+                                     "recovery-4x-mem4-seed1": ("recovery-4x-mem4", 1)}
 #: the shipped policy v2 is compared with
 V1_CHECKPOINT = "checkpoints/cpu-small-v1"
 #: learning-curve points of the online stage (fractions of its training time), evaluated on validation
