@@ -28,6 +28,7 @@ from pathlib import Path
 
 from navol.bench.records import ResultSet
 from navol.bench.registry import inference_overrides
+from navol.errors import ConfigError
 from navol.experiment.lever_report import lever_report
 from navol.experiment.levers import (LEVERS, ONLINE, ROUND2, SEEDS, LeverStudyConfig, benchmark_records,
                                      build_lever_stages, chosen_lever, chosen_v2, prior_path, round2_candidate)
@@ -36,11 +37,11 @@ from navol.experiment.orchestra import with_needs
 from navol.experiment.plan import EVAL_INFERENCE
 from navol.experiment.report import eval_records
 from navol.experiment.statistics import paired_estimate, words
-from navol.serve.calibration import CalibrationConfig
 from navol.experiment.runner import StageRunner
 from navol.experiment.sampling_levers import SAMPLED, SAMPLING, build_sampling_stages, sampling_rows
 from navol.experiment.snapshots import (NOISE_PRIORS, NOISE_SEEDS, SNAPSHOT, SNAPSHOT_LEVERS, build_snapshot_stages,
                                        snapshot_priors, snapshot_rows)
+from navol.serve.calibration import CalibrationConfig
 
 #: the order in which ``all`` works through the stages (training first, the benchmark last)
 ORDER = ("heldout", "data/base", "data/recovery", *(f"prior/{lv}" for lv in LEVERS),
@@ -112,10 +113,8 @@ def _export(cfg: LeverStudyConfig, out: Path, candidate: str | None = None,
     """Copy v2's checkpoint (round 1's, or ``candidate``'s prior) to ``out`` with the evaluation's inference as
     its defaults (one sample, no ranking: what the benchmark measured), its NavDP stop-value offset measured
     (``navol policy calibrate --write``'s, with ``cal``) and ``training.json``; refused unless it beats v1 on the
-    benchmark with a paired 95 % CI above 0."""
-    from navol.policy.checkpoint import load_checkpoint  # torch: only the export needs it
-    from navol.serve.calibration import closed_loop_values, describe, navdp_offset, write_offset
-
+    benchmark with a paired 95 % CI above 0. Built beside ``out`` and swapped in at the end: a failed export
+    leaves the shipped checkpoint as it was."""
     res = Path(cfg.results)
     v1 = benchmark_records(cfg)[0]
     stage, lever, v2, path = _export_source(cfg, candidate)
@@ -126,26 +125,43 @@ def _export(cfg: LeverStudyConfig, out: Path, candidate: str | None = None,
     if diff.episodes[0] <= 0:
         raise SystemExit(f"export: refused, v2 does not beat v1 ({words('v2', 'v1', diff)})")
     against = _against_shipped(cfg, out, lever, v2)
+    tmp = out.with_name(f".{out.name}.export")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    shutil.copytree(res / stage / "checkpoint", tmp)
+    try:
+        _calibrated_copy(tmp, out, cal)
+        facts = {name: json.loads((res / name / "DONE").read_text()) for name in path}
+        (tmp / "training.json").write_text(json.dumps({
+            "recipe": "benchmarks/recipe_cpu_small_v2.py", "command": "python benchmarks/recipe_cpu_small_v2.py "
+            f"--stage {','.join(path)} --jobs 2", "lever": lever, "checkpoint_of": stage, "inference": EVAL_INFERENCE,
+            "core_hours": round(sum(f["core_minutes"] for f in facts.values()) / 60, 2),
+            "benchmark": words("v2", "v1", diff), **({"against_shipped": against} if against else {}),
+            "stages": facts}, indent=2) + "\n")
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     if out.exists():
         shutil.rmtree(out)
-    shutil.copytree(res / stage / "checkpoint", out)
-    policy, _ = load_checkpoint(out)  # strict
-    meta = json.loads((out / "config.json").read_text())
+    tmp.rename(out)
+    print(f"exported {res / stage / 'checkpoint'} -> {out} (inference {EVAL_INFERENCE})")
+
+
+def _calibrated_copy(ckpt: Path, final: Path, cal: CalibrationConfig) -> None:
+    """Give the checkpoint copy ``ckpt`` (to become ``final``) the evaluation's inference and the NavDP
+    stop-value offset measured with that inference."""
+    from navol.policy.checkpoint import load_checkpoint  # torch: only the export needs it
+    from navol.serve.calibration import closed_loop_values, describe, navdp_offset, write_offset
+
+    policy, _ = load_checkpoint(ckpt)  # strict
+    meta = json.loads((ckpt / "config.json").read_text())
     meta["config"]["inference"] = dataclasses.asdict(inference_overrides(policy.cfg.inference, EVAL_INFERENCE))
-    (out / "config.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
-    policy, _ = load_checkpoint(out)
+    (ckpt / "config.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
+    policy, _ = load_checkpoint(ckpt)
     values = closed_loop_values(policy, cal)  # with the inference just written
     offset = navdp_offset(values, cal)
-    write_offset(out, offset, cal, values.size)
+    write_offset(ckpt, offset, cal, values.size, command=f"navol policy calibrate {final} --write")
     print(describe(values, offset, cal, float(policy.cfg.inference.navdp_value_offset)))
-    facts = {name: json.loads((res / name / "DONE").read_text()) for name in path}
-    (out / "training.json").write_text(json.dumps({
-        "recipe": "benchmarks/recipe_cpu_small_v2.py", "command": "python benchmarks/recipe_cpu_small_v2.py "
-        f"--stage {','.join(path)} --jobs 2", "lever": lever, "checkpoint_of": stage, "inference": EVAL_INFERENCE,
-        "core_hours": round(sum(f["core_minutes"] for f in facts.values()) / 60, 2),
-        "benchmark": words("v2", "v1", diff), **({"against_shipped": against} if against else {}),
-        "stages": facts}, indent=2) + "\n")
-    print(f"exported {res / stage / 'checkpoint'} -> {out} (inference {EVAL_INFERENCE})")
 
 
 def _calibration(spec: str) -> CalibrationConfig:
@@ -159,7 +175,10 @@ def _calibration(spec: str) -> CalibrationConfig:
             out[key] = type(getattr(CalibrationConfig(), key))(value)
         except ValueError:
             raise SystemExit(f"--calibration: {key} must be a number, got {value!r}") from None
-    return CalibrationConfig(**out)
+    try:
+        return CalibrationConfig(**out)
+    except ConfigError as e:
+        raise SystemExit(f"--calibration: {e}") from None
 
 
 def _stages(cfg: LeverStudyConfig, jobs: int) -> dict:

@@ -254,6 +254,14 @@ def _bench(cfg, rates):
         write_records(d / f"{name}.csv", _set(name, np.arange(60) < p * 60))
 
 
+def _recipe_module():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("recipe_cpu_small_v2", ROOT / "benchmarks/recipe_cpu_small_v2.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def test_export_writes_the_evaluated_inference_and_refuses_a_v2_that_does_not_beat_v1(tmp_path):
     cfg = _cfg(tmp_path)
     _evaluated(cfg, {"base": 0.2, "recovery": 0.9, "rays": 0.3, "recovery-rays": 0.25})
@@ -276,6 +284,7 @@ def test_export_writes_the_evaluated_inference_and_refuses_a_v2_that_does_not_be
     assert meta["config"]["inference"]["num_samples"] == 1 and meta["config"]["inference"]["rank"] is False
     cal = meta["calibration"]["navdp_value_offset"]  # measured anew for the exported weights and inference
     assert cal["envs"] == 2 and cal["plans"] == 4 and meta["config"]["inference"]["navdp_value_offset"] != 17.253
+    assert cal["command"] == f"navol policy calibrate {tmp_path / 'v2'} --write"  # the final path, not the staging one
     assert "navdp_value_offset = " in out.stdout
     facts = json.loads((tmp_path / "v2" / "training.json").read_text())
     assert facts["checkpoint_of"] == "prior/recovery" and facts["core_hours"] == round((1.5 + 1.5 + 39.5) / 60, 2)
@@ -307,6 +316,18 @@ def test_export_writes_the_evaluated_inference_and_refuses_a_v2_that_does_not_be
     assert out.returncode != 0 and "--candidate must be a round-2 lever" in out.stderr
     out = subprocess.run(cmd + ["--calibration", "envz=2"], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode != 0 and "--calibration: expected field=value with a field of quantile" in out.stderr
+    before = {p.name: p.read_bytes() for p in (tmp_path / "v2").iterdir() if p.is_file()}
+    _bench(cfg, {"v2-recovery-8x": ("cpu-small-v2-recovery-8x", 0.95)})   # better, but an invalid calibration
+    out = subprocess.run(cmd + ["--candidate", "recovery-8x", "--calibration", "envs=0"], capture_output=True,
+                         text=True, cwd=ROOT, timeout=120)
+    assert out.returncode != 0 and "--calibration: " in out.stderr and "envs" in out.stderr
+    recipe = _recipe_module()
+    with pytest.MonkeyPatch.context() as mp:  # the calibration fails half-way through the export
+        mp.setattr("navol.serve.calibration.closed_loop_values", lambda *a: (_ for _ in ()).throw(RuntimeError("x")))
+        with pytest.raises(RuntimeError):
+            recipe._export(cfg, tmp_path / "v2", "recovery-8x")
+    assert {p.name: p.read_bytes() for p in (tmp_path / "v2").iterdir() if p.is_file()} == before  # untouched
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no staging copy left behind
 
 
 def test_round_twos_candidate_needs_both_seeds_and_a_ci_above_zero_against_recovery(tmp_path):

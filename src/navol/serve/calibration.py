@@ -108,9 +108,11 @@ def describe(values: np.ndarray, offset: float, cfg: CalibrationConfig, before: 
             f"{before:.3f})")
 
 
-def write_offset(checkpoint: str | Path, offset: float, cfg: CalibrationConfig, plans: int) -> Path:
+def write_offset(checkpoint: str | Path, offset: float, cfg: CalibrationConfig, plans: int,
+                 command: str | None = None) -> Path:
     """Store ``offset`` as the checkpoint's ``inference.navdp_value_offset`` with how it was measured
-    (``calibration`` in its config.json); the checkpoint is reloaded strictly afterwards. Returns the file."""
+    (``calibration`` in its config.json: ``command``, by default ``navol policy calibrate CHECKPOINT --write``,
+    the config and the number of plans); the checkpoint is reloaded strictly afterwards. Returns the file."""
     from navol.atomic import write_atomic
     from navol.policy import load_checkpoint
 
@@ -118,7 +120,8 @@ def write_offset(checkpoint: str | Path, offset: float, cfg: CalibrationConfig, 
     meta = json.loads(path.read_text())
     meta["config"]["inference"]["navdp_value_offset"] = round(offset, 4)
     meta.setdefault("calibration", {})["navdp_value_offset"] = {
-        "command": f"navol policy calibrate {checkpoint} --write", **dataclasses.asdict(cfg), "plans": int(plans)}
+        "command": command or f"navol policy calibrate {checkpoint} --write", **dataclasses.asdict(cfg),
+        "plans": int(plans)}
     write_atomic(path, json.dumps(meta, indent=2) + "\n")
     load_checkpoint(checkpoint)  # still a valid, strict checkpoint
     return path
