@@ -28,6 +28,7 @@ from pathlib import Path
 
 from navol.bench.records import ResultSet
 from navol.bench.registry import inference_overrides
+from navol.config import apply_overrides
 from navol.errors import ConfigError
 from navol.experiment.lever_report import lever_report
 from navol.experiment.levers import (LEVERS, ONLINE, ROUND2, SEEDS, LeverStudyConfig, benchmark_records,
@@ -166,17 +167,12 @@ def _calibrated_copy(ckpt: Path, final: Path, cal: CalibrationConfig) -> None:
 
 def _calibration(spec: str) -> CalibrationConfig:
     """``--calibration``'s ``field=value,...`` over CalibrationConfig's defaults; SystemExit names a bad one."""
-    fields, out = {f.name: f for f in dataclasses.fields(CalibrationConfig)}, {}
-    for item in filter(None, (x.strip() for x in spec.split(","))):
-        key, sep, value = item.partition("=")
-        if not sep or key not in fields:
-            raise SystemExit(f"--calibration: expected field=value with a field of {', '.join(fields)}, got {item!r}")
-        try:
-            out[key] = type(getattr(CalibrationConfig(), key))(value)
-        except ValueError:
-            raise SystemExit(f"--calibration: {key} must be a number, got {value!r}") from None
+    items = [x.strip() for x in spec.split(",") if x.strip()]
+    bad = [x for x in items if "=" not in x]
+    if bad:
+        raise SystemExit(f"--calibration: expected field=value, got {bad[0]!r}")
     try:
-        return CalibrationConfig(**out)
+        return apply_overrides(CalibrationConfig(), dict(x.split("=", 1) for x in items))
     except ConfigError as e:
         raise SystemExit(f"--calibration: {e}") from None
 

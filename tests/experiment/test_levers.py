@@ -315,7 +315,7 @@ def test_export_writes_the_evaluated_inference_and_refuses_a_v2_that_does_not_be
     out = subprocess.run(cmd + ["--candidate", "nope"], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode != 0 and "--candidate must be a round-2 lever" in out.stderr
     out = subprocess.run(cmd + ["--calibration", "envz=2"], capture_output=True, text=True, cwd=ROOT, timeout=120)
-    assert out.returncode != 0 and "--calibration: expected field=value with a field of quantile" in out.stderr
+    assert out.returncode != 0 and "--calibration: CalibrationConfig: unknown field 'envz'" in out.stderr
     before = {p.name: p.read_bytes() for p in (tmp_path / "v2").iterdir() if p.is_file()}
     _bench(cfg, {"v2-recovery-8x": ("cpu-small-v2-recovery-8x", 0.95)})   # better, but an invalid calibration
     out = subprocess.run(cmd + ["--candidate", "recovery-8x", "--calibration", "envs=0"], capture_output=True,
