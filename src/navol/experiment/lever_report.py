@@ -102,7 +102,8 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
              "`recovery-lr1e-3`: recovery's data and updates at twice the learning rate (1e-3; recovery: 5e-4); "
              "`recovery-4x-scenes160`: recovery-4x's amount of data and updates, collected over 160 training "
              "scenes (every other dataset: 40); `recovery-4x-mem4`: recovery-4x's data and updates, recovery-mem4's "
-             "frame memory.",
+             "frame memory; `recovery-4x-near4`: recovery-4x's data and updates, samples whose image has an "
+             "obstacle within 0.5 m ahead (median depth of its central half) drawn four times as often.",
              "",
              "| lever | dataset | updates | validation SR [95 % CI] | lever − recovery (paired, SR points) | "
              f"failures ({' / '.join(FAILURE_CAUSES)}) | collisions / episode | ade_near [m] | "

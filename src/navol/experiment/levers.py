@@ -46,7 +46,9 @@ image, not 4 × 4), ``recovery-ctg`` (recovery's samples with the expert's cost-
 rate annealed to 0 on a half cosine, :mod:`navol.train.lr_schedule`, not constant), ``recovery-4x-mem4``
 (recovery-mem4's frame memory on recovery-4x's data and updates: on held-out states that start pressed against
 a wall the image is often a blank wall and every prior's first metre is no better than a blind line to the goal,
-while a robot that drove into the wall has seen the way it came) — these train the prior otherwise
+while a robot that drove into the wall has seen the way it came), ``recovery-4x-near4`` (recovery-4x's data
+and updates, samples with an obstacle within 0.5 m ahead drawn four times as often: 3.7 % of recovery's
+samples, :mod:`navol.train.sample_weights`) — these train the prior otherwise
 (``PRIOR_FLAGS``); none changes
 round 1's choice or its online runs.
 ``SEEDS`` trains some priors again with another training seed on the same data; where a round-2 lever
@@ -95,7 +97,7 @@ ROUND2: dict[str, tuple[str, int]] = {"recovery-fixed": ("recovery-fixed", 1), "
                                        "recovery-4x-data": ("recovery-4x", 1), "recovery-4x-steps": ("recovery", 4),
                                        "recovery-16x": ("recovery-16x", 16), "recovery-lr1e-3": ("recovery", 1),
                                        "recovery-4x-scenes160": ("recovery-4x-scenes160", 4),
-                                       "recovery-4x-mem4": ("recovery-4x", 4)}
+                                       "recovery-4x-mem4": ("recovery-4x", 4), "recovery-4x-near4": ("recovery-4x", 4)}
 #: datasets larger than round 1's: dataset -> its collection steps as a multiple of round 1's
 DATA_SCALE: dict[str, int] = {"recovery-2x": 2, "recovery-4x": 4, "recovery-8x": 8, "recovery-16x": 16,
                               "recovery-4x-scenes160": 4}
@@ -111,6 +113,7 @@ MAPPED = ("--data-mmap", "true")
 #: a strided frame memory: 4 RGB frames 7 control steps (1.05 s) apart, oldest first
 MEM4 = ("--memory-size", "4", "--memory-stride", "7")
 PRIOR_FLAGS: dict[str, tuple[str, ...]] = {"recovery-mem4": MEM4, "recovery-4x-mem4": MEM4,
+                                           "recovery-4x-near4": ("--near-weight", "4"),
                                            "recovery-patch8": ("--patch", "8"), "recovery-ctg": ("--aux-ctg", "true"),
                                            "recovery-ema": ("--ema-power", "0.75"),
                                            "recovery-cosine": ("--lr-schedule", "cosine"), "recovery-16x": MAPPED,
@@ -134,7 +137,8 @@ SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1"
                                      "recovery-8x-seed1": ("recovery-8x", 1), "recovery-16x-seed1": ("recovery-16x", 1),
                                      "recovery-lr1e-3-seed1": ("recovery-lr1e-3", 1),
                                      "recovery-4x-scenes160-seed1": ("recovery-4x-scenes160", 1),
-                                     "recovery-4x-mem4-seed1": ("recovery-4x-mem4", 1)}
+                                     "recovery-4x-mem4-seed1": ("recovery-4x-mem4", 1),
+                                     "recovery-4x-near4-seed1": ("recovery-4x-near4", 1)}
 #: the shipped policy v2 is compared with
 V1_CHECKPOINT = "checkpoints/cpu-small-v1"
 #: learning-curve points of the online stage (fractions of its training time), evaluated on validation

@@ -263,6 +263,9 @@ class OfflineConfig:
                                        # 10 m rounded by at most 3.9 mm); the shards are unchanged
     data_mmap: bool = False  # read the dataset's RGB and depth images from its shards on demand, memory-mapped
                              # (nothing loaded up front; runs on one machine share them in the page cache)
+    near_weight: float = 1.0  # draw near-obstacle samples (the median depth of their image's central half
+                              # under near_depth) this many times as often as the others (1 = uniform)
+    near_depth: float = 0.5  # [m] the central depth under which a sample counts as near an obstacle
     ema_power: float = 0.0  # save the exponential moving average of the weights, decay 1 - (1 + step)^-power
                             # up to 0.9999 (diffusion_policy's EMAModel; 0.75 there), not the last step's (0 = off)
     aux_rays: bool = False  # a policy built from scratch also predicts the dataset's clearance rays from its
@@ -299,6 +302,8 @@ class OfflineConfig:
         check(self.patch in (0, 2, 4, 8, 16), "OfflineConfig", "patch", f"must be 0, 2, 4, 8 or 16, got {self.patch}")
         check_range(self, "aux_weight", 0.0)
         check_range(self, "ema_power", 0.0)
+        check_range(self, "near_weight", 0.0, lo_open=True)
+        check_range(self, "near_depth", 0.0, lo_open=True)
         check_choice(self, "data_depth_dtype", DEPTH_DTYPES)
         check_range(self, "torch_threads", 0)
         check_choice(self, "device", ("cpu", "cuda", "auto"))

@@ -38,6 +38,7 @@ from navol.train.policy_init import load_policy_weights, save_policy
 from navol.train.train_clock import TrainClock
 from navol.train.run_checkpoints import CheckpointManager, generator_states, restore_generators
 from navol.train.run_log import MetricsLogger
+from navol.train.sample_weights import centre_depth, draw_probabilities
 from navol.train.weight_average import WeightAverage
 
 logger = logging.getLogger(__name__)
@@ -76,6 +77,13 @@ class OfflineTrainer:
         if len(valid) == 0:
             raise InputError(f"{data.path}: no valid expert labels to train on")
         self.indices = valid
+        self.p = None  # draw probabilities of self.indices (None: uniform)
+        if cfg.near_weight != 1.0:
+            centre = centre_depth(data.arrays["depth"], valid)
+            near = centre < cfg.near_depth
+            self.p = draw_probabilities(centre, cfg.near_depth, cfg.near_weight)
+            logger.info("near-obstacle samples (central depth under %.2f m): %.1f %% of the data, %.1f %% of a "
+                        "minibatch in expectation", cfg.near_depth, 100 * near.mean(), 100 * self.p[near].sum())
 
     @staticmethod
     def _check_targets(policy: Any, data: ExpertDataset) -> None:
@@ -93,7 +101,7 @@ class OfflineTrainer:
 
     def _draw(self) -> np.ndarray:
         local = max(1, self.cfg.batch_size // self.ctx.world_size)
-        return self.rng.choice(self.indices, size=min(local, len(self.indices)), replace=False)
+        return self.rng.choice(self.indices, size=min(local, len(self.indices)), replace=False, p=self.p)
 
     def train_step(self) -> dict[str, float]:
         """One optimizer step on a fresh minibatch at the schedule's rate (and the weight average's update)."""
