@@ -52,7 +52,8 @@ SNAPSHOT = 1
 #: priors whose final checkpoint is evaluated again with other sampling seeds (the recipe's evaluations use 0)
 NOISE_PRIORS = ("recovery",)
 NOISE_SEEDS = (1, 2)
-#: scale levers also compared, where evaluated at one seed only, with the shipped scale they vary
+#: levers also compared with the scale they vary (recovery-4x for its variants, 4x and 8x for 16x), at one seed
+#: or over every seed both have
 SCALE_RUNG = {"recovery-8x": ("recovery-4x",), "recovery-4x-data": ("recovery-4x",),
               "recovery-4x-steps": ("recovery-4x",), "recovery-16x": ("recovery-4x", "recovery-8x"),
               "recovery-4x-scenes160": ("recovery-4x",), "recovery-4x-mem4": ("recovery-4x",),
