@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -46,6 +47,12 @@ def _ade_near(res: Path, stage: str) -> str:
 def _done(res: Path, stage: str) -> dict:
     path = stage_dir(res, stage) / "DONE"
     return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def _path_minutes(res: Path, stages: list[str]) -> float | None:
+    """The CPU-core-minutes charged to ``stages`` together, None unless every one is done."""
+    minutes = [_done(res, n).get("core_minutes") for n in stages]
+    return None if any(m is None for m in minutes) else float(sum(minutes))
 
 
 def _minutes(res: Path, stage: str) -> str:
@@ -208,53 +215,64 @@ def _benchmark_rows(v1: ResultSet, v2: ResultSet, which: str = "The v2 candidate
     return lines
 
 
-def _cost_points(cfg: LeverStudyConfig, path: list[str], chosen: str, v2: str) -> list[tuple]:
-    """(name, core-minutes, validation records, benchmark records, lever, is round 1's v2) of the chosen prior,
-    every online run's checkpoints (curve checkpoints charged their share of the run's CPU time) and every
-    round-2 prior."""
+class _CostPoint(NamedTuple):
+    """A checkpoint on the cost curve: its CPU-core-minutes (its path's, datasets included) and records."""
+
+    name: str
+    minutes: float
+    val: ResultSet | None  # validation records
+    bench: ResultSet | None  # benchmark records
+    lever: str | None  # the prior's lever (None: an online checkpoint)
+    round1_v2: bool  # round 1's v2
+
+
+def _cost_points(cfg: LeverStudyConfig, path: list[str], chosen: str, v2: str) -> list[_CostPoint]:
+    """The chosen prior, every online run's checkpoints (curve checkpoints charged their share of the run's CPU
+    time) and every round-2 prior whose path is done."""
     res = Path(cfg.results)
-    prior = sum(_done(res, n)["core_minutes"] for n in path[:3])
+    prior = _path_minutes(res, path[:3])
     bench = benchmark_records(cfg)[1]
-    points = [(f"prior/{chosen}", prior, eval_records(res, f"prior/{chosen}", f"v2-prior-{chosen}"),
-               bench if v2 == f"prior/{chosen}" else None, chosen, v2 == f"prior/{chosen}")]
+    points = [_CostPoint(f"prior/{chosen}", prior, eval_records(res, f"prior/{chosen}", f"v2-prior-{chosen}"),
+                         bench if v2 == f"prior/{chosen}" else None, chosen, v2 == f"prior/{chosen}")]
     for name in ONLINE:
         run = _done(res, name)
         for c in run.get("curve", []):
-            points.append((f"{name} {c['name']} ({c['checkpoint']})",
-                           prior + run["core_minutes"] * c["train_seconds"] / run["train_seconds"],
-                           eval_records(res, name, f"v2-{name}-{c['name']}", "curve"), None, None, False))
+            points.append(_CostPoint(f"{name} {c['name']} ({c['checkpoint']})",
+                                     prior + run["core_minutes"] * c["train_seconds"] / run["train_seconds"],
+                                     eval_records(res, name, f"v2-{name}-{c['name']}", "curve"), None, None, False))
         if run:
-            points.append((f"{name} ({run.get('checkpoint', 'end')})", prior + run["core_minutes"],
-                           eval_records(res, name, f"v2-{name}"), bench if name == v2 else None, None, name == v2))
+            points.append(_CostPoint(f"{name} ({run.get('checkpoint', 'end')})", prior + run["core_minutes"],
+                                     eval_records(res, name, f"v2-{name}"), bench if name == v2 else None, None,
+                                     name == v2))
     for lever in ROUND2:  # the offline scale curve: priors on more data, more updates
-        own = [_done(res, n) for n in prior_path(lever)]
-        if all(own):
-            points.append((f"prior/{lever}", sum(d["core_minutes"] for d in own),
-                           eval_records(res, f"prior/{lever}", f"v2-prior-{lever}"),
-                           eval_records(res, f"benchmark/v2-{lever}", f"cpu-small-v2-{lever}"), lever, False))
+        minutes = _path_minutes(res, prior_path(lever))
+        if minutes is not None:
+            points.append(_CostPoint(f"prior/{lever}", minutes,
+                                     eval_records(res, f"prior/{lever}", f"v2-prior-{lever}"),
+                                     eval_records(res, f"benchmark/v2-{lever}", f"cpu-small-v2-{lever}"), lever, False))
     return points
 
 
-def _cost_plot(points: list[tuple], shipped: str | None, out: Path) -> None:
+def _cost_plot(points: list[_CostPoint], shipped: str | None, out: Path) -> None:
     """SR against CPU-core-hours: validation (seed 0, final checkpoint) and, where run, the benchmark."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4.2))
-    for kind, idx, style in (("validation (seed 0, final checkpoint)", 2, dict(color="0.45", marker="o")),
-                             ("benchmark, 800 episodes", 3, dict(color="tab:orange", marker="s"))):
-        pts = [(m / 60, arm_estimate([p[idx]])) for p in points for m in [p[1]] if p[idx] is not None]
+    for kind, field, style in (("validation (seed 0, final checkpoint)", "val", dict(color="0.45", marker="o")),
+                               ("benchmark, 800 episodes", "bench", dict(color="tab:orange", marker="s"))):
+        pts = [(p.minutes / 60, arm_estimate([getattr(p, field)])) for p in points if getattr(p, field) is not None]
         if pts:
             x = [h for h, _ in pts]
             y = [100 * e.mean for _, e in pts]
             err = [[100 * (e.mean - e.episodes[0]) for _, e in pts], [100 * (e.episodes[1] - e.mean) for _, e in pts]]
             ax.errorbar(x, y, yerr=err, ls="none", capsize=2, label=kind, **style)
-    for name, minutes, val, bench, lever, _ in points:
-        r = bench if bench is not None else val
-        if r is not None and (lever == shipped or bench is not None):
-            ax.annotate(name.removeprefix("prior/") + (" (shipped)" if lever == shipped else ""),
-                        (minutes / 60, 100 * arm_estimate([r]).mean), textcoords="offset points", xytext=(5, 4),
+    for p in points:
+        r = p.bench if p.bench is not None else p.val
+        if r is not None and (p.lever == shipped or p.bench is not None):
+            ax.annotate(p.name.removeprefix("prior/") + (" (shipped)" if p.lever == shipped else ""),
+                        (p.minutes / 60, 100 * arm_estimate([r]).mean), textcoords="offset points", xytext=(5, 4),
                         fontsize=8)
     ax.axhline(70, color="tab:red", ls="--", lw=1, label="the issue's bar on the benchmark (70 %)")
     ax.set_xlabel("CPU-core-hours of the checkpoint's path (datasets included)")
@@ -274,27 +292,31 @@ def _cost_rows(cfg: LeverStudyConfig, stages: dict[str, Stage], chosen: str, v2:
     and the whole recipe as run; with ``plot`` the same as a picture there (linked by its file name)."""
     res = Path(cfg.results)
     path = prior_path(chosen) + ([v2] if v2 in ONLINE else [])
-    if not all(_done(res, n) for n in path):
+    total = _path_minutes(res, path)
+    if total is None:
         return []
     points = _cost_points(cfg, path, chosen, v2)
     lines = ["", "## Training cost and SR against it", "",
-             f"Round 1's v2 path: {', '.join(f'`{n}`' for n in path)}; the online runs start from the prior; round 2's "
-             "priors are trained from scratch on their own data. CPU time of every command, charged by the runner.",
-             "", "| checkpoint | CPU-core-hours (datasets included) | validation SR [95 % CI] | benchmark SR [95 % CI] |",
+             f"Round 1's v2 path: {', '.join(f'`{n}`' for n in path)}; the online runs start from the prior; "
+             "round 2's priors are trained from scratch on their own data. CPU time of every command, charged by the "
+             "runner.",
+             "", "| checkpoint | CPU-core-hours (datasets included) | validation SR [95 % CI] | "
+             "benchmark SR [95 % CI] |",
              "|---|---|---|---|"]
-    for name, minutes, val, bench, lever, mine in points:
-        mark = "**shipped v2**: " if shipped is not None and lever == shipped else "round 1's v2: " if mine else ""
-        lines.append(f"| {mark}{name} | {minutes / 60:.2f} | {_ci(val) if val is not None else 'not evaluated yet'} | "
-                     f"{_ci(bench) if bench is not None else '–'} |")
+    for p in points:
+        mark = ("**shipped v2**: " if shipped is not None and p.lever == shipped
+                else "round 1's v2: " if p.round1_v2 else "")
+        lines.append(f"| {mark}{p.name} | {p.minutes / 60:.2f} | "
+                     f"{_ci(p.val) if p.val is not None else 'not evaluated yet'} | "
+                     f"{_ci(p.bench) if p.bench is not None else '–'} |")
     every = sum(_done(res, n).get("core_minutes", 0.0) for n in stages)
     lines += [""]
-    if shipped is not None and all(_done(res, n) for n in prior_path(shipped)):
-        hours = sum(_done(res, n)["core_minutes"] for n in prior_path(shipped)) / 60
+    shipped_minutes = _path_minutes(res, prior_path(shipped)) if shipped is not None else None
+    if shipped_minutes is not None:
         lines.append(f"- the shipped v2's training path ({', '.join(f'`{n}`' for n in prior_path(shipped))}): "
-                     f"{hours:.2f} CPU-core-hours")
-    lines.append(f"- round 1's v2 path: {sum(_done(res, n)['core_minutes'] for n in path) / 60:.2f} CPU-core-hours; "
-                 "the whole recipe as run (every lever, every online run, every evaluation, v1's benchmark "
-                 f"evaluation included): {every / 60:.2f} CPU-core-hours")
+                     f"{shipped_minutes / 60:.2f} CPU-core-hours")
+    lines.append(f"- round 1's v2 path: {total / 60:.2f} CPU-core-hours; the whole recipe as run (every lever, every "
+                 f"online run, every evaluation, v1's benchmark evaluation included): {every / 60:.2f} CPU-core-hours")
     if plot is not None:
         _cost_plot(points, shipped, plot)
         lines += ["", f"![SR against CPU-core-hours]({plot.name})"]

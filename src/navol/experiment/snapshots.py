@@ -32,7 +32,7 @@ import dataclasses
 from pathlib import Path
 
 from navol.bench.records import ResultSet
-from navol.experiment.lever_report import _benchmark_rows, _done, _pct
+from navol.experiment.lever_report import _benchmark_rows, _done, _path_minutes, _pct
 from navol.experiment.levers import (SEEDS, LeverStudyConfig, _policy_eval, _with, benchmark_records,
                                      candidate_benchmark, prior_path)
 from navol.experiment.plan import Stage
@@ -183,9 +183,9 @@ def snapshot_rows(cfg: LeverStudyConfig) -> list[str]:
         lines += _benchmark_rows(v1, v2, f"The snapshot protocol's candidate (`prior/{cand}`, seed 0, final)")
         lines += _against_earlier(cfg, cand, v2)
         path = prior_path(cand)
-        minutes = [_done(Path(cfg.results), n).get("core_minutes") for n in path]
-        if all(m is not None for m in minutes):
-            lines += [f"- its training path ({', '.join(f'`{n}`' for n in path)}): {sum(minutes) / 60:.2f} "
+        minutes = _path_minutes(Path(cfg.results), path)
+        if minutes is not None:
+            lines += [f"- its training path ({', '.join(f'`{n}`' for n in path)}): {minutes / 60:.2f} "
                       "CPU-core-hours, datasets included"]
     return lines
 
