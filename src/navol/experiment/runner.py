@@ -6,7 +6,9 @@ stage starts again at its first unfinished step: a partial dataset is collected 
 is deterministic from its seed), a training run continues from its newest checkpoint with the
 time it already trained counted against its limit. Datasets and run directories live under the
 work directory and are not committed; a dataset that a later stage reads and that a fresh clone
-lacks is regenerated, bit-identically, from its producing step (without charging it again).
+lacks is regenerated, bit-identically, from its producing step (without charging it again). While a
+training step runs, its newest checkpoint is copied to ``<results>/<stage>/resume/`` (:mod:`.carry`):
+committed, it lets a fresh clone continue the run instead of starting it over.
 
 Commands run as ``python -m navol.cli ...`` subprocesses, their output in ``<work>/logs/<stage>/<step>.log``.
 """
@@ -27,6 +29,7 @@ from typing import Callable
 
 from navol.atomic import write_atomic
 from navol.errors import ConfigError, NavolError
+from navol.experiment.carry import CARRY, restore_carry, save_carry
 from navol.experiment.ledger import (HEARTBEAT_S, finished_seconds, has_attempts, log_attempt,
                                      stage_charged_minutes, step_record, unfinished_charge, unfinished_seconds,
                                      write_step_record)
@@ -141,6 +144,9 @@ class StageRunner:
         if not self.dry:
             self._ensure_inputs(step)
         out = Path(step.out)
+        trains = step.kind in ("offline", "online")
+        if trains and not self.dry and restore_carry(sdir / CARRY, out):  # a fresh clone: the committed copy
+            self.echo(f"[{stage.name}] continuing {out} from the copy in {sdir / CARRY}")
         if not self.dry and self._clear_partial(step, out) and has_attempts(sdir, step.name):
             log_attempt(sdir, step.name, "abandon")  # earlier attempts' work is gone: lost, not charged
         argv = self._command(stage, step)
@@ -151,7 +157,8 @@ class StageRunner:
         log.parent.mkdir(parents=True, exist_ok=True)
         log_attempt(sdir, step.name, "start")
         stop, pids = threading.Event(), []
-        beat = threading.Thread(target=_heartbeat, args=(sdir, step.name, stop, pids), daemon=True)
+        keep = (lambda: save_carry(out, sdir / CARRY)) if trains else (lambda: False)
+        beat = threading.Thread(target=_heartbeat, args=(sdir, step.name, stop, pids, keep), daemon=True)
         beat.start()
         try:
             rc, wall, cpu = self.execute(argv, log, pids.append)
@@ -217,6 +224,7 @@ class StageRunner:
         if stage.checkpoint_from:
             step = next(st for st in stage.steps if st.name == stage.checkpoint_from)
             done.update(self._keep_checkpoints(stage, Path(step.out), sdir))
+            shutil.rmtree(sdir / CARRY, ignore_errors=True)  # done: nothing to resume
         if stage.snapshot:
             done["snapshot"] = self._snapshot_source(stage).name
         if stage.name.startswith("eval:"):
@@ -278,11 +286,17 @@ def _train_seconds(ck: Path) -> float:
     return float(json.loads(state.read_text()).get("extra", {}).get("train_seconds", 0.0))
 
 
-def _heartbeat(stage_dir: Path, step: str, stop: threading.Event, pids: list[int]) -> None:
-    """A 'beat' line every HEARTBEAT_S seconds, with the CPU seconds of the command's process tree."""
+def _heartbeat(stage_dir: Path, step: str, stop: threading.Event, pids: list[int],
+               keep: Callable[[], bool] = lambda: False) -> None:
+    """A 'beat' line every HEARTBEAT_S seconds, with the CPU seconds of the command's process tree;
+    then ``keep()`` (a training step's copy of its newest checkpoint, :mod:`.carry`)."""
     while not stop.wait(HEARTBEAT_S):
         cpu = process_tree_cpu_s(pids[0]) if pids else None
         log_attempt(stage_dir, step, "beat", **({"cpu_s": round(cpu, 1)} if cpu is not None else {}))
+        try:
+            keep()
+        except OSError as e:  # a full disk, say: the run goes on, only its copy is not refreshed
+            logger.warning("%s: could not copy the run's newest checkpoint: %s", stage_dir, e)
 
 
 def process_tree_cpu_s(pid: int) -> float | None:

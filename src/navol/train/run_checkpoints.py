@@ -34,12 +34,26 @@ from navol.errors import CheckpointError
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["CheckpointManager", "generator_states", "restore_generators", "numpy_states", "restore_numpy"]
+__all__ = ["CheckpointManager", "list_checkpoints", "generator_states", "restore_generators", "numpy_states", "restore_numpy"]
 
 _NAME = re.compile(r"^iter-(\d{6,})$")
 #: Hidden temporaries of :func:`navol.atomic.temp_sibling`: ``.<target>.tmp-PID-HEX`` / ``.<target>.old-PID-HEX``
 #: (older runs also left ``.tmp-iter-N-PID`` / ``.old-iter-N-PID``).
 _TEMP = re.compile(r"^\.(?:.*\.)?(?:tmp|old)-")
+
+
+def list_checkpoints(root: str | os.PathLike) -> list[tuple[int, Path]]:
+    """The complete checkpoints (iteration, path) in folder ``root``, oldest first; temporaries are ignored.
+    Reads only (unlike :class:`CheckpointManager`, which cleans other processes' temporaries)."""
+    root = Path(root)
+    if not root.is_dir():
+        return []
+    found = []
+    for p in root.iterdir():
+        m = _NAME.match(p.name)
+        if m and p.is_dir():
+            found.append((int(m.group(1)), p))
+    return sorted(found)
 
 
 class CheckpointManager:
@@ -56,14 +70,7 @@ class CheckpointManager:
 
     def list(self) -> list[tuple[int, Path]]:
         """Complete checkpoints (iteration, path), oldest first; temporaries are ignored."""
-        if not self.root.is_dir():
-            return []
-        found = []
-        for p in self.root.iterdir():
-            m = _NAME.match(p.name)
-            if m and p.is_dir():
-                found.append((int(m.group(1)), p))
-        return sorted(found)
+        return list_checkpoints(self.root)
 
     def latest(self) -> Path | None:
         """The newest complete checkpoint, or None."""
