@@ -39,7 +39,7 @@ from navol.experiment.plan import EVAL_INFERENCE
 from navol.experiment.report import eval_records
 from navol.experiment.statistics import paired_estimate, words
 from navol.experiment.runner import StageRunner
-from navol.experiment.sampling_levers import SAMPLED, SAMPLING, build_sampling_stages, sampling_rows
+from navol.experiment.sampling_levers import SAMPLED, build_sampling_stages, sampling_rows
 from navol.experiment.snapshots import (NOISE_PRIORS, NOISE_SEEDS, SNAPSHOT, SNAPSHOT_LEVERS, build_snapshot_stages,
                                        snapshot_priors, snapshot_rows)
 from navol.serve.calibration import CalibrationConfig
@@ -50,7 +50,7 @@ ORDER = ("heldout", "data/base", "data/recovery", *(f"prior/{lv}" for lv in LEVE
          "eval:benchmark/v1", *(f"data/{d}" for d, _ in ROUND2.values()), *(f"prior/{lv}" for lv in ROUND2),
          *(f"eval:prior/{lv}" for lv in ROUND2), *(f"prior/{lv}" for lv in SEEDS),
          *(f"eval:prior/{lv}" for lv in SEEDS),
-         *(f"eval:sampling/{v}/{ck.replace('/', '-')}" for ck in SAMPLED for v in SAMPLING),
+         *(f"eval:sampling/{v}/{ck.replace('/', '-')}" for ck, vs in SAMPLED.items() for v in vs),
          *(f"eval:benchmark/v2-{lv}" for lv in ROUND2),
          *(f"eval:prior/{p}/snapshot-{SNAPSHOT}" for lv in SNAPSHOT_LEVERS
            for p in snapshot_priors(LeverStudyConfig(), lv).values()),

@@ -25,7 +25,7 @@ def test_each_variant_changes_only_its_own_fields_of_the_recipes_inference():
 def test_stages_evaluate_the_committed_checkpoints_on_validation_only(tmp_path):
     cfg = LeverStudyConfig(results=str(tmp_path / "res"), work=str(tmp_path / "work"))
     stages = build_sampling_stages(cfg, jobs=2)
-    assert len(stages) == len(SAMPLING) * len(SAMPLED)
+    assert len(stages) == sum(len(v) for v in SAMPLED.values())
     st = stages["eval:sampling/consistent-2/online-fixed"]
     argv = [a for s in st.steps for a in s.argv]
     assert st.needs == ("online-fixed",) and not st.commit_checkpoint
@@ -45,7 +45,7 @@ def test_the_report_pairs_each_variant_with_its_checkpoints_own_evaluation(tmp_p
     cfg = LeverStudyConfig(results=str(tmp_path / "res"), work=str(tmp_path / "work"))
     res = Path(cfg.results)
     text = "\n".join(sampling_rows(cfg))
-    assert text.count("not evaluated yet") == len(SAMPLING) * len(SAMPLED)
+    assert text.count("not evaluated yet") == sum(len(v) for v in SAMPLED.values())
     _records(res / "online-fixed" / "eval", "v2-online-fixed", np.arange(60) < 30)
     _records(res / "sampling" / "consistent-2" / "online-fixed" / "eval", "v2-online-fixed-consistent-2",
              np.arange(60) < 45)

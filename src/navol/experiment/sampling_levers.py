@@ -4,9 +4,10 @@ Round 1 and 2 changed what a policy learns; every change that made it collide le
 benchmark's embodiment, more data) made it oscillate: 22–38 of 200 validation episodes end turning back and
 forth, none of the chosen prior's do. A plan is drawn afresh at every control step (0.15 s) from new noise,
 so a policy whose plans split between two sides of an obstacle can pick the other side at the next step.
-These levers change how the executed plan is drawn, on round 1's v2 candidate (``prior/recovery``) and on
-the online run with the fewest collisions (``online-fixed``), each against the same checkpoint with the
-recipe's inference (one fresh sample, no ranking), paired on validation:
+These levers change how the executed plan is drawn, on round 1's v2 candidate (``prior/recovery``), on
+the online run with the fewest collisions (``online-fixed``) and on the v2 shipped later
+(``prior/recovery-8x``), each against the same checkpoint with the recipe's inference (one fresh sample,
+no ranking), paired on validation:
 
 - ``episode-noise`` — each env keeps one noise draw for its whole episode (``noise=episode``): plans
   change only with what the robot sees;
@@ -37,8 +38,10 @@ __all__ = ["SAMPLING", "SAMPLED", "sampling_spec", "build_sampling_stages", "sam
 SAMPLING: dict[str, str] = {"episode-noise": "noise=episode", "critic-8": "num_samples=8,rank=true",
                             "consistent-2": "num_samples=2,consistency=1",
                             "consistent-4": "num_samples=4,consistency=1"}
-#: checkpoints (their stages) the variants are applied to
-SAMPLED = ("prior/recovery", "online-fixed")
+#: checkpoints (their stages) -> the variants applied to them. The shipped v2 (``prior/recovery-8x``) gets
+#: the ones that did not lose on both earlier checkpoints (one noise draw per episode lost 21–25 points on both)
+SAMPLED: dict[str, tuple[str, ...]] = {"prior/recovery": tuple(SAMPLING), "online-fixed": tuple(SAMPLING),
+                                       "prior/recovery-8x": ("critic-8", "consistent-2", "consistent-4")}
 
 
 def sampling_spec(variant: str) -> str:
@@ -56,8 +59,8 @@ def build_sampling_stages(cfg: LeverStudyConfig, jobs: int = 1) -> dict[str, Sta
     """``eval:sampling/<variant>/<checkpoint>`` for every variant and checkpoint, each after the checkpoint's
     own stage."""
     res, out = Path(cfg.results), {}
-    for ck in SAMPLED:
-        for variant in SAMPLING:
+    for ck, variants in SAMPLED.items():
+        for variant in variants:
             name = f"sampling/{variant}/{ck.replace('/', '-')}"
             st = _policy_eval(cfg, ck, name, cfg.validation, res / ck / "checkpoint", _label(variant, ck), jobs,
                              inference=sampling_spec(variant), keep=False)
@@ -75,9 +78,9 @@ def sampling_rows(cfg: LeverStudyConfig) -> list[str]:
              "| checkpoint | variant | inference | validation SR [95 % CI] | variant − one fresh sample (paired, "
              f"SR points) | failures ({' / '.join(FAILURE_CAUSES)}) | collisions / episode |",
              "|---|---|---|---|---|---|---|"]
-    for ck in SAMPLED:
+    for ck, variants in SAMPLED.items():
         ref: ResultSet | None = eval_records(res, ck, f"v2-{ck.replace('/', '-')}")
-        for variant in SAMPLING:
+        for variant in variants:
             name, label = f"sampling/{variant}/{ck.replace('/', '-')}", _label(variant, ck)
             r = eval_records(res, name, label)
             head = f"| {ck} | {variant} | `{SAMPLING[variant]}` |"
