@@ -176,3 +176,43 @@ def test_a_scale_lever_at_two_seeds_is_also_compared_with_the_rung_it_varies(tmp
     assert "- over seeds 0, 1 and both checkpoints: recovery-8x − recovery = +37.5 [" in text
     assert "- over seeds 0, 1 and both checkpoints: recovery-8x − recovery-4x = +12.5 [" in text
     assert "at seed 0 only" not in text and snapshot_candidate(cfg) == "recovery-8x"
+
+
+def test_a_fresh_clone_evaluates_the_snapshot_from_the_finished_priors_kept_copy(tmp_path):
+    import shutil
+    cfg = _cfg(tmp_path)
+    stages = {**build_lever_stages(cfg, None), **build_snapshot_stages(cfg)}
+    seen = []
+
+    def execute(argv, log, on_start):
+        if argv[:2] == ["data", "collect"]:
+            out = Path(argv[argv.index("--out") + 1])
+            out.mkdir(parents=True, exist_ok=True)
+            (out / "manifest.json").write_text("{}")
+        elif argv[:2] == ["train", "offline"]:
+            run = Path(argv[argv.index("--run-root") + 1]) / argv[argv.index("--run-name") + 1]
+            (run / "config.json").parent.mkdir(parents=True, exist_ok=True)
+            (run / "config.json").write_text("{}")
+            for it in (3750, 3882):
+                ck = run / "checkpoints" / f"iter-{it:06d}"
+                (ck / "training_state").mkdir(parents=True)
+                (ck / "model.safetensors").write_text(str(it))
+        else:
+            ck = Path(argv[argv.index("--agent") + 1].split(":", 1)[1].split("@")[0])
+            seen.append((ck / "model.safetensors").read_text())
+            Path(argv[argv.index("--out") + 1]).mkdir(parents=True, exist_ok=True)
+        return 0, 1.0, 1.0
+
+    def runner():
+        return StageRunner(stages, cfg.results, cfg.work, execute=execute, echo=lambda s: None)
+
+    runner().run(["heldout", "data/recovery", "prior/recovery"])
+    kept = Path(cfg.results) / "prior/recovery/resume/checkpoints"
+    assert sorted(p.name for p in kept.iterdir()) == ["iter-003750", "iter-003882"]
+    assert not list(kept.glob("*/training_state"))  # kept for the snapshot: the model only
+    shutil.rmtree(cfg.work)  # the next sitting: a fresh clone
+    runner().run(["eval:prior/recovery/snapshot-1"])
+    assert seen == ["3750"]
+    assert not (Path(cfg.results) / "prior/recovery/resume").exists()  # its use is over
+    runner().run(["prior/recovery-seed1"])  # its snapshot evaluation is still to run: kept too
+    assert (Path(cfg.results) / "prior/recovery-seed1/resume").exists()

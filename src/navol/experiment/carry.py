@@ -6,8 +6,9 @@ checkpoint (with its optimizer and RNG state, ``training_state/``), the checkpoi
 config only: what a snapshot evaluation reads) and the run's ``config.json`` and ``metrics.jsonl`` to
 ``<results>/<stage>/resume/``. Committed, that folder lets a fresh clone continue the run where the
 copy was taken instead of starting it over: the runner puts it back as the run directory when the
-run directory has no checkpoint. It is removed once the stage is done (its final checkpoint is kept
-in the stage's results as usual).
+run directory has no checkpoint. Once the stage is done it is removed (its final checkpoint is kept
+in the stage's results as usual), or, while a snapshot evaluation of the stage is still to run, kept
+without optimizer state for that evaluation (``StageRunner._settle_carry``).
 
 A copy is written to a hidden sibling and swapped in whole (:func:`navol.atomic.replace_dir`), so a
 kill during the copy leaves the previous copy intact.

@@ -224,9 +224,10 @@ class StageRunner:
         if stage.checkpoint_from:
             step = next(st for st in stage.steps if st.name == stage.checkpoint_from)
             done.update(self._keep_checkpoints(stage, Path(step.out), sdir))
-            shutil.rmtree(sdir / CARRY, ignore_errors=True)  # done: nothing to resume
+            self._settle_carry(stage, Path(step.out), sdir / CARRY)
         if stage.snapshot:
             done["snapshot"] = self._snapshot_source(stage).name
+            shutil.rmtree(self.stage_dir(stage.needs[0]) / CARRY, ignore_errors=True)  # the snapshot was its use
         if stage.name.startswith("eval:"):
             trained = sdir.parent  # evaluated: its learning-curve checkpoints are not needed any more, nor its
             for p in (trained / "curve",) + (() if stage.commit_checkpoint else (trained / "checkpoint",)):
@@ -254,12 +255,24 @@ class StageRunner:
                                    "train_seconds": round(secs[j], 1)})
         return facts
 
+    def _settle_carry(self, stage: Stage, run: Path, carry: Path) -> None:
+        """A finished training stage's copy: removed, unless a snapshot evaluation of it is still to run; then
+        it keeps the run's last two checkpoints without optimizer state (what that evaluation reads)."""
+        if not any(st.snapshot and st.needs[:1] == (stage.name,) and not self.done(n) for n, st in self.stages.items()):
+            shutil.rmtree(carry, ignore_errors=True)
+            return
+        save_carry(run, carry)
+        for state in carry.glob("checkpoints/iter-*/training_state"):
+            shutil.rmtree(state)
+
     def _snapshot_source(self, stage: Stage) -> Path:
         """The checkpoint a snapshot evaluation evaluates: ``stage.snapshot`` before the final one in the run
         directory of the training stage it needs (StageFailed when that directory no longer holds it)."""
         trained = self.stages[stage.needs[0]]
         run = Path(next(st for st in trained.steps if st.name == trained.checkpoint_from).out)
         cks = sorted((run / "checkpoints").glob("iter-*"))
+        if not cks:  # a fresh clone: the run's copy kept for this evaluation (:meth:`_settle_carry`)
+            cks = sorted((self.stage_dir(trained.name) / CARRY / "checkpoints").glob("iter-*"))
         final = json.loads((self.stage_dir(trained.name) / "DONE").read_text()).get("checkpoint")
         if len(cks) <= stage.snapshot or cks[-1].name != final:
             raise StageFailed(f"{stage.name}: {run}/checkpoints must hold {trained.name}'s final checkpoint {final} "
