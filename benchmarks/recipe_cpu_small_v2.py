@@ -30,6 +30,7 @@ from navol.bench.records import ResultSet
 from navol.bench.registry import inference_overrides
 from navol.config import apply_overrides
 from navol.errors import ConfigError
+from navol.experiment.cooldown_levers import COOLDOWNS, build_cooldown_stages, cooldown_rows, cooldown_runs
 from navol.experiment.lever_report import lever_report
 from navol.experiment.levers import (LEVERS, ONLINE, ROUND2, SEEDS, LeverStudyConfig, benchmark_records,
                                      build_lever_stages, chosen_lever, chosen_v2, prior_path, round2_candidate)
@@ -56,7 +57,11 @@ ORDER = ("heldout", "data/base", "data/recovery", *(f"prior/{lv}" for lv in LEVE
            for p in snapshot_priors(LeverStudyConfig(), lv).values()),
          *(f"eval:prior/{p}/noise-{k}" for p in NOISE_PRIORS for k in NOISE_SEEDS),
          *ONLINE_PRIORS, *(f"eval:{n}{s}" for n in ONLINE_PRIORS for s in ("", f"/snapshot-{SNAPSHOT}")),
-         *(f"eval:benchmark/{n}" for n in ONLINE_PRIORS))
+         *(f"eval:benchmark/{n}" for n in ONLINE_PRIORS),
+         *(n for a in COOLDOWNS for n, _ in cooldown_runs(LeverStudyConfig(), a).values()),
+         *(f"eval:{n}{s}" for a in COOLDOWNS for n, _ in cooldown_runs(LeverStudyConfig(), a).values()
+           for s in ("", f"/snapshot-{SNAPSHOT}")),
+         *(f"eval:benchmark/{a}" for a in COOLDOWNS))
 
 
 def _resolve(request: str, stages: dict) -> list[str]:
@@ -181,7 +186,7 @@ def _stages(cfg: LeverStudyConfig, jobs: int) -> dict:
     """Every stage known now: the levers' (later ones once the choices before them are made) and round 3's."""
     return {**build_lever_stages(cfg, chosen_lever(cfg), jobs, chosen_v2(cfg), round2_candidate(cfg)),
             **build_sampling_stages(cfg, jobs), **build_snapshot_stages(cfg, jobs),
-            **build_online_stages(cfg, jobs)}
+            **build_online_stages(cfg, jobs), **build_cooldown_stages(cfg, jobs)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -209,7 +214,8 @@ def main(argv: list[str] | None = None) -> int:
         meta = Path(args.export_to) / "training.json"
         shipped = json.loads(meta.read_text()).get("lever") if meta.is_file() else None
         docs = Path(args.docs)
-        Path(args.docs).write_text(lever_report(cfg, stages, tuple(sampling_rows(cfg) + snapshot_rows(cfg) + online_rows(cfg)),
+        Path(args.docs).write_text(lever_report(cfg, stages, tuple(sampling_rows(cfg) + snapshot_rows(cfg) + online_rows(cfg)
+                                                      + cooldown_rows(cfg)),
                                                 shipped, docs.with_name(docs.stem + "_cost.png")))
         print(f"report written to {args.docs}")
         return 0
