@@ -30,7 +30,8 @@ from navol.bench.records import ResultSet
 from navol.bench.registry import inference_overrides
 from navol.config import apply_overrides
 from navol.errors import ConfigError
-from navol.experiment.cooldown_levers import COOLDOWNS, build_cooldown_stages, cooldown_rows, cooldown_runs
+from navol.experiment.cooldown_levers import (COOLDOWNS, build_cooldown_stages, cooldown_path, cooldown_rows,
+                                              cooldown_runs)
 from navol.experiment.lever_report import lever_report
 from navol.experiment.levers import (LEVERS, ONLINE, ROUND2, SEEDS, LeverStudyConfig, benchmark_records,
                                      build_lever_stages, chosen_lever, chosen_v2, prior_path, round2_candidate)
@@ -77,18 +78,28 @@ def _resolve(request: str, stages: dict) -> list[str]:
     return with_needs(names, stages)
 
 
+def _candidate_records(cfg: LeverStudyConfig, lever: str) -> ResultSet | None:
+    """The benchmark records of a later round's candidate ``lever`` (a round-2 lever's prior or a round-5 arm)."""
+    res = Path(cfg.results)
+    if lever in COOLDOWNS:
+        return eval_records(res, f"benchmark/{lever}", f"cpu-small-v2-{lever}")
+    return eval_records(res, f"benchmark/v2-{lever}", f"cpu-small-v2-{lever}")
+
+
 def _export_source(cfg: LeverStudyConfig, candidate: str | None):
     """(stage, lever, its benchmark records, the stages of its training path) of what ``--stage export``
-    exports: round 1's v2, or ``candidate``, a later round's candidate prior (``prior/<candidate>``)."""
-    res = Path(cfg.results)
+    exports: round 1's v2, or ``candidate``, a later round's candidate (a round-2 lever's prior
+    ``prior/<candidate>``, or a round-5 arm's seed-0 run ``cooldown/<candidate>``)."""
     if candidate is None:
         stage, lever = chosen_v2(cfg), chosen_lever(cfg)
         return stage, lever, benchmark_records(cfg)[1], (prior_path(lever) if lever else []) + (
             [stage] if stage in ONLINE else [])
+    if candidate in COOLDOWNS:
+        return f"cooldown/{candidate}", candidate, _candidate_records(cfg, candidate), cooldown_path(candidate)
     if candidate not in ROUND2:
-        raise SystemExit(f"export: --candidate must be a round-2 lever ({', '.join(ROUND2)}), got {candidate!r}")
-    recs = eval_records(res, f"benchmark/v2-{candidate}", f"cpu-small-v2-{candidate}")
-    return f"prior/{candidate}", candidate, recs, prior_path(candidate)
+        raise SystemExit(f"export: --candidate must be a round-2 lever ({', '.join(ROUND2)}) or a round-5 arm "
+                         f"({', '.join(COOLDOWNS)}), got {candidate!r}")
+    return f"prior/{candidate}", candidate, _candidate_records(cfg, candidate), prior_path(candidate)
 
 
 def _against_shipped(cfg: LeverStudyConfig, out: Path, lever: str, new: ResultSet) -> str | None:
@@ -101,8 +112,7 @@ def _against_shipped(cfg: LeverStudyConfig, out: Path, lever: str, new: ResultSe
     shipped = json.loads(meta.read_text()).get("lever")
     if shipped in (None, lever):
         return None
-    res = Path(cfg.results)
-    old = (eval_records(res, f"benchmark/v2-{shipped}", f"cpu-small-v2-{shipped}") if shipped in ROUND2
+    old = (_candidate_records(cfg, shipped) if shipped in ROUND2 or shipped in COOLDOWNS
            else benchmark_records(cfg)[1])
     if old is None:
         raise SystemExit(f"export: the shipped policy's ({shipped}) benchmark records are missing; evaluate it "
@@ -125,7 +135,8 @@ def _export(cfg: LeverStudyConfig, out: Path, candidate: str | None = None,
     v1 = benchmark_records(cfg)[0]
     stage, lever, v2, path = _export_source(cfg, candidate)
     if v1 is None or v2 is None:
-        which = f"eval:benchmark/v2-{candidate}" if candidate else "eval:benchmark/v2"
+        which = (f"eval:benchmark/{candidate}" if candidate in COOLDOWNS else
+                 f"eval:benchmark/v2-{candidate}" if candidate else "eval:benchmark/v2")
         raise SystemExit(f"export: evaluate v1 and v2 on the benchmark first (--stage {which})")
     diff = paired_estimate([v1], [v2])
     if diff.episodes[0] <= 0:
@@ -203,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--docs", default="docs/recipe_v2.md")
     ap.add_argument("--export-to", default="checkpoints/cpu-small-v2")
     ap.add_argument("--candidate", default=None,
-                    help="--stage export: a later round's candidate prior (a round-2 lever) instead of round 1's v2")
+                    help="--stage export: a later round's candidate (a round-2 lever or a round-5 arm) instead of round 1's v2")
     ap.add_argument("--calibration", default="", help="--stage export: fields of the NavDP stop-value calibration "
                     "(navol policy calibrate's), e.g. envs=2,steps=3 [its defaults]")
     args = ap.parse_args(argv)
