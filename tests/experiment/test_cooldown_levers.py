@@ -1,4 +1,4 @@
-"""Round 5: the shipped prior continued for a tenth of its updates, the rate annealed or constant."""
+"""Round 5: the shipped prior continued for a tenth of its updates, the rate annealed to 0."""
 
 import json
 from pathlib import Path
@@ -21,16 +21,15 @@ def test_each_arm_continues_each_seed_of_the_prior_with_its_schedule_and_keeps_t
                                                1: ("cooldown/anneal-8x-seed1", "prior/recovery-8x-seed1")}
     assert cooldown_steps(cfg, "anneal-8x") == 3106  # a tenth of 8 x 3882, rounded up
     assert len(stages) == 3 * 2 * len(COOLDOWNS)  # run, final and snapshot evaluation; two seeds; no candidate yet
-    for arm, schedule in (("anneal-8x", "cosine"), ("constant-8x", "constant")):
-        st = stages[f"cooldown/{arm}-seed1"]
-        argv = _argv(st)
-        assert argv[:2] == ["train", "offline"] and st.seed == 1 and st.checkpoint_from == "train"
-        assert st.needs == ("prior/recovery-8x-seed1", "data/recovery-4x", "heldout")
-        assert argv[argv.index("--init") + 1] == f"{tmp_path}/res/prior/recovery-8x-seed1/checkpoint"
-        assert argv[argv.index("--data") + 1] == f"{tmp_path}/work/data/recovery-4x"
-        for flag, value in (("--lr-schedule", schedule), ("--steps", "3106"), ("--seed", "1"), ("--lr", "5e-4"),
-                            ("--keep-checkpoints", "2")):
-            assert argv[argv.index(flag) + 1] == value
+    st = stages["cooldown/anneal-8x-seed1"]
+    argv = _argv(st)
+    assert argv[:2] == ["train", "offline"] and st.seed == 1 and st.checkpoint_from == "train"
+    assert st.needs == ("prior/recovery-8x-seed1", "data/recovery-4x", "heldout")
+    assert argv[argv.index("--init") + 1] == f"{tmp_path}/res/prior/recovery-8x-seed1/checkpoint"
+    assert argv[argv.index("--data") + 1] == f"{tmp_path}/work/data/recovery-4x"
+    for flag, value in (("--lr-schedule", "cosine"), ("--steps", "3106"), ("--seed", "1"), ("--lr", "5e-4"),
+                        ("--keep-checkpoints", "2")):
+        assert argv[argv.index(flag) + 1] == value
     snap = stages["eval:cooldown/anneal-8x/snapshot-1"]
     sargv = _argv(snap)
     assert snap.snapshot == 1 and snap.needs == ("cooldown/anneal-8x",)
@@ -52,13 +51,11 @@ def _both(cfg, stage: str, final, snapshot):
 def test_the_candidate_needs_a_ci_above_zero_over_both_seeds_and_checkpoints(tmp_path):
     cfg = _cfg(tmp_path)
     text = "\n".join(cooldown_rows(cfg))
-    assert text.count("not evaluated yet") == 6 and "candidate (a difference to the prior with a CI above 0): none" in text
+    assert text.count("not evaluated yet") == 4 and "candidate (a difference to the prior with a CI above 0): none" in text
     n = np.arange(40)
     for prior in ("prior/recovery-8x", "prior/recovery-8x-seed1"):  # the priors: 50 %, 25 %
         _both(cfg, prior, n % 2 == 0, n % 4 == 0)
     _both(cfg, "cooldown/anneal-8x", n % 4 != 0, n % 4 != 0)  # anneal: 75 % at both checkpoints
-    _both(cfg, "cooldown/constant-8x", n % 2 == 0, n % 4 == 0)  # the control: as the prior
-    _both(cfg, "cooldown/constant-8x-seed1", n % 2 == 0, n % 4 == 0)
     assert cooldown_candidate(cfg) is None  # anneal's seed 1 is not evaluated yet
     assert "anneal-8x − prior" not in "\n".join(cooldown_rows(cfg))
     _both(cfg, "cooldown/anneal-8x-seed1", n % 4 != 0, n % 4 != 0)
@@ -69,9 +66,8 @@ def test_the_candidate_needs_a_ci_above_zero_over_both_seeds_and_checkpoints(tmp
     text = "\n".join(cooldown_rows(cfg))
     assert ("| `cooldown/anneal-8x` | 0 | 3106 | iter-003106 / iter-003000 | 75.0 / 75.0 | 1.00 / 1.00 | "
             "0 / 0 / 0 / 0 / 0 ; 0 / 0 / 0 / 0 / 0 | 14.5 |") in text
-    assert text.count("| `prior/recovery-8x` (the prior) | 0 |") == 1  # one row per prior, not per arm
-    assert "anneal-8x − prior = +37.5 [" in text and "constant-8x − prior = +0.0 [" in text
-    assert "anneal-8x − constant-8x = +37.5 [" in text
+    assert "| `prior/recovery-8x` (the prior) | 0 | 31056 | – | 50.0 / 25.0 |" in text
+    assert "over every seed and both checkpoints: anneal-8x − prior = +37.5 [" in text
     assert cooldown_candidate(cfg) == "anneal-8x" and "**anneal-8x**" in text
     bench = build_cooldown_stages(cfg)["eval:benchmark/anneal-8x"]
     argv = _argv(bench)

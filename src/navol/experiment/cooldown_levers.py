@@ -7,13 +7,12 @@ and the one 132 steps before it scored 58.5 and 45.0 % at training seed 0, recov
 lower at recovery's scale (the rate halved early, when the prior was far from fitted); this round anneals only
 after the run. Each arm continues a prior of ``recovery-8x`` (the one shipped when the round was defined, at
 each training seed the recipe trained it) from its committed final weights (``navol train offline --init``,
-a fresh AdamW state) for a tenth of its updates:
+a fresh AdamW state) for a tenth of its updates, the rate on a half cosine from 5e-4 to 0 over those updates
+(``anneal-8x``, ``--lr-schedule cosine``). A control arm at the constant rate (the same updates, to take apart
+what the annealing adds from what more updates and the optimiser's restart do) was defined beside it and
+dropped, unrun, once ``anneal-8x`` showed no gain at training seed 0: only a gain needs taking apart.
 
-- ``anneal-8x`` — the rate on a half cosine from 5e-4 to 0 over those updates (``--lr-schedule cosine``);
-- ``constant-8x`` — the same updates at the constant rate: the control, which takes apart what the annealing
-  adds from what more updates and the optimiser's restart do.
-
-The arms read ``data/recovery-4x``: the collection command of recovery-8x's data with half its steps (the
+The runs read ``data/recovery-4x``: the collection command of recovery-8x's data with half its steps (the
 same seed and scene schedule), so samples the prior was trained on; recovery-8x's own set (11 GB resident)
 does not fit beside another training run on this machine. The data order follows the prior's training seed.
 
@@ -21,7 +20,7 @@ An arm is scored like a snapshot lever (:mod:`navol.experiment.snapshots`): its 
 before it on validation, paired seed with seed and checkpoint with checkpoint against the prior's final and
 snapshot checkpoints. The rule, fixed before any arm was trained (``cooldown_candidate``): an arm whose
 difference to the prior over both seeds and both checkpoints has an episode-level 95 % CI above 0 (the
-higher mean if both) is evaluated at its seed-0 final checkpoint on all benchmark episodes
+highest mean if several) is evaluated at its seed-0 final checkpoint on all benchmark episodes
 (``eval:benchmark/<arm>``), beside cpu-small-v2's own benchmark records, paired.
 """
 
@@ -42,8 +41,7 @@ __all__ = ["COOLDOWNS", "COOLDOWN_DATA", "COOLDOWN_FRACTION", "cooldown_runs", "
            "cooldown_path", "build_cooldown_stages", "cooldown_candidate", "cooldown_rows"]
 
 #: arm -> (the lever whose priors it continues, the learning-rate schedule of the continuation)
-COOLDOWNS: dict[str, tuple[str, str]] = {"anneal-8x": ("recovery-8x", "cosine"),
-                                         "constant-8x": ("recovery-8x", "constant")}
+COOLDOWNS: dict[str, tuple[str, str]] = {"anneal-8x": ("recovery-8x", "cosine")}
 #: the dataset the continuations read (the first half of recovery-8x's collection)
 COOLDOWN_DATA = "recovery-4x"
 #: a continuation's updates as a share of its prior's
@@ -111,17 +109,16 @@ def _complete(cfg: LeverStudyConfig, arm: str) -> dict | None:
     return pairs if len(pairs) == len(cooldown_runs(cfg, arm)) else None
 
 
-def _estimate(pairs: dict, which: int, other: dict | None = None) -> SeedEstimate:
-    """Run − prior (``which`` = 0 against 1) over every seed and both checkpoints; with ``other``: this arm's
-    runs − ``other``'s runs."""
+def _estimate(pairs: dict) -> SeedEstimate:
+    """Run − prior over every seed and both checkpoints, seed with seed and checkpoint with checkpoint."""
     seeds = sorted(pairs)
-    a = [r for s in seeds for r in (other[s][0] if other is not None else pairs[s][1])]
-    b = [r for s in seeds for r in pairs[s][which]]
+    a = [r for s in seeds for r in pairs[s][1]]
+    b = [r for s in seeds for r in pairs[s][0]]
     return paired_estimate(a, b, seeds=[s for s in seeds for _ in range(2)])
 
 
 def _candidate(cfg: LeverStudyConfig) -> tuple[str | None, dict[str, SeedEstimate]]:
-    diffs = {arm: _estimate(p, 0) for arm in COOLDOWNS if (p := _complete(cfg, arm)) is not None}
+    diffs = {arm: _estimate(p) for arm in COOLDOWNS if (p := _complete(cfg, arm)) is not None}
     above = [arm for arm, est in diffs.items() if est.episodes[0] > 0]
     best = max(above, key=lambda a: (diffs[a].mean, -list(COOLDOWNS).index(a))) if above else None
     return best, diffs
@@ -129,7 +126,7 @@ def _candidate(cfg: LeverStudyConfig) -> tuple[str | None, dict[str, SeedEstimat
 
 def cooldown_candidate(cfg: LeverStudyConfig) -> str | None:
     """The arm whose difference to its prior over every seed and both checkpoints has an episode-level 95 % CI
-    above 0 (the higher mean if both); None if none has, or while an arm's seeds are not all evaluated."""
+    above 0 (the highest mean if several); None if none has, or while an arm's seeds are not all evaluated."""
     return _candidate(cfg)[0]
 
 
@@ -148,10 +145,10 @@ def cooldown_rows(cfg: LeverStudyConfig) -> list[str]:
     """The round's markdown section: every run's two checkpoints beside its prior's, the differences, the
     candidate."""
     res = Path(cfg.results)
-    lines = ["", "## Round 5: the shipped prior continued for a tenth of its updates, the rate annealed or not", "",
+    lines = ["", "## Round 5: the shipped prior continued for a tenth of its updates, the rate annealed to 0", "",
              "Each arm continues recovery-8x's prior at each training seed from its final weights (a fresh optimiser) "
-             f"on `data/{COOLDOWN_DATA}` (the first half of its collection): `anneal-8x` with the rate on a half "
-             "cosine from 5e-4 to 0, `constant-8x` at 5e-4 (the control). Each cell is written final / one before; "
+             f"on `data/{COOLDOWN_DATA}` (the first half of its collection), the rate on a half cosine from 5e-4 to 0 "
+             "(`anneal-8x`). Each cell is written final / one before; "
              f"failures are counted by cause ({' / '.join(FAILURE_CAUSES)}).", "",
              "| run | seed | updates | checkpoints | validation SR | collisions / episode | failures | core-minutes |",
              "|---|---|---|---|---|---|---|---|"]
@@ -173,10 +170,6 @@ def cooldown_rows(cfg: LeverStudyConfig) -> list[str]:
     lines.append("")
     for arm, est in diffs.items():
         lines.append(f"- over every seed and both checkpoints: {words(arm, 'prior', est)}")
-    anneal, constant = _complete(cfg, "anneal-8x"), _complete(cfg, "constant-8x")
-    if anneal is not None and constant is not None:  # what the annealing adds to the same updates
-        lines.append("- over every seed and both checkpoints: "
-                     + words("anneal-8x", "constant-8x", _estimate(anneal, 0, constant)))
     lines.append("- the round's candidate (a difference to the prior with a CI above 0): "
                  + (f"**{cand}**, its seed-0 final checkpoint goes to the benchmark" if cand else "none"))
     if cand is not None:
