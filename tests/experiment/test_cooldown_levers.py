@@ -68,6 +68,7 @@ def test_the_candidate_needs_a_ci_above_zero_over_both_seeds_and_checkpoints(tmp
             "0 / 0 / 0 / 0 / 0 ; 0 / 0 / 0 / 0 / 0 | 14.5 |") in text
     assert "| `prior/recovery-8x` (the prior) | 0 | 31056 | – | 50.0 / 25.0 |" in text
     assert "over every seed and both checkpoints: anneal-8x − prior = +37.5 [" in text
+    assert "colliding steps per episode over every seed and both checkpoints: anneal-8x − prior = +0.00" in text
     assert cooldown_candidate(cfg) == "anneal-8x" and "**anneal-8x**" in text
     bench = build_cooldown_stages(cfg)["eval:benchmark/anneal-8x"]
     argv = _argv(bench)

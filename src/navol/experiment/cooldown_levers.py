@@ -109,12 +109,13 @@ def _complete(cfg: LeverStudyConfig, arm: str) -> dict | None:
     return pairs if len(pairs) == len(cooldown_runs(cfg, arm)) else None
 
 
-def _estimate(pairs: dict) -> SeedEstimate:
-    """Run − prior over every seed and both checkpoints, seed with seed and checkpoint with checkpoint."""
+def _estimate(pairs: dict, column: str = "success") -> SeedEstimate:
+    """Run − prior in ``column`` over every seed and both checkpoints, seed with seed and checkpoint with
+    checkpoint."""
     seeds = sorted(pairs)
     a = [r for s in seeds for r in pairs[s][1]]
     b = [r for s in seeds for r in pairs[s][0]]
-    return paired_estimate(a, b, seeds=[s for s in seeds for _ in range(2)])
+    return paired_estimate(a, b, column=column, seeds=[s for s in seeds for _ in range(2)])
 
 
 def _candidate(cfg: LeverStudyConfig) -> tuple[str | None, dict[str, SeedEstimate]]:
@@ -169,7 +170,12 @@ def cooldown_rows(cfg: LeverStudyConfig) -> list[str]:
     cand, diffs = _candidate(cfg)
     lines.append("")
     for arm, est in diffs.items():
-        lines.append(f"- over every seed and both checkpoints: {words(arm, 'prior', est)}")
+        coll = _estimate(_complete(cfg, arm), "collisions")
+        lo, hi = coll.episodes
+        side = "fewer" if hi < 0 else "more" if lo > 0 else "the CI includes 0"
+        lines += [f"- over every seed and both checkpoints: {words(arm, 'prior', est)}",
+                  f"- colliding steps per episode over every seed and both checkpoints: {arm} − prior = "
+                  f"{coll.mean:+.2f} [{lo:+.2f}, {hi:+.2f}] (paired episode by episode; {side})"]
     lines.append("- the round's candidate (a difference to the prior with a CI above 0): "
                  + (f"**{cand}**, its seed-0 final checkpoint goes to the benchmark" if cand else "none"))
     if cand is not None:
