@@ -30,12 +30,12 @@ from pathlib import Path
 
 from navol.bench.failures import FAILURE_CAUSES
 from navol.bench.records import ResultSet
-from navol.experiment.lever_report import _coll, _done, _failures, _pct
+from navol.experiment.lever_report import _collision_words, _done, _per_checkpoint
 from navol.experiment.levers import LeverStudyConfig, _lever_spec, _policy_eval, _with, prior_path
 from navol.experiment.plan import Stage, _offline
 from navol.experiment.report import eval_records
-from navol.experiment.snapshots import SNAPSHOT, checkpoint_pair, snapshot_priors, snapshot_stage
-from navol.experiment.statistics import SeedEstimate, arm_estimate, paired_estimate, words
+from navol.experiment.snapshots import checkpoint_names, checkpoint_pair, snapshot_priors, snapshot_stage
+from navol.experiment.statistics import SeedEstimate, paired_estimate, words
 
 __all__ = ["COOLDOWNS", "COOLDOWN_DATA", "COOLDOWN_FRACTION", "cooldown_runs", "cooldown_steps",
            "cooldown_path", "build_cooldown_stages", "cooldown_candidate", "cooldown_rows"]
@@ -131,17 +131,6 @@ def cooldown_candidate(cfg: LeverStudyConfig) -> str | None:
     return _candidate(cfg)[0]
 
 
-def _cells(sets: tuple[ResultSet, ResultSet]) -> str:
-    """SR, collisions per episode and failures by cause of (final, snapshot), each written final / one before."""
-    return (" / ".join(_pct(arm_estimate([r]).mean) for r in sets) + " | " + " / ".join(_coll(r) for r in sets)
-            + " | " + " ; ".join(_failures(r) for r in sets))
-
-
-def _checkpoints(res: Path, stage: str) -> str:
-    names = (_done(res, stage).get("checkpoint"), _done(res, f"eval:{stage}/snapshot-{SNAPSHOT}").get("snapshot"))
-    return " / ".join(n for n in names if n) or "–"
-
-
 def cooldown_rows(cfg: LeverStudyConfig) -> list[str]:
     """The round's markdown section: every run's two checkpoints beside its prior's, the differences, the
     candidate."""
@@ -158,24 +147,22 @@ def cooldown_rows(cfg: LeverStudyConfig) -> list[str]:
     first = next(iter(COOLDOWNS))
     for seed, (_, prior) in runs[first].items():  # every arm continues the same priors
         ref = checkpoint_pair(cfg, prior, f"v2-{prior.replace('/', '-')}")
-        cells = _cells(ref) if ref is not None else "not evaluated yet | – | –"
+        cells = _per_checkpoint(ref) if ref is not None else "not evaluated yet | – | –"
         updates = cfg.prior_steps * _lever_spec(COOLDOWNS[first][0])[2]
-        lines.append(f"| `{prior}` (the prior) | {seed} | {updates} | {_checkpoints(res, prior)} | {cells} | "
+        lines.append(f"| `{prior}` (the prior) | {seed} | {updates} | {checkpoint_names(res, prior) or '–'} | {cells} | "
                      f"{_done(res, prior).get('core_minutes', '–')} |")
         for arm in COOLDOWNS:
             name = runs[arm][seed][0]
-            cells = _cells(pairs[arm][seed][0]) if seed in pairs[arm] else "not evaluated yet | – | –"
-            lines.append(f"| `{name}` | {seed} | {cooldown_steps(cfg, arm)} | {_checkpoints(res, name)} | {cells} | "
+            cells = _per_checkpoint(pairs[arm][seed][0]) if seed in pairs[arm] else "not evaluated yet | – | –"
+            lines.append(f"| `{name}` | {seed} | {cooldown_steps(cfg, arm)} | {checkpoint_names(res, name) or '–'} | {cells} | "
                          f"{_done(res, name).get('core_minutes', '–')} |")
     cand, diffs = _candidate(cfg)
     lines.append("")
     for arm, est in diffs.items():
         coll = _estimate(_complete(cfg, arm), "collisions")
-        lo, hi = coll.episodes
-        side = "fewer" if hi < 0 else "more" if lo > 0 else "the CI includes 0"
         lines += [f"- over every seed and both checkpoints: {words(arm, 'prior', est)}",
-                  f"- colliding steps per episode over every seed and both checkpoints: {arm} − prior = "
-                  f"{coll.mean:+.2f} [{lo:+.2f}, {hi:+.2f}] (paired episode by episode; {side})"]
+                  "- colliding steps per episode over every seed and both checkpoints: "
+                  + _collision_words(arm, "prior", coll)]
     lines.append("- the round's candidate (a difference to the prior with a CI above 0): "
                  + (f"**{cand}**, its seed-0 final checkpoint goes to the benchmark" if cand else "none"))
     if cand is not None:

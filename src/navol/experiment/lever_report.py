@@ -68,6 +68,22 @@ def _ci(r: ResultSet) -> str:
     return f"{_pct(est.mean)} [{_pct(est.episodes[0])}, {_pct(est.episodes[1])}]"
 
 
+def _per_checkpoint(sets) -> str:
+    """SR, collisions per episode and failures by cause of (final, snapshot) records, three table cells, each
+    written final / one before."""
+    return (" / ".join(_pct(arm_estimate([r]).mean) for r in sets) + " | " + " / ".join(_coll(r) for r in sets)
+            + " | " + " ; ".join(_failures(r) for r in sets))
+
+
+def _collision_words(name_b: str, name_a: str, est) -> str:
+    """A paired difference in colliding steps per episode (``paired_estimate(..., column="collisions")``), its
+    sign in words."""
+    lo, hi = est.episodes
+    side = "fewer" if hi < 0 else "more" if lo > 0 else "the CI includes 0"
+    return (f"{name_b} − {name_a} = {est.mean:+.2f} [{lo:+.2f}, {hi:+.2f}] (scene-weighted means, paired episode "
+            f"by episode; {side})")
+
+
 def _lever_rows(cfg: LeverStudyConfig, recs: dict[str, ResultSet]) -> list[str]:
     res, base = Path(cfg.results), recs.get("base")
     lines = [f"## Levers (offline priors from scratch, {cfg.prior_steps} optimiser steps each)", "",

@@ -26,14 +26,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from navol.bench.records import ResultSet
 from navol.bench.failures import FAILURE_CAUSES
-from navol.experiment.lever_report import _coll, _done, _failures, _pct
+from navol.experiment.lever_report import _collision_words, _done, _per_checkpoint
 from navol.experiment.levers import FIXED, LeverStudyConfig, _policy_eval
 from navol.experiment.plan import Stage, _online, env_threads
 from navol.experiment.report import eval_records
-from navol.experiment.snapshots import SNAPSHOT, checkpoint_pair, snapshot_stage
-from navol.experiment.statistics import arm_estimate, paired_estimate, words
+from navol.experiment.snapshots import checkpoint_names, checkpoint_pair, snapshot_stage
+from navol.experiment.statistics import paired_estimate, words
 
 __all__ = ["ONLINE_PRIORS", "build_online_stages", "online_candidate", "online_rows"]
 
@@ -85,15 +84,6 @@ def online_candidate(cfg: LeverStudyConfig) -> str | None:
     return _candidate(_differences(cfg))
 
 
-def _sr(sets: list[ResultSet]) -> str:
-    return " / ".join(_pct(arm_estimate([r]).mean) for r in sets)
-
-
-def _per_checkpoint(sets: list[ResultSet]) -> str:
-    """SR, collisions per episode and failures by cause of (final, snapshot), each written final / one before."""
-    return (f"{_sr(sets)} | {' / '.join(_coll(r) for r in sets)} | {' ; '.join(_failures(r) for r in sets)}")
-
-
 def online_rows(cfg: LeverStudyConfig) -> list[str]:
     """The round's markdown section: each run's two checkpoints against its prior's, and the candidate."""
     res = Path(cfg.results)
@@ -113,18 +103,12 @@ def online_rows(cfg: LeverStudyConfig) -> list[str]:
             lines.append(f"{head} – | not evaluated yet | – | – | – |")
             continue
         run, ref, est = d
-        cks = " / ".join(x for x in (_done(res, name).get("checkpoint"),
-                                     _done(res, f"eval:{name}/snapshot-{SNAPSHOT}").get("snapshot")) if x)
-        pcks = " / ".join(x for x in (_done(res, f"prior/{prior}").get("checkpoint"),
-                                      _done(res, f"eval:prior/{prior}/snapshot-{SNAPSHOT}").get("snapshot")) if x)
-        lines += [f"{head} {cks} | {_per_checkpoint(run)} | {_done(res, name).get('core_minutes', '–')} |",
-                  f"| its prior `prior/{prior}` | {pcks} | {_per_checkpoint(ref)} | – |"]
+        lines += [f"{head} {checkpoint_names(res, name)} | {_per_checkpoint(run)} | "
+                  f"{_done(res, name).get('core_minutes', '–')} |",
+                  f"| its prior `prior/{prior}` | {checkpoint_names(res, f'prior/{prior}')} | {_per_checkpoint(ref)} | – |"]
         coll = paired_estimate(ref, run, column="collisions", seeds=[cfg.seed, cfg.seed])
-        lo, hi = coll.episodes
-        side = "fewer" if hi < 0 else "more" if lo > 0 else "the CI includes 0"
         lines += ["", "- over both checkpoints: " + words(name, f"prior/{prior}", est),
-                  f"- colliding steps per episode over both checkpoints: {name} − prior/{prior} = {coll.mean:+.2f} "
-                  f"[{lo:+.2f}, {hi:+.2f}] (scene-weighted means, paired episode by episode; {side})"]
+                  "- colliding steps per episode over both checkpoints: " + _collision_words(name, f"prior/{prior}", coll)]
     cand = _candidate(diffs)
     lines += ["", "- the round's candidate (a difference to its prior with a CI above 0): "
               + (f"**{cand}**, its final checkpoint goes to the benchmark" if cand else "none")]

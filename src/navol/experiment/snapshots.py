@@ -40,7 +40,7 @@ from navol.experiment.report import eval_records
 from navol.experiment.statistics import SeedEstimate, arm_estimate, paired_estimate, words
 
 __all__ = ["SNAPSHOT_LEVERS", "SNAPSHOT", "NOISE_PRIORS", "NOISE_SEEDS", "SCALE_RUNG", "snapshot_priors",
-           "build_snapshot_stages", "snapshot_stage", "checkpoint_pair",
+           "build_snapshot_stages", "snapshot_stage", "checkpoint_pair", "checkpoint_names",
            "snapshot_candidate", "snapshot_rows"]
 
 #: the levers scored over their last checkpoints (the reference first)
@@ -107,6 +107,13 @@ def checkpoint_pair(cfg: LeverStudyConfig, stage: str, label: str) -> tuple[Resu
     final = eval_records(res, stage, label)
     snap = eval_records(res, f"{stage}/snapshot-{SNAPSHOT}", f"{label}-snapshot-{SNAPSHOT}")
     return None if final is None or snap is None else (final, snap)
+
+
+def checkpoint_names(res: Path, stage: str) -> str:
+    """Training stage ``stage``'s final checkpoint and the snapshot evaluated before it, written final / one
+    before (from their DONE markers; '' before either is done)."""
+    names = (_done(res, stage).get("checkpoint"), _done(res, f"eval:{stage}/snapshot-{SNAPSHOT}").get("snapshot"))
+    return " / ".join(n for n in names if n)
 
 
 def _checkpoints(cfg: LeverStudyConfig, lever: str) -> str:
