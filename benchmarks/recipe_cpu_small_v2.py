@@ -78,12 +78,15 @@ def _resolve(request: str, stages: dict) -> list[str]:
     return with_needs(names, stages)
 
 
+def _candidate_benchmark(lever: str) -> str:
+    """Where a later round's candidate ``lever`` (a round-2 lever's prior or a round-5 arm) is evaluated on the
+    benchmark (its stage is ``eval:`` this)."""
+    return f"benchmark/{lever}" if lever in COOLDOWNS else f"benchmark/v2-{lever}"
+
+
 def _candidate_records(cfg: LeverStudyConfig, lever: str) -> ResultSet | None:
-    """The benchmark records of a later round's candidate ``lever`` (a round-2 lever's prior or a round-5 arm)."""
-    res = Path(cfg.results)
-    if lever in COOLDOWNS:
-        return eval_records(res, f"benchmark/{lever}", f"cpu-small-v2-{lever}")
-    return eval_records(res, f"benchmark/v2-{lever}", f"cpu-small-v2-{lever}")
+    """The benchmark records of a later round's candidate ``lever``."""
+    return eval_records(Path(cfg.results), _candidate_benchmark(lever), f"cpu-small-v2-{lever}")
 
 
 def _export_source(cfg: LeverStudyConfig, candidate: str | None):
@@ -112,11 +115,12 @@ def _against_shipped(cfg: LeverStudyConfig, out: Path, lever: str, new: ResultSe
     shipped = json.loads(meta.read_text()).get("lever")
     if shipped in (None, lever):
         return None
-    old = (_candidate_records(cfg, shipped) if shipped in ROUND2 or shipped in COOLDOWNS
-           else benchmark_records(cfg)[1])
+    later = shipped in ROUND2 or shipped in COOLDOWNS
+    old = _candidate_records(cfg, shipped) if later else benchmark_records(cfg)[1]
     if old is None:
+        which = _candidate_benchmark(shipped) if later else "benchmark/v2"
         raise SystemExit(f"export: the shipped policy's ({shipped}) benchmark records are missing; evaluate it "
-                         f"(--stage eval:benchmark/v2-{shipped}) before replacing it")
+                         f"(--stage eval:{which}) before replacing it")
     diff = paired_estimate([old], [new])
     text = words(lever, f"shipped {shipped}", diff)
     if diff.episodes[1] < 0:
@@ -135,9 +139,8 @@ def _export(cfg: LeverStudyConfig, out: Path, candidate: str | None = None,
     v1 = benchmark_records(cfg)[0]
     stage, lever, v2, path = _export_source(cfg, candidate)
     if v1 is None or v2 is None:
-        which = (f"eval:benchmark/{candidate}" if candidate in COOLDOWNS else
-                 f"eval:benchmark/v2-{candidate}" if candidate else "eval:benchmark/v2")
-        raise SystemExit(f"export: evaluate v1 and v2 on the benchmark first (--stage {which})")
+        which = _candidate_benchmark(candidate) if candidate else "benchmark/v2"
+        raise SystemExit(f"export: evaluate v1 and v2 on the benchmark first (--stage eval:{which})")
     diff = paired_estimate([v1], [v2])
     if diff.episodes[0] <= 0:
         raise SystemExit(f"export: refused, v2 does not beat v1 ({words('v2', 'v1', diff)})")

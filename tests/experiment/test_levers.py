@@ -353,6 +353,11 @@ def test_export_takes_a_round_five_arm_with_its_own_records_and_training_path(tm
     assert "v2 higher" in facts["benchmark"] and "against_shipped" not in facts
     _bench(cfg, {"v2-recovery-8x": ("cpu-small-v2-recovery-8x", 0.95)})  # a later round-2 export compares with it
     shutil.copytree(ROOT / "checkpoints" / "cpu-small-v1", res / "prior" / "recovery-8x" / "checkpoint")
+    shutil.move(res / "benchmark" / "anneal-8x", tmp_path / "aside")
+    with pytest.raises(SystemExit, match=r"shipped policy's \(anneal-8x\) benchmark records are missing.*"
+                                         r"--stage eval:benchmark/anneal-8x\)"):
+        recipe._export(cfg, out, "recovery-8x", cal)
+    shutil.move(tmp_path / "aside", res / "benchmark" / "anneal-8x")
     recipe._export(cfg, out, "recovery-8x", cal)
     assert json.loads((out / "training.json").read_text())["against_shipped"].startswith(
         "recovery-8x − shipped anneal-8x = ")
