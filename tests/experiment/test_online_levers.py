@@ -16,7 +16,8 @@ def _argv(stage):
 def test_the_run_continues_the_prior_online_in_the_benchmarks_embodiment_and_keeps_two_checkpoints(tmp_path):
     cfg = _cfg(tmp_path)
     stages = build_online_stages(cfg, jobs=2)
-    assert set(stages) == {"online-4x-fixed", "eval:online-4x-fixed", "eval:online-4x-fixed/snapshot-1"}
+    assert set(stages) == {f"{e}{n}{s}" for n in ("online-4x-fixed", "online-8x-fixed")
+                           for e, s in (("", ""), ("eval:", ""), ("eval:", "/snapshot-1"))}
     st = stages["online-4x-fixed"]
     argv = _argv(st)
     assert argv[:2] == ["train", "online"] and st.needs == ("prior/recovery-4x", "data/recovery")
@@ -27,6 +28,11 @@ def test_the_run_continues_the_prior_online_in_the_benchmarks_embodiment_and_kee
                         ("--env.expert.max-bearing-deg", "100"), ("--env.renderer.num-threads", "1")):
         assert argv[argv.index(flag) + 1] == value
     assert st.commit_checkpoint and st.checkpoint_from == "train"
+    eight = _argv(stages["online-8x-fixed"])  # the same run from the 8x prior, the same replay
+    assert stages["online-8x-fixed"].needs == ("prior/recovery-8x", "data/recovery")
+    assert eight[eight.index("--init") + 1] == f"{tmp_path}/res/prior/recovery-8x/checkpoint"
+    assert eight[eight.index("--run-root") + 1] == f"{tmp_path}/work/online-8x-fixed"
+    assert [a for a in eight if "recovery-" not in a and "8x" not in a] == [a for a in argv if "4x" not in a]
     snap = stages["eval:online-4x-fixed/snapshot-1"]
     sargv = _argv(snap)
     assert snap.snapshot == 1 and snap.needs == ("online-4x-fixed",) and not snap.commit_checkpoint
@@ -65,4 +71,5 @@ def test_the_candidate_needs_a_ci_above_zero_over_both_checkpoints_and_goes_to_t
     _records(cfg, "online-4x-fixed", "v2-online-4x-fixed", n % 2 == 0)  # now no better than the prior
     _records(cfg, "online-4x-fixed/snapshot-1", "v2-online-4x-fixed-snapshot-1", n % 4 == 0)
     assert online_candidate(cfg) is None and "eval:benchmark/online-4x-fixed" not in build_online_stages(cfg)
-    assert list(ONLINE_PRIORS) == ["online-4x-fixed"]
+    assert list(ONLINE_PRIORS) == ["online-4x-fixed", "online-8x-fixed"]
+    assert "| online-8x-fixed (from `prior/recovery-8x`, replaying `data/recovery`) | – | not evaluated yet" in text

@@ -1,4 +1,4 @@
-"""The cpu-small-v2 recipe's round 4: online imitation from the prior shipped then, scored over its last checkpoints.
+"""The cpu-small-v2 recipe's round 4: online imitation from the shipped priors, scored over their last checkpoints.
 
 Round 1 continued its chosen prior (``recovery``) online and both runs scored below that prior's final
 checkpoint on validation, which the snapshot protocol later showed to be a lucky one (58.5 % against 45.0 %
@@ -13,6 +13,12 @@ The replayed dataset is ``recovery``, not the prior's own ``recovery-4x``: colle
 schedule, its first 23 of 24 shards are byte-identical to the first 23 of recovery-4x's 94, so it is the first
 quarter of the prior's data. A run replaying all of recovery-4x (12 GB resident) does not fit
 beside another training run on this machine (the first attempt was killed by the kernel's OOM killer).
+
+``online-8x-fixed`` is the same run from ``prior/recovery-8x`` (seed 0), the cpu-small-v2 shipped when it was
+added (online-4x-fixed had shown no SR gain but 2.7 fewer colliding steps per episode, and the 8x path plus an
+online phase still fits the issue's 6 CPU-core-hours). It replays ``recovery`` too, the first eighth of the
+8x prior's data (recovery-8x was collected with the same seed and schedule): the same replay as
+online-4x-fixed, small enough to run beside recovery-16x's 16 GB memory-mapped set.
 
 An online run is scored like a snapshot lever (:mod:`navol.experiment.snapshots`): its final checkpoint and
 the one before it on validation (``eval:<run>`` and ``eval:<run>/snapshot-1``), paired checkpoint by
@@ -37,7 +43,8 @@ from navol.experiment.statistics import paired_estimate, words
 __all__ = ["ONLINE_PRIORS", "build_online_stages", "online_candidate", "online_rows"]
 
 #: online run -> (the prior it continues, the dataset it replays, its env flags beside the recovery lever's)
-ONLINE_PRIORS: dict[str, tuple[str, str, tuple[str, ...]]] = {"online-4x-fixed": ("recovery-4x", "recovery", FIXED)}
+ONLINE_PRIORS: dict[str, tuple[str, str, tuple[str, ...]]] = {"online-4x-fixed": ("recovery-4x", "recovery", FIXED),
+                                                              "online-8x-fixed": ("recovery-8x", "recovery", FIXED)}
 
 
 def build_online_stages(cfg: LeverStudyConfig, jobs: int = 1) -> dict[str, Stage]:
@@ -87,7 +94,7 @@ def online_candidate(cfg: LeverStudyConfig) -> str | None:
 def online_rows(cfg: LeverStudyConfig) -> list[str]:
     """The round's markdown section: each run's two checkpoints against its prior's, and the candidate."""
     res = Path(cfg.results)
-    lines = ["", "## Round 4: online imitation from the prior shipped then (recovery-4x)", "",
+    lines = ["", "## Round 4: online imitation from the priors shipped (recovery-4x, then recovery-8x)", "",
              "Each run continues a prior online (round 1's online run: DAgger in 16 envs, the first quarter of the "
              f"prior's data replayed, {cfg.online_iterations} iterations, the benchmark's robot and camera, the "
              "recovery lever's starts and labels); its final checkpoint and the one before it on validation, paired "
