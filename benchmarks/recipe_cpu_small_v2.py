@@ -35,7 +35,7 @@ from navol.experiment.cooldown_levers import (COOLDOWNS, build_cooldown_stages, 
 from navol.experiment.lever_report import lever_report
 from navol.experiment.levers import (LEVERS, ONLINE, ROUND2, SEEDS, LeverStudyConfig, benchmark_records,
                                      build_lever_stages, chosen_lever, chosen_v2, prior_path, round2_candidate)
-from navol.experiment.online_levers import ONLINE_PRIORS, build_online_stages, online_rows
+from navol.experiment.online_levers import ONLINE_PRIORS, build_online_stages, online_path, online_rows
 from navol.experiment.orchestra import with_needs
 from navol.experiment.plan import EVAL_INFERENCE
 from navol.experiment.report import eval_records
@@ -79,9 +79,9 @@ def _resolve(request: str, stages: dict) -> list[str]:
 
 
 def _candidate_benchmark(lever: str) -> str:
-    """Where a later round's candidate ``lever`` (a round-2 lever's prior or a round-5 arm) is evaluated on the
-    benchmark (its stage is ``eval:`` this)."""
-    return f"benchmark/{lever}" if lever in COOLDOWNS else f"benchmark/v2-{lever}"
+    """Where a later round's candidate ``lever`` (a round-2 lever's prior, a round-4 online run or a round-5 arm)
+    is evaluated on the benchmark (its stage is ``eval:`` this)."""
+    return f"benchmark/{lever}" if lever in COOLDOWNS or lever in ONLINE_PRIORS else f"benchmark/v2-{lever}"
 
 
 def _candidate_records(cfg: LeverStudyConfig, lever: str) -> ResultSet | None:
@@ -92,16 +92,19 @@ def _candidate_records(cfg: LeverStudyConfig, lever: str) -> ResultSet | None:
 def _export_source(cfg: LeverStudyConfig, candidate: str | None):
     """(stage, lever, its benchmark records, the stages of its training path) of what ``--stage export``
     exports: round 1's v2, or ``candidate``, a later round's candidate (a round-2 lever's prior
-    ``prior/<candidate>``, or a round-5 arm's seed-0 run ``cooldown/<candidate>``)."""
+    ``prior/<candidate>``, a round-4 online run ``<candidate>``, or a round-5 arm's seed-0 run
+    ``cooldown/<candidate>``)."""
     if candidate is None:
         stage, lever = chosen_v2(cfg), chosen_lever(cfg)
         return stage, lever, benchmark_records(cfg)[1], (prior_path(lever) if lever else []) + (
             [stage] if stage in ONLINE else [])
     if candidate in COOLDOWNS:
         return f"cooldown/{candidate}", candidate, _candidate_records(cfg, candidate), cooldown_path(candidate)
+    if candidate in ONLINE_PRIORS:
+        return candidate, candidate, _candidate_records(cfg, candidate), online_path(candidate)
     if candidate not in ROUND2:
-        raise SystemExit(f"export: --candidate must be a round-2 lever ({', '.join(ROUND2)}) or a round-5 arm "
-                         f"({', '.join(COOLDOWNS)}), got {candidate!r}")
+        raise SystemExit(f"export: --candidate must be a round-2 lever ({', '.join(ROUND2)}), a round-4 online run "
+                         f"({', '.join(ONLINE_PRIORS)}) or a round-5 arm ({', '.join(COOLDOWNS)}), got {candidate!r}")
     return f"prior/{candidate}", candidate, _candidate_records(cfg, candidate), prior_path(candidate)
 
 
@@ -115,7 +118,7 @@ def _against_shipped(cfg: LeverStudyConfig, out: Path, lever: str, new: ResultSe
     shipped = json.loads(meta.read_text()).get("lever")
     if shipped in (None, lever):
         return None
-    later = shipped in ROUND2 or shipped in COOLDOWNS
+    later = shipped in ROUND2 or shipped in ONLINE_PRIORS or shipped in COOLDOWNS
     old = _candidate_records(cfg, shipped) if later else benchmark_records(cfg)[1]
     if old is None:
         which = _candidate_benchmark(shipped) if later else "benchmark/v2"
@@ -217,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--docs", default="docs/recipe_v2.md")
     ap.add_argument("--export-to", default="checkpoints/cpu-small-v2")
     ap.add_argument("--candidate", default=None,
-                    help="--stage export: a later round's candidate (a round-2 lever or a round-5 arm) instead of round 1's v2")
+                    help="--stage export: a later round's candidate (a round-2 lever, a round-4 online run or a round-5 arm) instead of round 1's v2")
     ap.add_argument("--calibration", default="", help="--stage export: fields of the NavDP stop-value calibration "
                     "(navol policy calibrate's), e.g. envs=2,steps=3 [its defaults]")
     args = ap.parse_args(argv)

@@ -315,7 +315,8 @@ def test_export_writes_the_evaluated_inference_and_refuses_a_v2_that_does_not_be
     assert out.returncode != 0 and "refused, the new policy is worse than the shipped one" in out.stderr
     assert json.loads((tmp_path / "v2" / "training.json").read_text())["lever"] == "recovery-4x"   # untouched
     out = subprocess.run(cmd + ["--candidate", "nope"], capture_output=True, text=True, cwd=ROOT, timeout=120)
-    assert out.returncode != 0 and "--candidate must be a round-2 lever" in out.stderr and "or a round-5 arm" in out.stderr
+    assert out.returncode != 0 and "--candidate must be a round-2 lever" in out.stderr and "a round-4 online run" in out.stderr
+    assert "or a round-5 arm" in out.stderr
     out = subprocess.run(cmd + ["--calibration", "envz=2"], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode != 0 and "--calibration: CalibrationConfig: unknown field 'envz'" in out.stderr
     before = {p.name: p.read_bytes() for p in (tmp_path / "v2").iterdir() if p.is_file()}
@@ -361,6 +362,31 @@ def test_export_takes_a_round_five_arm_with_its_own_records_and_training_path(tm
     recipe._export(cfg, out, "recovery-8x", cal)
     assert json.loads((out / "training.json").read_text())["against_shipped"].startswith(
         "recovery-8x − shipped anneal-8x = ")
+
+
+def test_export_takes_a_round_four_online_run_with_its_own_records_and_training_path(tmp_path):
+    from navol.serve.calibration import CalibrationConfig
+    cfg, recipe = _cfg(tmp_path), _recipe_module()
+    res, out = Path(cfg.results), tmp_path / "v2"
+    cal = CalibrationConfig(envs=2, steps=2, scenes_per_build=1, num_scenes=1)
+    _bench(cfg, {"v1": ("cpu-small-v1", 0.5)})
+    with pytest.raises(SystemExit, match="--stage eval:benchmark/online-8x-fixed"):
+        recipe._export(cfg, out, "online-8x-fixed", cal)
+    _bench(cfg, {"online-8x-fixed": ("cpu-small-v2-online-8x-fixed", 0.9)})
+    shutil.copytree(ROOT / "checkpoints" / "cpu-small-v1", res / "online-8x-fixed" / "checkpoint")
+    path = ("heldout", "data/recovery-8x", "prior/recovery-8x", "data/recovery", "online-8x-fixed")
+    for name in path:
+        (res / name).mkdir(parents=True, exist_ok=True)
+        (res / name / "DONE").write_text(json.dumps({"core_minutes": 6.0}))
+    recipe._export(cfg, out, "online-8x-fixed", cal)
+    facts = json.loads((out / "training.json").read_text())
+    assert facts["lever"] == "online-8x-fixed" and facts["checkpoint_of"] == "online-8x-fixed"
+    assert facts["command"].endswith(f"--stage {','.join(path)} --jobs 2") and facts["core_hours"] == 0.5
+    _bench(cfg, {"v2-recovery-8x": ("cpu-small-v2-recovery-8x", 0.6)})  # worse than the shipped run: refused
+    shutil.copytree(ROOT / "checkpoints" / "cpu-small-v1", res / "prior" / "recovery-8x" / "checkpoint")
+    with pytest.raises(SystemExit, match="refused, the new policy is worse than the shipped one"):
+        recipe._export(cfg, out, "recovery-8x", cal)
+    assert json.loads((out / "training.json").read_text())["lever"] == "online-8x-fixed"
 
 
 def test_round_twos_candidate_needs_both_seeds_and_a_ci_above_zero_against_recovery(tmp_path):

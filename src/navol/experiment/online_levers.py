@@ -34,17 +34,24 @@ from pathlib import Path
 
 from navol.bench.failures import FAILURE_CAUSES
 from navol.experiment.lever_report import _collision_words, _done, _per_checkpoint
-from navol.experiment.levers import FIXED, LeverStudyConfig, _policy_eval
+from navol.experiment.levers import FIXED, LeverStudyConfig, _policy_eval, prior_path
 from navol.experiment.plan import Stage, _online, env_threads
 from navol.experiment.report import eval_records
 from navol.experiment.snapshots import checkpoint_names, checkpoint_pair, snapshot_stage
 from navol.experiment.statistics import paired_estimate, words
 
-__all__ = ["ONLINE_PRIORS", "build_online_stages", "online_candidate", "online_rows"]
+__all__ = ["ONLINE_PRIORS", "build_online_stages", "online_candidate", "online_path", "online_rows"]
 
 #: online run -> (the prior it continues, the dataset it replays, its env flags beside the recovery lever's)
 ONLINE_PRIORS: dict[str, tuple[str, str, tuple[str, ...]]] = {"online-4x-fixed": ("recovery-4x", "recovery", FIXED),
                                                               "online-8x-fixed": ("recovery-8x", "recovery", FIXED)}
+
+
+def online_path(run: str) -> list[str]:
+    """The stages the online run is made by (what a policy exported from it cost): its prior's path, the
+    replayed dataset and the run."""
+    prior, replay, _ = ONLINE_PRIORS[run]
+    return prior_path(prior) + [f"data/{replay}", run]
 
 
 def build_online_stages(cfg: LeverStudyConfig, jobs: int = 1) -> dict[str, Stage]:
