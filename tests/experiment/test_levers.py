@@ -333,27 +333,34 @@ def test_export_writes_the_evaluated_inference_and_refuses_a_v2_that_does_not_be
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no staging copy left behind
 
 
-def test_export_takes_a_round_five_arm_with_its_own_records_and_training_path(tmp_path):
+def _export_later_round(tmp_path, arm: str, stage: str, path: tuple[str, ...]):
+    """A later round's ``arm`` (checkpoint of ``stage``, training ``path``) exported with its own benchmark
+    records; the missing records named first. Returns (cfg, recipe, results, export dir, calibration)."""
     from navol.serve.calibration import CalibrationConfig
     cfg, recipe = _cfg(tmp_path), _recipe_module()
     res, out = Path(cfg.results), tmp_path / "v2"
     cal = CalibrationConfig(envs=2, steps=2, scenes_per_build=1, num_scenes=1)
     _bench(cfg, {"v1": ("cpu-small-v1", 0.5)})
-    with pytest.raises(SystemExit, match="--stage eval:benchmark/anneal-8x"):
-        recipe._export(cfg, out, "anneal-8x", cal)
-    _bench(cfg, {"anneal-8x": ("cpu-small-v2-anneal-8x", 0.9)})
-    shutil.copytree(ROOT / "checkpoints" / "cpu-small-v1", res / "cooldown" / "anneal-8x" / "checkpoint")
-    path = ("heldout", "data/recovery-8x", "prior/recovery-8x", "data/recovery-4x", "cooldown/anneal-8x")
+    with pytest.raises(SystemExit, match=f"--stage eval:benchmark/{arm}"):
+        recipe._export(cfg, out, arm, cal)
+    _bench(cfg, {arm: (f"cpu-small-v2-{arm}", 0.9)})
+    shutil.copytree(ROOT / "checkpoints" / "cpu-small-v1", res / stage / "checkpoint")
     for name in path:
         (res / name).mkdir(parents=True, exist_ok=True)
         (res / name / "DONE").write_text(json.dumps({"core_minutes": 12.0}))
-    recipe._export(cfg, out, "anneal-8x", cal)
+    recipe._export(cfg, out, arm, cal)
     facts = json.loads((out / "training.json").read_text())
-    assert facts["lever"] == "anneal-8x" and facts["checkpoint_of"] == "cooldown/anneal-8x"
+    assert facts["lever"] == arm and facts["checkpoint_of"] == stage
     assert facts["command"].endswith(f"--stage {','.join(path)} --jobs 2") and facts["core_hours"] == 1.0
     assert "v2 higher" in facts["benchmark"] and "against_shipped" not in facts
-    _bench(cfg, {"v2-recovery-8x": ("cpu-small-v2-recovery-8x", 0.95)})  # a later round-2 export compares with it
     shutil.copytree(ROOT / "checkpoints" / "cpu-small-v1", res / "prior" / "recovery-8x" / "checkpoint")
+    return cfg, recipe, res, out, cal
+
+
+def test_export_takes_a_round_five_arm_with_its_own_records_and_training_path(tmp_path):
+    path = ("heldout", "data/recovery-8x", "prior/recovery-8x", "data/recovery-4x", "cooldown/anneal-8x")
+    cfg, recipe, res, out, cal = _export_later_round(tmp_path, "anneal-8x", "cooldown/anneal-8x", path)
+    _bench(cfg, {"v2-recovery-8x": ("cpu-small-v2-recovery-8x", 0.95)})  # a later round-2 export compares with it
     shutil.move(res / "benchmark" / "anneal-8x", tmp_path / "aside")
     with pytest.raises(SystemExit, match=r"shipped policy's \(anneal-8x\) benchmark records are missing.*"
                                          r"--stage eval:benchmark/anneal-8x\)"):
@@ -365,25 +372,9 @@ def test_export_takes_a_round_five_arm_with_its_own_records_and_training_path(tm
 
 
 def test_export_takes_a_round_four_online_run_with_its_own_records_and_training_path(tmp_path):
-    from navol.serve.calibration import CalibrationConfig
-    cfg, recipe = _cfg(tmp_path), _recipe_module()
-    res, out = Path(cfg.results), tmp_path / "v2"
-    cal = CalibrationConfig(envs=2, steps=2, scenes_per_build=1, num_scenes=1)
-    _bench(cfg, {"v1": ("cpu-small-v1", 0.5)})
-    with pytest.raises(SystemExit, match="--stage eval:benchmark/online-8x-fixed"):
-        recipe._export(cfg, out, "online-8x-fixed", cal)
-    _bench(cfg, {"online-8x-fixed": ("cpu-small-v2-online-8x-fixed", 0.9)})
-    shutil.copytree(ROOT / "checkpoints" / "cpu-small-v1", res / "online-8x-fixed" / "checkpoint")
     path = ("heldout", "data/recovery-8x", "prior/recovery-8x", "data/recovery", "online-8x-fixed")
-    for name in path:
-        (res / name).mkdir(parents=True, exist_ok=True)
-        (res / name / "DONE").write_text(json.dumps({"core_minutes": 6.0}))
-    recipe._export(cfg, out, "online-8x-fixed", cal)
-    facts = json.loads((out / "training.json").read_text())
-    assert facts["lever"] == "online-8x-fixed" and facts["checkpoint_of"] == "online-8x-fixed"
-    assert facts["command"].endswith(f"--stage {','.join(path)} --jobs 2") and facts["core_hours"] == 0.5
+    cfg, recipe, res, out, cal = _export_later_round(tmp_path, "online-8x-fixed", "online-8x-fixed", path)
     _bench(cfg, {"v2-recovery-8x": ("cpu-small-v2-recovery-8x", 0.6)})  # worse than the shipped run: refused
-    shutil.copytree(ROOT / "checkpoints" / "cpu-small-v1", res / "prior" / "recovery-8x" / "checkpoint")
     with pytest.raises(SystemExit, match="refused, the new policy is worse than the shipped one"):
         recipe._export(cfg, out, "recovery-8x", cal)
     assert json.loads((out / "training.json").read_text())["lever"] == "online-8x-fixed"
