@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from navol.bench import metrics
-from navol.bench.failures import FAILURE_CAUSES, count_failures, failure_cells
+from navol.bench.failures import FAILURE_CAUSES, collision_cells, count_failures, failure_cells
 from navol.bench.records import read_records
 from navol.bench.report import markdown_report
 
@@ -201,6 +201,14 @@ def _failures(results, notes: list[str], shipped: Path) -> list[str]:
         lines += ["", "Records without failure labels (written before failures were classified; rerun `navol bench "
                   f"eval` to label them): {', '.join(unlabelled)}."]
     return lines
+
+
+def _collisions(results) -> list[str]:
+    """Every agent's colliding steps split by outcome: how much of the collision count its failures make."""
+    lines = ["A colliding step is a control step whose move the walkable map blocked (`collisions` in the records).",
+             "", "| agent | colliding steps / episode | per success | per failure | failures' share of all "
+             "colliding steps | per pressed failure |", "|---|---|---|---|---|---|"]
+    return lines + [f"| {r.agent} | " + " | ".join(collision_cells(r.records)) + " |" for r in results]
 
 
 def _contact_recovery(path: Path) -> list[str]:
@@ -512,6 +520,7 @@ def main(argv: list[str] | None = None) -> int:
              *_failures([r for r, _ in labelled], notes, Path(args.shipped)),
              "", *_failure_pictures([(r, src) for r, src in labelled if r.agent.startswith("cpu-small")
                                      and not _unlabelled(r)], Path(args.benchmark), out.parent / "img"), "",
+             "### Where the colliding steps are", "", *_collisions([r for r, _ in labelled]), "",
              "### Can the expert itself get away from a wall?", "",
              *_contact_recovery(Path(args.contact_recovery)),
              "", "### Why does it stand still in free space?", "",

@@ -11,8 +11,8 @@ from navol.bench.baselines import StraightToGoalAgent
 from navol.bench.benchmark import Benchmark
 from navol.bench.build import SceneSource, build_benchmark
 from navol.bench.evaluator import EvalConfig, evaluate
-from navol.bench.failures import (FAILURE_CAUSES, FailureConfig, FailureWindow, classify_failure, count_failures,
-                                  failure_cells, window_stats)
+from navol.bench.failures import (FAILURE_CAUSES, FailureConfig, FailureWindow, classify_failure, collision_cells,
+                                  count_failures, failure_cells, window_stats)
 from navol.errors import InputError
 from navol.bench.records import read_records, write_records
 from navol.errors import ConfigError, InputError
@@ -74,6 +74,20 @@ def test_a_failure_row_gives_counts_with_shares_and_none_for_unlabelled_records(
     assert failure_cells(rows) == ["4", "2 (50 %)", "0 (0 %)", "0 (0 %)", "1 (25 %)", "1 (25 %)"]
     assert failure_cells(rows[:1]) == ["0", "0", "0", "0", "0", "0"]  # no failure: nothing to share
     assert failure_cells([R(success=False, failure=""), rows[0]]) is None  # written before labels existed
+
+
+def test_a_collision_row_splits_the_colliding_steps_by_outcome():
+    from types import SimpleNamespace as R
+
+    rows = [R(success=True, failure="", collisions=0), R(success=True, failure="", collisions=2),
+            R(success=False, failure="pressed", collisions=30), R(success=False, failure="pressed", collisions=20),
+            R(success=False, failure="oscillating", collisions=8)]
+    # all 60 / 5; successes 2 / 2; failures 58 / 3, 58 of 60 steps (97 %); pressed 50 / 2
+    assert collision_cells(rows) == ["12.00", "1.00", "19.33", "97 %", "25.00"]
+    assert collision_cells(rows[:2]) == ["1.00", "1.00", "–", "0 %", "–"]  # no failure
+    assert collision_cells([R(success=True, failure="", collisions=0)]) == ["0.00", "0.00", "–", "–", "–"]
+    unlabelled = [R(success=False, failure="", collisions=4), rows[0]]  # records before failure labels
+    assert collision_cells(unlabelled) == ["2.00", "0.00", "4.00", "100 %", "–"]
 
 
 def test_the_window_keeps_the_last_steps_only():

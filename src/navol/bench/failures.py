@@ -30,7 +30,7 @@ from navol.config import check_range
 from navol.errors import InputError
 
 __all__ = ["FAILURE_MODES", "FAILURE_CAUSES", "FailureConfig", "FailureWindow", "classify_failure", "count_failures",
-           "failure_cells", "window_stats"]
+           "collision_cells", "failure_cells", "window_stats"]
 
 #: Failure labels of stuck episodes, in the order they are tested.
 FAILURE_MODES = ("pressed", "oscillating", "turning", "stopped")
@@ -114,6 +114,22 @@ def failure_cells(records) -> list[str] | None:
         return None
     counts = count_failures(fails)
     return [str(len(fails))] + [f"{c} ({100 * c / len(fails):.0f} %)" if fails else "0" for c in counts.values()]
+
+
+def collision_cells(records) -> list[str]:
+    """The cells of one row of a "where the colliding steps are" table for ``records`` (objects with
+    ``success``, ``failure`` and ``collisions``, the episode's colliding steps): colliding steps per
+    episode over all episodes, over the successes and over the failures; the failures' share of all
+    colliding steps; colliding steps per pressed failure (``"–"`` where the failures carry no labels or
+    none is pressed). Means to 2 decimals, the share in %; ``"–"`` for an empty group."""
+    def mean(xs):
+        return f"{np.mean(xs):.2f}" if xs else "–"
+    coll = [float(x.collisions) for x in records]
+    wins = [float(x.collisions) for x in records if x.success]
+    fails = [float(x.collisions) for x in records if not x.success]
+    pressed = [float(x.collisions) for x in records if not x.success and x.failure == "pressed"]
+    share = f"{100 * sum(fails) / sum(coll):.0f} %" if sum(coll) > 0 else "–"
+    return [mean(coll), mean(wins), mean(fails), share, mean(pressed)]
 
 
 class FailureWindow:
