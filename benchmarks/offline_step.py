@@ -1,13 +1,14 @@
 """The cost of one offline training step of the cpu-small-v2 recipe, and what a prior of N steps would cost.
 
 Run: ``.venv/bin/python benchmarks/offline_step.py [--data DIR] [--steps 25] [--repeats 2]
-[--project recovery-16x]``.
+[--project recovery-16x] [--critic-every 4]``.
 
 * step time: ``OfflineTrainer.train_step`` as the recipe's priors run it (``cpu-small`` policy from scratch,
-  batch 64, learning rate 5e-4, critic weight 0.002, one torch thread), float32 and under
-  ``torch.autocast("cpu", dtype=torch.bfloat16)`` (the CPU's bf16 instructions), alternating, ``--repeats``
-  fresh trainers each, the first 5 steps of each dropped (warm-up); the median ms per step and the
-  bf16 / float32 speed ratio, with the loss of each trainer's last step beside it;
+  batch 64, learning rate 5e-4, critic weight 0.002, one torch thread), float32, under
+  ``torch.autocast("cpu", dtype=torch.bfloat16)`` (the CPU's bf16 instructions) and float32 with the critic
+  trained on every ``--critic-every``-th step only (``navol train offline --critic-every``), alternating,
+  ``--repeats`` fresh trainers each, the first 5 steps of each dropped (warm-up); the median ms per step and
+  each variant's speed ratio to float32, with the loss of each trainer's last step beside it;
 * projection: the training CPU-hours of ``--project``'s prior at the float32 median (its steps from
   ``navol.experiment.levers``), plus the CPU time its data stage was charged (its ``DONE``), against the
   cpu-small-v2 issue's 6 CPU-core-hours for the whole recipe; and the same projection at the slowest, median
@@ -37,28 +38,30 @@ COST_BAR_H = 6.0
 WARMUP = 5
 
 
-def _trainer(data):
+def _trainer(data, critic_every: int = 1):
     from navol.train.config import offline_preset
     from navol.train.offline import OfflineTrainer
     from navol.train.policy_init import init_policy
     cfg = dataclasses.replace(offline_preset("cpu-small"), data=str(data.path), batch_size=64, lr=5e-4,
-                              critic_weight=0.002)
+                              critic_weight=0.002, critic_every=critic_every)
     policy = init_policy("scratch", cfg.policy_preset, cfg.finetune_encoder, cfg.image_size, 0)
     return OfflineTrainer(cfg, policy, data, None, None, progress=False)
 
 
-def measure(data_dir: str, steps: int, repeats: int) -> dict:
-    """Median seconds per step by precision, over ``repeats`` fresh trainers each (warm-up dropped)."""
+def measure(data_dir: str, steps: int, repeats: int, critic_every: int = 4) -> dict:
+    """Median seconds per step by variant (float32, bfloat16, float32 with the critic trained on every
+    ``critic_every``-th step only), over ``repeats`` fresh trainers each (warm-up dropped)."""
     import torch
 
     from navol.train.dataset import ExpertDataset
     torch.set_num_threads(1)
     data = ExpertDataset.open(data_dir)  # float32 depth, in memory (the recipe's default)
-    times: dict[str, list[float]] = {"float32": [], "bfloat16": []}
-    losses: dict[str, list[float]] = {"float32": [], "bfloat16": []}
+    sparse = f"critic_every_{critic_every}"
+    times: dict[str, list[float]] = {"float32": [], "bfloat16": [], sparse: []}
+    losses: dict[str, list[float]] = {m: [] for m in times}
     for _ in range(repeats):
         for mode in times:
-            tr = _trainer(data)
+            tr = _trainer(data, critic_every if mode == sparse else 1)
             ctx = (lambda: torch.autocast("cpu", dtype=torch.bfloat16)) if mode == "bfloat16" \
                 else contextlib.nullcontext
             for i in range(steps):
@@ -70,7 +73,8 @@ def measure(data_dir: str, steps: int, repeats: int) -> dict:
             losses[mode].append(round(out["loss"], 4))
     med = {m: statistics.median(t) for m, t in times.items()}
     return {"median_ms": {m: round(1000 * v, 1) for m, v in med.items()}, "n": {m: len(t) for m, t in times.items()},
-            "bf16_speed_ratio": round(med["float32"] / med["bfloat16"], 3), "last_loss": losses}
+            "bf16_speed_ratio": round(med["float32"] / med["bfloat16"], 3),
+            f"{sparse}_speed_ratio": round(med["float32"] / med[sparse], 3), "last_loss": losses}
 
 
 def _done(stage: str) -> dict | None:
@@ -115,13 +119,17 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=25, help="steps per trainer (the first 5 are dropped)")
     p.add_argument("--repeats", type=int, default=2, help="fresh trainers per precision")
     p.add_argument("--project", default="recovery-16x", help="the lever whose prior's cost is projected")
+    p.add_argument("--critic-every", type=int, default=4, help="the third variant trains the critic on every "
+                   "k-th step only (navol train offline --critic-every)")
     args = p.parse_args(argv)
     if not (Path(args.data) / "manifest.json").is_file():
         raise SystemExit(f"--data {args.data}: no dataset there (benchmarks/recipe_cpu_small_v2.py "
                          "--stage data/recovery-4x collects it)")
     if args.steps <= WARMUP:
         raise SystemExit(f"--steps must exceed the {WARMUP} warm-up steps")
-    m = measure(args.data, args.steps, args.repeats)
+    if args.critic_every < 2:
+        raise SystemExit(f"--critic-every must be at least 2 (1 is the float32 variant), got {args.critic_every}")
+    m = measure(args.data, args.steps, args.repeats, args.critic_every)
     print(json.dumps({"step": m}, indent=2))
     print(json.dumps({"projection_at_this_machine's_rate": project(args.project, m["median_ms"]["float32"] / 1000)},
                      indent=2))

@@ -130,3 +130,45 @@ def test_half_precision_depth_trains_from_the_cli_and_a_bad_dtype_names_the_fiel
     assert main(["train", "offline", "--data", str(tmp_path / "d"), "--steps", "1", "--data-depth-dtype", "int8",
                  "--run-root", str(tmp_path / "runs"), "--torch-threads", "1", "--no-progress"]) != 0
     assert "OfflineConfig.data_depth_dtype" in capsys.readouterr().err
+
+
+def test_the_critic_trained_on_every_kth_step_only_is_skipped_between_and_logged_over_its_own_steps(tmp_path):
+    import json
+
+    import pytest
+
+    from navol.errors import ConfigError
+    from navol.policy.checkpoint import load_checkpoint
+    data = _dataset(tmp_path / "d")
+    torch.manual_seed(0)
+    policy = build_policy("cpu-small", finetune_encoder=True, image_size=32)
+    mb = DatasetBatcher(data, memory_size=1)(np.arange(8), np.random.default_rng(0))
+    tokens = policy.encode_sequence(mb.rgb_frames, mb.depth)
+    args = (tokens, mb.goal, mb.expert, mb.safety, mb.valid)
+    full = policy.loss(*args, generator=torch.Generator().manual_seed(3))
+    skip = policy.loss(*args, generator=torch.Generator().manual_seed(3), with_critic=False)
+    assert torch.equal(full["actor"], skip["actor"]) and full["critic"] > 0  # the same draws without it
+    assert float(skip["critic"]) == 0.0 and not skip["critic"].requires_grad
+    cfg = dataclasses.replace(OfflineConfig(), steps=4, batch_size=8, log_every=2, checkpoint_every=4,
+                              critic_every=2, data=str(tmp_path / "d"))
+    (tmp_path / "run").mkdir()
+    tr = OfflineTrainer(cfg, policy, data, run_dir=tmp_path / "run", progress=False)
+    steps, step = [], tr.learner.step
+
+    def recorded(batch, generator=None, critic_scale=1.0):
+        out = step(batch, generator=generator, critic_scale=critic_scale)
+        head = policy.denoiser.critic_head.weight.grad
+        steps.append((critic_scale, out, head is not None and bool(head.abs().sum() > 0)))
+        return out
+    tr.learner.step = recorded
+    tr.run()
+    assert [s for s, _, _ in steps] == [2.0, 0.0, 2.0, 0.0]  # weighted k times on its steps
+    assert [trained for _, _, trained in steps] == [True, False, True, False]  # no critic gradient between
+    assert ["critic" in out for _, out, _ in steps] == [True, False, True, False]
+    logged = [json.loads(x) for x in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    assert [x["train/critic"] for x in logged] == pytest.approx([steps[0][1]["critic"], steps[2][1]["critic"]])
+    assert [x["train/actor"] for x in logged] == pytest.approx(
+        [(steps[0][1]["actor"] + steps[1][1]["actor"]) / 2, (steps[2][1]["actor"] + steps[3][1]["actor"]) / 2])
+    with pytest.raises(ConfigError, match="critic_every"):
+        OfflineConfig(critic_every=0)
+    assert acts_finitely(load_checkpoint(train_tiny(tmp_path, "c3", "--critic-every", "3"))[0])  # from the CLI

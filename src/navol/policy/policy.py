@@ -415,7 +415,7 @@ class NavPolicy(nn.Module):
     def loss(self, tokens: torch.Tensor, goal: torch.Tensor | None, expert: torch.Tensor, safety: torch.Tensor,
              valid: torch.Tensor, goal_type: str | None = None, critic_trajs: torch.Tensor | None = None,
              generator: torch.Generator | None = None, rays: torch.Tensor | None = None,
-             ctg: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+             ctg: torch.Tensor | None = None, with_critic: bool = True) -> dict[str, torch.Tensor]:
         """DDPM actor loss on the expert trajectory + λ · critic MSE to the safety score.
 
         tokens: (N, T, d) from :meth:`encode`; goal: (N, F) goal features (point: (N, 2) [m]);
@@ -425,7 +425,8 @@ class NavPolicy(nn.Module):
         with ``rays`` (N, R) float32 [m] clearance rays and a ray head (``aux_rays``), also "aux":
         their MSE over all rows, in units of max_range² (the caller weights it into its total); with
         ``ctg`` (N, B) float32 cost-to-go probes and a cost-to-go head (``aux_ctg``), also "aux_ctg": their
-        MSE over the valid rows.
+        MSE over the valid rows. ``with_critic=False`` skips the critic's forward pass: "critic" is then a
+        constant 0 (no gradient) and the random draws are the same as with it.
         """
         n = tokens.shape[0]
         expert = as_tensor(expert, "expert").to(self.device).float()
@@ -445,9 +446,12 @@ class NavPolicy(nn.Module):
         denom = mask.sum().clamp(min=1.0)
         w = self.cfg.loss.waypoint_weights(self.cfg.horizon).to(self.device)
         actor = ((((eps - noise) ** 2).mean(dim=2) * w).mean(dim=1) * mask).sum() / denom
-        trajs = expert if critic_trajs is None else as_tensor(critic_trajs, "critic_trajs").to(self.device).float()
-        value = self.denoiser.predict_value(trajectory_to_target(trajs, self.cfg.target), cache)
-        critic = (((value - safety) ** 2) * mask).sum() / denom
+        if with_critic:
+            trajs = expert if critic_trajs is None else as_tensor(critic_trajs, "critic_trajs").to(self.device).float()
+            value = self.denoiser.predict_value(trajectory_to_target(trajs, self.cfg.target), cache)
+            critic = (((value - safety) ** 2) * mask).sum() / denom
+        else:
+            critic = torch.zeros((), device=self.device)
         out = {"loss": actor + self.cfg.loss.critic_weight * critic, "actor": actor, "critic": critic}
         if rays is not None and hasattr(self, "aux_head"):
             out["aux"] = self._aux_loss(tokens, rays)

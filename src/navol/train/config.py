@@ -248,6 +248,8 @@ class OfflineConfig:
     max_grad_norm: float = OFFLINE_OPTIMIZER.max_grad_norm  # gradient-norm clip (0 = no clipping)
     critic_weight: float = OFFLINE_OPTIMIZER.critic_weight  # lambda: total loss = actor + lambda * critic
                                                            # (cpu-small 0.01, see navol.train.learner; paper 0.1)
+    critic_every: int = 1  # train the critic on every k-th step only, its loss weighted k times (the same
+                           # expected gradient); the other steps skip its forward and backward passes
     checkpoint_every: int = 500  # write a checkpoint every this many steps (and at the end)
     keep_checkpoints: int = 2  # number of most recent checkpoints kept
     log_every: int = 50  # log metrics every this many steps
@@ -293,6 +295,7 @@ class OfflineConfig:
         check_range(self, "weight_decay", 0.0)
         check_range(self, "max_grad_norm", 0.0)
         check_range(self, "critic_weight", 0.0)
+        check_range(self, "critic_every", 1)
         check_range(self, "checkpoint_every", 1)
         check_range(self, "keep_checkpoints", 1)
         check_range(self, "log_every", 1)

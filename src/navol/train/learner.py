@@ -76,12 +76,13 @@ class PolicyLoss(nn.Module):
         self._takes_critic_trajs = "critic_trajs" in params
         self._takes_rays = "rays" in params
         self._takes_ctg = "ctg" in params
+        self._takes_with_critic = "with_critic" in params
 
     def forward(self, tokens: torch.Tensor, goal: torch.Tensor, expert: torch.Tensor,
                 safety: torch.Tensor, valid: torch.Tensor, rgb_frames: torch.Tensor | None = None,
                 depth: torch.Tensor | None = None, critic_trajs: torch.Tensor | None = None,
                 generator: torch.Generator | None = None, rays: torch.Tensor | None = None,
-                ctg: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+                ctg: torch.Tensor | None = None, with_critic: bool = True) -> dict[str, torch.Tensor]:
         """The policy's loss dict; with raw frames the tokens are re-encoded (encoder fine-tuning)."""
         if rgb_frames is not None:
             tokens = self.policy.encode_sequence(rgb_frames, depth)
@@ -94,6 +95,10 @@ class PolicyLoss(nn.Module):
             kw["ctg"] = ctg
         if self._takes_generator:
             kw["generator"] = generator
+        if not with_critic:
+            if not self._takes_with_critic:
+                raise ValueError("PolicyLoss: this policy's loss cannot skip its critic (no with_critic argument)")
+            kw["with_critic"] = False
         return self.policy.loss(tokens, goal, expert, safety, valid, **kw)
 
 
@@ -116,15 +121,20 @@ class Learner:
         for group in self.optimizer.param_groups:
             group["lr"] = lr
 
-    def step(self, batch: Minibatch, generator: torch.Generator | None = None) -> dict[str, float]:
-        """One optimizer step on ``batch``; returns loss, actor, critic and grad_norm (floats)."""
+    def step(self, batch: Minibatch, generator: torch.Generator | None = None,
+             critic_scale: float = 1.0) -> dict[str, float]:
+        """One optimizer step on ``batch``; returns loss, actor, critic and grad_norm (floats).
+
+        ``critic_scale`` multiplies the critic's weight for this step; 0 skips the critic's forward and
+        backward passes, and the step's metrics then carry no "critic" (an offline run that trains the
+        critic on every k-th step only: :attr:`~navol.train.config.OfflineConfig.critic_every`)."""
         self.policy.train()
         self.optimizer.zero_grad(set_to_none=True)
         out = self.loss_module(batch.tokens, batch.goal, batch.expert, batch.safety, batch.valid,
                                batch.rgb_frames, batch.depth, batch.critic_trajs, generator=generator,
-                               rays=batch.rays, ctg=batch.ctg)
+                               rays=batch.rays, ctg=batch.ctg, with_critic=critic_scale > 0)
         actor, critic = out["actor"], out["critic"]
-        total = actor + self.cfg.critic_weight * critic
+        total = actor + critic_scale * self.cfg.critic_weight * critic
         aux = [k for k in ("aux", "aux_ctg") if k in out]  # clearance rays, cost-to-go probes
         for k in aux:
             total = total + self.cfg.aux_weight * out[k]
@@ -135,8 +145,9 @@ class Learner:
             norm = torch.linalg.vector_norm(torch.stack(
                 [p.grad.norm() for p in self.params if p.grad is not None]))
         self.optimizer.step()
-        metrics = {"loss": float(total.detach()), "actor": float(actor.detach()),
-                   "critic": float(critic.detach()), "grad_norm": float(norm)}
+        metrics = {"loss": float(total.detach()), "actor": float(actor.detach()), "grad_norm": float(norm)}
+        if critic_scale > 0:
+            metrics["critic"] = float(critic.detach())
         metrics.update({k: float(out[k].detach()) for k in aux})
         return metrics
 

@@ -107,7 +107,9 @@ class OfflineTrainer:
         """One optimizer step on a fresh minibatch at the schedule's rate (and the weight average's update)."""
         lr = self.cfg.lr * lr_factor(self.cfg.lr_schedule, min(self.step_count, self.cfg.steps - 1), self.cfg.steps)
         self.learner.set_lr(lr)
-        out = self.learner.step(self.batcher(self._draw(), self.rng), generator=self.noise)
+        k = self.cfg.critic_every
+        out = self.learner.step(self.batcher(self._draw(), self.rng), generator=self.noise,
+                                critic_scale=float(k) if self.step_count % k == 0 else 0.0)
         if self.average is not None:
             self.average.update(self.policy)
         return {**out, "lr": lr}
@@ -115,6 +117,7 @@ class OfflineTrainer:
     def run(self) -> dict[str, float]:
         """Train until ``cfg.steps``; logs every ``log_every`` steps; returns the last metrics."""
         sums: dict[str, float] = {}
+        counts: dict[str, int] = {}  # steps that gave each metric ("critic": critic_every's steps only)
         n, t0, last = 0, time.perf_counter(), {}
         limit = self.cfg.time_limit_min * 60
         progress = None
@@ -124,20 +127,21 @@ class OfflineTrainer:
         while self.step_count < self.cfg.steps:
             for k, v in self.train_step().items():
                 sums[k] = sums.get(k, 0.0) + v
+                counts[k] = counts.get(k, 0) + 1
             n += 1
             self.step_count += 1
             if progress is not None:
                 progress.update(1)
             if self.step_count % self.cfg.log_every == 0 or self.step_count == self.cfg.steps:
-                last = self._log(sums, n, time.perf_counter() - t0)
-                sums, n, t0 = {}, 0, time.perf_counter()
+                last = self._log(sums, counts, n, time.perf_counter() - t0)
+                sums, counts, n, t0 = {}, {}, 0, time.perf_counter()
             over = limit > 0 and all_reduce_mean(  # the run's total: time before a resume counts
                 {"o": float(self.train_seconds > limit)}, self.ctx)["o"] > 0
             self._diagnose(final=over or self.step_count == self.cfg.steps)
             if self.step_count % self.cfg.checkpoint_every == 0 or self.step_count == self.cfg.steps or over:
                 if over and n:
-                    last = self._log(sums, n, time.perf_counter() - t0)
-                    sums, n, t0 = {}, 0, time.perf_counter()
+                    last = self._log(sums, counts, n, time.perf_counter() - t0)
+                    sums, counts, n, t0 = {}, {}, 0, time.perf_counter()
                 self._checkpoint()
             if over:
                 logger.info("time limit of %.1f min reached after %d steps", self.cfg.time_limit_min,
@@ -156,8 +160,8 @@ class OfflineTrainer:
             if scalars:
                 self.metrics.log(self.step_count, scalars)
 
-    def _log(self, sums: dict[str, float], n: int, dt: float) -> dict[str, float]:
-        means = all_reduce_mean({k: v / max(n, 1) for k, v in sums.items()}, self.ctx)
+    def _log(self, sums: dict[str, float], counts: dict[str, int], n: int, dt: float) -> dict[str, float]:
+        means = all_reduce_mean({k: v / max(counts[k], 1) for k, v in sums.items()}, self.ctx)
         scalars = {f"train/{k}": v for k, v in means.items()}
         scalars["train/samples_per_s"] = n * self.cfg.batch_size / max(dt, 1e-9)
         scalars["time/elapsed_s"] = self.train_seconds
