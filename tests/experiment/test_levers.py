@@ -103,6 +103,8 @@ def test_round_two_varies_the_chosen_lever_one_factor_at_a_time(tmp_path):
         "heldout", "data/recovery-4x")
     n4 = _argv(stages["prior/recovery-4x-near4"])  # recovery-4x's data and updates, near-obstacle samples weighted
     assert [a.replace("prior/recovery-4x-near4", "prior/recovery-4x") for a in n4] == p4 + ["--near-weight", "4"]
+    c4 = _argv(stages["prior/recovery-4x-critic4"])  # recovery-4x's data and updates, the critic every 4th update
+    assert [a.replace("prior/recovery-4x-critic4", "prior/recovery-4x") for a in c4] == p4 + ["--critic-every", "4"]
     d16, p16 = _argv(stages["data/recovery-16x"]), _argv(stages["prior/recovery-16x"])
     assert [a.replace("data/recovery-16x", "data/recovery") for a in d16] == [  # 16x the steps, half-precision depth
         "24000" if a == "1500" else a for a in rec] + ["--depth-dtype", "float16"]

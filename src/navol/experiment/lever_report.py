@@ -126,7 +126,9 @@ def _round2_rows(cfg: LeverStudyConfig, ref: ResultSet | None) -> list[str]:
              "`recovery-4x-scenes160`: recovery-4x's amount of data and updates, collected over 160 training "
              "scenes (every other dataset: 40); `recovery-4x-mem4`: recovery-4x's data and updates, recovery-mem4's "
              "frame memory; `recovery-4x-near4`: recovery-4x's data and updates, samples whose image has an "
-             "obstacle within 0.5 m ahead (median depth of its central half) drawn four times as often.",
+             "obstacle within 0.5 m ahead (median depth of its central half) drawn four times as often; "
+             "`recovery-4x-critic4`: recovery-4x's data and updates, the critic trained on every 4th update only, "
+             "its loss weighted 4 times (the others skip its forward and backward passes).",
              "",
              "| lever | dataset | updates | validation SR [95 % CI] | lever − recovery (paired, SR points) | "
              f"failures ({' / '.join(FAILURE_CAUSES)}) | collisions / episode | ade_near [m] | "

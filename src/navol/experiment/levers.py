@@ -48,7 +48,10 @@ rate annealed to 0 on a half cosine, :mod:`navol.train.lr_schedule`, not constan
 a wall the image is often a blank wall and every prior's first metre is no better than a blind line to the goal,
 while a robot that drove into the wall has seen the way it came), ``recovery-4x-near4`` (recovery-4x's data
 and updates, samples with an obstacle within 0.5 m ahead drawn four times as often: 3.7 % of recovery's
-samples, :mod:`navol.train.sample_weights`) — these train the prior otherwise
+samples, :mod:`navol.train.sample_weights`), ``recovery-4x-critic4`` (recovery-4x's data and updates, the
+critic trained on every 4th update only at 4 times its weight: skipping its forward and backward passes
+makes the other updates about a quarter cheaper, so if the policy is no worse, a scale rung costs less) —
+these train the prior otherwise
 (``PRIOR_FLAGS``); none changes
 round 1's choice or its online runs.
 ``SEEDS`` trains some priors again with another training seed on the same data; where a round-2 lever
@@ -97,7 +100,8 @@ ROUND2: dict[str, tuple[str, int]] = {"recovery-fixed": ("recovery-fixed", 1), "
                                        "recovery-4x-data": ("recovery-4x", 1), "recovery-4x-steps": ("recovery", 4),
                                        "recovery-16x": ("recovery-16x", 16), "recovery-lr1e-3": ("recovery", 1),
                                        "recovery-4x-scenes160": ("recovery-4x-scenes160", 4),
-                                       "recovery-4x-mem4": ("recovery-4x", 4), "recovery-4x-near4": ("recovery-4x", 4)}
+                                       "recovery-4x-mem4": ("recovery-4x", 4), "recovery-4x-near4": ("recovery-4x", 4),
+                                       "recovery-4x-critic4": ("recovery-4x", 4)}
 #: datasets larger than round 1's: dataset -> its collection steps as a multiple of round 1's
 DATA_SCALE: dict[str, int] = {"recovery-2x": 2, "recovery-4x": 4, "recovery-8x": 8, "recovery-16x": 16,
                               "recovery-4x-scenes160": 4}
@@ -117,7 +121,8 @@ PRIOR_FLAGS: dict[str, tuple[str, ...]] = {"recovery-mem4": MEM4, "recovery-4x-m
                                            "recovery-patch8": ("--patch", "8"), "recovery-ctg": ("--aux-ctg", "true"),
                                            "recovery-ema": ("--ema-power", "0.75"),
                                            "recovery-cosine": ("--lr-schedule", "cosine"), "recovery-16x": MAPPED,
-                                           "recovery-lr1e-3": ("--lr", "1e-3")}
+                                           "recovery-lr1e-3": ("--lr", "1e-3"),
+                                           "recovery-4x-critic4": ("--critic-every", "4")}
 #: training-seed spread: a lever's prior again with another training seed (same data) -> (lever, seed)
 SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1": ("recovery", 1),
                                      "base-seed2": ("base", 2), "recovery-seed2": ("recovery", 2),
@@ -138,7 +143,8 @@ SEEDS: dict[str, tuple[str, int]] = {"base-seed1": ("base", 1), "recovery-seed1"
                                      "recovery-lr1e-3-seed1": ("recovery-lr1e-3", 1),
                                      "recovery-4x-scenes160-seed1": ("recovery-4x-scenes160", 1),
                                      "recovery-4x-mem4-seed1": ("recovery-4x-mem4", 1),
-                                     "recovery-4x-near4-seed1": ("recovery-4x-near4", 1)}
+                                     "recovery-4x-near4-seed1": ("recovery-4x-near4", 1),
+                                     "recovery-4x-critic4-seed1": ("recovery-4x-critic4", 1)}
 #: the shipped policy v2 is compared with
 V1_CHECKPOINT = "checkpoints/cpu-small-v1"
 #: learning-curve points of the online stage (fractions of its training time), evaluated on validation

@@ -46,7 +46,7 @@ __all__ = ["SNAPSHOT_LEVERS", "SNAPSHOT", "NOISE_PRIORS", "NOISE_SEEDS", "SCALE_
 #: the levers scored over their last checkpoints (the reference first)
 SNAPSHOT_LEVERS = ("recovery", "base", "recovery-cosine", "recovery-4x", "recovery-8x", "recovery-4x-data",
                    "recovery-4x-steps", "recovery-16x", "recovery-lr1e-3", "recovery-4x-scenes160",
-                   "recovery-4x-mem4", "recovery-4x-near4")
+                   "recovery-4x-mem4", "recovery-4x-near4", "recovery-4x-critic4")
 #: the checkpoint evaluated beside the final one: this many before it (the priors keep two checkpoints)
 SNAPSHOT = 1
 #: priors whose final checkpoint is evaluated again with other sampling seeds (the recipe's evaluations use 0)
@@ -57,7 +57,7 @@ NOISE_SEEDS = (1, 2)
 SCALE_RUNG = {"recovery-8x": ("recovery-4x",), "recovery-4x-data": ("recovery-4x",),
               "recovery-4x-steps": ("recovery-4x",), "recovery-16x": ("recovery-4x", "recovery-8x"),
               "recovery-4x-scenes160": ("recovery-4x",), "recovery-4x-mem4": ("recovery-4x",),
-              "recovery-4x-near4": ("recovery-4x",)}
+              "recovery-4x-near4": ("recovery-4x",), "recovery-4x-critic4": ("recovery-4x",)}
 
 
 def snapshot_priors(cfg: LeverStudyConfig, lever: str) -> dict[int, str]:
