@@ -6,10 +6,10 @@ Run: ``.venv/bin/python benchmarks/offline_step.py [--data DIR] [--steps 25] [--
 * step time: ``OfflineTrainer.train_step`` as the recipe's priors run it (``cpu-small`` policy from scratch,
   batch 64, learning rate 5e-4, critic weight 0.002, one torch thread), float32, under
   ``torch.autocast("cpu", dtype=torch.bfloat16)`` (the CPU's bf16 instructions) and float32 with the critic
-  trained on every ``--critic-every``-th step only (``navol train offline --critic-every``), alternating,
-  ``--repeats`` fresh trainers each, the first 5 steps of each dropped (warm-up); the median ms per step and
-  each variant's speed ratio to float32, with the loss of each trainer's last step beside it;
-* projection: the training CPU-hours of ``--project``'s prior at the float32 median (its steps from
+  trained on every ``--critic-every``-th step only (``navol train offline --critic-every``), ``--repeats``
+  fresh trainers each, stepping in turn, the first 5 steps of each dropped (warm-up); the mean and median ms
+  per step and each variant's speed ratio to float32 (of means), with the loss of each trainer's last step;
+* projection: the training CPU-hours of ``--project``'s prior at the float32 mean (its steps from
   ``navol.experiment.levers``), plus the CPU time its data stage was charged (its ``DONE``), against the
   cpu-small-v2 issue's 6 CPU-core-hours for the whole recipe; and the same projection at the slowest, median
   and fastest rate the committed priors with this step trained at (steps over the training seconds their
@@ -49,8 +49,11 @@ def _trainer(data, critic_every: int = 1):
 
 
 def measure(data_dir: str, steps: int, repeats: int, critic_every: int = 4) -> dict:
-    """Median seconds per step by variant (float32, bfloat16, float32 with the critic trained on every
-    ``critic_every``-th step only), over ``repeats`` fresh trainers each (warm-up dropped)."""
+    """Seconds per step by variant (float32, bfloat16, float32 with the critic trained on every
+    ``critic_every``-th step only), over ``repeats`` fresh trainers each (warm-up dropped). The variants'
+    trainers step in turn, one step each, so a change of the machine's load falls on all of them alike.
+    The critic variant's steps are not alike (one in ``critic_every`` trains the critic), so the speed
+    ratios are of mean step times; medians are given beside them."""
     import torch
 
     from navol.train.dataset import ExpertDataset
@@ -59,22 +62,26 @@ def measure(data_dir: str, steps: int, repeats: int, critic_every: int = 4) -> d
     sparse = f"critic_every_{critic_every}"
     times: dict[str, list[float]] = {"float32": [], "bfloat16": [], sparse: []}
     losses: dict[str, list[float]] = {m: [] for m in times}
+    bf16 = lambda: torch.autocast("cpu", dtype=torch.bfloat16)  # noqa: E731
     for _ in range(repeats):
-        for mode in times:
-            tr = _trainer(data, critic_every if mode == sparse else 1)
-            ctx = (lambda: torch.autocast("cpu", dtype=torch.bfloat16)) if mode == "bfloat16" \
-                else contextlib.nullcontext
-            for i in range(steps):
+        trainers = {m: (_trainer(data, critic_every if m == sparse else 1),
+                        bf16 if m == "bfloat16" else contextlib.nullcontext) for m in times}
+        for i in range(steps):
+            for mode, (tr, ctx) in trainers.items():
                 t0 = time.perf_counter()
                 with ctx():
                     out = tr.train_step()
+                tr.step_count += 1  # as OfflineTrainer.run counts (the critic's steps follow it)
                 if i >= WARMUP:
                     times[mode].append(time.perf_counter() - t0)
-            losses[mode].append(round(out["loss"], 4))
-    med = {m: statistics.median(t) for m, t in times.items()}
-    return {"median_ms": {m: round(1000 * v, 1) for m, v in med.items()}, "n": {m: len(t) for m, t in times.items()},
-            "bf16_speed_ratio": round(med["float32"] / med["bfloat16"], 3),
-            f"{sparse}_speed_ratio": round(med["float32"] / med[sparse], 3), "last_loss": losses}
+                if i == steps - 1:
+                    losses[mode].append(round(out["loss"], 4))
+    mean = {m: statistics.fmean(t) for m, t in times.items()}
+    return {"mean_ms": {m: round(1000 * v, 1) for m, v in mean.items()},
+            "median_ms": {m: round(1000 * statistics.median(t), 1) for m, t in times.items()},
+            "n": {m: len(t) for m, t in times.items()},
+            "bf16_speed_ratio": round(mean["float32"] / mean["bfloat16"], 3),
+            f"{sparse}_speed_ratio": round(mean["float32"] / mean[sparse], 3), "last_loss": losses}
 
 
 def _done(stage: str) -> dict | None:
@@ -131,7 +138,7 @@ def main(argv=None) -> int:
         raise SystemExit(f"--critic-every must be at least 2 (1 is the float32 variant), got {args.critic_every}")
     m = measure(args.data, args.steps, args.repeats, args.critic_every)
     print(json.dumps({"step": m}, indent=2))
-    print(json.dumps({"projection_at_this_machine's_rate": project(args.project, m["median_ms"]["float32"] / 1000)},
+    print(json.dumps({"projection_at_this_machine's_rate": project(args.project, m["mean_ms"]["float32"] / 1000)},
                      indent=2))
     rates = committed_rates()
     if rates:
