@@ -1,7 +1,8 @@
 """The cost of one offline training step of the cpu-small-v2 recipe, and what a prior of N steps would cost.
 
 Run: ``.venv/bin/python benchmarks/offline_step.py [--data DIR] [--steps 25] [--repeats 2]
-[--project recovery-16x] [--critic-every 4]``.
+[--project recovery-16x] [--critic-every 4]``;
+``--profile N`` instead profiles N float32 steps (cProfile) and prints the time of the step's parts.
 
 * step time: ``OfflineTrainer.train_step`` as the recipe's priors run it (``cpu-small`` policy from scratch,
   batch 64, learning rate 5e-4, critic weight 0.002, one torch thread), float32, under
@@ -84,6 +85,42 @@ def measure(data_dir: str, steps: int, repeats: int, critic_every: int = 4) -> d
             f"{sparse}_speed_ratio": round(mean["float32"] / mean[sparse], 3), "last_loss": losses}
 
 
+#: the parts of a step the profile reports: label -> (file suffix, function name) as cProfile names them
+PROFILED = {"forward (PolicyLoss)": ("navol/train/learner.py", "forward"),
+            "backward": ("torch/autograd/graph.py", "_engine_run_backward"),
+            "encoder (encode_sequence)": ("navol/policy/policy.py", "encode_sequence"),
+            "actor (predict_noise)": ("navol/policy/denoiser.py", "predict_noise"),
+            "critic (predict_value)": ("navol/policy/denoiser.py", "predict_value")}
+
+
+def profile(data_dir: str, steps: int) -> dict:
+    """ms per step of the parts in PROFILED (cumulative, cProfile) over ``steps`` float32 steps of one trainer
+    after its warm-up, and each part's share of the whole step."""
+    import cProfile
+    import pstats
+
+    import torch
+
+    from navol.train.dataset import ExpertDataset
+    torch.set_num_threads(1)
+    tr = _trainer(ExpertDataset.open(data_dir))
+    for _ in range(WARMUP):
+        tr.train_step()
+    prof = cProfile.Profile()
+    t0 = time.perf_counter()
+    prof.enable()
+    for _ in range(steps):
+        tr.train_step()
+    prof.disable()
+    total = (time.perf_counter() - t0) / steps
+    stats = pstats.Stats(prof).stats  # (file, line, name) -> (calls, ncalls, tottime, cumtime, callers)
+    out = {"step_ms": round(1000 * total, 1)}
+    for label, (suffix, name) in PROFILED.items():
+        cum = sum(v[3] for (f, _, n), v in stats.items() if f.endswith(suffix) and n == name) / steps
+        out[label] = {"ms": round(1000 * cum, 1), "share": round(cum / total, 3)}
+    return out
+
+
 def _done(stage: str) -> dict | None:
     p = RESULTS / stage / "DONE"
     return json.loads(p.read_text()) if p.is_file() else None
@@ -126,6 +163,8 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=25, help="steps per trainer (the first 5 are dropped)")
     p.add_argument("--repeats", type=int, default=2, help="fresh trainers per precision")
     p.add_argument("--project", default="recovery-16x", help="the lever whose prior's cost is projected")
+    p.add_argument("--profile", type=int, default=0, help="instead: profile this many float32 steps (cProfile) "
+                   "and print the time of the step's parts (forward, backward, encoder, actor, critic)")
     p.add_argument("--critic-every", type=int, default=4, help="the third variant trains the critic on every "
                    "k-th step only (navol train offline --critic-every)")
     args = p.parse_args(argv)
@@ -134,6 +173,9 @@ def main(argv=None) -> int:
                          "--stage data/recovery-4x collects it)")
     if args.steps <= WARMUP:
         raise SystemExit(f"--steps must exceed the {WARMUP} warm-up steps")
+    if args.profile:
+        print(json.dumps({"profile": profile(args.data, args.profile)}, indent=2))
+        return 0
     if args.critic_every < 2:
         raise SystemExit(f"--critic-every must be at least 2 (1 is the float32 variant), got {args.critic_every}")
     m = measure(args.data, args.steps, args.repeats, args.critic_every)
