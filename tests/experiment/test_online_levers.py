@@ -73,3 +73,7 @@ def test_the_candidate_needs_a_ci_above_zero_over_both_checkpoints_and_goes_to_t
     assert online_candidate(cfg) is None and "eval:benchmark/online-4x-fixed" not in build_online_stages(cfg)
     assert list(ONLINE_PRIORS) == ["online-4x-fixed", "online-8x-fixed"]
     assert "| online-8x-fixed (from `prior/recovery-8x`, replaying `data/recovery`) | – | not evaluated yet" in text
+    table = text.split("|---|---|---|---|---|---|\n", 1)[1].split("\n\n", 1)[0].splitlines()
+    assert [r.split(" |")[0] for r in table] == [  # every run's rows in the one table, the differences after it
+        "| online-4x-fixed (from `prior/recovery-4x`, replaying `data/recovery`)", "| its prior `prior/recovery-4x`",
+        "| online-8x-fixed (from `prior/recovery-8x`, replaying `data/recovery`)"]

@@ -102,16 +102,16 @@ def online_rows(cfg: LeverStudyConfig) -> list[str]:
     """The round's markdown section: each run's two checkpoints against its prior's, and the candidate."""
     res = Path(cfg.results)
     lines = ["", "## Round 4: online imitation from the priors shipped (recovery-4x, then recovery-8x)", "",
-             "Each run continues a prior online (round 1's online run: DAgger in 16 envs, the first quarter of the "
-             f"prior's data replayed, {cfg.online_iterations} iterations, the benchmark's robot and camera, the "
+             "Each run continues a prior online (round 1's online run: DAgger in 16 envs, the start of the prior's "
+             f"data replayed, its first quarter for recovery-4x, eighth for recovery-8x; {cfg.online_iterations} iterations, the benchmark's robot and camera, the "
              "recovery lever's starts and labels); its final checkpoint and the one before it on validation, paired "
              "checkpoint by checkpoint with the prior's final and snapshot checkpoints.", "",
              "Each cell is written final / one before; failures are counted by cause "
              f"({' / '.join(FAILURE_CAUSES)}).", "",
              "| arm | checkpoints | validation SR | collisions / episode | failures | core-minutes |",
              "|---|---|---|---|---|---|"]
-    diffs = _differences(cfg)
-    for name, (prior, replay, _) in ONLINE_PRIORS.items():
+    diffs, notes = _differences(cfg), []
+    for name, (prior, replay, _) in ONLINE_PRIORS.items():  # the table's rows, then each run's differences
         head, d = f"| {name} (from `prior/{prior}`, replaying `data/{replay}`) |", diffs.get(name)
         if d is None:
             lines.append(f"{head} – | not evaluated yet | – | – | – |")
@@ -121,8 +121,9 @@ def online_rows(cfg: LeverStudyConfig) -> list[str]:
                   f"{_done(res, name).get('core_minutes', '–')} |",
                   f"| its prior `prior/{prior}` | {checkpoint_names(res, f'prior/{prior}')} | {_per_checkpoint(ref)} | – |"]
         coll = paired_estimate(ref, run, column="collisions", seeds=[cfg.seed, cfg.seed])
-        lines += ["", "- over both checkpoints: " + words(name, f"prior/{prior}", est),
+        notes += ["", "- over both checkpoints: " + words(name, f"prior/{prior}", est),
                   "- colliding steps per episode over both checkpoints: " + _collision_words(name, f"prior/{prior}", coll)]
+    lines += notes
     cand = _candidate(diffs)
     lines += ["", "- the round's candidate (a difference to its prior with a CI above 0): "
               + (f"**{cand}**, its final checkpoint goes to the benchmark" if cand else "none")]
