@@ -72,7 +72,6 @@ def measure(data_dir: str, steps: int, repeats: int, critic_every: int = 4) -> d
                 t0 = time.perf_counter()
                 with ctx():
                     out = tr.train_step()
-                tr.step_count += 1  # as OfflineTrainer.run counts (the critic's steps follow it)
                 if i >= WARMUP:
                     times[mode].append(time.perf_counter() - t0)
                 if i == steps - 1:

@@ -104,7 +104,8 @@ class OfflineTrainer:
         return self.rng.choice(self.indices, size=min(local, len(self.indices)), replace=False, p=self.p)
 
     def train_step(self) -> dict[str, float]:
-        """One optimizer step on a fresh minibatch at the schedule's rate (and the weight average's update)."""
+        """One optimizer step on a fresh minibatch at the schedule's rate (and the weight average's update);
+        counts it in ``step_count``, which the rate and the critic's steps (``critic_every``) follow."""
         lr = self.cfg.lr * lr_factor(self.cfg.lr_schedule, min(self.step_count, self.cfg.steps - 1), self.cfg.steps)
         self.learner.set_lr(lr)
         k = self.cfg.critic_every
@@ -112,6 +113,7 @@ class OfflineTrainer:
                                 critic_scale=float(k) if self.step_count % k == 0 else 0.0)
         if self.average is not None:
             self.average.update(self.policy)
+        self.step_count += 1
         return {**out, "lr": lr}
 
     def run(self) -> dict[str, float]:
@@ -129,7 +131,6 @@ class OfflineTrainer:
                 sums[k] = sums.get(k, 0.0) + v
                 counts[k] = counts.get(k, 0) + 1
             n += 1
-            self.step_count += 1
             if progress is not None:
                 progress.update(1)
             if self.step_count % self.cfg.log_every == 0 or self.step_count == self.cfg.steps:
